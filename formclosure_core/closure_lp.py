@@ -1,0 +1,155 @@
+"""
+The reference form-closure test: a linear program through scipy's HiGHS.
+
+W is (6, N) (columns: primitive wrenches, torque divided by L, see ``wrench``). The grasp is
+form-closure iff W positively spans R^6, i.e. iff rank(W) = 6 and W alpha = 0 for some alpha with
+every entry strictly positive (the origin strictly inside the convex hull of the columns).
+
+The LP margin is ``t* = max t  s.t.  W alpha = 0, sum(alpha) = 1, alpha_i >= t``. t* > 0 iff a
+strictly positive alpha exists; t* <= 1/N. It is reported so callers see how far from the
+boundary a grasp is. Closure is claimed only when rank(W) = 6 and t* > ``tol.closure_margin``, and
+only after the LP's alpha is checked again (``verify_certificate``): trust, then verify.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from scipy.optimize import linprog
+
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+
+@dataclass(frozen=True)
+class ClosureVerdict:
+    """
+    Outcome of the reference test.
+
+    Attributes
+    ----------
+    form_closure : bool
+        True only when rank 6, margin above tolerance and the certificate re-checks.
+    margin : float
+        The LP margin t* (dimensionless); ``-inf`` when the LP is infeasible (all wrenches in an
+        open half-space), ``nan`` when the solver failed.
+    rank : int
+        Numerical rank of W.
+    alpha : (N,) float or None
+        Optimal weights (sum 1), when the LP was solved.
+    status : str
+        ``'ok'``, ``'infeasible'`` or ``'numerical_failure'``.
+
+    """
+
+    form_closure: bool
+    margin: float
+    rank: int
+    alpha: Optional[np.ndarray]
+    status: str
+
+
+def wrench_rank(W, tol=DEFAULT_TOLERANCES):
+    """Return the numerical rank of a (6, N) wrench matrix (relative singular value cut-off)."""
+    s = np.linalg.svd(np.asarray(W, dtype=float), compute_uv=False)
+    if s.size == 0 or s[0] <= tol.zero:
+        return 0
+    return int(np.sum(s > tol.rank_relative * s[0]))
+
+
+def lp_margin(W):
+    """
+    Solve the margin LP with HiGHS.
+
+    Parameters
+    ----------
+    W : (6, N) float
+        Wrench matrix.
+
+    Returns
+    -------
+    margin : float
+        t*, ``-inf`` if infeasible, ``nan`` on solver failure.
+    alpha : (N,) float or None
+        The optimal weights.
+
+    """
+    W = np.asarray(W, dtype=float)
+    d, n = W.shape
+    # Variables x = (alpha_1..alpha_N, t); maximize t.
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    a_eq = np.zeros((d + 1, n + 1))
+    a_eq[:d, :n] = W
+    a_eq[d, :n] = 1.0
+    b_eq = np.zeros(d + 1)
+    b_eq[d] = 1.0
+    a_ub = np.hstack([-np.eye(n), np.ones((n, 1))])  # t - alpha_i <= 0
+    b_ub = np.zeros(n)
+    bounds = [(None, None)] * n + [(None, 1.0 / n)]
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds,
+                  method='highs')
+    if res.status == 2:
+        return -np.inf, None
+    if res.status != 0:
+        return np.nan, None
+    return float(res.x[-1]), res.x[:n]
+
+
+def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):
+    """
+    Re-check a closure certificate: alpha >= margin > 0, sum(alpha) = 1, W alpha = 0.
+
+    Returns
+    -------
+    bool
+        True when every condition holds within ``tol`` (residual relative to the largest column).
+
+    """
+    W = np.asarray(W, dtype=float)
+    scale = max(1.0, float(np.max(np.abs(W))))
+    residual = np.max(np.abs(W @ alpha)) / scale
+    return bool(margin > tol.closure_margin
+                and np.min(alpha) >= margin - 1e3 * tol.zero
+                and abs(np.sum(alpha) - 1.0) <= 1e-6
+                and residual <= 1e-6 * margin)
+
+
+def reference_closure(W, tol=DEFAULT_TOLERANCES):
+    """
+    Decide form-closure of a wrench matrix with the reference LP.
+
+    Parameters
+    ----------
+    W : (6, N) float
+        Wrench matrix (torque divided by L).
+    tol : Tolerances
+        ``closure_margin``, ``rank_relative``.
+
+    Returns
+    -------
+    ClosureVerdict
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> reference_closure(np.hstack([np.eye(6), -np.ones((6, 1))])).form_closure
+    True
+    >>> reference_closure(np.eye(6)).form_closure
+    False
+
+    """
+    W = np.asarray(W, dtype=float)
+    if W.ndim != 2 or W.shape[0] != 6 or not np.all(np.isfinite(W)):
+        raise ValueError('W must be a finite (6, N) array')
+    rank = wrench_rank(W, tol)
+    if W.shape[1] == 0:
+        return ClosureVerdict(False, -np.inf, rank, None, 'infeasible')
+    margin, alpha = lp_margin(W)
+    if alpha is None:
+        status = 'infeasible' if margin == -np.inf else 'numerical_failure'
+        return ClosureVerdict(False, margin, rank, None, status)
+    closure = rank == 6 and margin > tol.closure_margin
+    status = 'ok'
+    if closure and not verify_certificate(W, alpha, margin, tol):
+        closure, status = False, 'numerical_failure'
+    return ClosureVerdict(closure, margin, rank, alpha, status)

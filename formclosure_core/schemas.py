@@ -1,0 +1,93 @@
+"""
+The JSON Schemas of every document, loaded from ``msg_schemas/`` and used with jsonschema.
+
+The schemas are the one source for the CLI, the Python API and the ROS node. They are found in every
+install mode: a source checkout or ``pip install -e`` (``msg_schemas/`` beside the packages), a
+``pip install .`` (``<prefix>/share/formclosure_ros/msg_schemas``), and a colcon install (the same
+``share`` folder of the package's ament prefix).
+"""
+
+import functools
+import json
+import os
+from pathlib import Path
+import sys
+
+import jsonschema
+
+from formclosure_core.errors import InvalidDocument
+
+PACKAGE = 'formclosure_ros'
+
+
+def schema_dir():
+    """
+    Return the folder holding the JSON Schemas.
+
+    Raises
+    ------
+    FileNotFoundError
+        When no candidate folder has the schemas (a broken install).
+
+    """
+    here = Path(__file__).resolve()
+    candidates = [here.parents[1] / 'msg_schemas']
+    # colcon / pip: <prefix>/lib/pythonX.Y/site-packages/formclosure_core/schemas.py
+    candidates.append(here.parents[4] / 'share' / PACKAGE / 'msg_schemas')
+    candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'msg_schemas')
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / 'share' / PACKAGE / 'msg_schemas')
+    for folder in candidates:
+        if (folder / 'grasp_request.schema.json').is_file():
+            return folder
+    raise FileNotFoundError('formclosure JSON Schemas not found; looked in: '
+                            + ', '.join(str(c) for c in candidates))
+
+
+@functools.lru_cache(maxsize=None)
+def load_schema(name):
+    """Return the schema ``msg_schemas/<name>.schema.json`` as a dict (cached)."""
+    with open(schema_dir() / f'{name}.schema.json', encoding='utf-8') as handle:
+        schema = json.load(handle)
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return schema
+
+
+@functools.lru_cache(maxsize=None)
+def _validator(name):
+    return jsonschema.Draft202012Validator(load_schema(name))
+
+
+def validate(document, name):
+    """
+    Validate ``document`` against schema ``name``.
+
+    Raises
+    ------
+    InvalidDocument
+        With the first violation's path and message.
+
+    """
+    errors = sorted(_validator(name).iter_errors(document), key=lambda e: list(e.path))
+    if errors:
+        first = errors[0]
+        where = '/'.join(str(p) for p in first.absolute_path) or '(document)'
+        raise InvalidDocument(f'{name}: at {where}: {first.message}')
+
+
+def parse_json(text):
+    """
+    Parse a JSON text; reject NaN and Infinity (not JSON) with ``InvalidDocument``.
+
+    Parameters
+    ----------
+    text : str or bytes
+
+    """
+    def _reject(constant):
+        raise InvalidDocument(f'not JSON: {constant} is not allowed')
+    try:
+        return json.loads(text, parse_constant=_reject)
+    except json.JSONDecodeError as exc:
+        raise InvalidDocument(f'not JSON: {exc}') from None

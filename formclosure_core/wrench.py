@@ -1,0 +1,78 @@
+"""
+Primitive contact wrenches and the wrench matrix W.
+
+A primitive wrench of contact i and pyramid edge j is ``w_ij = (s_ij, (p_i - c) x s_ij / L)``
+(the paper's eqs. (3)-(6)): force s_ij (unit edge direction, object frame), torque about the centre
+of mass c, divided by the characteristic length L so that all six coordinates are dimensionless.
+Dividing by L changes no closure verdict; it makes margins and epsilon comparable across objects.
+W is (6, n*m): column ``i*m + j`` is w_ij. Batched forms put the batch axis first.
+"""
+
+import numpy as np
+
+from formclosure_core.friction import pyramid_edges
+
+
+def wrenches_from_edges(positions, edges, center, length):
+    """
+    Return wrench columns for contacts at ``positions`` pushing along ``edges``.
+
+    Parameters
+    ----------
+    positions : (..., n, 3) float
+        Contact points, object frame, mesh units.
+    edges : (..., n, m, 3) float
+        Force directions per contact (unit), object frame.
+    center : (3,) float
+        Centre of mass, object frame.
+    length : float
+        Characteristic length L (mesh units) dividing the torques.
+
+    Returns
+    -------
+    (..., 6, n*m) float
+
+    """
+    p = np.asarray(positions, dtype=float) - np.asarray(center, dtype=float)
+    e = np.asarray(edges, dtype=float)
+    torques = np.cross(p[..., :, None, :], e) / float(length)
+    w = np.concatenate([e, torques], axis=-1)  # (..., n, m, 6)
+    w = w.reshape(w.shape[:-3] + (-1, 6))
+    return np.swapaxes(w, -1, -2)
+
+
+def wrench_matrix(positions, inward_normals, mu, m, center, length, first_tangents=None):
+    """
+    Return the wrench matrix W of a grasp.
+
+    Parameters
+    ----------
+    positions : (..., n, 3) float
+        Contact points, object frame, mesh units.
+    inward_normals : (..., n, 3) float
+        Unit inward normals (direction the fingertip pushes).
+    mu : float
+        Coulomb friction coefficient.
+    m : int
+        Pyramid edges per contact.
+    center : (3,) float
+        Centre of mass, object frame.
+    length : float
+        Characteristic length L, mesh units.
+    first_tangents : (..., n, 3) float, optional
+        First tangent per contact, see ``friction.tangent_basis``.
+
+    Returns
+    -------
+    (..., 6, n*m) float
+        Column ``i*m + j`` is the primitive wrench of contact i, edge j.
+
+    Examples
+    --------
+    >>> W = wrench_matrix([[1.0, 0, 0]], [[-1.0, 0, 0]], 0.0, 3, [0, 0, 0], 1.0)
+    >>> W.shape, (W[:, 0] + 0.0).tolist()
+    ((6, 3), [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    """
+    edges = pyramid_edges(inward_normals, mu, m, first_tangents)
+    return wrenches_from_edges(positions, edges, center, length)

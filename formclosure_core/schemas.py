@@ -39,7 +39,7 @@ def schema_dir():
         if prefix:
             candidates.append(Path(prefix) / 'share' / PACKAGE / 'msg_schemas')
     for folder in candidates:
-        if (folder / 'grasp_request.schema.json').is_file():
+        if (folder / 'error.schema.json').is_file():
             return folder
     raise FileNotFoundError('formclosure JSON Schemas not found; looked in: '
                             + ', '.join(str(c) for c in candidates))

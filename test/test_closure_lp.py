@@ -1,0 +1,230 @@
+"""Specification of the reference form-closure test (HiGHS LP margin, rank 6, certificate)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
+
+from formclosure_core.closure_lp import reference_closure, verify_certificate, wrench_rank
+from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+from formclosure_core.wrench import wrench_matrix
+
+CUBE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
+                        dtype=float)  # outward, cube [-1, 1]^3
+L_CUBE = np.sqrt(3.0)
+
+
+def cube_grasp(points, faces, mu, m):
+    """Return W for contacts at ``points`` on the cube faces ``faces`` (outward normal index)."""
+    normals = CUBE_NORMALS[list(faces)]
+    return wrench_matrix(np.asarray(points, float), -normals, mu, m, np.zeros(3), L_CUBE)
+
+
+def random_cube_grasp(rng, k, mu, m):
+    """Return (positions, outward normals) of k random contacts on the cube's faces."""
+    faces = rng.integers(0, 6, k)
+    points = rng.uniform(-0.9, 0.9, (k, 3))
+    for i, f in enumerate(faces):
+        axis = int(np.argmax(np.abs(CUBE_NORMALS[f])))
+        points[i, axis] = CUBE_NORMALS[f, axis]
+    return points, CUBE_NORMALS[faces]
+
+
+def qhull_strictly_inside(W):
+    """Independent check: the origin is strictly inside the hull of the columns (Qhull)."""
+    try:
+        hull = ConvexHull(W.T)
+    except QhullError:
+        return False
+    return bool(np.all(hull.equations[:, -1] < -1e-9))
+
+
+def test_reference_two_antipodal_frictional_contacts_not_closure():
+    for mu in (0.1, 0.5, 1.0, 3.0):
+        W = cube_grasp([[1, 0, 0], [-1, 0, 0]], [0, 1], mu, 8)
+        verdict = reference_closure(W)
+        assert not verdict.form_closure
+        assert verdict.rank < 6  # no torque about the contact line
+
+
+def test_reference_three_frictional_contacts_on_cube_closure():
+    W = cube_grasp([[0.0, 0.6, 1.0], [-0.4, -0.5, 1.0], [-0.2, 0.1, -1.0]], [4, 4, 5], 0.5, 8)
+    verdict = reference_closure(W)
+    assert verdict.form_closure and verdict.rank == 6
+    assert qhull_strictly_inside(W)
+
+
+def test_reference_four_frictional_contacts_on_cube_closure():
+    # the paper's Example 1, Case I, read with the cube [0, 4]^3 moved to [-1, 1]^3 (see test_synthesis)
+    W = cube_grasp([[0.0, 0.2, 1.0], [0.3, 1.0, 0.0], [0.0, -0.3, -1.0], [0.0, -1.0, 0.0]],
+                   [4, 2, 5, 3], 0.3, 8)
+    verdict = reference_closure(W)
+    assert verdict.form_closure
+    assert qhull_strictly_inside(W)
+
+
+def test_reference_six_frictionless_contacts_never_closure():
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        points, normals = random_cube_grasp(rng, 6, 0.0, 3)
+        W = wrench_matrix(points, -normals, 0.0, 3, np.zeros(3), L_CUBE)
+        assert not reference_closure(W).form_closure  # 6 distinct wrenches cannot span R^6
+
+
+def test_reference_seven_frictionless_contacts_on_cube_closure():
+    points = [[0.1, 1.0, 0.0], [-0.2, 0.8, 1.0], [0.6, 0.3, -1.0], [-0.3, -1.0, -0.1],
+              [0.4, -1.0, -0.4], [-1.0, -0.5, 0.5], [1.0, -0.3, -0.4]]
+    W = cube_grasp(points, [2, 4, 5, 3, 3, 1, 0], 0.0, 3)
+    verdict = reference_closure(W)
+    assert verdict.form_closure
+    assert qhull_strictly_inside(W[:, ::3])  # the 7 distinct wrenches
+
+
+def test_reference_contacts_on_single_face_never_closure():
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        points = rng.uniform(-0.9, 0.9, (5, 3))
+        points[:, 2] = 1.0
+        W = wrench_matrix(points, np.tile([0, 0, -1.0], (5, 1)), 1.0, 8, np.zeros(3), L_CUBE)
+        assert not reference_closure(W).form_closure  # every force has f_z < 0
+
+
+def test_reference_boundary_grasp_not_closure():
+    # Two antipodal contacts on the x axis plus contacts whose torques about the x axis all
+    # have the same sign: the origin lies on the boundary of the hull (margin 0).
+    points = [[1, 0, 0], [-1, 0, 0], [0.0, 1.0, 0.5], [0.0, -1.0, -0.5]]
+    W = cube_grasp(points, [0, 1, 2, 3], 0.0, 3)
+    verdict = reference_closure(W)
+    assert not verdict.form_closure
+    assert verdict.margin <= TOL.closure_margin
+
+
+def test_reference_closure_certificate_verified():
+    W = cube_grasp([[0.0, 0.6, 1.0], [-0.4, -0.5, 1.0], [-0.2, 0.1, -1.0]], [4, 4, 5], 0.5, 8)
+    verdict = reference_closure(W)
+    alpha = verdict.alpha
+    assert np.all(alpha > 0) and np.isclose(alpha.sum(), 1.0)
+    np.testing.assert_allclose(W @ alpha, 0.0, atol=1e-9)
+    assert wrench_rank(W) == 6
+    assert verify_certificate(W, alpha, verdict.margin)
+    assert not verify_certificate(W, alpha + 0.1, verdict.margin)  # W alpha != 0 now
+
+
+def test_reference_not_closure_has_separating_direction():
+    # Farkas: without closure some c != 0 has c . w <= 0 for every column.
+    from scipy.optimize import linprog
+    rng = np.random.default_rng(8)
+    checked = 0
+    for _ in range(60):
+        points, normals = random_cube_grasp(rng, 3, 0.3, 4)
+        W = wrench_matrix(points, -normals, 0.3, 4, np.zeros(3), L_CUBE)
+        if reference_closure(W).form_closure:
+            continue
+        # find c in [-1, 1]^6 with W^T c <= 0 maximizing sum(-W^T c) + a nonzero component
+        res = linprog(-np.ones(W.shape[1]) @ -W.T, A_ub=W.T, b_ub=np.zeros(W.shape[1]),
+                      bounds=[(-1, 1)] * 6, method='highs')
+        assert res.status == 0
+        c = res.x
+        if np.linalg.norm(c) < 1e-9:  # LP may pick c = 0 when only W^T c = 0 works
+            _, _, vt = np.linalg.svd(W.T)
+            c = vt[-1]
+        assert np.all(W.T @ c <= 1e-9) and np.linalg.norm(c) > 1e-9
+        checked += 1
+    assert checked > 20
+
+
+def test_reference_rejects_bad_shapes_and_nan():
+    with pytest.raises(ValueError):
+        reference_closure(np.zeros((5, 10)))
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])
+    W[0, 0] = np.nan
+    with pytest.raises(ValueError):
+        reference_closure(W)
+
+
+def test_reference_empty_and_tiny_inputs_not_closure():
+    assert not reference_closure(np.zeros((6, 0))).form_closure
+    assert not reference_closure(np.zeros((6, 7))).form_closure
+    assert not reference_closure(np.eye(6)).form_closure
+
+
+def test_reference_does_not_modify_input():
+    W = cube_grasp([[0.0, 0.6, 1.0], [-0.4, -0.5, 1.0], [-0.2, 0.1, -1.0]], [4, 4, 5], 0.5, 8)
+    before = W.copy()
+    reference_closure(W)
+    np.testing.assert_array_equal(W, before)
+
+
+grasp_params = st.tuples(st.integers(0, 2**31 - 1), st.integers(2, 6),
+                         st.floats(0.0, 1.0), st.sampled_from([4, 6, 8]))
+
+
+def _grasp(seed, k, mu, m):
+    rng = np.random.default_rng(seed)
+    points, normals = random_cube_grasp(rng, k, mu, m)
+    return rng, points, normals
+
+
+def _outside_band(verdict):
+    return abs(verdict.margin) > TOL.agreement_band if np.isfinite(verdict.margin) else True
+
+
+@settings(max_examples=60, deadline=None)
+@given(grasp_params)
+def test_reference_verdict_invariant_under_rigid_motion(params):
+    seed, k, mu, m = params
+    rng, points, normals = _grasp(seed, k, mu, m)
+    tangents = np.cross(normals, [0.3, 0.5, 0.8])
+    W = wrench_matrix(points, -normals, mu, m, np.zeros(3), L_CUBE, first_tangents=tangents)
+    rot = Rotation.random(random_state=seed % 1000).as_matrix()
+    shift = rng.uniform(-5, 5, 3)
+    W2 = wrench_matrix(points @ rot.T + shift, -normals @ rot.T, mu, m, shift, L_CUBE,
+                       first_tangents=tangents @ rot.T)
+    v1, v2 = reference_closure(W), reference_closure(W2)
+    if _outside_band(v1):
+        assert v1.form_closure == v2.form_closure
+    if np.isfinite(v1.margin):
+        assert v2.margin == pytest.approx(v1.margin, rel=1e-6, abs=1e-7)
+
+
+@settings(max_examples=60, deadline=None)
+@given(grasp_params, st.floats(0.01, 100.0))
+def test_reference_verdict_invariant_under_permutation_and_scaling(params, scale):
+    seed, k, mu, m = params
+    rng, points, normals = _grasp(seed, k, mu, m)
+    v1 = reference_closure(wrench_matrix(points, -normals, mu, m, np.zeros(3), L_CUBE))
+    order = rng.permutation(k)
+    v2 = reference_closure(wrench_matrix(points[order] * scale, -normals[order], mu, m,
+                                         np.zeros(3), L_CUBE * scale))
+    assert v1.form_closure == v2.form_closure or not _outside_band(v1)
+    if np.isfinite(v1.margin):
+        assert v2.margin == pytest.approx(v1.margin, rel=1e-6, abs=1e-7)
+
+
+@settings(max_examples=60, deadline=None)
+@given(grasp_params)
+def test_reference_adding_contact_never_destroys_closure(params):
+    seed, k, mu, m = params
+    rng, points, normals = _grasp(seed, k, mu, m)
+    v1 = reference_closure(wrench_matrix(points, -normals, mu, m, np.zeros(3), L_CUBE))
+    extra_p, extra_n = random_cube_grasp(rng, 1, mu, m)
+    v2 = reference_closure(wrench_matrix(np.vstack([points, extra_p]),
+                                         -np.vstack([normals, extra_n]), mu, m, np.zeros(3),
+                                         L_CUBE))
+    if v1.form_closure and _outside_band(v1):
+        assert v2.form_closure
+
+
+@settings(max_examples=60, deadline=None)
+@given(grasp_params, st.floats(0.0, 1.0))
+def test_reference_raising_mu_or_doubling_edges_never_destroys_closure(params, extra_mu):
+    seed, k, mu, m = params
+    _, points, normals = _grasp(seed, k, mu, m)
+    v1 = reference_closure(wrench_matrix(points, -normals, mu, m, np.zeros(3), L_CUBE))
+    if not (v1.form_closure and _outside_band(v1)):
+        return
+    higher_mu = wrench_matrix(points, -normals, mu + extra_mu, m, np.zeros(3), L_CUBE)
+    finer = wrench_matrix(points, -normals, mu, 2 * m, np.zeros(3), L_CUBE)  # closer to the cone
+    assert reference_closure(higher_mu).form_closure
+    assert reference_closure(finer).form_closure

@@ -1,0 +1,7 @@
+"""
+formclosure_ros: the ROS 2 face of formclosure (plumbing only; the method is in formclosure_core).
+
+Modules: ``node`` (the ``formclosure_planner`` node and the ``grasp_planner`` entry point),
+``client`` (``grasp_client``), ``conversions`` (result documents -> messages, pure),
+``parameters`` (specifications and validators, pure) and ``worker`` (bounded queue, solver thread).
+"""

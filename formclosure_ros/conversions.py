@@ -1,0 +1,294 @@
+"""
+Pure conversions from result documents to ROS messages (no node, no ``rclpy.init``).
+
+A result document (``msg_schemas/grasp_result.schema.json``) lists contacts with ``position``
+(object frame, mesh units), ``inward_normal`` (unit, pointing into the object: the direction the
+fingertip pushes) and ``lambda1_axis`` (unit, in the face plane). A contact pose is the frame
+whose z axis is the inward normal and whose x axis is the lambda1 axis; y = z x x. Quaternions
+are ROS order ``(x, y, z, w)``. Every message of one request carries the same header.
+"""
+
+import json
+import math
+
+from formclosure_core.friction import pyramid_edges
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
+import numpy as np
+from scipy.spatial.transform import Rotation
+from std_msgs.msg import Bool, ColorRGBA, Header, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+# Visual sizes as fractions of the marker size handed in (RViz only; no effect on results).
+PYRAMID_LENGTH_FRACTION = 3.0   # pyramid edge length / contact sphere diameter
+LINE_WIDTH_FRACTION = 0.1       # pyramid line width / contact sphere diameter
+FACE_ALPHA = 0.35               # opacity of the free faces
+COLORS = {'fixed': (0.2, 0.4, 1.0, 1.0), 'free': (1.0, 0.5, 0.0, 1.0),
+          'pyramid': (0.1, 0.8, 0.1, 1.0), 'face': (1.0, 0.9, 0.2, FACE_ALPHA)}
+
+
+def contact_rotations(inward_normals, lambda1_axes, tol=DEFAULT_TOLERANCES):
+    """
+    Return the contact frames as rotation matrices, columns (x, y, z).
+
+    Parameters
+    ----------
+    inward_normals : (n, 3) float
+        Unit inward normals (object frame): the frames' z axes.
+    lambda1_axes : (n, 3) float
+        Unit face axes, perpendicular to the normals: the frames' x axes (re-orthogonalized).
+    tol : Tolerances
+        ``unit_normal`` bounds both norms' distance from 1 and ``|x . z|``.
+
+    Returns
+    -------
+    (n, 3, 3) float
+        Right-handed orthonormal frames; column 2 is the inward normal.
+
+    Raises
+    ------
+    ValueError
+        When an axis is not unit or the axes are not perpendicular within ``tol.unit_normal``.
+
+    """
+    z = np.asarray(inward_normals, dtype=float).reshape(-1, 3)
+    x = np.asarray(lambda1_axes, dtype=float).reshape(-1, 3)
+    for name, axes in (('inward_normal', z), ('lambda1_axis', x)):
+        if np.any(np.abs(np.linalg.norm(axes, axis=1) - 1.0) > tol.unit_normal):
+            raise ValueError(f'{name} is not a unit vector')
+    if np.any(np.abs(np.sum(x * z, axis=1)) > tol.unit_normal):
+        raise ValueError('lambda1_axis is not perpendicular to inward_normal')
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    x = x - np.sum(x * z, axis=1, keepdims=True) * z
+    x = x / np.linalg.norm(x, axis=1, keepdims=True)
+    return np.stack([x, np.cross(z, x), z], axis=2)
+
+
+def contact_quaternions(inward_normals, lambda1_axes, tol=DEFAULT_TOLERANCES):
+    """
+    Return the contact frames as unit quaternions ``(x, y, z, w)`` with ``w >= 0``.
+
+    Parameters
+    ----------
+    inward_normals, lambda1_axes : (n, 3) float
+        See ``contact_rotations``.
+    tol : Tolerances
+        See ``contact_rotations``.
+
+    Returns
+    -------
+    (n, 4) float
+
+    Examples
+    --------
+    >>> q = contact_quaternions([[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    >>> q.round(6).tolist()
+    [[0.0, 0.0, 0.0, 1.0]]
+
+    """
+    rotations = contact_rotations(inward_normals, lambda1_axes, tol)
+    if rotations.shape[0] == 0:
+        return np.zeros((0, 4))
+    quats = Rotation.from_matrix(rotations).as_quat()  # scipy: scalar last, like ROS
+    return quats * np.where(quats[:, 3:] < 0.0, -1.0, 1.0)
+
+
+def make_header(stamp, frame_id):
+    """Return a ``std_msgs/Header`` with the given ``builtin_interfaces/Time`` and frame."""
+    return Header(stamp=stamp, frame_id=frame_id)
+
+
+def contacts_to_pose_array(result, header, tol=DEFAULT_TOLERANCES):
+    """
+    Return the contact poses of a result document as a ``geometry_msgs/PoseArray``.
+
+    Parameters
+    ----------
+    result : dict
+        Result document; ``contacts`` in document order (fixed in request order, then free).
+    header : std_msgs.msg.Header
+        Shared header (stamp, frame).
+    tol : Tolerances
+        See ``contact_rotations``.
+
+    Returns
+    -------
+    PoseArray
+        One pose per contact (position = contact point, orientation z = inward normal,
+        x = lambda1 axis); empty when the document has no contacts.
+
+    """
+    contacts = result.get('contacts') or []
+    poses = []
+    if contacts:
+        quats = contact_quaternions([c['inward_normal'] for c in contacts],
+                                    [c['lambda1_axis'] for c in contacts], tol)
+        for contact, q in zip(contacts, quats):
+            x, y, z = (float(v) for v in contact['position'])
+            poses.append(Pose(position=Point(x=x, y=y, z=z),
+                              orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
+    return PoseArray(header=header, poses=poses)
+
+
+def closure_to_bool(result):
+    """Return ``std_msgs/Bool``: true only when the document says form_closure with status ok."""
+    return Bool(data=bool(result.get('form_closure')) and result.get('status') == 'ok')
+
+
+def _finite(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def result_to_string(result):
+    """
+    Return the result document as a ``std_msgs/String`` of strict JSON.
+
+    Non-finite floats (not JSON) become ``null``; numpy scalars are converted by ``float``/``int``.
+    """
+    try:
+        text = json.dumps(result, allow_nan=False, default=_to_builtin)
+    except ValueError:
+        text = json.dumps(_finite(json.loads(json.dumps(result, default=_to_builtin))),
+                          allow_nan=False)
+    return String(data=text)
+
+
+def _to_builtin(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f'{type(value).__name__} is not JSON serializable')
+
+
+def error_result(request_id, code, message, frame_id=None):
+    """
+    Return an error result document (status ``error``), e.g. for ``busy`` or unreadable JSON.
+
+    Parameters
+    ----------
+    request_id : str
+        Echoed; ``''`` when unknown.
+    code : str
+        An error code (``formclosure_core.errors`` classes' ``code``, or ``busy``).
+    message : str
+        Human-readable reason.
+    frame_id : str, optional
+        Echoed when given.
+
+    """
+    doc = {'request_id': request_id, 'status': 'error', 'form_closure': False,
+           'message': message, 'contacts': [], 'timings': {'total_s': 0.0},
+           'warnings': [], 'error': {'code': code, 'message': message}}
+    if frame_id is not None:
+        doc['frame_id'] = frame_id
+    return doc
+
+
+def _color(name):
+    r, g, b, a = COLORS[name]
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+def _points(array):
+    return [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in np.reshape(array, (-1, 3))]
+
+
+def _marker(header, ns, kind, size):
+    marker = Marker(header=header, ns=ns, id=0, type=kind, action=Marker.ADD)
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = marker.scale.y = marker.scale.z = float(size)
+    return marker
+
+
+def pyramid_segments(positions, inward_normals, lambda1_axes, mu, m, length):
+    """
+    Return line segments drawing each contact's friction pyramid outside the object.
+
+    The pyramid's apex is the contact point; its m edges (``friction.pyramid_edges``, first edge
+    along the lambda1 axis) point along the pushing force, so they are drawn from
+    ``p - length * e`` to ``p``, plus the rim joining consecutive edge ends.
+
+    Parameters
+    ----------
+    positions, inward_normals, lambda1_axes : (n, 3) float
+        Object frame; mesh units, unit vectors.
+    mu : float
+        Friction coefficient (>= 0).
+    m : int
+        Pyramid edges (>= 3).
+    length : float
+        Drawn edge length, mesh units.
+
+    Returns
+    -------
+    (n * 2 * m, 2, 3) float
+        Segment end points.
+
+    """
+    p = np.asarray(positions, dtype=float).reshape(-1, 1, 3)
+    edges = pyramid_edges(np.reshape(inward_normals, (-1, 3)), mu, m,
+                          np.reshape(lambda1_axes, (-1, 3)))
+    ends = p - length * edges  # (n, m, 3)
+    spokes = np.stack([ends, np.broadcast_to(p, ends.shape)], axis=2)
+    rim = np.stack([ends, np.roll(ends, -1, axis=1)], axis=2)
+    return np.concatenate([spokes, rim], axis=1).reshape(-1, 2, 3)
+
+
+def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=None):
+    """
+    Return RViz markers for a result: contacts, friction pyramids and free faces.
+
+    Parameters
+    ----------
+    result : dict
+        Result document.
+    header : std_msgs.msg.Header
+        Shared header.
+    mu : float
+        Friction coefficient used by the request.
+    cone_edges : int
+        Pyramid edges used by the request.
+    size : float
+        Contact sphere diameter, mesh units (pyramids are ``PYRAMID_LENGTH_FRACTION`` longer).
+    face_triangles : Mapping[int, (k, 3, 3) float], optional
+        Triangles of each free face (object frame), drawn when the face holds a free contact.
+
+    Returns
+    -------
+    MarkerArray
+        First a DELETEALL marker (clears the previous request's markers), then namespaces
+        ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST) and
+        ``free_faces`` (TRIANGLE_LIST), each present only when there is something to draw.
+
+    """
+    markers = [Marker(header=header, action=Marker.DELETEALL)]
+    contacts = result.get('contacts') or []
+    if contacts:
+        spheres = _marker(header, 'contacts', Marker.SPHERE_LIST, size)
+        spheres.points = _points([c['position'] for c in contacts])
+        spheres.colors = [_color('free' if c.get('role') == 'free' else 'fixed')
+                          for c in contacts]
+        lines = _marker(header, 'friction_pyramids', Marker.LINE_LIST,
+                        LINE_WIDTH_FRACTION * size)
+        lines.color = _color('pyramid')
+        lines.points = _points(pyramid_segments(
+            [c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
+            [c['lambda1_axis'] for c in contacts], mu, cone_edges,
+            PYRAMID_LENGTH_FRACTION * size))
+        markers += [spheres, lines]
+    faces = sorted({c['face'] for c in contacts if c.get('role') == 'free' and 'face' in c})
+    if face_triangles and faces:
+        tris = [np.asarray(face_triangles[f]) for f in faces if f in face_triangles]
+        if tris:
+            patch = _marker(header, 'free_faces', Marker.TRIANGLE_LIST, 1.0)
+            patch.color = _color('face')
+            patch.points = _points(np.concatenate(tris))
+            markers.append(patch)
+    return MarkerArray(markers=markers)

@@ -1,0 +1,393 @@
+"""
+The ROS 2 node ``formclosure_planner``: grasp requests in, contacts and results out.
+
+Topics (relative, so namespaces and remapping apply):
+
+- subscribes ``grasp_request`` (std_msgs/String): a request document;
+- publishes per request, with one shared header stamp and in this order, ``grasp_contacts``
+  (geometry_msgs/PoseArray), ``form_closure`` (std_msgs/Bool), ``grasp_result``
+  (std_msgs/String, the result document) and, when ``publish_markers`` is true,
+  ``grasp_markers`` (visualization_msgs/MarkerArray).
+
+The subscription callback only parses the JSON (to read ``request_id``) and queues the request;
+the solver runs on ``worker.RequestWorker``'s thread. A full queue is answered at once with error
+code ``busy``. Every request gets exactly one result, and no request stops the node. Parameters
+are specified and validated in ``parameters``; message conversions are in ``conversions``.
+"""
+
+import collections
+from dataclasses import dataclass
+import signal
+import sys
+import threading
+import time
+from typing import Optional
+
+from formclosure_core.errors import FormClosureError
+from formclosure_core.schemas import parse_json
+from formclosure_ros import conversions
+from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
+                                        SPEC_BY_NAME, SPECS)
+from formclosure_ros.worker import RequestWorker
+from geometry_msgs.msg import PoseArray
+import numpy as np
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, String
+from visualization_msgs.msg import MarkerArray
+
+NODE_NAME = 'formclosure_planner'
+
+# Requests: reliable, deep history, so a burst is held until the executor takes it (a depth of
+# 100 lost ~190 of 300 requests sent at once; the burst test checks 200 with this depth).
+REQUEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         history=HistoryPolicy.KEEP_LAST, depth=1000)
+# Contacts, flag, result: reliable and transient_local, so a late subscriber gets the latest
+# results (the last `depth`; subscribe with depth 1 for only the newest). Deep enough that a
+# subscriber keeping up with a burst loses none.
+OUTPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        history=HistoryPolicy.KEEP_LAST, depth=1000)
+# Markers: RViz only needs the newest array (each starts with DELETEALL).
+MARKER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        history=HistoryPolicy.KEEP_LAST, depth=1)
+MARKER_SIZE_FRACTION = 0.04  # contact sphere diameter / characteristic length L (RViz only)
+STOP_TIMEOUT_S = 5.0         # how long destroy_node waits for the request being solved
+
+_KIND_TO_TYPE = {'double': ParameterType.PARAMETER_DOUBLE,
+                 'integer': ParameterType.PARAMETER_INTEGER,
+                 'string': ParameterType.PARAMETER_STRING,
+                 'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+                 'bool': ParameterType.PARAMETER_BOOL}
+
+
+@dataclass(frozen=True)
+class _Request:
+    """A parsed request waiting for the solver."""
+
+    document: object
+    received: float  # time.perf_counter() when the callback took it
+
+
+def default_planner():
+    """Return ``formclosure_core.planning.plan`` (imported late: the core is optional here)."""
+    from formclosure_core.planning import plan
+    return plan
+
+
+def default_cache_factory(settings, tol=None):
+    """Return a ``formclosure_core.mesh_cache.MeshCache`` honouring the settings' limits."""
+    from formclosure_core.mesh_cache import MeshCache
+    from formclosure_core.tolerances import DEFAULT_TOLERANCES
+    return MeshCache(max_entries=16, allowed_dirs=list(settings.allowed_mesh_dirs),
+                     max_bytes=settings.max_mesh_bytes, max_faces=settings.max_mesh_faces,
+                     tol=tol or DEFAULT_TOLERANCES)
+
+
+def descriptor(spec):
+    """Return the ``ParameterDescriptor`` (type, description, range) of a ``ParameterSpec``."""
+    desc = ParameterDescriptor(name=spec.name, type=_KIND_TO_TYPE[spec.kind],
+                               description=spec.description)
+    if spec.kind == 'double' and spec.low is not None:
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    if spec.kind == 'integer' and spec.low is not None:
+        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                           step=1)]
+    if spec.choices:
+        desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    return desc
+
+
+def request_id_of(document):
+    """Return ``document['request_id']`` when it is a string, else ``''`` (any JSON value)."""
+    if isinstance(document, dict) and isinstance(document.get('request_id'), str):
+        return document['request_id']
+    return ''
+
+
+def frame_of(document, default):
+    """Return the request's ``frame_id`` when it is a non-empty string, else ``default``."""
+    if isinstance(document, dict) and isinstance(document.get('frame_id'), str):
+        return document['frame_id'] or default
+    return default
+
+
+class GraspPlannerNode(Node):
+    """
+    The grasp planner node.
+
+    Parameters
+    ----------
+    planner : callable, optional
+        ``planner(document, *, mesh_loader, defaults) -> result document``; default
+        ``formclosure_core.planning.plan``. Injected by tests.
+    cache_factory : callable, optional
+        ``cache_factory(settings) -> object with .load(path, scale)``; default
+        ``default_cache_factory`` (``MeshCache``). Called again when a limit changes.
+    publish_in : {'worker', 'executor'}
+        Publish results from the solver thread (default; serialized by a lock), or hand them to
+        the executor through a guard condition.
+    **kwargs
+        Passed to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``...).
+
+    Raises
+    ------
+    rclpy.exceptions.ParameterException
+        When a parameter override is invalid (the reason names the parameter).
+
+    """
+
+    def __init__(self, *, planner=None, cache_factory=None, publish_in='worker', **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        if publish_in not in ('worker', 'executor'):
+            raise ValueError("publish_in must be 'worker' or 'executor'")
+        self._planner = planner or default_planner()
+        self._cache_factory = cache_factory or default_cache_factory
+        self._settings = None
+        self._publish_lock = threading.Lock()
+        self.add_on_set_parameters_callback(self.parameters_callback)
+        self.add_post_set_parameters_callback(self.post_parameters_callback)
+        try:
+            for spec in SPECS:
+                default = default_allowed_dirs() if spec.default is None else spec.default
+                self.declare_parameter(spec.name, default, descriptor(spec))
+            self._apply_settings()
+        except ParameterException:
+            super().destroy_node()
+            raise
+        self.contacts_pub = self.create_publisher(PoseArray, 'grasp_contacts', OUTPUT_QOS)
+        self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
+        self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
+        self._outbox = collections.deque()
+        self._outbox_guard = None
+        if publish_in == 'executor':
+            self._outbox_guard = self.create_guard_condition(self.outbox_callback)
+        self._worker = RequestWorker(self._solve, max_queue=self._settings.max_queue,
+                                     on_error=self._solver_failed).start()
+        self.request_sub = self.create_subscription(
+            String, 'grasp_request', self.request_callback, REQUEST_QOS)
+        self.get_logger().info(
+            f'ready: {self.get_fully_qualified_name()} listening on '
+            f'{self.request_sub.topic_name}, max_queue={self._settings.max_queue}')
+
+    # -- parameters ------------------------------------------------------------------------
+    def parameters_callback(self, params):
+        """Validate a proposed parameter set (ours only); reject it with the reason."""
+        reason = check_parameters({p.name: p.value for p in params if p.name in SPEC_BY_NAME})
+        return SetParametersResult(successful=reason is None, reason=reason or '')
+
+    def post_parameters_callback(self, params):
+        """Apply an accepted parameter set (after declaration is complete)."""
+        if self._settings is not None and any(p.name in SPEC_BY_NAME for p in params):
+            self._apply_settings()
+
+    def _apply_settings(self):
+        settings = PlannerSettings.from_mapping(
+            {spec.name: self.get_parameter(spec.name).value for spec in SPECS})
+        old, self._settings = self._settings, settings
+        limits = ('allowed_mesh_dirs', 'max_mesh_bytes', 'max_mesh_faces')
+        if old is None or any(getattr(old, n) != getattr(settings, n) for n in limits):
+            self._cache = self._cache_factory(settings)
+        if old is not None:
+            self._worker.set_max_queue(settings.max_queue)
+        self.get_logger().debug(f'settings: {settings}')
+
+    # -- requests --------------------------------------------------------------------------
+    def request_callback(self, msg):
+        """Parse a request and queue it; answer at once when unreadable or the queue is full."""
+        received = time.perf_counter()
+        try:
+            self._accept(msg.data, received)
+        except Exception as exc:  # noqa: B902 - callbacks never raise
+            self.get_logger().error(f'request callback failed: {exc!r}')
+            self._answer(conversions.error_result('', 'internal_error', repr(exc)), received)
+
+    def _accept(self, text, received):
+        try:
+            document = parse_json(text)
+        except FormClosureError as exc:
+            self._answer(conversions.error_result('', exc.code, exc.message), received)
+            return
+        if not self._worker.submit(_Request(document, received)):
+            settings = self._settings
+            frame = document.get('frame_id') if isinstance(document, dict) else None
+            message = (f'busy: {self._worker.max_queue} requests are waiting '
+                       f'(max_queue={settings.max_queue}); retry later')
+            doc = conversions.error_result(request_id_of(document), 'busy', message,
+                                           frame if isinstance(frame, str) else None)
+            self._answer(doc, received, document)
+
+    def _solve(self, request):
+        settings, cache = self._settings, self._cache  # one consistent snapshot
+        try:
+            result = self._planner(request.document, mesh_loader=cache.load,
+                                   defaults=settings.planner_defaults())
+        except Exception as exc:  # noqa: B902 - the contract says plan never raises; be safe
+            self.get_logger().error(f'planner raised: {exc!r}')
+            result = conversions.error_result(request_id_of(request.document),
+                                              'internal_error', f'planner raised: {exc!r}')
+        if not result.get('request_id'):
+            result['request_id'] = request_id_of(request.document)
+        self._answer(result, request.received, request.document, settings, cache)
+
+    def _solver_failed(self, request, exc):
+        self.get_logger().error(f'solver thread: {exc!r}')
+        doc = conversions.error_result(request_id_of(request.document), 'internal_error',
+                                       repr(exc))
+        self._answer(doc, request.received, request.document)
+
+    # -- results ---------------------------------------------------------------------------
+    def _messages(self, result, document, settings, cache):
+        frame = frame_of(document, settings.object_frame)
+        header = conversions.make_header(self.get_clock().now().to_msg(), frame)
+        messages = [(self.contacts_pub, conversions.contacts_to_pose_array(result, header)),
+                    (self.closure_pub, conversions.closure_to_bool(result)),
+                    (self.result_pub, conversions.result_to_string(result))]
+        if settings.publish_markers:
+            messages.append((self.markers_pub,
+                             self._markers(result, document, header, settings, cache)))
+        return messages
+
+    def _markers(self, result, document, header, settings, cache):
+        doc = document if isinstance(document, dict) else {}
+        mu = doc.get('friction_coefficient', settings.friction_coefficient)
+        edges = doc.get('cone_edges', settings.cone_edges)
+        size, faces = marker_geometry(result, doc, cache)
+        return conversions.result_to_markers(result, header, mu=mu, cone_edges=edges,
+                                             size=size, face_triangles=faces)
+
+    def _answer(self, result, received, document=None, settings=None, cache=None):
+        """Publish one result (all topics, one stamp) and log one info line; never raise."""
+        settings = settings or self._settings
+        try:
+            messages = self._messages(result, document, settings, cache)
+        except Exception as exc:  # noqa: B902 - a conversion bug must still get an answer
+            self.get_logger().error(f'conversion failed: {exc!r}')
+            result = conversions.error_result(result.get('request_id', ''), 'internal_error',
+                                              f'conversion failed: {exc!r}')
+            messages = self._messages(result, None, settings, None)
+        self._log(result, received)
+        if self._outbox_guard is None:
+            self._publish(messages)
+        else:
+            self._outbox.append(messages)
+            self._outbox_guard.trigger()
+
+    def outbox_callback(self):
+        """Publish the results handed over by the solver thread (``publish_in='executor'``)."""
+        while self._outbox:
+            self._publish(self._outbox.popleft())
+
+    def _publish(self, messages):
+        try:
+            with self._publish_lock:  # keep one request's messages together and in order
+                for publisher, message in messages:
+                    publisher.publish(message)
+        except Exception as exc:  # noqa: B902 - e.g. the context is shutting down
+            self.get_logger().warning(f'publish failed: {exc!r}')
+
+    def _log(self, result, received):
+        ms = 1e3 * (time.perf_counter() - received)
+        rid, status = result.get('request_id', ''), result.get('status')
+        code = result.get('error', {}).get('code') if status == 'error' else None
+        self.get_logger().info(f'request {rid!r}: {status}{" " + code if code else ""} '
+                               f'in {ms:.1f} ms')
+        self.get_logger().debug(f'request {rid!r}: {result.get("message", "")} '
+                                f'timings={result.get("timings")}')
+
+    def destroy_node(self):
+        """Stop the solver (waiting requests are answered busy), then destroy the node."""
+        worker = getattr(self, '_worker', None)
+        if worker is not None:
+            for request in worker.stop(STOP_TIMEOUT_S):
+                doc = conversions.error_result(request_id_of(request.document), 'busy',
+                                               'busy: the node is shutting down')
+                self._answer(doc, request.received, request.document)
+        return super().destroy_node()
+
+
+def marker_geometry(result, document, cache):
+    """
+    Return ``(size, face_triangles)`` for the markers of one result.
+
+    ``size`` is ``MARKER_SIZE_FRACTION`` times the object's characteristic length (from the
+    cached object model, else the contacts' spread); ``face_triangles`` maps free face index to
+    its triangles, or is ``None`` when the model cannot be had.
+    """
+    points = np.array([c['position'] for c in result.get('contacts') or []], dtype=float)
+    spread = float(np.ptp(points, axis=0).max()) if len(points) > 1 else 1.0
+    model = None
+    if cache is not None and result.get('status') == 'ok' and 'mesh_path' in document:
+        try:
+            model = cache.load(document['mesh_path'], document.get('mesh_scale', 1.0))
+        except Exception:  # noqa: B902 - markers are best effort; the result is already made
+            model = None
+    length = getattr(model, 'characteristic_length', None) or spread
+    return MARKER_SIZE_FRACTION * length, _face_triangles(model, result)
+
+
+def _face_triangles(model, result):
+    if model is None or not hasattr(model, 'face_triangles'):
+        return None
+    faces = {c['face'] for c in result.get('contacts') or [] if c.get('role') == 'free'}
+    return {f: model.face_triangles(f) for f in faces}
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def install_signal_handlers():
+    """
+    Make SIGINT and SIGTERM raise ``KeyboardInterrupt`` in the main thread.
+
+    Installed before ``rclpy.init`` (whose own handlers chain to them): the stock pattern hung on
+    SIGTERM, and on SIGINT when a script started the node in the background with SIGINT ignored.
+    """
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+
+
+def main(args=None):
+    """
+    Run the node until SIGINT or SIGTERM; return the exit status.
+
+    Returns
+    -------
+    int
+        0 after a clean stop, 2 when the parameters are invalid.
+
+    """
+    install_signal_handlers()
+    rclpy.init(args=args)
+    node: Optional[GraspPlannerNode] = None
+    executor = SingleThreadedExecutor()
+    status = 0
+    try:
+        node = GraspPlannerNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ParameterException as exc:
+        print(f'grasp_planner: invalid parameters: {exc}', file=sys.stderr)
+        status = 2
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""
+The node's parameters: one table of specifications and module-level validators.
+
+Nothing here imports rclpy, so every check is testable without a node (as
+``demo_nodes_py``'s ``check_parameter``). ``node.py`` turns ``SPECS`` into ROS parameter
+descriptors with ranges, calls ``check_parameters`` from its on-set callback (an invalid set is
+rejected with the returned reason) and applies ``PlannerSettings`` in its post-set callback.
+
+Units: ``friction_coefficient`` is Coulomb's mu (dimensionless, >= 0); ``time_budget_s`` is in
+seconds; ``max_mesh_bytes`` in bytes; ``max_mesh_faces`` counts mesh triangles.
+"""
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+from typing import Mapping, Optional, Tuple
+
+METHODS = ('default', 'search', 'potential')
+KINDS = ('double', 'integer', 'string', 'string_array', 'bool')
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """
+    One declared parameter.
+
+    Attributes
+    ----------
+    name : str
+        ROS parameter name.
+    kind : str
+        One of ``KINDS``.
+    default : object
+        Default value (``None`` for ``allowed_mesh_dirs``: computed at start, see
+        ``default_allowed_dirs``).
+    description : str
+        Shown by ``ros2 param describe``.
+    low, high : float or int, optional
+        Inclusive range, also declared in the descriptor.
+    choices : tuple of str
+        Allowed values of a string parameter (empty: any).
+
+    """
+
+    name: str
+    kind: str
+    default: object
+    description: str
+    low: Optional[float] = None
+    high: Optional[float] = None
+    choices: Tuple[str, ...] = ()
+
+
+SPECS = (
+    ParameterSpec('friction_coefficient', 'double', 0.5,
+                  'Default Coulomb friction coefficient mu (dimensionless).', 0.0, 10.0),
+    ParameterSpec('cone_edges', 'integer', 8,
+                  'Default number m of friction pyramid edges.', 3, 64),
+    ParameterSpec('method', 'string', 'default',
+                  'Default synthesis method: default | search | potential.', choices=METHODS),
+    ParameterSpec('object_frame', 'string', 'object',
+                  'header.frame_id of the outputs when a request has no frame_id.'),
+    ParameterSpec('allowed_mesh_dirs', 'string_array', None,
+                  'Folders a mesh path must resolve into (symlinks resolved); relative entries '
+                  'are taken against the working directory. Default: the working directory '
+                  'and the bundled examples folder.'),
+    ParameterSpec('max_mesh_bytes', 'integer', 64 * 1024 * 1024,
+                  'Mesh files larger than this (bytes) are refused before loading.', 1, 1 << 40),
+    ParameterSpec('max_mesh_faces', 'integer', 200_000,
+                  'Meshes with more triangles than this are refused.', 4, 100_000_000),
+    ParameterSpec('time_budget_s', 'double', 2.0,
+                  'Default time budget of one request, seconds.', 0.001, 3600.0),
+    ParameterSpec('max_queue', 'integer', 32,
+                  'Requests waiting for the solver beyond this are answered at once with '
+                  'error code busy.', 1, 100_000),
+    ParameterSpec('publish_markers', 'bool', True,
+                  'Publish grasp_markers (contacts, friction pyramids, free faces) for RViz.'),
+)
+SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
+
+
+def default_allowed_dirs():
+    """
+    Return the default ``allowed_mesh_dirs``: ``'.'`` and the bundled examples folder if found.
+
+    The examples folder sits beside ``msg_schemas`` in every install mode (source tree,
+    ``share/formclosure_ros`` of a pip or colcon install).
+    """
+    from formclosure_core import schemas  # the core finds the share folder in every mode
+    dirs = ['.']
+    try:
+        examples = schemas.schema_dir().parent / 'examples'
+    except (FileNotFoundError, IndexError):  # IndexError: schema_dir() on a shallow path
+        return dirs
+    if examples.is_dir():
+        dirs.append(str(examples))
+    return dirs
+
+
+def _check_kind(spec, value):
+    if spec.kind == 'double':
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return None if ok and math.isfinite(value) else 'must be a finite number'
+    if spec.kind == 'integer':
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        return None if ok else 'must be an integer'
+    if spec.kind == 'bool':
+        return None if isinstance(value, bool) else 'must be true or false'
+    if spec.kind == 'string':
+        return None if isinstance(value, str) else 'must be a string'
+    ok = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
+    return None if ok else 'must be a list of strings'
+
+
+def _check_range(spec, value):
+    if spec.low is not None and value < spec.low:
+        return f'must be >= {spec.low} (got {value})'
+    if spec.high is not None and value > spec.high:
+        return f'must be <= {spec.high} (got {value})'
+    if spec.choices and value not in spec.choices:
+        return f'must be one of {", ".join(spec.choices)} (got {value!r})'
+    return None
+
+
+def _check_frame(value):
+    if not value or value != value.strip() or any(c.isspace() for c in value):
+        return 'must be a non-empty frame id without spaces'
+    if value.startswith('/'):
+        return 'must not start with "/" (tf2 frame ids have no leading slash)'
+    return None
+
+
+def _check_dirs(value):
+    if not value:
+        return 'must name at least one folder'
+    for entry in value:
+        if not entry or not Path(entry).expanduser().is_dir():
+            return f'{entry!r} is not an existing folder'
+    return None
+
+
+def check_parameter(name, value):
+    """
+    Check one parameter value.
+
+    Parameters
+    ----------
+    name : str
+        A name from ``SPECS``.
+    value : object
+        The proposed value (Python types as rclpy gives them).
+
+    Returns
+    -------
+    str or None
+        ``None`` when valid, else the reason, starting with the parameter name.
+
+    Examples
+    --------
+    >>> check_parameter('cone_edges', 2)
+    'cone_edges: must be >= 3 (got 2)'
+    >>> check_parameter('method', 'search') is None
+    True
+
+    """
+    spec = SPEC_BY_NAME.get(name)
+    if spec is None:
+        return f'{name}: unknown parameter'
+    reason = _check_kind(spec, value)
+    if reason is None and spec.kind in ('double', 'integer', 'string'):
+        reason = _check_range(spec, value)
+    if reason is None and name == 'object_frame':
+        reason = _check_frame(value)
+    if reason is None and name == 'allowed_mesh_dirs':
+        reason = _check_dirs(value)
+    return None if reason is None else f'{name}: {reason}'
+
+
+def check_parameters(values):
+    """
+    Check a set of parameter values; return the reasons joined by ``'; '`` or ``None``.
+
+    Parameters
+    ----------
+    values : Mapping[str, object]
+        Name -> proposed value; names not in ``SPECS`` are rejected.
+
+    """
+    reasons = [check_parameter(name, value) for name, value in values.items()]
+    reasons = [r for r in reasons if r is not None]
+    return '; '.join(reasons) if reasons else None
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """
+    A validated, complete set of the node's parameters.
+
+    Attributes mirror ``SPECS`` (``allowed_mesh_dirs`` as a tuple of resolved absolute paths).
+    """
+
+    friction_coefficient: float
+    cone_edges: int
+    method: str
+    object_frame: str
+    allowed_mesh_dirs: Tuple[str, ...]
+    max_mesh_bytes: int
+    max_mesh_faces: int
+    time_budget_s: float
+    max_queue: int
+    publish_markers: bool
+
+    @classmethod
+    def from_mapping(cls, values: Mapping[str, object]):
+        """
+        Build settings from a complete mapping of parameter values.
+
+        Raises
+        ------
+        ValueError
+            With the reasons from ``check_parameters``, or when a name is missing.
+
+        """
+        missing = [spec.name for spec in SPECS if spec.name not in values]
+        reason = check_parameters(values) or (f'missing: {", ".join(missing)}' if missing else None)
+        if reason is not None:
+            raise ValueError(reason)
+        fields = dict(values)
+        fields['friction_coefficient'] = float(fields['friction_coefficient'])
+        fields['time_budget_s'] = float(fields['time_budget_s'])
+        fields['allowed_mesh_dirs'] = tuple(
+            str(Path(d).expanduser().resolve()) for d in fields['allowed_mesh_dirs'])
+        return cls(**fields)
+
+    def planner_defaults(self):
+        """Return the request-field defaults handed to ``plan(defaults=...)``."""
+        return {'friction_coefficient': self.friction_coefficient,
+                'cone_edges': self.cone_edges,
+                'method': self.method,
+                'time_budget_s': self.time_budget_s}

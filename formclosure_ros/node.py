@@ -259,8 +259,9 @@ class GraspPlannerNode(Node):
 
     def _markers(self, result, document, header, settings, cache):
         doc = document if isinstance(document, dict) else {}
-        mu = doc.get('friction_coefficient', settings.friction_coefficient)
-        edges = doc.get('cone_edges', settings.cone_edges)
+        mu = result.get('friction_coefficient',
+                        doc.get('friction_coefficient', settings.friction_coefficient))
+        edges = result.get('cone_edges', doc.get('cone_edges', settings.cone_edges))
         size, faces = marker_geometry(result, doc, cache)
         return conversions.result_to_markers(result, header, mu=mu, cone_edges=edges,
                                              size=size, face_triangles=faces)
@@ -331,7 +332,8 @@ def marker_geometry(result, document, cache):
             model = cache.load(document['mesh_path'], document.get('mesh_scale', 1.0))
         except Exception:  # noqa: B902 - markers are best effort; the result is already made
             model = None
-    length = getattr(model, 'characteristic_length', None) or spread
+    length = (result.get('characteristic_length')
+              or getattr(model, 'characteristic_length', None) or spread)
     return MARKER_SIZE_FRACTION * length, _face_triangles(model, result)
 
 

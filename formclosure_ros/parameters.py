@@ -68,8 +68,8 @@ SPECS = (
                   'Mesh files larger than this (bytes) are refused before loading.', 1, 1 << 40),
     ParameterSpec('max_mesh_faces', 'integer', 200_000,
                   'Meshes with more triangles than this are refused.', 4, 100_000_000),
-    ParameterSpec('time_budget_s', 'double', 2.0,
-                  'Default time budget of one request, seconds.', 0.001, 3600.0),
+    ParameterSpec('time_budget_s', 'double', 1.0,
+                  'Default time budget of one request, seconds.', 0.001, 600.0),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
                   'error code busy.', 1, 100_000),
@@ -222,7 +222,9 @@ class PlannerSettings:
 
         """
         missing = [spec.name for spec in SPECS if spec.name not in values]
-        reason = check_parameters(values) or (f'missing: {", ".join(missing)}' if missing else None)
+        reason = check_parameters(values)
+        if reason is None and missing:
+            reason = f"missing: {', '.join(missing)}"
         if reason is not None:
             raise ValueError(reason)
         fields = dict(values)

@@ -1,0 +1,606 @@
+"""
+Planar faces of a triangle mesh and their 2-D frames (the paper's section 3.1).
+
+A face is a set of edge-connected triangles that lie in one plane: the paper's "face", a planar
+polygon that may be non-convex or have holes. Single triangles are faces too. Data forms: points
+``(..., 3) float`` in the object frame, mesh units; face coordinates ``lam`` ``(..., 2) float``
+(lambda1, lambda2) in mesh units.
+
+Coplanarity (``coplanar_groups``). Triangles are joined across shared edges whose two normals
+differ by less than ``tol.coplanar_angle``; then each group is checked against the plane of its
+seed, its largest triangle (lowest triangle index on ties): every triangle normal within
+``tol.coplanar_angle`` of the seed's normal and every vertex within ``tol.coplanar_distance * L``
+of the seed's plane. A group that fails (a finely tessellated curved surface, where a
+neighbour-angle test alone lets a "face" bend) is re-grown from seeds in order of decreasing area,
+accepting only triangles that pass the same check. The face's plane is its seed's plane: its
+``normal`` is the seed's unit normal (outward: right-hand rule on the vertex order), so the
+distance and angle guarantees hold by construction.
+
+Ordering (stable indices). Faces are sorted by descending area rounded to
+``tol.coplanar_distance * L**2``, then by centroid x, y, z rounded to ``tol.coplanar_distance * L``, then by smallest
+triangle index. On meshes with distinct face areas or centroids the order does not depend on the
+order of the triangles in the file.
+
+Frame (rigid-motion invariant). The outer boundary loop runs counter-clockwise seen from outside;
+collinear boundary vertices are merged into straight edges. lambda1 runs along the longest such
+edge (lengths within ``tol.coplanar_distance * L`` tie; ties go to the edge whose start vertex has
+the lowest mesh index), the origin is that edge's start vertex, and lambda2 = normal x lambda1, so
+that lambda1 x lambda2 = outward normal. A point on the face is
+``origin + lam1 * axes[0] + lam2 * axes[1]``.
+
+Edge constraints. ``G @ lam <= h`` (one row per edge of the convex hull of the outer boundary, CCW,
+unit outward row normals, Qhull through scipy) are the paper's f(lambda) <= 0; exact when
+``is_convex``, the convex hull's otherwise. ``contains`` is the exact polygon test (holes too).
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull
+
+from formclosure_core.errors import MeshError
+
+
+@dataclass(frozen=True, eq=False)
+class PlanarFace:
+    """
+    One planar face of a mesh with its frame.
+
+    Attributes
+    ----------
+    index : int
+        Position in the object's face tuple (see the module docstring for the ordering rule).
+    normal : (3,) float
+        Outward unit normal, object frame.
+    origin : (3,) float
+        A vertex of the face; lam = (0, 0) there.
+    axes : (3, 3) float
+        Rows: lambda1 axis, lambda2 axis, outward normal (orthonormal, right-handed).
+    area : float
+        Mesh units squared.
+    centroid : (3,) float
+        Area centroid, object frame.
+    triangles : (k,) int
+        Indices into the mesh's triangles, ascending.
+    loops_3d : tuple of (q, 3) float
+        Boundary loops, first the outer boundary (counter-clockwise seen from outside), then holes
+        (clockwise). Each loop lists its vertices once (not closed by repetition).
+    loops_2d : tuple of (q, 2) float
+        The same loops in (lambda1, lambda2), mesh units.
+    is_convex : bool
+        No holes and every outer-boundary vertex on the convex hull's boundary.
+    G : (e, 2) float
+        Unit outward normals of the convex hull's edges, counter-clockwise.
+    h : (e,) float
+        Offsets: lam is inside the hull iff ``G @ lam <= h``.
+    loop_vertices : tuple of (q,) int
+        Mesh vertex indices of ``loops_3d``.
+
+    """
+
+    index: int
+    normal: np.ndarray
+    origin: np.ndarray
+    axes: np.ndarray
+    area: float
+    centroid: np.ndarray
+    triangles: np.ndarray
+    loops_3d: tuple
+    loops_2d: tuple
+    is_convex: bool
+    G: np.ndarray
+    h: np.ndarray
+    loop_vertices: tuple = ()
+    _edges: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name in ('normal', 'origin', 'axes', 'centroid', 'triangles', 'G', 'h'):
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        for name in ('loops_3d', 'loops_2d', 'loop_vertices'):
+            object.__setattr__(self, name, tuple(_frozen(a) for a in getattr(self, name)))
+        edges = np.concatenate([np.stack([lp, np.roll(lp, -1, axis=0)], axis=1)
+                                for lp in self.loops_2d]) if self.loops_2d else np.zeros((0, 2, 2))
+        object.__setattr__(self, '_edges', _frozen(edges))
+
+    def __repr__(self):
+        normal = np.round(self.normal, 4).tolist()
+        return (f'PlanarFace(index={self.index}, normal={normal}, area={self.area:.6g}, '
+                f'triangles={len(self.triangles)}, convex={self.is_convex})')
+
+    @property
+    def inward_normal(self):
+        """Return the inward unit normal (the direction a fingertip pushes), (3,) float."""
+        return -self.normal
+
+    @property
+    def edges_2d(self):
+        """Return every boundary edge, outer and holes, as (E, 2, 2) float (start, end) in lam."""
+        return self._edges
+
+    def point(self, lam):
+        """
+        Map face coordinates to points.
+
+        Parameters
+        ----------
+        lam : (..., 2) float
+            (lambda1, lambda2), mesh units.
+
+        Returns
+        -------
+        (..., 3) float
+            ``origin + lam1 * axes[0] + lam2 * axes[1]``, object frame.
+
+        """
+        lam = np.asarray(lam, dtype=float)
+        return self.origin + lam @ self.axes[:2]
+
+    def lam(self, points):
+        """
+        Project points onto the face's plane and return their face coordinates.
+
+        Parameters
+        ----------
+        points : (..., 3) float
+            Object frame, mesh units.
+
+        Returns
+        -------
+        (..., 2) float
+            (lambda1, lambda2); the offset along the normal is dropped.
+
+        """
+        points = np.asarray(points, dtype=float)
+        return (points - self.origin) @ self.axes[:2].T
+
+    def edge_values(self, lam):
+        """Return the paper's f(lambda) = G @ lam - h, (..., e) float (<= 0 inside the hull)."""
+        lam = np.asarray(lam, dtype=float)
+        return lam @ self.G.T - self.h
+
+    def boundary_distance(self, lam):
+        """Return the distance from lam to the nearest boundary edge, (...,) float, mesh units."""
+        lam = np.asarray(lam, dtype=float)
+        flat = lam.reshape(-1, 2)
+        _, distance = _nearest_on_segments(flat, self._edges)
+        return distance.reshape(lam.shape[:-1])
+
+    def contains(self, lam, margin=0.0):
+        """
+        Test whether face coordinates lie in the face (holes excluded).
+
+        Parameters
+        ----------
+        lam : (..., 2) float
+            (lambda1, lambda2), mesh units.
+        margin : float
+            Mesh units. ``margin > 0`` shrinks the face: a point must also be at least ``margin``
+            from every boundary edge. ``margin < 0`` grows it: points within ``-margin`` of the
+            boundary count as inside. With 0, points exactly on the boundary count as inside;
+            rounded boundary points may not, so pass a small negative margin for those.
+
+        Returns
+        -------
+        (...,) bool
+
+        """
+        lam = np.asarray(lam, dtype=float)
+        flat = lam.reshape(-1, 2)
+        inside = even_odd(flat, self._edges)
+        _, distance = _nearest_on_segments(flat, self._edges)
+        if margin > 0.0:
+            result = inside & (distance >= margin)
+        else:
+            result = inside | (distance <= -margin)
+        return result.reshape(lam.shape[:-1])
+
+    def outside_distance(self, lam):
+        """Return the distance from lam to the face region, 0 inside, (...,) float."""
+        lam = np.asarray(lam, dtype=float)
+        flat = lam.reshape(-1, 2)
+        _, distance = _nearest_on_segments(flat, self._edges)
+        distance[even_odd(flat, self._edges)] = 0.0
+        return distance.reshape(lam.shape[:-1])
+
+    def clip(self, lam):
+        """
+        Return the nearest point of the face: lam itself inside, else the nearest boundary point.
+
+        Parameters
+        ----------
+        lam : (..., 2) float
+
+        Returns
+        -------
+        (..., 2) float
+            Boundary points are exact projections onto an edge and may test outside by rounding
+            (see ``contains``).
+
+        """
+        lam = np.asarray(lam, dtype=float)
+        flat = lam.reshape(-1, 2)
+        nearest, _ = _nearest_on_segments(flat, self._edges)
+        out = np.where(even_odd(flat, self._edges)[:, None], flat, nearest)
+        return out.reshape(lam.shape)
+
+
+def _frozen(array):
+    """Return a read-only copy of ``array``."""
+    out = np.array(array)
+    out.setflags(write=False)
+    return out
+
+
+def even_odd(points, edges):
+    """
+    Return whether 2-D points are inside a polygon given by its edges (even-odd rule).
+
+    Hand-written because no polygon library (shapely, matplotlib) is a dependency of the core; a
+    horizontal ray to +x is cast from every point against every edge at once with numpy.
+
+    Parameters
+    ----------
+    points : (n, 2) float
+    edges : (E, 2, 2) float
+        Segments (start, end); all loops, holes included, in any orientation.
+
+    Returns
+    -------
+    (n,) bool
+
+    """
+    x, y = points[:, 0:1], points[:, 1:2]
+    ax, ay = edges[None, :, 0, 0], edges[None, :, 0, 1]
+    bx, by = edges[None, :, 1, 0], edges[None, :, 1, 1]
+    straddle = (ay > y) != (by > y)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        x_cross = ax + (y - ay) * (bx - ax) / (by - ay)
+    crossings = straddle & (x < x_cross)
+    return (np.count_nonzero(crossings, axis=1) % 2) == 1
+
+
+def even_odd_reference(points, edges):
+    """Return the same as ``even_odd`` with plain loops (the reference path for tests)."""
+    result = []
+    for px, py in np.asarray(points, dtype=float):
+        inside = False
+        for (ax, ay), (bx, by) in np.asarray(edges, dtype=float):
+            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+                inside = not inside
+        result.append(inside)
+    return np.array(result, dtype=bool)
+
+
+def _nearest_on_segments(points, edges):
+    """Return the nearest point on any segment, (n, 2), and its distance, (n,)."""
+    if len(edges) == 0:
+        return points.copy(), np.full(len(points), np.inf)
+    a, d = edges[None, :, 0], edges[None, :, 1] - edges[None, :, 0]
+    rel = points[:, None, :] - a
+    length2 = np.sum(d * d, axis=-1)
+    t = np.clip(np.sum(rel * d, axis=-1) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
+    foot = a + t[..., None] * d
+    dist = np.linalg.norm(points[:, None, :] - foot, axis=-1)
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(len(points))
+    return foot[rows, best], dist[rows, best]
+
+
+def triangle_normals(mesh, tol, length):
+    """
+    Return unit normals and areas of a mesh's triangles.
+
+    Returns
+    -------
+    normals : (t, 3) float
+        Right-hand rule on the vertex order, unit.
+    areas : (t,) float
+        Mesh units squared.
+
+    Raises
+    ------
+    MeshError
+        A triangle's area is at most ``tol.zero * length**2`` (clean the mesh with
+        ``mesh_io.prepare_mesh`` first).
+
+    """
+    tri = np.asarray(mesh.triangles, dtype=float)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    doubled = np.linalg.norm(cross, axis=1)
+    bad = doubled <= 2.0 * tol.zero * length ** 2
+    if bad.any():
+        raise MeshError(f'{int(bad.sum())} degenerate triangles (first: {int(np.argmax(bad))}); '
+                        'clean the mesh with mesh_io.prepare_mesh')
+    return cross / doubled[:, None], 0.5 * doubled
+
+
+def _seed_order(areas):
+    """Return triangle indices by decreasing area, ties by ascending index."""
+    return np.lexsort((np.arange(len(areas)), -areas))
+
+
+def _angle_pairs(mesh, normals, tol):
+    """Return (p, 2) edge-adjacent triangle pairs whose normals differ by < coplanar_angle."""
+    pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    cos = np.einsum('ij,ij->i', normals[pairs[:, 0]], normals[pairs[:, 1]])
+    return pairs[cos > math.cos(tol.coplanar_angle)]
+
+
+def _fits_seed(tri, normals, members, seeds, tol, length):
+    """Return which triangles ``members`` pass the plane check against triangles ``seeds``."""
+    n_seed = normals[seeds]
+    p_seed = tri[seeds].mean(axis=1)
+    cos = np.einsum('ij,ij->i', normals[members], n_seed)
+    offsets = np.einsum('ikj,ij->ik', tri[members] - p_seed[:, None, :], n_seed)
+    near = np.abs(offsets).max(axis=1) <= tol.coplanar_distance * length
+    return (cos > math.cos(tol.coplanar_angle)) & near
+
+
+def _grow(candidates, neighbours, fits, labels, next_label):
+    """Grow regions from ``candidates`` in order, writing ``labels``; return the next label."""
+    for seed in candidates:
+        if labels[seed] >= 0:
+            continue
+        labels[seed] = next_label
+        stack = [seed]
+        while stack:
+            t = stack.pop()
+            for u in neighbours[t]:
+                if labels[u] < 0 and fits(u, seed):
+                    labels[u] = next_label
+                    stack.append(u)
+        next_label += 1
+    return next_label
+
+
+def _neighbour_lists(pairs, count, allowed=None):
+    """Return adjacency lists over ``pairs``, keeping only pairs inside the ``allowed`` mask."""
+    neighbours = [[] for _ in range(count)]
+    for a, b in pairs.tolist():
+        if allowed is None or (allowed[a] and allowed[b]):
+            neighbours[a].append(b)
+            neighbours[b].append(a)
+    return neighbours
+
+
+def coplanar_groups_reference(mesh, tol, length):
+    """
+    Label triangles by planar face with plain region growing (the reference path).
+
+    Returns
+    -------
+    (t,) int
+        Group label per triangle (numbering arbitrary; ``planar_faces`` orders the faces).
+
+    """
+    tri = np.asarray(mesh.triangles, dtype=float)
+    normals, areas = triangle_normals(mesh, tol, length)
+    neighbours = _neighbour_lists(_angle_pairs(mesh, normals, tol), len(tri))
+
+    def fits(u, seed):
+        return bool(_fits_seed(tri, normals, [u], [seed], tol, length)[0])
+
+    labels = np.full(len(tri), -1, dtype=np.int64)
+    _grow(_seed_order(areas), neighbours, fits, labels, 0)
+    return labels
+
+
+def coplanar_groups(mesh, tol, length):
+    """
+    Label triangles by planar face (fast path; same partition as ``coplanar_groups_reference``).
+
+    Components of the neighbour-angle graph are checked against their seed plane at once; only the
+    components that fail are re-grown one triangle at a time.
+
+    Returns
+    -------
+    (t,) int
+        Group label per triangle (numbering arbitrary).
+
+    """
+    tri = np.asarray(mesh.triangles, dtype=float)
+    normals, areas = triangle_normals(mesh, tol, length)
+    pairs = _angle_pairs(mesh, normals, tol)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(tri), len(tri)))
+    _, comp = connected_components(graph, directed=False)
+    order = _seed_order(areas)
+    seed_of = np.full(comp.max() + 1, -1, dtype=np.int64)
+    seed_of[comp[order[::-1]]] = order[::-1]  # the last write wins: first in seed order
+    ok = _fits_seed(tri, normals, np.arange(len(tri)), seed_of[comp], tol, length)
+    bad_comp = np.bincount(comp[~ok], minlength=len(seed_of)) > 0
+    labels = np.where(bad_comp[comp], -1, comp).astype(np.int64)
+    if bad_comp.any():
+        allowed = bad_comp[comp]
+        neighbours = _neighbour_lists(pairs, len(tri), allowed)
+
+        def fits(u, seed):
+            return bool(_fits_seed(tri, normals, [u], [seed], tol, length)[0])
+
+        _grow(order[allowed[order]], neighbours, fits, labels, len(seed_of))
+    return labels
+
+
+def planar_faces(mesh, tol, length):
+    """
+    Return the planar faces of a mesh, ordered by the module's stable rule.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Clean mesh (no zero-area triangles), consistently wound with outward normals.
+    tol : Tolerances
+        ``coplanar_angle``, ``coplanar_distance`` (fraction of ``length``), ``zero``.
+    length : float
+        Characteristic length L, mesh units.
+
+    Returns
+    -------
+    tuple of PlanarFace
+        Face i has ``index == i``; every triangle is in exactly one face.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> from formclosure_core.tolerances import DEFAULT_TOLERANCES
+    >>> faces = planar_faces(trimesh.creation.box(), DEFAULT_TOLERANCES, 1.0)
+    >>> len(faces), [round(f.area, 6) for f in faces[:2]]
+    (6, [1.0, 1.0])
+
+    """
+    labels = coplanar_groups(mesh, tol, length)
+    normals, areas = triangle_normals(mesh, tol, length)
+    tri = np.asarray(mesh.triangles, dtype=float)
+    groups = _ordered_groups(labels, areas, tri.mean(axis=1), tol, length)
+    return tuple(_build_face(i, mesh, members, normals, areas, tol, length)
+                 for i, members in enumerate(groups))
+
+
+def _ordered_groups(labels, areas, centroids, tol, length):
+    """Return member arrays of each label, sorted by the stable face ordering rule."""
+    order = np.argsort(labels, kind='stable')
+    splits = np.flatnonzero(np.diff(labels[order])) + 1
+    groups = np.split(order, splits)
+    keys = []
+    for members in groups:
+        area = areas[members].sum()
+        centroid = (areas[members, None] * centroids[members]).sum(axis=0) / area
+        rounded = np.round(centroid / (tol.coplanar_distance * length)).astype(np.int64)
+        keys.append((-round(area / (tol.coplanar_distance * length ** 2)),
+                     *rounded.tolist(), int(members.min())))
+    ranking = sorted(range(len(groups)), key=keys.__getitem__)
+    return [np.sort(groups[k]) for k in ranking]
+
+
+def _build_face(index, mesh, members, normals, areas, tol, length):
+    """Assemble one PlanarFace from its triangle indices."""
+    seed = members[_seed_order(areas[members])[0]]
+    normal = normals[seed]
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    faces = np.asarray(mesh.faces, dtype=np.int64)[members]
+    loops = boundary_loops(faces)
+    eps = tol.coplanar_distance * length
+    outer, holes = _classify_loops(loops, vertices, normal)
+    origin_vertex, axis1 = _frame_edge(outer, vertices, normal, eps)
+    axes = np.stack([axis1, np.cross(normal, axis1), normal])
+    origin = vertices[origin_vertex]
+    ordered = [outer] + holes
+    loops_3d = [vertices[lp] for lp in ordered]
+    loops_2d = [(lp - origin) @ axes[:2].T for lp in loops_3d]
+    G, h = hull_constraints(loops_2d[0])
+    convex = not holes and bool(np.all(np.max(loops_2d[0] @ G.T - h, axis=1) >= -eps))
+    tri = vertices[faces]
+    centroid = (areas[members, None] * tri.mean(axis=1)).sum(axis=0) / areas[members].sum()
+    return PlanarFace(index=index, normal=normal, origin=origin, axes=axes,
+                      area=float(areas[members].sum()), centroid=centroid, triangles=members,
+                      loops_3d=tuple(loops_3d), loops_2d=tuple(loops_2d), is_convex=convex,
+                      G=G, h=h, loop_vertices=tuple(ordered))
+
+
+def boundary_loops(faces):
+    """
+    Chain the boundary edges of a triangle set into closed loops.
+
+    Parameters
+    ----------
+    faces : (k, 3) int
+        Consistently wound triangles (vertex indices).
+
+    Returns
+    -------
+    list of (q,) int
+        Vertex index loops, each following the triangles' winding. A directed edge is on the
+        boundary when its reverse is not in the set. At a vertex where several loops touch, the
+        outgoing edge with the lowest end vertex index is taken first.
+
+    """
+    directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    forward = {tuple(e) for e in directed.tolist()}
+    boundary = sorted(e for e in forward if (e[1], e[0]) not in forward)
+    outgoing = {}
+    for a, b in boundary:
+        outgoing.setdefault(a, []).append(b)
+    loops = []
+    for start in sorted(outgoing):
+        while outgoing.get(start):
+            loop, current = [start], outgoing[start].pop(0)
+            while current != start and outgoing.get(current):
+                loop.append(current)
+                current = outgoing[current].pop(0)
+            loops.append(np.array(loop, dtype=np.int64))
+    return loops
+
+
+def _signed_area(points_2d):
+    """Return the shoelace signed area of a closed 2-D polygon (CCW positive)."""
+    x, y = points_2d[:, 0], points_2d[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def _classify_loops(loops, vertices, normal):
+    """Split loops into the outer one (largest signed area about ``normal``) and holes."""
+    helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
+    u = np.cross(normal, helper)
+    u /= np.linalg.norm(u)
+    basis = np.stack([u, np.cross(normal, u)])
+    signed = [_signed_area(vertices[lp] @ basis.T) for lp in loops]
+    k = int(np.argmax(signed))
+    holes = [lp for i, lp in enumerate(loops) if i != k]
+    holes.sort(key=lambda lp: int(lp.min()))
+    return loops[k], holes
+
+
+def _corner_mask(points, eps):
+    """Return which loop vertices are corners (not within ``eps`` of their neighbours' chord)."""
+    prev, nxt = np.roll(points, 1, axis=0), np.roll(points, -1, axis=0)
+    chord = nxt - prev
+    length = np.linalg.norm(chord, axis=1)
+    rel = points - prev
+    t = np.einsum('ij,ij->i', rel, chord) / np.where(length > 0.0, length ** 2, 1.0)
+    off = np.linalg.norm(rel - t[:, None] * chord, axis=1)
+    straight = (length > 0.0) & (off <= eps) & (t > 0.0) & (t < 1.0)
+    return ~straight
+
+
+def _frame_edge(outer, vertices, normal, eps):
+    """Return the origin vertex index and unit lambda1 axis by the frame rule."""
+    points = vertices[outer]
+    corners = outer[_corner_mask(points, eps)]
+    if len(corners) < 3:
+        corners = outer
+    start, end = vertices[corners], vertices[np.roll(corners, -1)]
+    direction = end - start
+    direction -= np.outer(direction @ normal, normal)
+    lengths = np.linalg.norm(direction, axis=1)
+    tied = np.flatnonzero(lengths >= lengths.max() - eps)
+    k = tied[np.argmin(corners[tied])]
+    return int(corners[k]), direction[k] / lengths[k]
+
+
+def hull_constraints(points_2d):
+    """
+    Return the convex hull of 2-D points as ``G @ lam <= h``.
+
+    Parameters
+    ----------
+    points_2d : (q, 2) float
+
+    Returns
+    -------
+    G : (e, 2) float
+        Unit outward edge normals, edges counter-clockwise starting at the hull vertex nearest
+        to lam = (0, 0).
+    h : (e,) float
+
+    """
+    hull = ConvexHull(points_2d)
+    ring = points_2d[hull.vertices]  # counter-clockwise for 2-D input
+    if _signed_area(ring) < 0.0:
+        ring = ring[::-1]
+    ring = np.roll(ring, -int(np.argmin(np.linalg.norm(ring, axis=1))), axis=0)
+    d = np.roll(ring, -1, axis=0) - ring
+    G = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+    return G, np.einsum('ij,ij->i', G, ring)

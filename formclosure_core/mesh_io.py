@@ -1,0 +1,348 @@
+"""
+Loading and cleaning triangle meshes: one validated, closed-where-possible solid per file.
+
+Data forms: vertices ``(v, 3) float`` and triangles ``(t, 3) int`` in the mesh's own frame, in mesh
+units (file units times ``scale``). ``load_mesh`` reads STL, OBJ, PLY, OFF and GLB through trimesh;
+``prepare_mesh`` then
+
+1. merges vertices by position only (texture coordinates and vertex normals are dropped: a textured
+   OBJ splits vertices at UV seams, and a merge that keeps them leaves a cube open),
+2. drops zero-area triangles and repeated triangles,
+3. unites several closed, edge-disconnected pieces (a convex decomposition, a CAD export) into one
+   solid with manifold3d through ``trimesh.boolean.union``, so that faces are the real outer
+   surface and overlaps count once in the volume,
+4. orients the result so that triangle normals (right-hand rule on the vertex order) point out.
+
+Bad input raises ``errors.MeshNotFound`` or ``errors.MeshError`` (``errors.MeshTooLarge`` for a
+triangle budget), never returns a half-valid mesh. Vertex order follows the file (first occurrence)
+wherever no union was needed, so rules that break ties by vertex index are invariant under rigid
+motions of the input.
+"""
+
+import math
+import os
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+import trimesh
+
+from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+# Vertices closer than this fraction of the bounding-box diagonal are one vertex. Requested as a
+# ``Tolerances`` field (``merge_distance``); until then a named constant. Duplicates at UV seams
+# are bit-identical, so any small value works for them.
+MERGE_RELATIVE = 1e-9
+
+# manifold3d computes in float32; an output vertex within this many float32 ulps (of the largest
+# coordinate) of an input vertex is snapped back to the exact float64 input vertex.
+SNAP_FLOAT32_ULPS = 8.0
+
+SUPPORTED_SUFFIXES = ('.stl', '.obj', '.ply', '.off', '.glb')
+
+
+def load_mesh(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES):
+    """
+    Load a mesh file as one clean, validated triangle mesh.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        STL, OBJ, PLY, OFF or GLB file. A scene with several geometries is concatenated with
+        each geometry's transform applied.
+    scale : float
+        Factor from file units to mesh units, finite and > 0.
+    max_faces : int, optional
+        Refuse files with more triangles than this, before any heavy work.
+    tol : Tolerances
+        ``tol.zero`` decides which triangles have zero area (relative to the squared diagonal).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Merged, united and oriented mesh (see the module docstring), mesh units.
+
+    Raises
+    ------
+    MeshNotFound
+        The file does not exist.
+    MeshTooLarge
+        More than ``max_faces`` triangles.
+    MeshError
+        Unreadable, not a mesh, no faces, non-finite coordinates, zero area, or pieces that stay
+        disconnected (not one rigid body).
+    InvalidParameter
+        ``scale`` is not finite and positive.
+
+    Examples
+    --------
+    >>> mesh = load_mesh('examples/cube.obj')  # doctest: +SKIP
+    >>> len(mesh.vertices), mesh.is_watertight  # doctest: +SKIP
+    (8, True)
+
+    """
+    vertices, faces = read_mesh(path, scale=scale, max_faces=max_faces)
+    return prepare_mesh(vertices, faces, tol=tol)
+
+
+def read_mesh(path, scale=1.0, max_faces=None):
+    """
+    Read a mesh file into raw vertex and triangle arrays (scene transforms applied, scaled).
+
+    Returns
+    -------
+    vertices : (v, 3) float
+        Mesh units, possibly with duplicates.
+    faces : (t, 3) int
+
+    Raises
+    ------
+    MeshNotFound, MeshTooLarge, MeshError, InvalidParameter
+        As ``load_mesh``.
+
+    """
+    scale = _check_scale(scale)
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MeshNotFound(f'mesh file not found: {path!r}')
+    if not os.path.isfile(path):
+        raise MeshError(f'mesh path is not a regular file: {path!r}')
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        raise MeshError(f'unsupported mesh format {suffix!r} in {path!r}; '
+                        f'supported: {", ".join(SUPPORTED_SUFFIXES)}')
+    try:
+        scene = trimesh.load_scene(path, process=False)
+    except Exception as exc:  # trimesh's parsers raise many types on bad bytes
+        raise MeshError(f'cannot read mesh file {path!r}: {type(exc).__name__}: {exc}') from exc
+    vertices, faces = _scene_arrays(scene, path)
+    if max_faces is not None and len(faces) > max_faces:
+        raise MeshTooLarge(f'mesh {path!r} has {len(faces)} triangles, more than the '
+                           f'allowed {max_faces}')
+    return vertices * scale, faces
+
+
+def _check_scale(scale):
+    """Return ``scale`` as a float, refusing non-finite and non-positive values."""
+    try:
+        value = float(scale)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameter(f'mesh scale must be a number, got {scale!r}') from exc
+    if not math.isfinite(value) or value <= 0.0:
+        raise InvalidParameter(f'mesh scale must be finite and > 0, got {scale!r}')
+    return value
+
+
+def _scene_arrays(scene, path):
+    """
+    Concatenate the triangle geometries of a loaded scene, each with its node transform applied.
+
+    Transforms are applied here rather than by ``Scene.dump``, which copies visuals (textures need
+    Pillow, which the core does not require).
+    """
+    vertices, faces, kinds, offset = [], [], set(), 0
+    for node in scene.graph.nodes_geometry:
+        transform, name = scene.graph[node]
+        geometry = scene.geometry[name]
+        if not isinstance(geometry, trimesh.Trimesh):
+            kinds.add(type(geometry).__name__)
+            continue
+        points = np.asarray(geometry.vertices, dtype=float).reshape(-1, 3)
+        vertices.append(trimesh.transformations.transform_points(points, transform))
+        faces.append(np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3) + offset)
+        offset += len(points)
+    if not vertices:
+        found = ', '.join(sorted(kinds)) or 'nothing'
+        raise MeshError(f'{path!r} holds no triangle mesh (found: {found})')
+    vertices, faces = np.concatenate(vertices), np.concatenate(faces)
+    if len(faces) == 0:
+        raise MeshError(f'mesh {path!r} has no faces')
+    return vertices, faces
+
+
+def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
+    """
+    Merge, clean, unite and orient raw mesh arrays into one solid (or one open surface).
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+        Mesh units.
+    faces : (t, 3) int
+        Triangles, indices into ``vertices``.
+    tol : Tolerances
+        ``tol.zero``: a triangle whose area is at most ``tol.zero`` times the squared bounding-box
+        diagonal has zero area and is dropped.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        With ``process=False`` semantics: exactly the cleaned arrays, no visuals.
+
+    Raises
+    ------
+    MeshError
+        No faces, bad indices, non-finite coordinates, zero total area, or pieces that cannot be
+        united into one connected body.
+
+    """
+    vertices, faces = _validate_arrays(vertices, faces)
+    vertices, faces = merge_vertices(vertices, faces)
+    faces = _drop_degenerate(vertices, faces, tol)
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    labels = face_components(mesh)
+    count = int(labels.max()) + 1
+    if count > 1:
+        mesh = _unite(mesh, labels, count)
+    orient_outward(mesh)
+    return mesh
+
+
+def _validate_arrays(vertices, faces):
+    """Check shapes, indices and finiteness; return float and int64 copies."""
+    vertices = np.array(vertices, dtype=float)
+    faces = np.array(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise MeshError(f'vertices must be (v, 3), got shape {vertices.shape}')
+    if faces.size == 0:
+        raise MeshError('mesh has no faces')
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise MeshError(f'faces must be (t, 3) triangles, got shape {faces.shape}')
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise MeshError(f'face indices out of range 0..{len(vertices) - 1}')
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise MeshError(f'mesh has {int(bad.sum())} vertices with non-finite coordinates '
+                        f'(first: index {int(np.flatnonzero(bad)[0])})')
+    return vertices, faces
+
+
+def merge_vertices(vertices, faces):
+    """
+    Merge vertices at the same position (texture coordinates and normals play no part).
+
+    Positions are rounded to ``MERGE_RELATIVE`` times the bounding-box diagonal. The merged vertex
+    keeps the position of its first occurrence, merged vertices keep the order of their first
+    occurrence, and unreferenced vertices are dropped.
+
+    Returns
+    -------
+    vertices : (u, 3) float
+    faces : (t, 3) int
+
+    """
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
+    diagonal = float(np.linalg.norm(np.ptp(vertices[used], axis=0)))
+    quantum = MERGE_RELATIVE * diagonal if diagonal > 0.0 else 1.0
+    keys = np.round(vertices / quantum).astype(np.int64)
+    keys[~used] = np.iinfo(np.int64).min  # unreferenced vertices gather in one dropped group
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(first, kind='stable')  # groups in order of first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    new_index = rank[inverse]
+    new_faces = new_index[faces]
+    kept = np.unique(new_index[used])
+    renumber = np.full(len(order), -1, dtype=np.int64)
+    renumber[kept] = np.arange(len(kept))
+    return vertices[first[order][kept]], renumber[new_faces]
+
+
+def _drop_degenerate(vertices, faces, tol):
+    """Drop zero-area and repeated triangles; refuse a mesh with no area left."""
+    tri = vertices[faces]
+    doubled = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    keep = doubled > 2.0 * tol.zero * diagonal ** 2
+    if not keep.any():
+        raise MeshError(f'mesh has zero area ({len(faces)} triangles, all degenerate)')
+    faces = faces[keep]
+    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
+    return faces[np.sort(first)]
+
+
+def face_components(mesh):
+    """
+    Label the edge-connected components of a mesh's triangles.
+
+    Returns
+    -------
+    (t,) int
+        Component label per triangle, 0..k-1, numbered by first triangle.
+
+    """
+    pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
+    n = len(mesh.faces)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.argsort(np.argsort(first))
+    return rank[inverse.reshape(-1)]
+
+
+def _unite(mesh, labels, count):
+    """Unite ``count`` closed pieces with manifold3d; refuse open pieces or a split result."""
+    pieces = [mesh.submesh([np.flatnonzero(labels == k)], append=True) for k in range(count)]
+    open_count = sum(not piece.is_watertight for piece in pieces)
+    if open_count:
+        raise MeshError(f'mesh has {count} disconnected pieces and {open_count} of them are not '
+                        'closed, so they cannot be united into one rigid body')
+    for piece in pieces:
+        trimesh.repair.fix_normals(piece)
+    try:
+        united = trimesh.boolean.union(pieces, engine='manifold')
+    except Exception as exc:  # manifold3d reports bad input with several exception types
+        raise MeshError(f'union of {count} closed pieces failed: {exc}') from exc
+    _snap_to_input(united, mesh.vertices)
+    result = trimesh.Trimesh(united.vertices, united.faces, process=False)
+    remaining = int(face_components(result).max()) + 1 if len(result.faces) else 0
+    if remaining != 1:
+        raise MeshError(f'mesh has {remaining} pieces that stay disconnected after the union of '
+                        f'its {count} closed pieces; they are not one rigid body')
+    return result
+
+
+def _snap_to_input(united, original_vertices):
+    """
+    Replace float32-rounded output vertices by the input vertices they came from (in place).
+
+    manifold3d works in float32; snapping restores exact coordinates for every vertex that is an
+    input vertex, so planar faces stay exactly planar. New vertices (intersections) stay rounded.
+    """
+    original = np.asarray(original_vertices, dtype=float)
+    out = np.array(united.vertices, dtype=float)
+    radius = SNAP_FLOAT32_ULPS * np.finfo(np.float32).eps * max(np.abs(original).max(), 1e-300)
+    distance, index = cKDTree(original).query(out, distance_upper_bound=radius)
+    hit = np.isfinite(distance)
+    out[hit] = original[index[hit]]
+    united.vertices = out
+
+
+def orient_outward(mesh):
+    """
+    Make triangle winding consistent and normals point out (in place).
+
+    A closed mesh is fixed by trimesh (``repair.fix_normals``: winding, then the sign of the
+    volume). An open mesh gets consistent winding and is flipped when its signed volume about its
+    area centroid is negative: a guess that is right for nearly closed surfaces (a missing cap)
+    and leaves flat sheets as they are.
+    """
+    trimesh.repair.fix_winding(mesh)
+    if mesh.is_watertight:
+        trimesh.repair.fix_inversion(mesh)
+        return
+    if open_signed_volume(mesh) < 0.0:
+        mesh.invert()
+
+
+def open_signed_volume(mesh):
+    """Return the signed volume of the cone from the area centroid over the surface."""
+    tri = np.asarray(mesh.triangles, dtype=float)
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    centre = (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+    return float(np.sum(np.einsum('ij,ij->i', tri[:, 0] - centre, cross)) / 6.0)

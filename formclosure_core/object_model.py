@@ -1,0 +1,382 @@
+"""
+The object model: a clean mesh with its planar faces, centre of mass and characteristic length.
+
+Everything is in the object frame (the mesh's own frame), mesh units. The centre of mass is the
+solid's (uniform density) when the mesh is closed (watertight, consistently wound, positive
+volume); otherwise it is the area-weighted centroid of the surface and a warning says so. A caller
+may override it. The characteristic length L is the radius of the smallest sphere about the centre
+of mass that contains every vertex (the largest vertex distance from it); it divides torques in
+wrenches and scales the geometric tolerances.
+
+Closest points are computed against every triangle with trimesh's vectorized point-triangle routine
+(``trimesh.triangles.closest_point``); ``trimesh.proximity.closest_point`` needs rtree, which is
+not a dependency, and the meshes here are small. ``closest_point_reference`` uses trimesh's naive
+routine (one point at a time) and is the reference the fast path is tested against.
+"""
+
+from dataclasses import dataclass, field
+import math
+import numbers
+
+import numpy as np
+import trimesh
+
+from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
+from formclosure_core.faces import planar_faces
+from formclosure_core.mesh_io import load_mesh, prepare_mesh
+from formclosure_core.tolerances import DEFAULT_TOLERANCES, Tolerances
+
+# Point-triangle pairs handled per vectorized batch in ``closest_point`` (bounds memory to about
+# 100 MB of temporaries; a performance knob, not a tolerance).
+CLOSEST_POINT_BATCH = 1 << 18
+
+SURFACE_COM_WARNING = ('mesh is not closed (watertight): the centre of mass is the area-weighted '
+                       'centroid of the surface, not of a solid; pass center_of_mass to override')
+OPEN_MESH_WARNING = ('mesh is not closed (watertight): outward normals follow the triangle '
+                     'winding, oriented by a guess')
+
+
+@dataclass(frozen=True, eq=False)
+class ObjectModel:
+    """
+    A polyhedral object ready for grasp computations.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        Clean mesh, object frame, mesh units; triangle normals point out.
+    faces : tuple of PlanarFace
+        Face i at position i.
+    center_of_mass : (3,) float
+        Object frame, mesh units.
+    characteristic_length : float
+        L, mesh units: the largest distance from the centre of mass to a vertex.
+    watertight : bool
+        Closed, consistently wound, positive volume.
+    warnings : tuple of str
+        To be copied into every result computed with this object.
+    source : str
+        File path, or ``'<memory>'``.
+    tol : Tolerances
+        The tolerances the faces were built with; also used by ``closest_point`` and
+        ``select_face``.
+    triangle_face : (t,) int
+        Face index of each mesh triangle.
+
+    """
+
+    mesh: trimesh.Trimesh
+    faces: tuple
+    center_of_mass: np.ndarray
+    characteristic_length: float
+    watertight: bool
+    warnings: tuple
+    source: str
+    tol: Tolerances = DEFAULT_TOLERANCES
+    triangle_face: np.ndarray = field(default=None, repr=False)
+
+    def __post_init__(self):
+        com = np.array(self.center_of_mass, dtype=float)
+        com.setflags(write=False)
+        object.__setattr__(self, 'center_of_mass', com)
+        object.__setattr__(self, 'faces', tuple(self.faces))
+        object.__setattr__(self, 'warnings', tuple(self.warnings))
+        if self.triangle_face is None:
+            lookup = np.full(len(self.mesh.faces), -1, dtype=np.int64)
+            for face in self.faces:
+                lookup[face.triangles] = face.index
+        else:
+            lookup = np.array(self.triangle_face, dtype=np.int64)
+        lookup.setflags(write=False)
+        object.__setattr__(self, 'triangle_face', lookup)
+
+    def __repr__(self):
+        return (f'ObjectModel(source={self.source!r}, faces={len(self.faces)}, '
+                f'watertight={self.watertight}, L={self.characteristic_length:.6g})')
+
+    def face_of_triangle(self, tri_index):
+        """
+        Return the face index of mesh triangle(s).
+
+        Parameters
+        ----------
+        tri_index : int or (n,) int
+
+        Returns
+        -------
+        int or (n,) int
+
+        """
+        result = self.triangle_face[np.asarray(tri_index, dtype=np.int64)]
+        return int(result) if np.ndim(result) == 0 else result
+
+    def closest_point(self, points):
+        """
+        Return the closest surface point, its distance and its face for each query point.
+
+        Parameters
+        ----------
+        points : (n, 3) or (3,) float
+            Object frame, mesh units.
+
+        Returns
+        -------
+        closest : (n, 3) float
+            Nearest points on the surface.
+        distance : (n,) float
+            Mesh units, >= 0.
+        face_index : (n,) int
+            Planar face of the nearest point. Where several faces are within
+            ``tol.coplanar_distance * L`` of the nearest distance (a point nearest to an edge
+            between faces), the lowest face index wins.
+
+        """
+        points = _as_points(points)
+        triangles = np.asarray(self.mesh.triangles, dtype=float)
+        closest = np.empty_like(points)
+        distance = np.empty(len(points))
+        face_index = np.empty(len(points), dtype=np.int64)
+        step = max(1, CLOSEST_POINT_BATCH // len(triangles))
+        for start in range(0, len(points), step):
+            block = slice(start, start + step)
+            closest[block], distance[block], face_index[block] = self._closest_block(
+                triangles, points[block])
+        return closest, distance, face_index
+
+    def _closest_block(self, triangles, points):
+        """Return ``closest_point``'s outputs for one batch of points against all triangles."""
+        n, t = len(points), len(triangles)
+        tiled_tri = np.broadcast_to(triangles, (n, t, 3, 3)).reshape(-1, 3, 3)
+        tiled_pts = np.repeat(points, t, axis=0)
+        feet = trimesh.triangles.closest_point(tiled_tri, tiled_pts).reshape(n, t, 3)
+        dist = np.linalg.norm(feet - points[:, None, :], axis=-1)
+        best = dist.min(axis=1, keepdims=True)
+        near = dist <= best + self.tol.coplanar_distance * self.characteristic_length
+        faces = np.where(near, self.triangle_face[None, :], np.iinfo(np.int64).max)
+        face = faces.min(axis=1)
+        # among the triangles of the winning face, the nearest one gives the point
+        pick = np.argmin(np.where(self.triangle_face[None, :] == face[:, None], dist, np.inf),
+                         axis=1)
+        rows = np.arange(n)
+        return feet[rows, pick], dist[rows, pick], face
+
+    def closest_point_reference(self, points):
+        """Return nearest points, distances and faces by trimesh's naive per-point routine."""
+        points = _as_points(points)
+        closest, distance, tri = trimesh.proximity.closest_point_naive(self.mesh, points)
+        return closest, distance, self.triangle_face[tri]
+
+    def select_face(self, selector):
+        """
+        Return the planar face picked by an index or by ``{"normal": n, "point": p}``.
+
+        Parameters
+        ----------
+        selector : int or dict
+            An index, or a dict with the outward unit normal ``"normal"`` (3 numbers, norm within
+            ``tol.unit_normal`` of 1) and a point ``"point"`` (object frame). The face whose
+            outward normal is within ``tol.face_selector_angle`` of ``normal`` and that contains,
+            or lies nearest to, ``point`` is returned.
+
+        Returns
+        -------
+        PlanarFace
+
+        Raises
+        ------
+        UnknownFace
+            Index out of range, or no face with a matching normal.
+        AmbiguousFace
+            Two matching faces within ``tol.coplanar_distance * L`` of the nearest distance.
+        InvalidParameter
+            Malformed selector.
+
+        """
+        if isinstance(selector, numbers.Integral) and not isinstance(selector, bool):
+            return self._face_by_index(int(selector))
+        if isinstance(selector, dict) and set(selector) == {'index'}:
+            return self.select_face(selector['index'])
+        if not isinstance(selector, dict) or not {'normal', 'point'} <= set(selector):
+            raise InvalidParameter('a face selector is an index or {"normal": [x, y, z], '
+                                   f'"point": [x, y, z]}}, got {selector!r}')
+        normal = _unit_vector(selector['normal'], self.tol)
+        point = _as_points(selector['point'])[0]
+        return self._face_by_normal_point(normal, point)
+
+    def _face_by_index(self, index):
+        """Return face ``index`` or raise UnknownFace naming the valid range."""
+        if not 0 <= index < len(self.faces):
+            raise UnknownFace(f'face index {index} does not exist; valid range is '
+                              f'0..{len(self.faces) - 1}')
+        return self.faces[index]
+
+    def _face_by_normal_point(self, normal, point):
+        """Return the face matching ``normal`` nearest to ``point`` (see ``select_face``)."""
+        normals = np.array([face.normal for face in self.faces])
+        angles = np.arccos(np.clip(normals @ normal, -1.0, 1.0))
+        candidates = np.flatnonzero(angles <= self.tol.face_selector_angle)
+        if len(candidates) == 0:
+            nearest = np.argsort(angles)[:3]
+            listing = ', '.join(f'{i} (normal {np.round(normals[i], 4).tolist()}, '
+                                f'{math.degrees(angles[i]):.1f} deg)' for i in nearest)
+            raise UnknownFace(f'no face has an outward normal within '
+                              f'{math.degrees(self.tol.face_selector_angle):.3g} deg of '
+                              f'{np.round(normal, 4).tolist()}; nearest: {listing}')
+        distance = np.array([face_distance(self.faces[i], point) for i in candidates])
+        order = np.argsort(distance, kind='stable')
+        best = distance[order[0]]
+        eps = self.tol.coplanar_distance * self.characteristic_length
+        tied = candidates[order][distance[order] <= best + eps]
+        if len(tied) > 1:
+            raise AmbiguousFace(f'faces {tied.tolist()} match normal '
+                                f'{np.round(normal, 4).tolist()} and are all {best:.6g} from '
+                                f'point {point.tolist()}; '
+                                'select by index or move the point')
+        return self.faces[int(tied[0])]
+
+
+def face_distance(face, point):
+    """
+    Return the distance from a 3-D point to a planar face (polygon with holes).
+
+    Parameters
+    ----------
+    face : PlanarFace
+    point : (3,) float
+        Object frame.
+
+    Returns
+    -------
+    float
+        Mesh units: sqrt(offset from the plane ** 2 + in-plane distance to the polygon ** 2).
+
+    """
+    offset = float((np.asarray(point, dtype=float) - face.origin) @ face.normal)
+    planar = float(face.outside_distance(face.lam(point)))
+    return math.hypot(offset, planar)
+
+
+def _as_points(points):
+    """Return finite (n, 3) float points or raise InvalidParameter."""
+    array = np.array(points, dtype=float)
+    if array.ndim == 1:
+        array = array[None, :]
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise InvalidParameter(f'points must be (n, 3) or (3,), got shape {array.shape}')
+    if not np.isfinite(array).all():
+        raise InvalidParameter('points must be finite')
+    return array
+
+
+def _unit_vector(vector, tol):
+    """Return ``vector`` normalized, refusing norms farther than ``tol.unit_normal`` from 1."""
+    v = _as_points(vector)[0]
+    norm = float(np.linalg.norm(v))
+    if abs(norm - 1.0) > tol.unit_normal:
+        raise InvalidParameter(f'normal {v.tolist()} must be a unit vector (norm {norm:.6g})')
+    return v / norm
+
+
+def is_closed(mesh):
+    """Return whether a mesh is watertight, consistently wound and of positive volume."""
+    return bool(mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0.0)
+
+
+def surface_centroid(mesh):
+    """Return the area-weighted centroid of a mesh's surface, (3,) float."""
+    tri = np.asarray(mesh.triangles, dtype=float)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
+
+
+def _center_of_mass(mesh, closed, override):
+    """Return the centre of mass and the warnings it brings (see the module docstring)."""
+    warnings = [] if closed else [OPEN_MESH_WARNING]
+    if override is not None:
+        com = _as_points(override)[0]
+    elif closed:
+        com = np.asarray(mesh.center_mass, dtype=float)
+    else:
+        com = surface_centroid(mesh)
+        warnings.append(SURFACE_COM_WARNING)
+    return com, warnings
+
+
+def _build(mesh, center_of_mass, tol, source):
+    """Return the ObjectModel of a clean mesh."""
+    closed = is_closed(mesh)
+    com, warnings = _center_of_mass(mesh, closed, center_of_mass)
+    length = float(np.linalg.norm(np.asarray(mesh.vertices) - com, axis=1).max())
+    if not length > 0.0:
+        raise InvalidParameter('characteristic length is zero (every vertex at the centre of '
+                               'mass)')
+    faces = planar_faces(mesh, tol, length)
+    for array in (mesh.vertices, mesh.faces):
+        array.setflags(write=False)
+    return ObjectModel(mesh=mesh, faces=faces, center_of_mass=com, characteristic_length=length,
+                       watertight=closed, warnings=tuple(warnings), source=source, tol=tol)
+
+
+def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='<memory>'):
+    """
+    Build the object model of an in-memory mesh (cleaned as ``mesh_io.prepare_mesh`` does).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Not modified; its visuals are ignored.
+    center_of_mass : (3,) float, optional
+        Override, object frame.
+    tol : Tolerances
+    source : str
+
+    Returns
+    -------
+    ObjectModel
+
+    Raises
+    ------
+    MeshError
+        See ``mesh_io.prepare_mesh``.
+    InvalidParameter
+        A malformed centre of mass.
+
+    Examples
+    --------
+    >>> model = object_from_mesh(trimesh.creation.box(extents=(2.0, 2.0, 2.0)))
+    >>> len(model.faces), model.watertight, round(model.characteristic_length ** 2, 9)
+    (6, True, 3.0)
+
+    """
+    clean = prepare_mesh(mesh.vertices, mesh.faces, tol=tol)
+    return _build(clean, center_of_mass, tol, source)
+
+
+def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, max_faces=None):
+    """
+    Load a mesh file and build its object model.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        STL, OBJ, PLY, OFF or GLB.
+    scale : float
+        File units to mesh units.
+    center_of_mass : (3,) float, optional
+        Override, object frame, mesh units.
+    tol : Tolerances
+    max_faces : int, optional
+        Triangle budget, checked before the union and the faces (``MeshTooLarge``).
+
+    Returns
+    -------
+    ObjectModel
+
+    Raises
+    ------
+    MeshNotFound, MeshTooLarge, MeshError, InvalidParameter
+        See ``mesh_io.load_mesh``.
+
+    """
+    mesh = load_mesh(path, scale=scale, max_faces=max_faces, tol=tol)
+    return _build(mesh, center_of_mass, tol, str(path))

@@ -1,0 +1,361 @@
+"""
+In-process tests of the grasp planner node (launch-free rclpy).
+
+The node and a probe node run on one SingleThreadedExecutor in a background thread, each test in
+its own Context and namespace (conftest: per-run ROS_DOMAIN_ID, localhost-only discovery). The
+probe publishes requests and waits for outputs by ``request_id``, with timeouts, never sleeps.
+Shutdown order: executor.shutdown, thread.join, destroy nodes, context.try_shutdown.
+"""
+
+import json
+from pathlib import Path
+import threading
+import time
+import uuid
+
+from formclosure_core.schemas import validate
+from formclosure_ros.node import GraspPlannerNode
+from geometry_msgs.msg import PoseArray
+import numpy as np
+import pytest
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
+CUBE = EXAMPLES / 'cube.obj'
+TIMEOUT_S = 20.0
+BURST = 200
+SEND_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST,
+                      depth=1000)
+LISTEN_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        history=HistoryPolicy.KEEP_LAST, depth=1000)
+
+
+def solvable_request(request_id, mesh=CUBE):
+    """Return a cube request: three fixed contacts, one free finger on the +y face."""
+    return {'request_id': request_id, 'mesh_path': str(mesh),
+            'fixed_contacts': [{'position': [1.0, 0.1, 0.2]}, {'position': [-1.0, -0.2, 0.1]},
+                               {'position': [0.1, -1.0, -0.3]}],
+            'free_faces': [{'normal': [0.0, 1.0, 0.0], 'point': [0.0, 1.0, 0.0]}],
+            'friction_coefficient': 0.5, 'cone_edges': 8, 'time_budget_s': 5.0}
+
+
+def no_solution_request(request_id):
+    """Return a request no placement can solve: frictionless, two fingers only."""
+    return {'request_id': request_id, 'mesh_path': str(CUBE),
+            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
+            'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
+            'friction_coefficient': 0.0, 'time_budget_s': 1.0}
+
+
+class Harness:
+    """The node under test and a probe node spinning on one executor in a background thread."""
+
+    def __init__(self, context, namespace, overrides=None, **node_kwargs):
+        params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+        self.namespace = namespace
+        self.node = GraspPlannerNode(context=context, namespace=namespace,
+                                     parameter_overrides=params, **node_kwargs)
+        self.probe = rclpy.create_node('probe_' + uuid.uuid4().hex[:8], namespace=namespace,
+                                       context=context)
+        self.cond = threading.Condition()
+        self.got = {'grasp_result': [], 'grasp_contacts': [], 'form_closure': [],
+                    'grasp_markers': []}
+        for topic, kind in (('grasp_result', String), ('grasp_contacts', PoseArray),
+                            ('form_closure', Bool), ('grasp_markers', MarkerArray)):
+            self.probe.create_subscription(kind, topic, self._recorder(topic), LISTEN_QOS)
+        self.pub = self.probe.create_publisher(String, 'grasp_request', SEND_QOS)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.probe)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        assert self.wait(lambda: self.pub.get_subscription_count() > 0
+                         and self.probe.count_publishers(namespace + '/grasp_result') > 0)
+
+    def _recorder(self, topic):
+        def record(msg):
+            with self.cond:
+                self.got[topic].append(json.loads(msg.data) if topic == 'grasp_result' else msg)
+                self.cond.notify_all()
+        return record
+
+    def wait(self, predicate, timeout=TIMEOUT_S):
+        """Wait until ``predicate()`` holds (re-checked on every message and every 50 ms)."""
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while not predicate():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self.cond.wait(min(left, 0.05))
+        return True
+
+    def send(self, document):
+        text = document if isinstance(document, str) else json.dumps(document)
+        self.pub.publish(String(data=text))
+
+    def results(self, request_id):
+        return [r for r in self.got['grasp_result'] if r['request_id'] == request_id]
+
+    def answer(self, document, request_id=None):
+        """Send one request; return (result, poses, flag, markers) of its answer."""
+        rid = document['request_id'] if request_id is None else request_id
+        before = len(self.got['grasp_result'])
+        self.send(document)
+        assert self.wait(lambda: len(self.results(rid)) >= 1), f'no result for {rid!r}'
+        index = [r['request_id'] for r in self.got['grasp_result']].index(rid, before)
+        markers = self.node.get_parameter('publish_markers').value
+        topics = ['grasp_contacts', 'form_closure'] + (['grasp_markers'] if markers else [])
+        assert self.wait(lambda: all(len(self.got[t]) > index for t in topics))
+        pick = [self.got[t][index] if t in topics else None
+                for t in ('grasp_contacts', 'form_closure', 'grasp_markers')]
+        return (self.got['grasp_result'][index], *pick)
+
+    def close(self):
+        self.executor.shutdown()
+        self.thread.join(TIMEOUT_S)
+        assert not self.thread.is_alive()
+        self.node.destroy_node()
+        self.probe.destroy_node()
+
+
+@pytest.fixture
+def harness_factory(ros_context, ros_namespace):
+    made = []
+
+    def make(overrides=None, **node_kwargs):
+        made.append(Harness(ros_context, ros_namespace, overrides, **node_kwargs))
+        return made[-1]
+    yield make
+    for harness in made:
+        harness.close()
+
+
+@pytest.fixture
+def harness(harness_factory):
+    return harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)]})
+
+
+def quat_z_axis(q):
+    """Return the image of +z under the unit quaternion (x, y, z, w), written out."""
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
+
+def quat_x_axis(q):
+    """Return the image of +x under the unit quaternion (x, y, z, w), written out."""
+    x, y, z, w = q.x, q.y, q.z, q.w
+    return np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+
+
+def assert_error(result, code, request_id):
+    validate(result, 'grasp_result')
+    assert result['status'] == 'error', result
+    assert result['error']['code'] == code, result
+    assert result['request_id'] == request_id
+    assert result['form_closure'] is False and result['contacts'] == []
+
+
+class FakeCache:
+    """A mesh cache stand-in for plumbing tests with an injected planner."""
+
+    def load(self, path, scale=1.0):
+        raise AssertionError('the injected planner does not load meshes')
+
+
+# -- the real planner ------------------------------------------------------------------------
+
+
+def test_node_solvable_request_poses_match_document(harness):
+    result, poses, flag, markers = harness.answer(solvable_request('solve-1'))
+    validate(result, 'grasp_result')
+    assert result['status'] == 'ok', result['message']
+    assert flag.data is True and result['form_closure'] is True
+    assert poses.header.frame_id == 'object'  # object_frame's default; the request has none
+    assert len(poses.poses) == len(result['contacts']) == 4
+    assert [c['role'] for c in result['contacts']] == ['fixed'] * 3 + ['free']
+    for pose, c in zip(poses.poses, result['contacts']):
+        p = pose.position
+        np.testing.assert_allclose([p.x, p.y, p.z], c['position'], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(quat_z_axis(pose.orientation), c['inward_normal'], atol=1e-9)
+        np.testing.assert_allclose(quat_z_axis(pose.orientation), np.negative(c['normal']),
+                                   atol=1e-9)
+        np.testing.assert_allclose(quat_x_axis(pose.orientation), c['lambda1_axis'], atol=1e-9)
+    free = result['contacts'][3]
+    assert free['position'][1] == pytest.approx(1.0) and free['inward_normal'][1] < -0.99
+    assert markers.markers[0].action == Marker.DELETEALL
+    assert markers.markers[0].header.stamp == poses.header.stamp  # one shared stamp
+    assert {m.ns for m in markers.markers[1:]} >= {'contacts', 'friction_pyramids'}
+
+
+def test_node_request_frame_id_overrides_object_frame(harness):
+    request = dict(solvable_request('frame-1'), frame_id='cube_link')
+    result, poses, _, markers = harness.answer(request)
+    assert result['frame_id'] == 'cube_link'
+    assert poses.header.frame_id == 'cube_link'
+    assert markers.markers[0].header.frame_id == 'cube_link'
+
+
+def test_node_no_solution_request_flag_false_poses_empty(harness):
+    result, poses, flag, _ = harness.answer(no_solution_request('nosol-1'))
+    validate(result, 'grasp_result')
+    assert result['status'] in ('no_solution', 'infeasible'), result
+    assert result['form_closure'] is False and flag.data is False
+    assert poses.poses == []
+
+
+def test_node_malformed_json_invalid_request_empty_id(harness):
+    result, poses, flag, _ = harness.answer('{"request_id": "x", ', request_id='')
+    assert_error(result, 'invalid_request', '')
+    assert flag.data is False and poses.poses == []
+
+
+def test_node_nan_json_invalid_request(harness):
+    result, *_ = harness.answer('{"request_id": "nan-1", "mesh_scale": NaN}', request_id='')
+    assert_error(result, 'invalid_request', '')
+
+
+def test_node_schema_violation_invalid_request_id_echoed(harness):
+    result, *_ = harness.answer({'request_id': 'schema-1', 'mesh_path': str(CUBE),
+                                 'free_faces': [], 'colour': 'red'})
+    assert_error(result, 'invalid_request', 'schema-1')
+
+
+def test_node_missing_mesh_mesh_not_found(harness):
+    request = dict(solvable_request('missing-1'), mesh_path=str(EXAMPLES / 'no_such.obj'))
+    result, *_ = harness.answer(request)
+    assert_error(result, 'mesh_not_found', 'missing-1')
+
+
+def test_node_path_outside_allowed_dirs_refused(harness_factory, tmp_path):
+    harness = harness_factory({'allowed_mesh_dirs': [str(tmp_path)]})
+    result, *_ = harness.answer(solvable_request('outside-1'))
+    assert_error(result, 'path_not_allowed', 'outside-1')
+
+
+def test_node_symlink_escaping_allowed_dir_refused(harness_factory, tmp_path):
+    allowed = tmp_path / 'allowed'
+    allowed.mkdir()
+    (allowed / 'cube.obj').symlink_to(CUBE)
+    harness = harness_factory({'allowed_mesh_dirs': [str(allowed)]})
+    result, *_ = harness.answer(solvable_request('link-1', mesh=allowed / 'cube.obj'))
+    assert_error(result, 'path_not_allowed', 'link-1')
+
+
+def test_node_mesh_too_large_refused(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_bytes': 100})
+    result, *_ = harness.answer(solvable_request('big-1'))
+    assert_error(result, 'mesh_too_large', 'big-1')
+
+
+def test_node_burst_beyond_queue_every_request_answered(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_queue': 4,
+                               'publish_markers': False})
+    ids = [f'burst-{i}' for i in range(BURST)]
+    for rid in ids:
+        harness.send(solvable_request(rid))
+    assert harness.wait(lambda: len(harness.got['grasp_result']) >= BURST, timeout=120.0), \
+        f'{len(harness.got["grasp_result"])} of {BURST} answered'
+    by_id = {}
+    for r in harness.got['grasp_result']:
+        by_id.setdefault(r['request_id'], []).append(r)
+    assert sorted(by_id) == sorted(ids)  # none lost, none unknown
+    assert all(len(v) == 1 for v in by_id.values())  # exactly one answer each
+    codes = [r['status'] if r['status'] == 'ok' else r['error']['code']
+             for v in by_id.values() for r in v]
+    counts = {c: codes.count(c) for c in set(codes)}
+    print(f'burst of {BURST} with max_queue=4: {counts}')
+    assert set(counts) <= {'ok', 'busy'} and counts.get('ok', 0) >= 5 and counts.get('busy', 0)
+    assert len(harness.got['grasp_contacts']) == BURST and len(harness.got['form_closure']) == BURST
+
+
+def test_node_late_subscriber_gets_last_result(harness):
+    harness.answer(solvable_request('early-1'))
+    harness.answer(no_solution_request('early-2'))
+    late = []
+    event = threading.Event()
+
+    def record(msg):
+        late.append(json.loads(msg.data))
+        event.set()
+    qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST, depth=1)
+    harness.probe.create_subscription(String, 'grasp_result', record, qos)
+    assert harness.wait(lambda: late and late[-1]['request_id'] == 'early-2')
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+
+def test_node_invalid_parameter_set_rejected_with_reason(harness):
+    results = harness.node.set_parameters([Parameter('cone_edges', value=2)])
+    assert not results[0].successful and 'cone_edges' in results[0].reason
+    results = harness.node.set_parameters([Parameter('method', value='gradient')])
+    assert not results[0].successful and 'method: must be one of' in results[0].reason
+    results = harness.node.set_parameters([Parameter('allowed_mesh_dirs', value=['/no/such'])])
+    assert not results[0].successful and 'not an existing folder' in results[0].reason
+    assert harness.node.get_parameter('cone_edges').value == 8
+    assert harness.node.get_parameter('method').value == 'default'
+
+
+def test_node_invalid_override_at_start_raises(ros_context, ros_namespace):
+    with pytest.raises(ParameterException, match='friction_coefficient'):
+        GraspPlannerNode(context=ros_context, namespace=ros_namespace,
+                         parameter_overrides=[Parameter('friction_coefficient', value=-1.0)])
+
+
+def test_node_parameter_change_applies_to_next_request(harness):
+    ok = harness.node.set_parameters([Parameter('object_frame', value='table'),
+                                      Parameter('publish_markers', value=False)])
+    assert all(r.successful for r in ok)
+    before = len(harness.got['grasp_markers'])
+    result, poses, _, markers = harness.answer(solvable_request('param-1'))
+    assert poses.header.frame_id == 'table' and markers is None
+    assert len(harness.got['grasp_markers']) == before
+
+
+def test_node_defaults_feed_the_planner(harness_factory):
+    """The friction_coefficient parameter is the default of a request without one."""
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)],
+                               'friction_coefficient': 0.0})
+    request = solvable_request('mu-default')
+    del request['friction_coefficient']
+    result, *_ = harness.answer(request)
+    assert result['status'] != 'ok'  # 4 frictionless contacts are never form-closure
+    assert result.get('friction_coefficient', 0.0) == 0.0
+
+
+# -- plumbing, with a planner injected -------------------------------------------------------
+
+
+def test_node_planner_raising_internal_error_node_survives(harness_factory):
+    calls = []
+
+    def broken(document, *, mesh_loader, defaults):
+        calls.append(document['request_id'])
+        if len(calls) == 1:
+            raise RuntimeError('boom')
+        return {'request_id': document['request_id'], 'status': 'no_solution',
+                'form_closure': False, 'message': 'fake', 'contacts': [], 'warnings': [],
+                'timings': {'total_s': 0.0}}
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)]}, planner=broken,
+                              cache_factory=lambda settings: FakeCache())
+    result, *_ = harness.answer({'request_id': 'boom-1'})
+    assert_error(result, 'internal_error', 'boom-1')
+    result, *_ = harness.answer({'request_id': 'boom-2'})
+    assert result['status'] == 'no_solution'
+
+
+def test_node_publish_in_executor_same_answers(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)]}, publish_in='executor')
+    result, poses, flag, markers = harness.answer(solvable_request('exec-1'))
+    assert result['status'] == 'ok' and flag.data is True
+    assert len(poses.poses) == 4 and markers.markers[0].header.stamp == poses.header.stamp

@@ -12,14 +12,19 @@ imported first), so it covers the core tests and every subprocess too:
 
 import fcntl
 import os
+from pathlib import Path
 import signal
 import subprocess
+import sys
 import tempfile
+import threading
+import time
 import uuid
 
 import pytest
 
 DOMAIN_IDS = range(17, 101)  # valid with the default port mapping; 0 (the default) avoided
+START_TIMEOUT_S = 30.0       # a node subprocess must log "ready" within this
 
 
 def _claim_domain():
@@ -83,7 +88,60 @@ def stop_process(process, first=signal.SIGINT, timeout=10.0):
     return process.wait(timeout), None
 
 
+def planner_command():
+    """Return the ``grasp_planner`` console script beside this interpreter, else ``-m``."""
+    path = Path(sys.executable).parent / 'grasp_planner'
+    return [str(path)] if path.is_file() else [sys.executable, '-m', 'formclosure_ros']
+
+
+class Planner:
+    """A ``grasp_planner`` subprocess whose stderr is collected by a reader thread."""
+
+    def __init__(self, namespace, argv=None, params=None, **popen):
+        """Start ``argv`` (default: ``grasp_planner``) in ``namespace`` with ``-p`` params."""
+        args = list(argv or planner_command()) + ['--ros-args', '-r', f'__ns:={namespace}']
+        for name, value in (params or {}).items():
+            args += ['-p', f'{name}:={value}']
+        self.lines = []
+        self.process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                        text=True, **popen)
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.process.stderr:
+            self.lines.append(line)
+
+    def wait_for(self, fragment, timeout=START_TIMEOUT_S):
+        """Wait until a stderr line contains ``fragment`` or the process exits."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(fragment in line for line in self.lines):
+                return True
+            if self.process.poll() is not None:
+                break
+            time.sleep(0.05)
+        return any(fragment in line for line in self.lines)
+
+    def stop(self, first=signal.SIGINT):
+        """Stop with escalation from ``first``; return ``(returncode, signal that worked)``."""
+        code, sig = stop_process(self.process, first)
+        self.reader.join(5.0)
+        return code, sig
+
+    def log(self):
+        """Return everything the process wrote to stderr so far."""
+        return ''.join(self.lines)
+
+
 @pytest.fixture
-def stop():
-    """Return ``stop_process`` (escalating SIGINT -> SIGTERM -> SIGKILL)."""
-    return stop_process
+def planners():
+    """Return ``start(namespace, argv=None, params=None, **popen) -> Planner``; stop all after."""
+    started = []
+
+    def start(*args, **kwargs):
+        started.append(Planner(*args, **kwargs))
+        return started[-1]
+    yield start
+    for planner in started:
+        planner.stop()

@@ -1,0 +1,275 @@
+"""
+The default synthesis method: batched candidate evaluation, then local refinement.
+
+The paper's methods test one candidate at a time along a fixed pattern (Method 1) or a gradient
+path (Method 2). Here many joint candidates lam (B, 2k) are decided at once by the batched closure
+test (``closure_batched.batched_closure``, the same verdict as the reference LP), which costs
+about as much for 32 candidates as the reference LP for one. Stages:
+
+1. The u-optimal start (``synthesis.start_point``), tested by the reference LP: when it is
+   form-closure it is the answer (no placement in the faces has a smaller u).
+2. Global candidates: per finger, a scrambled Halton sample of its face polygon, inset from the
+   edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
+   placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
+   chunks of growing size, smallest u first. The first closure placement found has the smallest
+   u of the whole sample.
+3. When the sample holds none: ``synthesis.infeasibility`` looks for a proof; failing that, a
+   margin-guided local search (the candidates with the largest LP margin, negative but
+   informative, are perturbed at shrinking radii) runs until a closure placement turns up or the
+   budget is spent, with a fresh global sample whenever the radius collapses.
+4. Refinement towards small u: points on the segment from the best closure placement to the start
+   (u is convex, so it decreases along it) and Gaussian perturbations at halving radii, in one
+   batch per round; a candidate is accepted when it is closure and has a smaller u.
+
+Candidates are returned best first; ``synthesis.solve`` confirms them with the reference LP.
+"""
+
+import numpy as np
+from scipy.stats import qmc
+
+from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
+
+DEFAULT_SAMPLES = 256
+DEFAULT_ROUNDS = 2
+# Candidate points keep this fraction of sqrt(face area) away from the face's edges, so that a
+# fingertip is not placed on an edge (where the face normal is undefined).
+INSET_FRACTION = 0.02
+# Chunk sizes of stage 2 (then doubling): a first small chunk keeps easy problems fast.
+FIRST_CHUNK = 64
+# Points on the segment from the best placement to the start, per refinement round.
+SEGMENT_POINTS = 16
+# Gaussian perturbations per refinement round, and their first radius as a fraction of the
+# distance from the best placement to the start.
+LOCAL_POINTS = 16
+LOCAL_RADIUS_FRACTION = 0.25
+# Margin-guided search: elite size, children per elite, first radius (fraction of sqrt(area)),
+# and the radius (same unit) below which a fresh global sample is drawn.
+ELITE = 8
+CHILDREN = 8
+CLIMB_RADIUS = 0.25
+CLIMB_RADIUS_MIN = 1e-3
+# Halton draws per wanted sample are bounded by this many rounds of rejection.
+SAMPLE_ROUNDS = 8
+
+
+def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):
+    """
+    Return up to ``count`` quasi-random points inside a face polygon, in its lam frame.
+
+    Parameters
+    ----------
+    face : PlanarFace
+    count : int
+    rng : numpy.random.Generator
+        Seeds the scrambled Halton sequence.
+    inset_fraction : float
+        Points keep ``inset_fraction * sqrt(face.area)`` from the edges (0 when that leaves none).
+
+    Returns
+    -------
+    (n, 2) float
+        n <= count points (mesh units, face frame), at least the clipped centroid.
+
+    """
+    outer = np.asarray(face.loops_2d[0], dtype=float)
+    low, high = outer.min(axis=0), outer.max(axis=0)
+    box = float(np.prod(np.maximum(high - low, 1e-300)))
+    draw = int(np.ceil(count * min(box / max(face.area, 1e-300), 1e4) * 1.5)) + 8
+    sampler = qmc.Halton(d=2, scramble=True, rng=rng)
+    for inset in (inset_fraction * np.sqrt(face.area), 0.0):
+        found = []
+        for _ in range(SAMPLE_ROUNDS):
+            points = qmc.scale(sampler.random(draw), low, high)
+            found.append(points[face.contains(points, inset)])
+            if sum(len(f) for f in found) >= count:
+                break
+        points = np.concatenate(found)[:count]
+        if len(points):
+            return points
+    return face.clip(face.lam(face.centroid))[None, :]
+
+
+def global_candidates(ctx, samples):
+    """
+    Return joint candidates (P, 2k) sorted by u, with their u (P,).
+
+    Per finger: ``samples`` Halton points, its centroid and its start coordinates; for k > 1,
+    ``samples`` seeded random combinations plus the all-centroid and all-start combinations.
+    """
+    fingers, k = ctx.fingers, ctx.k
+    start = fingers.split(ctx.start)
+    centroids = fingers.split(fingers.centroids())
+    per = [np.vstack([face_samples(face, samples, ctx.rng), centroids[i], start[i]])
+           for i, face in enumerate(fingers.faces)]
+    if k == 1:
+        joint = per[0]
+    else:
+        picks = [ctx.rng.integers(len(p), size=samples) for p in per]
+        joint = np.hstack([p[idx] for p, idx in zip(per, picks)])
+        joint = np.vstack([joint, centroids.reshape(1, -1), start.reshape(1, -1)])
+    joint = joint.reshape(-1, 2 * k)
+    joint = joint[fingers.contains(joint)]
+    u = ctx.objective.value(joint)
+    order = np.argsort(u, kind='stable')
+    return joint[order], u[order]
+
+
+class _Tally:
+    """Count batched evaluations and keep every placement found closure (plain bookkeeping)."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.evaluations = 0
+        self.found = []
+
+    def test(self, lam):
+        """Return the batched verdict of ``lam (B, 2k)``; remember the closure ones."""
+        lam = np.asarray(lam, dtype=float).reshape(-1, 2 * self.ctx.k)
+        verdict = self.ctx.batched(lam)
+        self.evaluations += len(lam)
+        self.found.extend(lam[verdict.form_closure])
+        return verdict
+
+    def best(self):
+        """Return the closure placements found, by increasing u, without repeats."""
+        if not self.found:
+            return []
+        lam = np.unique(np.array(self.found), axis=0)
+        order = np.argsort(self.ctx.objective.value(lam), kind='stable')
+        return list(lam[order])
+
+
+def first_closure(tally, pool):
+    """
+    Test ``pool`` (sorted by u) in chunks of growing size; return the index of the first closure.
+
+    Returns
+    -------
+    index : int or None
+        Into ``pool``; None when no candidate is closure or the budget ran out.
+    margins : (P,) float
+        LP margins of the tested candidates (nan where untested).
+
+    """
+    margins = np.full(len(pool), np.nan)
+    begin, size = 0, FIRST_CHUNK
+    while begin < len(pool) and not tally.ctx.expired():
+        verdict = tally.test(pool[begin:begin + size])
+        margins[begin:begin + len(verdict)] = verdict.margin
+        hits = np.flatnonzero(verdict.form_closure)
+        if hits.size:
+            return begin + int(hits[0]), margins
+        begin, size = begin + size, 2 * size
+    return None, margins
+
+
+def _sizes(fingers):
+    """Return sqrt(area) per lam coordinate, (2k,) float (the scale of each finger's moves)."""
+    return np.repeat([np.sqrt(face.area) for face in fingers.faces], 2)
+
+
+def climb(tally, pool, margins):
+    """
+    Search for a closure placement by perturbing the candidates of largest LP margin.
+
+    Returns
+    -------
+    (2k,) float or None
+        A placement the batched test calls closure, or None when the budget ran out.
+
+    """
+    ctx = tally.ctx
+    scale = _sizes(ctx.fingers)
+    tested = np.isfinite(margins)
+    elite, score = pool[tested], margins[tested]
+    radius = CLIMB_RADIUS
+    while not ctx.expired():
+        if radius < CLIMB_RADIUS_MIN or not len(elite):
+            elite, _ = global_candidates(ctx, DEFAULT_SAMPLES)
+            score, radius = np.full(len(elite), -np.inf), CLIMB_RADIUS
+        top = np.argsort(-score, kind='stable')[:ELITE]
+        parents = np.repeat(elite[top], CHILDREN, axis=0)
+        children = parents + radius * scale * ctx.rng.standard_normal(parents.shape)
+        children = children[ctx.fingers.contains(children, 0.0)]
+        if not len(children):
+            radius *= 0.5
+            continue
+        verdict = tally.test(children)
+        if verdict.form_closure.any():
+            return children[np.flatnonzero(verdict.form_closure)[0]]
+        child_score = np.where(np.isnan(verdict.margin), -np.inf, verdict.margin)
+        improved = child_score.max() > score[top].max()
+        elite = np.vstack([elite[top], children])
+        score = np.concatenate([score[top], child_score])
+        radius = radius if improved else 0.5 * radius
+    return None
+
+
+def refine(tally, best, rounds):
+    """
+    Lower u from a closure placement ``best (2k,)``; return the best closure placement found.
+
+    Each round tests, in one batch, points on the segment from ``best`` to the start and
+    Gaussian perturbations of ``best`` (radius halving each round).
+    """
+    ctx = tally.ctx
+    u_best = float(ctx.objective.value(best))
+    radius = LOCAL_RADIUS_FRACTION * float(np.linalg.norm(ctx.start - best))
+    t = np.linspace(0.0, 1.0, SEGMENT_POINTS + 2)[1:-1, None]
+    for _ in range(rounds):
+        if ctx.expired() or radius <= 0.0:
+            break
+        segment = best + t * (ctx.start - best)
+        noise = ctx.rng.standard_normal((LOCAL_POINTS, 2 * ctx.k)) / np.sqrt(2 * ctx.k)
+        batch = np.vstack([segment, best + radius * noise])
+        batch = batch[ctx.fingers.contains(batch) & (ctx.objective.value(batch) < u_best)]
+        if len(batch):
+            verdict = tally.test(batch)
+            good = batch[verdict.form_closure & (verdict.margin > ctx.tol.agreement_band)]
+            if len(good):
+                u = ctx.objective.value(good)
+                best, u_best = good[int(np.argmin(u))], float(u.min())
+        radius *= 0.5
+    return best
+
+
+def default_method(ctx):
+    """
+    Run the default method on a prepared ``synthesis.SearchContext``.
+
+    Options: ``samples`` (joint candidates per global sample, default 256), ``rounds``
+    (refinement rounds, default 2), ``seed``.
+
+    Returns
+    -------
+    synthesis.MethodOutcome
+
+    """
+    if ctx.reference(ctx.start).form_closure:
+        return MethodOutcome((ctx.start,), 0, 1, 'the u-optimal start is form-closure')
+    samples = int(ctx.option('samples', DEFAULT_SAMPLES))
+    rounds = int(ctx.option('rounds', DEFAULT_ROUNDS))
+    tally = _Tally(ctx)
+    pool, _ = global_candidates(ctx, samples)
+    index, margins = first_closure(tally, pool)
+    stage = f'{len(pool)} sampled joint placements'
+    if index is None:
+        reason = None if ctx.expired() else infeasibility(ctx)
+        if reason is not None:
+            return MethodOutcome((), 1, tally.evaluations + 1, stage, reason)
+        found = climb(tally, pool, margins)
+        stage += ', then a margin-guided local search'
+        if found is None:
+            return _outcome(tally, 1, stage + ' until the time budget ran out')
+        best = found
+    else:
+        best = pool[index]
+    refine(tally, best, rounds)
+    return _outcome(tally, 1 + rounds, stage + f', then {rounds} refinement rounds')
+
+
+def _outcome(tally, iterations, stage):
+    searched = (f'default method: the u-optimal start, {stage}; '
+                f'{tally.evaluations + 1} placements tested')
+    return MethodOutcome(tuple(tally.best()[:MAX_CONFIRMATIONS]), iterations,
+                         tally.evaluations + 1, searched)

@@ -1,0 +1,296 @@
+"""
+The plan document layer: grasp_request document -> Problem -> synthesis -> Result -> grasp_result.
+
+Documents are plain dicts defined by ``msg_schemas/grasp_request.schema.json`` and
+``msg_schemas/grasp_result.schema.json``; the command line (``formclosure plan``), the Python API
+(``formclosure_core.plan``) and the ROS node carry the same ones. Positions are in the object frame,
+in mesh units (after ``mesh_scale``); ``normal`` is the OUTWARD surface normal and
+``inward_normal`` the direction a fingertip pushes. ``plan`` never raises for bad input: every
+``errors.FormClosureError`` becomes a result with ``status: "error"`` and ``error: {code,
+message}``, and an unexpected exception becomes code ``internal_error`` (logged with traceback).
+"""
+
+import dataclasses
+import logging
+import time
+
+import numpy as np
+
+from formclosure_core import schemas
+from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
+from formclosure_core.errors import UnknownFace
+from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
+from formclosure_core.problem import Problem, unit_vector
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+LOGGER = logging.getLogger(__name__)
+
+UNITS = 'mesh units (after mesh_scale); object frame'
+# Request fields that a caller (the ROS node's parameters) may give defaults for.
+DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s')
+BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
+                    'objective': 'centroid', 'time_budget_s': 1.0}
+MAX_TIME_BUDGET_S = 600.0
+
+
+def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
+    """
+    Plan the free fingers of a grasp request (document in, document out).
+
+    Parameters
+    ----------
+    document : dict
+        A ``grasp_request`` document.
+    mesh_loader : callable, optional
+        ``(path: str, scale: float) -> ObjectModel``; default ``object_model.load_object``. The
+        ROS node passes a cache that enforces allowed folders and size limits.
+    defaults : dict, optional
+        Defaults for the fields in ``DEFAULT_FIELDS``; the request's own fields override them.
+    tol : Tolerances
+
+    Returns
+    -------
+    dict
+        A ``grasp_result`` document (``status`` ok, no_solution, infeasible or error).
+
+    Examples
+    --------
+    >>> plan({'request_id': 'r1'})['error']['code']
+    'invalid_request'
+
+    """
+    start = time.perf_counter()
+    request_id, frame_id = _echo(document)
+    timings = {}
+    try:
+        request = merged_request(document, defaults)
+        obj = _load(request, mesh_loader, tol, timings)
+        problem = problem_from_request(request, obj, tol)
+        from formclosure_core.synthesis import solve
+        result = solve(problem, tol)
+        answer = result_document(result, problem)
+        answer['timings'].update(timings)
+    except FormClosureError as exc:
+        answer = error_result(request_id, exc.code, exc.message, frame_id)
+    except Exception as exc:  # noqa: BLE001 - every request is answered, never a traceback
+        LOGGER.exception('internal error planning request %r', request_id)
+        answer = error_result(request_id, 'internal_error', f'{type(exc).__name__}: {exc}',
+                              frame_id)
+    answer['timings']['total_s'] = time.perf_counter() - start
+    return answer
+
+
+def plan_text(text, **kw):
+    """
+    Parse a JSON text (NaN and Infinity rejected) and plan it; see ``plan``.
+
+    Malformed JSON, or JSON that is not an object, is answered with code ``invalid_request`` and
+    ``request_id`` ``''``.
+    """
+    try:
+        document = schemas.parse_json(text)
+    except FormClosureError as exc:
+        return error_result('', exc.code, exc.message)
+    return plan(document, **kw)
+
+
+def error_result(request_id, code, message, frame_id=None):
+    """Return a ``grasp_result`` document with ``status: "error"`` and ``error: {code, message}``."""
+    answer = {'request_id': request_id, 'status': 'error', 'form_closure': False,
+              'message': message, 'contacts': [], 'warnings': [],
+              'timings': {'total_s': 0.0}, 'error': {'code': code, 'message': message}}
+    if frame_id is not None:
+        answer['frame_id'] = frame_id
+    return answer
+
+
+def _echo(document):
+    """Return (request_id, frame_id) to echo, as far as they can be read."""
+    if not isinstance(document, dict):
+        return '', None
+    request_id = document.get('request_id')
+    frame_id = document.get('frame_id')
+    return (request_id if isinstance(request_id, str) else '',
+            frame_id if isinstance(frame_id, str) else None)
+
+
+def merged_request(document, defaults=None):
+    """
+    Return the request with defaults filled in, validated against ``grasp_request``.
+
+    Raises
+    ------
+    InvalidDocument
+        When the document (or a default) violates the schema.
+    InvalidParameter
+        When ``defaults`` names a field outside ``DEFAULT_FIELDS``.
+
+    """
+    schemas.validate(document, 'grasp_request')
+    extra = sorted(set(defaults or {}) - set(DEFAULT_FIELDS))
+    if extra:
+        raise InvalidParameter(f'defaults may only set {DEFAULT_FIELDS}, got {extra}')
+    request = {**BUILTIN_DEFAULTS, **(defaults or {}), **document}
+    schemas.validate(request, 'grasp_request')
+    check_parameters(request)
+    return request
+
+
+def check_parameters(request):
+    """
+    Check the numeric ranges of a request (before any mesh is loaded).
+
+    Raises
+    ------
+    InvalidParameter
+        mu < 0, cone_edges outside [3, 64], no or more than 4 free fingers, a time budget outside
+        (0, 600] s.
+
+    """
+    mu, m = float(request['friction_coefficient']), request['cone_edges']
+    if not mu >= 0.0:
+        raise InvalidParameter(f'friction_coefficient must be >= 0, got {mu}')
+    if not 3 <= m <= MAX_CONE_EDGES:
+        raise InvalidParameter(f'cone_edges must be in [3, {MAX_CONE_EDGES}], got {m}')
+    count = len(request['free_faces'])
+    if not 1 <= count <= MAX_FREE_FINGERS:
+        raise InvalidParameter(f'free_faces must list 1 to {MAX_FREE_FINGERS} free fingers, '
+                               f'got {count}')
+    budget = float(request['time_budget_s'])
+    if not 0.0 < budget <= MAX_TIME_BUDGET_S:
+        raise InvalidParameter(f'time_budget_s must be in (0, {MAX_TIME_BUDGET_S:g}], '
+                               f'got {budget}')
+
+
+def _load(request, mesh_loader, tol, timings):
+    """Load the object, apply the centre-of-mass override; record ``load_s``."""
+    start = time.perf_counter()
+    scale = float(request.get('mesh_scale', 1.0))
+    if mesh_loader is None:
+        from formclosure_core.object_model import load_object
+
+        def mesh_loader(path, scale):
+            return load_object(path, scale, tol=tol)
+    obj = mesh_loader(request['mesh_path'], scale)
+    if 'center_of_mass' in request:
+        com = frozen_array(request['center_of_mass'], (3,), 'center_of_mass')
+        obj = dataclasses.replace(obj, center_of_mass=com)
+    timings['load_s'] = time.perf_counter() - start
+    return obj
+
+
+def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
+    """
+    Turn a validated request (defaults filled in) and its object into a ``Problem``.
+
+    Raises
+    ------
+    UnknownFace, AmbiguousFace
+        A face index or selector that names no face, or several.
+    ContactOffSurface
+        A fixed contact farther from the surface (or from its given face) than the tolerance.
+    InvalidParameter
+        mu < 0, cone_edges out of range, 0 or more than 4 free fingers, a non-unit normal, a
+        time budget out of (0, 600] s.
+
+    """
+    check_parameters(request)
+    fixed = tuple(fixed_contact(obj, entry, i, tol)
+                  for i, entry in enumerate(request.get('fixed_contacts', [])))
+    return Problem(obj=obj, fixed_contacts=fixed, free_faces=free_faces(obj, request, tol),
+                   mu=request['friction_coefficient'], m=request['cone_edges'],
+                   method=request['method'], objective=request['objective'],
+                   time_budget_s=request['time_budget_s'], options=request.get('options', {}),
+                   request_id=request['request_id'], frame_id=request.get('frame_id'))
+
+
+def free_faces(obj, request, tol=DEFAULT_TOLERANCES):
+    """Return the PlanarFace of every ``free_faces`` entry (index or {normal, point} selector)."""
+    faces = []
+    for i, entry in enumerate(request['free_faces']):
+        if isinstance(entry, dict):
+            entry = {'normal': unit_vector(entry['normal'], f'free_faces[{i}] normal', tol),
+                     'point': frozen_array(entry['point'], (3,), f'free_faces[{i}] point')}
+        else:
+            _check_index(obj, entry, f'free_faces[{i}]')
+        faces.append(obj.select_face(entry))
+    return tuple(faces)
+
+
+def _check_index(obj, index, what):
+    if not 0 <= int(index) < len(obj.faces):
+        raise UnknownFace(f'{what}: face {index} does not exist (the mesh has '
+                          f'{len(obj.faces)} planar faces, 0..{len(obj.faces) - 1})')
+
+
+def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES):
+    """
+    Return the ``Contact`` of a ``fixed_contacts`` entry.
+
+    The face is the given one, or the one nearest to the position; the position must lie within
+    ``tol.on_surface_distance * L`` of that face. The normal is the given outward one (checked
+    unit) or the face's; the first tangent is the face's lambda1 axis.
+    """
+    position = frozen_array(entry['position'], (3,), f'fixed_contacts[{i}] position')
+    limit = tol.on_surface_distance * obj.characteristic_length
+    if 'face' in entry:
+        _check_index(obj, entry['face'], f'fixed_contacts[{i}] face')
+        face = obj.faces[int(entry['face'])]
+        distance = float(np.linalg.norm(face.point(face.clip(face.lam(position))) - position))
+    else:
+        _, distances, indices = obj.closest_point(position[None, :])
+        face, distance = obj.faces[int(indices[0])], float(distances[0])
+    if distance > limit:
+        raise ContactOffSurface(
+            f'fixed_contacts[{i}] at {position.tolist()} is {distance:.6g} from '
+            f'{"face " + str(face.index) if "face" in entry else "the surface"} '
+            f'(tolerance {limit:.6g} mesh units)')
+    normal = face.normal
+    if 'normal' in entry:
+        normal = unit_vector(entry['normal'], f'fixed_contacts[{i}] normal', tol)
+    return Contact(position=position, inward_normal=-np.asarray(normal), face=face.index,
+                   lam=face.lam(position), first_tangent=face.axes[0])
+
+
+def _contact_entry(contact, role, finger):
+    return {'role': role, 'finger': finger, 'face': int(contact.face),
+            'position': contact.position.tolist(), 'normal': contact.normal.tolist(),
+            'inward_normal': contact.inward_normal.tolist(),
+            'lambda1_axis': contact.first_tangent.tolist(), 'lambda': contact.lam.tolist()}
+
+
+def result_document(result, problem):
+    """
+    Return the ``grasp_result`` document of a synthesis ``Result``.
+
+    Parameters
+    ----------
+    result : Result
+    problem : Problem
+        The problem solved (for the echoed fields, units and parameters).
+
+    Returns
+    -------
+    dict
+
+    """
+    obj = problem.obj
+    answer = {
+        'request_id': problem.request_id, 'status': result.status.value,
+        'form_closure': result.form_closure, 'message': result.message, 'units': UNITS,
+        'center_of_mass': np.asarray(obj.center_of_mass, dtype=float).tolist(),
+        'characteristic_length': float(obj.characteristic_length),
+        'friction_coefficient': problem.mu, 'cone_edges': problem.m,
+        'contacts': [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i)
+                     for i, c in enumerate(result.contacts)],
+        'search': {'method': result.search.method, 'iterations': result.search.iterations,
+                   'closure_evaluations': result.search.closure_evaluations,
+                   'searched': result.search.searched},
+        'timings': dict(result.timings),
+        'warnings': list(obj.warnings) + list(result.warnings),
+    }
+    if problem.frame_id is not None:
+        answer['frame_id'] = problem.frame_id
+    if result.quality is not None:
+        answer['quality'] = dataclasses.asdict(result.quality)
+    return answer

@@ -1,0 +1,327 @@
+"""
+The typed grasp-synthesis problem and its result.
+
+Data forms: every vector is a read-only ``(3,)`` float array in the object frame, mesh units (after
+``mesh_scale``); a contact's ``lam`` is a read-only ``(2,)`` float array, the position in its face's
+frame (origin at a face vertex, axes ``face.axes[0]`` and ``face.axes[1]``, mesh units). Contacts
+carry the INWARD normal (the direction the fingertip pushes, the friction cone's axis); documents
+carry the outward one. Arrays are converted, checked (shape, finite, unit) and frozen once, at
+construction: a ``Problem`` or ``Result`` that exists is well formed.
+"""
+
+from dataclasses import dataclass, field
+import enum
+import math
+import types
+from typing import Any, Mapping, Optional, Tuple
+
+import numpy as np
+
+from formclosure_core.errors import InvalidParameter
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+METHODS = ('default', 'search', 'potential')
+OBJECTIVES = ('centroid', 'com_projection')
+MAX_FREE_FINGERS = 4
+MAX_CONE_EDGES = 64
+
+
+class Status(enum.Enum):
+    """Outcome of a synthesis; the values are the documents' words."""
+
+    OK = 'ok'
+    NO_SOLUTION = 'no_solution'
+    INFEASIBLE = 'infeasible'
+    ERROR = 'error'
+
+
+def frozen_array(values, shape, what):
+    """
+    Return ``values`` as a read-only float array of ``shape``; raise if it has another or NaN.
+
+    Raises
+    ------
+    InvalidParameter
+        When the shape differs or an entry is not finite.
+
+    """
+    array = np.array(values, dtype=float)
+    if array.shape != tuple(shape) or not np.all(np.isfinite(array)):
+        raise InvalidParameter(f'{what} must be finite with shape {tuple(shape)}, got {values!r}')
+    array.setflags(write=False)
+    return array
+
+
+def unit_vector(values, what, tol=DEFAULT_TOLERANCES):
+    """
+    Return ``values`` normalized, read-only, after checking that its norm is 1 within tolerance.
+
+    Raises
+    ------
+    InvalidParameter
+        When not a finite 3-vector or when ``abs(norm - 1) > tol.unit_normal``.
+
+    """
+    array = frozen_array(values, (3,), what)
+    norm = float(np.linalg.norm(array))
+    if abs(norm - 1.0) > tol.unit_normal:
+        raise InvalidParameter(f'{what} must be a unit vector (norm {norm:.6g})')
+    return frozen_array(array / norm, (3,), what)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """
+    One fingertip contact.
+
+    Attributes
+    ----------
+    position : (3,) float
+        Contact point, object frame, mesh units.
+    inward_normal : (3,) float
+        Unit, pointing into the object: the direction the fingertip pushes.
+    face : int or None
+        Planar face index of the object (None for a contact given without a mesh face).
+    lam : (2,) float or None
+        Position in the face's frame, mesh units.
+    first_tangent : (3,) float
+        Unit, perpendicular to ``inward_normal``: the friction pyramid's first edge direction (the
+        face's lambda1 axis, so the answer is invariant under rigid motions) and the contact
+        pose's x axis. Re-orthogonalized against the normal at construction.
+
+    Raises
+    ------
+    InvalidParameter
+        When an array is malformed, the normal is not unit (``DEFAULT_TOLERANCES.unit_normal``) or
+        the tangent is parallel to the normal.
+
+    """
+
+    position: np.ndarray
+    inward_normal: np.ndarray
+    face: Optional[int]
+    lam: Optional[np.ndarray]
+    first_tangent: np.ndarray
+
+    def __post_init__(self):
+        """Convert, check and freeze the arrays."""
+        set_ = object.__setattr__
+        set_(self, 'position', frozen_array(self.position, (3,), 'contact position'))
+        normal = unit_vector(self.inward_normal, 'contact inward_normal')
+        set_(self, 'inward_normal', normal)
+        if self.face is not None:
+            set_(self, 'face', int(self.face))
+        if self.lam is not None:
+            set_(self, 'lam', frozen_array(self.lam, (2,), 'contact lambda'))
+        tangent = frozen_array(self.first_tangent, (3,), 'contact first_tangent')
+        tangent = tangent - float(tangent @ normal) * normal
+        norm = float(np.linalg.norm(tangent))
+        if norm <= DEFAULT_TOLERANCES.unit_normal:
+            raise InvalidParameter('contact first_tangent is parallel to its normal')
+        set_(self, 'first_tangent', frozen_array(tangent / norm, (3,), 'contact first_tangent'))
+
+    @property
+    def normal(self):
+        """Return the outward unit normal ``-inward_normal``, (3,) float."""
+        return -self.inward_normal
+
+
+def _finite_number(value, what):
+    number = float(value)
+    if not math.isfinite(number):
+        raise InvalidParameter(f'{what} must be a finite number, got {value!r}')
+    return number
+
+
+@dataclass(frozen=True)
+class Problem:
+    """
+    A grasp-synthesis problem: place one finger on each free face so that the grasp is closure.
+
+    Attributes
+    ----------
+    obj : ObjectModel
+        The object (mesh, planar faces, centre of mass, characteristic length L).
+    fixed_contacts : tuple of Contact
+        Fingertips already placed, in request order.
+    free_faces : tuple of PlanarFace
+        One face per free finger (1 to ``MAX_FREE_FINGERS``), in request order; may repeat.
+    mu : float
+        Coulomb friction coefficient, >= 0.
+    m : int
+        Pyramid edges per contact, 3 <= m <= ``MAX_CONE_EDGES``.
+    method : str
+        One of ``METHODS``.
+    objective : str
+        One of ``OBJECTIVES``.
+    time_budget_s : float
+        Seconds of search, > 0.
+    options : Mapping
+        Method parameters (read-only), see ``msg_schemas/grasp_request.schema.json``.
+    request_id : str
+    frame_id : str or None
+
+    Raises
+    ------
+    InvalidParameter
+        mu < 0 or not finite, m out of range, no or too many free fingers, unknown method or
+        objective, a non-positive time budget.
+
+    """
+
+    obj: Any
+    fixed_contacts: Tuple[Contact, ...]
+    free_faces: Tuple[Any, ...]
+    mu: float
+    m: int
+    method: str = 'default'
+    objective: str = 'centroid'
+    time_budget_s: float = 1.0
+    options: Mapping[str, Any] = field(default_factory=dict)
+    request_id: str = ''
+    frame_id: Optional[str] = None
+
+    def __post_init__(self):
+        """Check the parameters and freeze the containers."""
+        set_ = object.__setattr__
+        set_(self, 'fixed_contacts', tuple(self.fixed_contacts))
+        set_(self, 'free_faces', tuple(self.free_faces))
+        set_(self, 'options', types.MappingProxyType(dict(self.options)))
+        set_(self, 'mu', _finite_number(self.mu, 'friction_coefficient'))
+        set_(self, 'time_budget_s', _finite_number(self.time_budget_s, 'time_budget_s'))
+        if self.mu < 0.0:
+            raise InvalidParameter(f'friction_coefficient must be >= 0, got {self.mu}')
+        if int(self.m) != self.m or not 3 <= self.m <= MAX_CONE_EDGES:
+            raise InvalidParameter(f'cone_edges must be an integer in [3, {MAX_CONE_EDGES}], '
+                                   f'got {self.m}')
+        set_(self, 'm', int(self.m))
+        if not 1 <= len(self.free_faces) <= MAX_FREE_FINGERS:
+            raise InvalidParameter(f'free_faces must list 1 to {MAX_FREE_FINGERS} free fingers, '
+                                   f'got {len(self.free_faces)}')
+        if self.method not in METHODS:
+            raise InvalidParameter(f'method must be one of {METHODS}, got {self.method!r}')
+        if self.objective not in OBJECTIVES:
+            raise InvalidParameter(f'objective must be one of {OBJECTIVES}, '
+                                   f'got {self.objective!r}')
+        if not self.time_budget_s > 0.0:
+            raise InvalidParameter(f'time_budget_s must be > 0, got {self.time_budget_s}')
+
+    @property
+    def n_free(self):
+        """Return the number of free fingers k."""
+        return len(self.free_faces)
+
+    @property
+    def n_contacts(self):
+        """Return the number of contacts, fixed and free."""
+        return len(self.fixed_contacts) + len(self.free_faces)
+
+
+@dataclass(frozen=True)
+class Quality:
+    """
+    Quality of a form-closure answer.
+
+    Attributes
+    ----------
+    lp_margin : float
+        Reference LP margin t* (dimensionless, > ``tol.closure_margin``).
+    epsilon : float
+        Ferrari-Canny epsilon of the primitive wrenches (torque divided by L).
+    u : float
+        The minimized index (``objective``), mesh units squared.
+    objective : str
+        One of ``OBJECTIVES``.
+    u_centroid : float
+        The centroid index of the answer (equal to ``u`` when the objective is ``centroid``).
+
+    """
+
+    lp_margin: float
+    epsilon: float
+    u: float
+    objective: str
+    u_centroid: float
+
+
+@dataclass(frozen=True)
+class SearchStats:
+    """
+    What a method did.
+
+    Attributes
+    ----------
+    method : str
+        One of ``METHODS``.
+    iterations : int
+        Layers (search), gradient steps (potential) or rounds (default).
+    closure_evaluations : int
+        Candidate placements tested for form-closure (any test).
+    searched : str
+        Human-readable account of what was searched.
+
+    """
+
+    method: str
+    iterations: int = 0
+    closure_evaluations: int = 0
+    searched: str = ''
+
+
+@dataclass(frozen=True)
+class Result:
+    """
+    Outcome of a synthesis.
+
+    Attributes
+    ----------
+    status : Status
+    contacts : tuple of Contact
+        Fixed contacts in request order, then the free fingers in ``free_faces`` order; empty
+        unless ``status`` is ``Status.OK``.
+    quality : Quality or None
+        Present exactly when ``status`` is ``Status.OK``.
+    search : SearchStats
+    message : str
+        Human-readable summary (what was searched, why infeasible, ...).
+    timings : Mapping of str to float
+        Seconds (``time.perf_counter``): at least ``total_s``.
+    warnings : tuple of str
+    fixed_count : int
+        How many of ``contacts`` are fixed (the first ones).
+
+    Raises
+    ------
+    ValueError
+        When status, contacts and quality disagree (e.g. ``ok`` without quality).
+
+    """
+
+    status: Status
+    contacts: Tuple[Contact, ...]
+    quality: Optional[Quality]
+    search: SearchStats
+    message: str
+    timings: Mapping[str, float]
+    warnings: Tuple[str, ...] = ()
+    fixed_count: int = 0
+
+    def __post_init__(self):
+        """Check consistency and freeze the containers."""
+        set_ = object.__setattr__
+        set_(self, 'status', Status(self.status))
+        set_(self, 'contacts', tuple(self.contacts))
+        set_(self, 'warnings', tuple(str(w) for w in self.warnings))
+        set_(self, 'timings', types.MappingProxyType({k: float(v)
+                                                     for k, v in self.timings.items()}))
+        ok = self.status is Status.OK
+        if ok != (self.quality is not None) or ok != bool(self.contacts):
+            raise ValueError(f'a {self.status.value} result must have contacts and quality '
+                             f'exactly when ok')
+        if 'total_s' not in self.timings:
+            raise ValueError('timings must include total_s')
+
+    @property
+    def form_closure(self):
+        """Return True exactly for ``Status.OK`` (confirmed by the reference LP test)."""
+        return self.status is Status.OK

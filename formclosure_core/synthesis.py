@@ -1,0 +1,560 @@
+"""
+Grasp synthesis: place k free fingers on their faces so that the grasp is form-closure.
+
+The joint parameterization (the paper's R^{2n}): the k free fingers are one vector
+``lam = (lam1_1, lam2_1, ..., lam1_k, lam2_k)``, ``(2k,) float`` (or ``(..., 2k)`` for a batch),
+finger i at ``face_i.origin + lam1_i axes_i[0] + lam2_i axes_i[1]`` (object frame, mesh units). The
+free fingers' inward normals, and so their pyramid edges, are constant on a face: only the torque
+rows of their wrench columns change with lam, affinely, ``W(lam) = W0 + sum_j lam_j dW_j``
+(``AffineWrenches``; columns: fixed contacts in order, then free fingers, m each).
+
+The objective u is a convex quadratic ``u(lam) = |J lam + r|^2`` (mesh units squared), either the
+paper's 3.4.1 index (``centroid``: squared distance of the centroid of all contacts from the centre
+of mass) or its section 4 one (``com_projection``: sum over free fingers of the squared distance to
+the centre of mass's projection onto the finger's face plane).
+
+``solve`` dispatches on ``problem.method`` (``method_default``, ``method_search``,
+``method_potential``), then confirms the method's candidates, best first, with the reference LP test
+(``closure_lp.reference_closure``) on a wrench matrix rebuilt from scratch (``wrench.wrench_matrix``):
+nothing is called ``ok`` that this confirmation rejects. Infeasibility is claimed only with a
+proof (``infeasibility``).
+"""
+
+from dataclasses import dataclass, field
+import logging
+import time
+from typing import Any, Optional, Tuple
+
+import numpy as np
+
+from formclosure_core.closure_batched import batched_closure
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.friction import pyramid_edges
+from formclosure_core.problem import Contact, Quality, Result, SearchStats, Status
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import wrench_matrix, wrenches_from_edges
+
+LOGGER = logging.getLogger(__name__)
+
+# Projected-gradient iterations that move the start from the unconstrained minimizer of u into
+# the faces (only the centroid objective with several free fingers needs more than one).
+START_ITERATIONS = 60
+# Candidates confirmed by the reference LP, best first, before giving up on a method's list.
+MAX_CONFIRMATIONS = 8
+
+
+@dataclass(frozen=True)
+class FreeFingers:
+    """
+    The joint parameterization of k free fingers, ``lam (..., 2k) -> positions (..., k, 3)``.
+
+    Attributes
+    ----------
+    faces : tuple of PlanarFace
+    origins : (k, 3) float
+        Face frame origins (object frame, mesh units).
+    axes : (k, 2, 3) float
+        Rows: lambda1 and lambda2 axes of each face (unit, orthogonal).
+    inward_normals : (k, 3) float
+        Unit, into the object.
+
+    """
+
+    faces: Tuple[Any, ...]
+    origins: np.ndarray
+    axes: np.ndarray
+    inward_normals: np.ndarray
+
+    @classmethod
+    def from_faces(cls, faces):
+        """Return the parameterization of fingers on ``faces`` (one per finger)."""
+        origins = np.array([f.origin for f in faces], dtype=float).reshape(-1, 3)
+        axes = np.array([np.asarray(f.axes)[:2] for f in faces], dtype=float).reshape(-1, 2, 3)
+        inward = np.array([f.inward_normal for f in faces], dtype=float).reshape(-1, 3)
+        for array in (origins, axes, inward):
+            array.setflags(write=False)
+        return cls(tuple(faces), origins, axes, inward)
+
+    @property
+    def k(self):
+        """Return the number of free fingers."""
+        return len(self.faces)
+
+    @property
+    def first_tangents(self):
+        """Return each finger's first pyramid tangent (its face's lambda1 axis), (k, 3) float."""
+        return self.axes[:, 0]
+
+    def split(self, lam):
+        """Return ``lam (..., 2k)`` as per-finger coordinates ``(..., k, 2)``."""
+        lam = np.asarray(lam, dtype=float)
+        return lam.reshape(lam.shape[:-1] + (self.k, 2))
+
+    def positions(self, lam):
+        """Return the finger positions ``(..., k, 3)`` (object frame) of ``lam (..., 2k)``."""
+        per = self.split(lam)
+        return self.origins + np.einsum('...ka,kad->...kd', per, self.axes)
+
+    def positions_reference(self, lam):
+        """Return the positions of one ``lam (2k,)`` through ``PlanarFace.point`` (plain path)."""
+        per = self.split(lam)
+        return np.array([face.point(per[i]) for i, face in enumerate(self.faces)])
+
+    def contains(self, lam, margin=0.0):
+        """Return whether every finger lies in its face polygon (``margin`` inset), (...,) bool."""
+        per = self.split(lam)
+        inside = [np.asarray(face.contains(per[..., i, :], margin), dtype=bool)
+                  for i, face in enumerate(self.faces)]
+        return np.logical_and.reduce(inside)
+
+    def clip(self, lam):
+        """Return ``lam`` with every finger moved into its face polygon, (..., 2k) float."""
+        per = self.split(lam).copy()
+        for i, face in enumerate(self.faces):
+            per[..., i, :] = face.clip(per[..., i, :])
+        return per.reshape(np.shape(lam))
+
+    def centroids(self):
+        """Return the lam of every face's centroid, (2k,) float."""
+        return np.concatenate([face.lam(face.centroid) for face in self.faces])
+
+
+@dataclass(frozen=True)
+class AffineWrenches:
+    """
+    The wrench matrix as an affine function of lam: ``W(lam) = base + sum_j lam_j slopes[j]``.
+
+    Attributes
+    ----------
+    base : (6, N) float
+        W at lam = 0 (torque divided by L); N = (fixed + k) m, fixed columns first.
+    slopes : (2k, 6, N) float
+        d W / d lam_j: zero except the torque rows of finger j // 2's m columns.
+
+    """
+
+    base: np.ndarray
+    slopes: np.ndarray
+
+    def at(self, lam):
+        """Return W(lam), ``(..., 6, N)`` for ``lam (..., 2k)``."""
+        lam = np.asarray(lam, dtype=float)
+        return self.base + np.tensordot(lam, self.slopes, axes=([-1], [0]))
+
+    @property
+    def forces(self):
+        """Return the force rows (constant in lam), (3, N) float."""
+        return self.base[:3]
+
+
+def fixed_arrays(problem):
+    """Return the fixed contacts' (positions, inward normals, first tangents), each (n, 3)."""
+    contacts = problem.fixed_contacts
+    positions = np.array([c.position for c in contacts], dtype=float).reshape(-1, 3)
+    normals = np.array([c.inward_normal for c in contacts], dtype=float).reshape(-1, 3)
+    tangents = np.array([c.first_tangent for c in contacts], dtype=float).reshape(-1, 3)
+    return positions, normals, tangents
+
+
+def affine_wrenches(problem, fingers):
+    """
+    Return the ``AffineWrenches`` of a problem's grasp.
+
+    Parameters
+    ----------
+    problem : Problem
+    fingers : FreeFingers
+
+    Returns
+    -------
+    AffineWrenches
+
+    """
+    obj = problem.obj
+    center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
+    positions, normals, tangents = fixed_arrays(problem)
+    fixed = wrench_matrix(positions, normals, problem.mu, problem.m, center, length, tangents)
+    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
+    free = wrenches_from_edges(fingers.origins, edges, center, length)
+    base = np.concatenate([fixed.reshape(6, -1), free], axis=1)
+    slopes = np.zeros((2 * fingers.k,) + base.shape)
+    offset = fixed.reshape(6, -1).shape[1]
+    for i in range(fingers.k):
+        columns = slice(offset + i * problem.m, offset + (i + 1) * problem.m)
+        for a in range(2):
+            slopes[2 * i + a, 3:, columns] = np.cross(fingers.axes[i, a], edges[i]).T / length
+    return AffineWrenches(base, slopes)
+
+
+def grasp_wrenches(problem, fingers, lam):
+    """Return W of the grasp with the free fingers at ``lam (2k,)``, rebuilt from scratch."""
+    obj = problem.obj
+    positions, normals, tangents = fixed_arrays(problem)
+    positions = np.vstack([positions, fingers.positions_reference(lam)])
+    normals = np.vstack([normals, fingers.inward_normals])
+    tangents = np.vstack([tangents, fingers.first_tangents])
+    return wrench_matrix(positions, normals, problem.mu, problem.m,
+                         np.asarray(obj.center_of_mass, float), obj.characteristic_length,
+                         tangents)
+
+
+@dataclass(frozen=True)
+class Objective:
+    """
+    The index u as a quadratic in lam: ``u(lam) = |lam @ jacobian.T + offset|^2``.
+
+    Attributes
+    ----------
+    name : str
+        ``centroid`` or ``com_projection``.
+    jacobian : (r, 2k) float
+    offset : (r,) float
+        Mesh units; u is in mesh units squared.
+
+    """
+
+    name: str
+    jacobian: np.ndarray
+    offset: np.ndarray
+
+    def residual(self, lam):
+        """Return ``lam @ J.T + offset``, (..., r) float."""
+        return np.asarray(lam, dtype=float) @ self.jacobian.T + self.offset
+
+    def value(self, lam):
+        """Return u(lam), (...,) float."""
+        return np.sum(self.residual(lam) ** 2, axis=-1)
+
+    def gradient(self, lam):
+        """Return du/dlam, (..., 2k) float."""
+        return 2.0 * self.residual(lam) @ self.jacobian
+
+
+def com_projections(center, fingers):
+    """Return the centre of mass projected onto each free finger's face plane, (k, 3) float."""
+    n = fingers.inward_normals
+    depth = np.sum((np.asarray(center, float) - fingers.origins) * n, axis=1)
+    return np.asarray(center, float) - depth[:, None] * n
+
+
+def objective_of(problem, fingers):
+    """
+    Return the problem's ``Objective``.
+
+    ``centroid``: u = |(sum of fixed positions + sum of free positions) / n - c|^2 with n all
+    contacts. ``com_projection``: u = sum_i |p_i(lam) - proj_i(c)|^2 over the free fingers.
+    """
+    center = np.asarray(problem.obj.center_of_mass, dtype=float)
+    k = fingers.k
+    if problem.objective == 'centroid':
+        n = problem.n_contacts
+        positions, _, _ = fixed_arrays(problem)
+        jacobian = fingers.axes.reshape(2 * k, 3).T / n
+        offset = (positions.sum(axis=0) + fingers.origins.sum(axis=0)) / n - center
+    else:
+        jacobian = np.zeros((3 * k, 2 * k))
+        for i in range(k):
+            jacobian[3 * i:3 * i + 3, 2 * i:2 * i + 2] = fingers.axes[i].T
+        offset = (fingers.origins - com_projections(center, fingers)).reshape(-1)
+    return Objective(problem.objective, jacobian, offset)
+
+
+def objective_reference(problem, fingers, lam):
+    """Return u at ``lam (2k,)`` through ``quality``'s index functions (plain path)."""
+    from formclosure_core.quality import centroid_index, com_projection_index
+    center = np.asarray(problem.obj.center_of_mass, dtype=float)
+    free = fingers.positions_reference(lam)
+    if problem.objective == 'centroid':
+        positions, _, _ = fixed_arrays(problem)
+        return float(centroid_index(np.vstack([positions, free]), center))
+    return float(com_projection_index(free, com_projections(center, fingers)))
+
+
+def start_point(objective, fingers, iterations=START_ITERATIONS):
+    """
+    Return the lam minimizing u with every finger in its face (the paper's Algorithm 2 step 1).
+
+    The unconstrained minimizer nearest to the face centroids (least-norm step), clipped into the
+    faces, then projected-gradient steps (step 1 / (2 |J|^2), clipping after each) where clipping
+    broke optimality; the best iterate is returned. Exact for ``com_projection`` on convex faces
+    (u separates into per-finger squared distances in the plane), where no step is taken; the
+    steps stop at the first one that does not lower u.
+
+    Returns
+    -------
+    (2k,) float
+
+    """
+    center = fingers.centroids()
+    free = center - np.linalg.pinv(objective.jacobian) @ objective.residual(center)
+    lam = fingers.clip(free)
+    best, best_u = lam, float(objective.value(lam))
+    norm = float(np.linalg.norm(objective.jacobian, 2)) ** 2
+    if norm <= 0.0 or objective.name == 'com_projection' or np.array_equal(lam, free):
+        return best  # separable (clipping is exact per finger) or already inside
+    for _ in range(iterations):
+        lam = fingers.clip(lam - objective.gradient(lam) / (2.0 * norm))
+        value = float(objective.value(lam))
+        if not value < best_u:
+            break
+        best, best_u = lam, value
+    return best
+
+
+@dataclass(frozen=True)
+class SearchContext:
+    """
+    Everything a method needs, prepared once per problem.
+
+    Attributes
+    ----------
+    problem : Problem
+    tol : Tolerances
+    fingers : FreeFingers
+    wrenches : AffineWrenches
+    objective : Objective
+    start : (2k,) float
+        The u-optimal start inside the faces.
+    deadline : float
+        ``time.perf_counter()`` value at which the search stops.
+    rng : numpy.random.Generator
+        Seeded by ``options['seed']`` (default 0).
+    cache : dict
+        Reference verdicts by lam (filled by ``reference``), and the infeasibility proof.
+
+    """
+
+    problem: Any
+    tol: Any
+    fingers: FreeFingers
+    wrenches: AffineWrenches
+    objective: Objective
+    start: np.ndarray
+    deadline: float
+    rng: np.random.Generator
+    cache: dict = field(default_factory=dict)
+
+    def expired(self):
+        """Return whether the time budget is spent."""
+        return time.perf_counter() >= self.deadline
+
+    def option(self, name, default):
+        """Return ``problem.options[name]``, or ``default``."""
+        return self.problem.options.get(name, default)
+
+    def batched(self, lam):
+        """Return the batched closure verdict of candidates ``lam (B, 2k)``."""
+        return batched_closure(self.wrenches.at(np.asarray(lam, float).reshape(-1, 2 * self.k)),
+                               self.tol)
+
+    def reference(self, lam):
+        """Return the reference LP verdict at ``lam (2k,)`` (rebuilt W; cached)."""
+        lam = np.asarray(lam, dtype=float)
+        key = ('reference', lam.tobytes())
+        if key not in self.cache:
+            W = grasp_wrenches(self.problem, self.fingers, lam)
+            self.cache[key] = reference_closure(W, self.tol)
+        return self.cache[key]
+
+    @property
+    def k(self):
+        """Return the number of free fingers."""
+        return self.fingers.k
+
+
+@dataclass(frozen=True)
+class MethodOutcome:
+    """
+    What a method returns to ``solve``.
+
+    Attributes
+    ----------
+    candidates : tuple of (2k,) float
+        Placements the method's own test calls form-closure, best (smallest u) first.
+    iterations : int
+    evaluations : int
+        Closure tests run by the method.
+    searched : str
+        What was searched (for the result's message).
+    infeasible : str or None
+        A proof that no placement exists, when the method found one.
+
+    """
+
+    candidates: Tuple[np.ndarray, ...]
+    iterations: int
+    evaluations: int
+    searched: str
+    infeasible: Optional[str] = None
+
+
+def prepare(problem, tol=DEFAULT_TOLERANCES, start_time=None):
+    """Return the ``SearchContext`` of a problem (deadline from ``start_time`` + budget)."""
+    start_time = time.perf_counter() if start_time is None else start_time
+    fingers = FreeFingers.from_faces(problem.free_faces)
+    objective = objective_of(problem, fingers)
+    seed = int(problem.options.get('seed', 0))
+    return SearchContext(problem, tol, fingers, affine_wrenches(problem, fingers), objective,
+                         start_point(objective, fingers), start_time + problem.time_budget_s,
+                         np.random.default_rng(seed))
+
+
+def relaxed_wrenches(problem, fingers):
+    """
+    Return the wrenches of the fixed contacts plus every free finger at every vertex of its face.
+
+    A point of a face is a convex combination of the face's outer-loop vertices and the torque is
+    linear in the point, so each free finger's wrench columns, wherever it goes on its face, are
+    non-negative combinations of these columns: if they do not positively span R^6, no placement
+    does (a proof of infeasibility).
+
+    Returns
+    -------
+    (6, N') float
+
+    """
+    obj = problem.obj
+    center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
+    positions, normals, tangents = fixed_arrays(problem)
+    blocks = [wrench_matrix(positions, normals, problem.mu, problem.m, center, length,
+                            tangents).reshape(6, -1)]
+    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
+    for i, face in enumerate(fingers.faces):
+        corners = np.asarray(face.loops_3d[0], dtype=float)
+        repeated = np.broadcast_to(edges[i], (len(corners),) + edges[i].shape)
+        blocks.append(wrenches_from_edges(corners, repeated, center, length))
+    return np.concatenate(blocks, axis=1)
+
+
+def infeasibility(ctx):
+    """
+    Return a proof that no placement of the free fingers is form-closure, or None.
+
+    Two proofs, cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2 exit: the contact
+    forces (constant in lam) leave E+ or E- empty at some force coordinate, so they cannot
+    positively span R^3; (2) the vertex relaxation (``relaxed_wrenches``) has rank below 6 or a
+    reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning).
+    """
+    if 'infeasible' in ctx.cache:
+        return ctx.cache['infeasible']
+    from formclosure_core.reduction import reduce_forces
+    reduction = ctx.cache.get('reduction') or reduce_forces(ctx.wrenches.forces, ctx.tol)
+    ctx.cache['reduction'] = reduction
+    reason = None
+    if reduction.status != 'ok':
+        reason = ('the contact forces cannot positively span R^3 wherever the free fingers go '
+                  f'(the paper\'s Algorithm 1 step-2 exit: {reduction.reason})')
+    else:
+        verdict = reference_closure(relaxed_wrenches(ctx.problem, ctx.fingers), ctx.tol)
+        if verdict.rank < 6:
+            reason = (f'the wrenches span only a rank-{verdict.rank} subspace wherever the free '
+                      'fingers go (even with each finger at every vertex of its face at once)')
+        elif verdict.margin < -ctx.tol.agreement_band:
+            reason = ('no form-closure even with each free finger at every vertex of its face at '
+                      f'once (reference LP margin {verdict.margin:.3g} < 0)')
+    ctx.cache['infeasible'] = reason
+    return reason
+
+
+def _run_method(ctx):
+    """Dispatch on ``problem.method``; return its ``MethodOutcome``."""
+    if ctx.problem.method == 'search':
+        from formclosure_core.method_search import search
+        return search(ctx)
+    if ctx.problem.method == 'potential':
+        from formclosure_core.method_potential import potential
+        return potential(ctx)
+    from formclosure_core.method_default import default_method
+    return default_method(ctx)
+
+
+def confirm(ctx, candidates):
+    """
+    Return the first candidate the reference LP confirms, with its verdict, or (None, None).
+
+    Candidates outside the face polygons are never confirmed. At most ``MAX_CONFIRMATIONS``
+    reference tests are run.
+    """
+    tried = 0
+    for lam in candidates:
+        lam = np.asarray(lam, dtype=float)
+        if not bool(ctx.fingers.contains(lam)):
+            continue
+        verdict = ctx.reference(lam)
+        if verdict.form_closure:
+            return lam, verdict
+        tried += 1
+        if tried >= MAX_CONFIRMATIONS:
+            break
+    return None, None
+
+
+def free_contacts(fingers, lam):
+    """Return the free fingers at ``lam (2k,)`` as ``Contact`` objects, in finger order."""
+    per = fingers.split(lam)
+    positions = fingers.positions_reference(lam)
+    return tuple(Contact(position=positions[i], inward_normal=fingers.inward_normals[i],
+                         face=face.index, lam=per[i], first_tangent=fingers.first_tangents[i])
+                 for i, face in enumerate(fingers.faces))
+
+
+def quality_of(ctx, lam, verdict):
+    """Return the ``Quality`` of a confirmed placement."""
+    from formclosure_core.quality import centroid_index, epsilon_quality
+    problem = ctx.problem
+    W = grasp_wrenches(problem, ctx.fingers, lam)
+    positions, _, _ = fixed_arrays(problem)
+    everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
+    center = np.asarray(problem.obj.center_of_mass, dtype=float)
+    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon_quality(W, ctx.tol)),
+                   u=objective_reference(problem, ctx.fingers, lam), objective=problem.objective,
+                   u_centroid=float(centroid_index(everything, center)))
+
+
+def solve(problem, tol=DEFAULT_TOLERANCES):
+    """
+    Find a form-closure placement of the free fingers.
+
+    Parameters
+    ----------
+    problem : Problem
+    tol : Tolerances
+
+    Returns
+    -------
+    Result
+        ``ok`` only when the reference LP test confirms the placement; ``infeasible`` only with a
+        proof (see ``infeasibility``); otherwise ``no_solution`` with what was searched.
+
+    """
+    start = time.perf_counter()
+    ctx = prepare(problem, tol, start)
+    outcome = _run_method(ctx)
+    solved = time.perf_counter()
+    lam, verdict = (None, None) if outcome.infeasible else confirm(ctx, outcome.candidates)
+    verified = time.perf_counter()
+    stats = SearchStats(problem.method, outcome.iterations, outcome.evaluations,
+                        outcome.searched)
+    timings = {'solve_s': solved - start, 'verify_s': verified - solved}
+    if lam is not None:
+        quality = quality_of(ctx, lam, verdict)
+        timings['total_s'] = time.perf_counter() - start
+        return Result(Status.OK, problem.fixed_contacts + free_contacts(ctx.fingers, lam),
+                      quality, stats, _ok_message(outcome, quality), timings, (),
+                      len(problem.fixed_contacts))
+    reason = outcome.infeasible or infeasibility(ctx)
+    timings['total_s'] = time.perf_counter() - start
+    if reason is not None:
+        return Result(Status.INFEASIBLE, (), None, stats, f'infeasible: {reason}', timings, (),
+                      len(problem.fixed_contacts))
+    message = f'no form-closure placement found: {outcome.searched}'
+    if outcome.candidates:
+        message += (f'; {len(outcome.candidates)} candidate(s) passed the method\'s test but '
+                    'not the reference LP confirmation')
+    return Result(Status.NO_SOLUTION, (), None, stats, message, timings, (),
+                  len(problem.fixed_contacts))
+
+
+def _ok_message(outcome, quality):
+    return (f'form-closure placement found and confirmed by the reference LP (margin '
+            f'{quality.lp_margin:.3g}, u {quality.u:.4g}); {outcome.searched}')

@@ -24,7 +24,9 @@ import time
 from typing import Optional
 
 from formclosure_core.errors import FormClosureError
+from formclosure_core.mesh_cache import MeshCache
 from formclosure_core.schemas import parse_json
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
 from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
                                         SPEC_BY_NAME, SPECS)
@@ -59,6 +61,7 @@ MARKER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
                         history=HistoryPolicy.KEEP_LAST, depth=1)
 MARKER_SIZE_FRACTION = 0.04  # contact sphere diameter / characteristic length L (RViz only)
+MESH_CACHE_ENTRIES = 16      # object models kept (LRU)
 STOP_TIMEOUT_S = 5.0         # how long destroy_node waits for the request being solved
 
 _KIND_TO_TYPE = {'double': ParameterType.PARAMETER_DOUBLE,
@@ -82,13 +85,12 @@ def default_planner():
     return plan
 
 
-def default_cache_factory(settings, tol=None):
-    """Return a ``formclosure_core.mesh_cache.MeshCache`` honouring the settings' limits."""
-    from formclosure_core.mesh_cache import MeshCache
-    from formclosure_core.tolerances import DEFAULT_TOLERANCES
-    return MeshCache(max_entries=16, allowed_dirs=list(settings.allowed_mesh_dirs),
+def default_cache_factory(settings, tol=DEFAULT_TOLERANCES):
+    """Return a ``MeshCache`` (LRU, real path + size + mtime keys) with the settings' limits."""
+    return MeshCache(max_entries=MESH_CACHE_ENTRIES,
+                     allowed_dirs=list(settings.allowed_mesh_dirs),
                      max_bytes=settings.max_mesh_bytes, max_faces=settings.max_mesh_faces,
-                     tol=tol or DEFAULT_TOLERANCES)
+                     tol=tol)
 
 
 def descriptor(spec):
@@ -338,10 +340,12 @@ def marker_geometry(result, document, cache):
 
 
 def _face_triangles(model, result):
-    if model is None or not hasattr(model, 'face_triangles'):
+    """Return ``{face index: (k, 3, 3) float}`` of the faces holding free contacts."""
+    if model is None:
         return None
     faces = {c['face'] for c in result.get('contacts') or [] if c.get('role') == 'free'}
-    return {f: model.face_triangles(f) for f in faces}
+    triangles = model.mesh.triangles
+    return {f: triangles[model.faces[f].triangles] for f in faces if 0 <= f < len(model.faces)}
 
 
 def _raise_keyboard_interrupt(signum, frame):

@@ -329,7 +329,9 @@ def test_node_defaults_feed_the_planner(harness_factory):
     request = solvable_request('mu-default')
     del request['friction_coefficient']
     result, *_ = harness.answer(request)
-    assert result['status'] != 'ok'  # 4 frictionless contacts are never form-closure
+    validate(result, 'grasp_result')
+    # 4 frictionless contacts are never form-closure (at least 7 are needed in 3-D)
+    assert result['status'] in ('no_solution', 'infeasible'), result
     assert result.get('friction_coefficient', 0.0) == 0.0
 
 

@@ -1,5 +1,5 @@
 """
-The public document API: ``check`` (is this grasp form-closure?) and ``faces`` (list a mesh's faces).
+The public document API: ``check`` (is this grasp form-closure?) and ``list_faces`` (list a mesh's faces).
 
 Both take and return plain dicts, the same documents the command line prints and the ROS node
 carries (``msg_schemas/``). Bad input is answered with an error document
@@ -73,7 +73,7 @@ def check(document, tol=DEFAULT_TOLERANCES):
     return _answer(lambda d: _check(d, tol), document)
 
 
-def faces(mesh_path, mesh_scale=1.0, tol=DEFAULT_TOLERANCES):
+def list_faces(mesh_path, mesh_scale=1.0, tol=DEFAULT_TOLERANCES):
     """Return the ``faces_result`` document of a mesh file, or an error document."""
     return _answer(lambda d: _faces(d, tol), {'mesh_path': mesh_path, 'mesh_scale': mesh_scale})
 
@@ -154,7 +154,7 @@ def _check(document, tol):
 def _contact_entry(contact, position):
     return {
         'position': position.tolist(), 'normal': contact['normal'].tolist(),
-        'inward_normal': (-contact['normal']).tolist(), 'face': contact['face'],
+        'inward_normal': (0.0 - contact['normal']).tolist(), 'face': contact['face'],
         'distance_to_surface': contact['distance'],
     }
 

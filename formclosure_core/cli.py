@@ -57,7 +57,7 @@ def _fmt(vector):
 
 
 def _command_faces(args):
-    document = api.faces(args.mesh, args.scale)
+    document = api.list_faces(args.mesh, args.scale)
     if 'error' in document or args.json:
         _print(document)
     else:

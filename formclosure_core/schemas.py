@@ -32,8 +32,8 @@ def schema_dir():
     """
     here = Path(__file__).resolve()
     candidates = [here.parents[1] / 'msg_schemas']
-    # colcon / pip: <prefix>/lib/pythonX.Y/site-packages/formclosure_core/schemas.py
-    candidates.append(here.parents[4] / 'share' / PACKAGE / 'msg_schemas')
+    if len(here.parents) > 4:  # colcon / pip: <prefix>/lib/pythonX.Y/site-packages/<pkg>/
+        candidates.append(here.parents[4] / 'share' / PACKAGE / 'msg_schemas')
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'msg_schemas')
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:

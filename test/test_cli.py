@@ -1,0 +1,77 @@
+"""Specification of the ``formclosure`` command line (documents on stdout, exit codes, no tracebacks)."""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+from formclosure_core import schemas
+from formclosure_core.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run_cli(capsys, *argv):
+    status = main(list(argv))
+    out, err = capsys.readouterr()
+    assert 'Traceback' not in err
+    return status, out
+
+
+def test_cli_check_example_prints_closure(capsys, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    status, out = run_cli(capsys, 'check', 'examples/check_cube.json')
+    document = json.loads(out)
+    schemas.validate(document, 'check_result')
+    assert status == 0 and document['form_closure'] is True
+
+
+def test_cli_faces_table_lists_six_cube_faces(capsys):
+    status, out = run_cli(capsys, 'faces', str(ROOT / 'examples' / 'cube.obj'))
+    assert status == 0
+    rows = [line for line in out.splitlines() if line.strip()[:1].isdigit()]
+    assert len(rows) == 6 and 'watertight=True' in out
+
+
+def test_cli_faces_json_valid_document(capsys):
+    status, out = run_cli(capsys, 'faces', str(ROOT / 'examples' / 'tetrahedron.off'), '--json')
+    document = json.loads(out)
+    schemas.validate(document, 'faces_result')
+    assert status == 0 and len(document['faces']) == 4
+
+
+@pytest.mark.parametrize('text, code', [
+    ('{"contacts": [', 'invalid_request'),
+    ('{"contacts": [{"position": [NaN, 0, 0]}]}', 'invalid_request'),
+    ('[1, 2]', 'invalid_request'),
+    ('{"contacts": [{"position": [0, 0]}]}', 'invalid_request'),
+])
+def test_cli_check_bad_document_error_exit_2(capsys, tmp_path, text, code):
+    path = tmp_path / 'doc.json'
+    path.write_text(text)
+    status, out = run_cli(capsys, 'check', str(path))
+    document = json.loads(out)
+    schemas.validate(document, 'error')
+    assert status == 2 and document['error']['code'] == code
+
+
+def test_cli_check_missing_file_error_exit_2(capsys, tmp_path):
+    status, out = run_cli(capsys, 'check', str(tmp_path / 'absent.json'))
+    assert status == 2 and json.loads(out)['error']['code'] == 'invalid_request'
+
+
+def test_cli_faces_garbage_mesh_error_exit_2(capsys, tmp_path):
+    path = tmp_path / 'garbage.stl'
+    path.write_bytes(b'\x00\x01 not a mesh at all')
+    status, out = run_cli(capsys, 'faces', str(path))
+    assert status == 2 and json.loads(out)['error']['code'] == 'mesh_error'
+
+
+def test_cli_console_script_runs_as_module():
+    completed = subprocess.run([sys.executable, '-m', 'formclosure_core', 'check', '-'],
+                               input='{"contacts": []}', capture_output=True, text=True,
+                               timeout=120)
+    assert completed.returncode == 2 and 'Traceback' not in completed.stderr
+    assert json.loads(completed.stdout)['error']['code'] == 'invalid_request'

@@ -167,30 +167,6 @@ def _to_builtin(value):
     raise TypeError(f'{type(value).__name__} is not JSON serializable')
 
 
-def error_result(request_id, code, message, frame_id=None):
-    """
-    Return an error result document (status ``error``), e.g. for ``busy`` or unreadable JSON.
-
-    Parameters
-    ----------
-    request_id : str
-        Echoed; ``''`` when unknown.
-    code : str
-        An error code (``formclosure_core.errors`` classes' ``code``, or ``busy``).
-    message : str
-        Human-readable reason.
-    frame_id : str, optional
-        Echoed when given.
-
-    """
-    doc = {'request_id': request_id, 'status': 'error', 'form_closure': False,
-           'message': message, 'contacts': [], 'timings': {'total_s': 0.0},
-           'warnings': [], 'error': {'code': code, 'message': message}}
-    if frame_id is not None:
-        doc['frame_id'] = frame_id
-    return doc
-
-
 def _color(name):
     r, g, b, a = COLORS[name]
     return ColorRGBA(r=r, g=g, b=b, a=a)

@@ -25,6 +25,7 @@ from typing import Optional
 
 from formclosure_core.errors import FormClosureError
 from formclosure_core.mesh_cache import MeshCache
+from formclosure_core.planning import error_result, plan
 from formclosure_core.schemas import parse_json
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
@@ -77,12 +78,6 @@ class _Request:
 
     document: object
     received: float  # time.perf_counter() when the callback took it
-
-
-def default_planner():
-    """Return ``formclosure_core.planning.plan`` (imported late: the core is optional here)."""
-    from formclosure_core.planning import plan
-    return plan
 
 
 def default_cache_factory(settings, tol=DEFAULT_TOLERANCES):
@@ -151,7 +146,7 @@ class GraspPlannerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         if publish_in not in ('worker', 'executor'):
             raise ValueError("publish_in must be 'worker' or 'executor'")
-        self._planner = planner or default_planner()
+        self._planner = planner or plan
         self._cache_factory = cache_factory or default_cache_factory
         self._settings = None
         self._publish_lock = threading.Lock()
@@ -211,20 +206,20 @@ class GraspPlannerNode(Node):
             self._accept(msg.data, received)
         except Exception as exc:  # noqa: B902 - callbacks never raise
             self.get_logger().error(f'request callback failed: {exc!r}')
-            self._answer(conversions.error_result('', 'internal_error', repr(exc)), received)
+            self._answer(error_result('', 'internal_error', repr(exc)), received)
 
     def _accept(self, text, received):
         try:
             document = parse_json(text)
         except FormClosureError as exc:
-            self._answer(conversions.error_result('', exc.code, exc.message), received)
+            self._answer(error_result('', exc.code, exc.message), received)
             return
         if not self._worker.submit(_Request(document, received)):
             settings = self._settings
             frame = document.get('frame_id') if isinstance(document, dict) else None
             message = (f'busy: {self._worker.max_queue} requests are waiting '
                        f'(max_queue={settings.max_queue}); retry later')
-            doc = conversions.error_result(request_id_of(document), 'busy', message,
+            doc = error_result(request_id_of(document), 'busy', message,
                                            frame if isinstance(frame, str) else None)
             self._answer(doc, received, document)
 
@@ -235,7 +230,7 @@ class GraspPlannerNode(Node):
                                    defaults=settings.planner_defaults())
         except Exception as exc:  # noqa: B902 - the contract says plan never raises; be safe
             self.get_logger().error(f'planner raised: {exc!r}')
-            result = conversions.error_result(request_id_of(request.document),
+            result = error_result(request_id_of(request.document),
                                               'internal_error', f'planner raised: {exc!r}')
         if not result.get('request_id'):
             result['request_id'] = request_id_of(request.document)
@@ -243,7 +238,7 @@ class GraspPlannerNode(Node):
 
     def _solver_failed(self, request, exc):
         self.get_logger().error(f'solver thread: {exc!r}')
-        doc = conversions.error_result(request_id_of(request.document), 'internal_error',
+        doc = error_result(request_id_of(request.document), 'internal_error',
                                        repr(exc))
         self._answer(doc, request.received, request.document)
 
@@ -275,7 +270,7 @@ class GraspPlannerNode(Node):
             messages = self._messages(result, document, settings, cache)
         except Exception as exc:  # noqa: B902 - a conversion bug must still get an answer
             self.get_logger().error(f'conversion failed: {exc!r}')
-            result = conversions.error_result(result.get('request_id', ''), 'internal_error',
+            result = error_result(result.get('request_id', ''), 'internal_error',
                                               f'conversion failed: {exc!r}')
             messages = self._messages(result, None, settings, None)
         self._log(result, received)
@@ -312,7 +307,7 @@ class GraspPlannerNode(Node):
         worker = getattr(self, '_worker', None)
         if worker is not None:
             for request in worker.stop(STOP_TIMEOUT_S):
-                doc = conversions.error_result(request_id_of(request.document), 'busy',
+                doc = error_result(request_id_of(request.document), 'busy',
                                                'busy: the node is shutting down')
                 self._answer(doc, request.received, request.document)
         return super().destroy_node()

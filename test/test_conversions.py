@@ -4,6 +4,7 @@ import json
 import math
 
 from builtin_interfaces.msg import Time
+from formclosure_core.planning import error_result
 from formclosure_core.schemas import parse_json, validate
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
@@ -152,10 +153,9 @@ def test_hand_made_result_valid_against_schema():
 
 
 @pytest.mark.parametrize('code', ['busy', 'invalid_request', 'internal_error'])
-def test_error_result_valid_against_schema(code):
-    doc = conversions.error_result('abc', code, 'why', frame_id='cube')
+def test_result_to_string_error_result_round_trip(code):
+    doc = error_result('abc', code, 'why', frame_id='cube')
     validate(doc, 'grasp_result')
-    assert doc['error'] == {'code': code, 'message': 'why'} and doc['frame_id'] == 'cube'
     assert json.loads(conversions.result_to_string(doc).data) == doc
 
 

@@ -47,6 +47,12 @@ def solvable_request(request_id, mesh=CUBE):
 
 
 def no_solution_request(request_id):
+    """Return the bundled cube example with a budget too short to find its placement."""
+    request = json.loads((EXAMPLES / 'plan_cube.json').read_text())
+    return dict(request, request_id=request_id, mesh_path=str(CUBE), time_budget_s=0.001)
+
+
+def infeasible_request(request_id):
     """Return a request no placement can solve: frictionless, two fingers only."""
     return {'request_id': request_id, 'mesh_path': str(CUBE),
             'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
@@ -204,11 +210,19 @@ def test_node_request_frame_id_overrides_object_frame(harness):
 
 
 def test_node_no_solution_request_flag_false_poses_empty(harness):
-    result, poses, flag, _ = harness.answer(no_solution_request('nosol-1'))
+    result, poses, flag, markers = harness.answer(no_solution_request('nosol-1'))
     validate(result, 'grasp_result')
-    assert result['status'] in ('no_solution', 'infeasible'), result
+    assert result['status'] == 'no_solution', result
     assert result['form_closure'] is False and flag.data is False
     assert poses.poses == []
+    assert [m.action for m in markers.markers] == [Marker.DELETEALL]
+
+
+def test_node_infeasible_request_flag_false_poses_empty(harness):
+    result, poses, flag, _ = harness.answer(infeasible_request('infeasible-1'))
+    validate(result, 'grasp_result')
+    assert result['status'] == 'infeasible', result
+    assert flag.data is False and poses.poses == []
 
 
 def test_node_malformed_json_invalid_request_empty_id(harness):
@@ -278,7 +292,7 @@ def test_node_burst_beyond_queue_every_request_answered(harness_factory):
 
 def test_node_late_subscriber_gets_last_result(harness):
     harness.answer(solvable_request('early-1'))
-    harness.answer(no_solution_request('early-2'))
+    harness.answer(infeasible_request('early-2'))
     late = []
     event = threading.Event()
 

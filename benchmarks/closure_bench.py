@@ -1,0 +1,171 @@
+"""
+Benchmark the form-closure tests against each other on the same grasps.
+
+Grasps: 4 contacts x 8 pyramid edges (N = 32), contacts at random points of random faces of a box
+and of a random convex polyhedron (half each), mu uniform in [0.3, 1.0], so that a good fraction
+is form-closure. Methods, all on the same wrench matrices:
+
+- batched: ``closure_batched.batched_closure`` on the whole stack in one call;
+- lp: ``closure_lp.reference_closure`` (scipy HiGHS), one call per grasp;
+- hull: ``quality.hull_closure`` (scipy Qhull), one call per grasp;
+- paper: ``closure_paper.paper_closure`` (the paper's reduction), one call per grasp, when that
+  module exists.
+
+Each method runs once on a few grasps (warm-up), then ``--repeats`` times on all of them; the
+median wall time (``time.perf_counter``) gives tests per second. Prints the rates, their ratios
+to the LP, the agreement counts against the LP, and last a machine-readable line
+``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>``.
+
+Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--seed S]``.
+"""
+
+import argparse
+import importlib
+import time
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from formclosure_core.closure_batched import batched_closure
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.quality import hull_closure
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import wrench_matrix
+
+CONTACTS = 4
+EDGES = 8
+MU_RANGE = (0.3, 1.0)
+WARMUP_GRASPS = 10
+BOX_HALF_EXTENTS = np.array([1.0, 0.6, 0.4])
+POLYHEDRON_POINTS = 14
+
+
+def parse_args(argv=None):
+    """Return the command-line options."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--grasps', type=int, default=2000, help='number of grasps (B)')
+    parser.add_argument('--seed', type=int, default=20240607, help='random seed')
+    parser.add_argument('--repeats', type=int, default=3, help='timed repeats per method')
+    return parser.parse_args(argv)
+
+
+def box_vertices():
+    """Return the 8 vertices (8, 3) of a box centred at the origin."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    return signs * BOX_HALF_EXTENTS
+
+
+def random_grasps(rng, vertices, count):
+    """
+    Return wrench matrices (count, 6, 32) of random grasps on the convex hull of ``vertices``.
+
+    Each contact picks a hull triangle with probability proportional to its area and a uniform
+    point in it; its inward normal is minus the facet's outward normal. Centre of mass: the mean
+    vertex; L: the largest vertex distance from it.
+    """
+    hull = ConvexHull(vertices)
+    tri = vertices[hull.simplices]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    pick = rng.choice(len(tri), size=(count, CONTACTS), p=area / area.sum())
+    u = rng.random((count, CONTACTS, 2))
+    u = np.where(u.sum(axis=-1, keepdims=True) > 1.0, 1.0 - u, u)
+    t = tri[pick]
+    positions = (t[..., 0, :] + u[..., :1] * (t[..., 1, :] - t[..., 0, :])
+                 + u[..., 1:] * (t[..., 2, :] - t[..., 0, :]))
+    normals = -hull.equations[pick, :3]
+    center = vertices.mean(axis=0)
+    length = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    mus = rng.uniform(*MU_RANGE, size=count)
+    return np.stack([wrench_matrix(p, n, mu, EDGES, center, length)
+                     for p, n, mu in zip(positions, normals, mus)])
+
+
+def sample_grasps(count, seed):
+    """Return (count, 6, 32) wrench matrices, half on a box and half on a random polyhedron."""
+    rng = np.random.default_rng(seed)
+    polyhedron = rng.normal(size=(POLYHEDRON_POINTS, 3)) * BOX_HALF_EXTENTS
+    half = count // 2
+    return np.concatenate([random_grasps(rng, box_vertices(), half),
+                           random_grasps(rng, polyhedron, count - half)])
+
+
+def load_paper_test():
+    """Return ``closure_paper.paper_closure``, or None when that module is not there yet."""
+    try:
+        module = importlib.import_module('formclosure_core.closure_paper')
+    except ImportError:
+        return None
+    return getattr(module, 'paper_closure', None)
+
+
+def as_bool(verdict):
+    """Return the closure verdict of a test's result (an object with form_closure, or a bool)."""
+    return bool(getattr(verdict, 'form_closure', verdict))
+
+
+def per_grasp(test, tol):
+    """Return a function that applies ``test(W, tol)`` to each grasp and returns (B,) bool."""
+    def run(W):
+        return np.array([as_bool(test(w, tol)) for w in W], dtype=bool)
+    return run
+
+
+def timed(run, W, repeats):
+    """Return (median seconds over repeats, last output) after a warm-up on a few grasps."""
+    run(W[:WARMUP_GRASPS])
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = run(W)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), out
+
+
+def agreement_line(name, verdict, ref_verdict, ref_margin, band):
+    """Return a line of agree / disagree counts (outside the band) and the in-band count."""
+    outside = np.abs(ref_margin) > band
+    agree = np.count_nonzero((verdict == ref_verdict) & outside)
+    disagree = np.count_nonzero((verdict != ref_verdict) & outside)
+    return (f'  {name:8s} vs lp: agree {agree}, disagree {disagree} (|t*| > {band:g}), '
+            f'in band {np.count_nonzero(~outside)}')
+
+
+def report_agreement(W, verdicts, tol):
+    """Print the closure count and each method's agreement with the LP."""
+    ref_margin = np.array([reference_closure(w, tol).margin for w in W])
+    print(f'closure by lp: {np.count_nonzero(verdicts["lp"])} of {len(W)}')
+    print('agreement:')
+    for name, verdict in verdicts.items():
+        if name != 'lp':
+            print(agreement_line(name, verdict, verdicts['lp'], ref_margin, tol.agreement_band))
+    print(f'batched not converged: {batched_closure(W, tol).n_unconverged}')
+
+
+def main(argv=None):
+    """Run the benchmark and print its report."""
+    args = parse_args(argv)
+    tol = DEFAULT_TOLERANCES
+    W = sample_grasps(args.grasps, args.seed)
+    print(f'grasps: {len(W)} ({CONTACTS} contacts x {EDGES} edges, N = {W.shape[2]}), '
+          f'seed {args.seed}, repeats {args.repeats}')
+    methods = {'batched': lambda w: batched_closure(w, tol).form_closure,
+               'lp': per_grasp(reference_closure, tol),
+               'hull': per_grasp(hull_closure, tol)}
+    paper = load_paper_test()
+    if paper is not None:
+        methods['paper'] = per_grasp(paper, tol)
+    seconds, verdicts = {}, {}
+    for name, run in methods.items():
+        seconds[name], verdicts[name] = timed(run, W, args.repeats)
+        print(f'{name:8s}: {len(W) / seconds[name]:12.1f} tests/s  (median {seconds[name]:.4f} s)')
+    if paper is None:
+        print('paper: not available')
+    ratio = {name: seconds['lp'] / seconds[name] for name in seconds}
+    print('ratios to lp (tests/s): ' + ', '.join(f'{n} {r:.2f}' for n, r in ratio.items()))
+    report_agreement(W, verdicts, tol)
+    print(f'RESULT batched_vs_lp={ratio["batched"]:.2f} '
+          f'paper_vs_lp={ratio.get("paper", np.nan):.2f}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,569 @@
+"""
+Batched form-closure test: thousands of wrench matrices decided in one call.
+
+Data form: ``W`` is (B, 6, N) float, the batch axis first; each ``W[b]`` is a wrench matrix as in
+``wrench`` (columns w = (f, (p - c) x f / L), dimensionless). Every batch element gets the SAME
+verdict as ``closure_lp.reference_closure``: rank(W) = 6 and the LP margin
+
+    t* = max t  s.t.  W alpha = 0,  sum(alpha) = 1,  alpha_i >= t
+
+exceeds ``tol.closure_margin``. Inside ``tol.agreement_band`` (|t*| small) the two may differ by
+rounding; this test is conservative there.
+
+Why a hand-written interior-point method: scipy's HiGHS solves one LP per call, and its per-call
+overhead (milliseconds) dominates an LP with 7 equality rows. A primal-dual interior-point method
+(Mehrotra predictor-corrector) takes the same short sequence of steps for every element, so numpy
+can run it over the whole batch at once: each iteration is two stacked (B, 6, 6) solves and a few
+(B, 6, N) products. numba is not a dependency; this is pure numpy.
+
+Reformulation (exact, no approximation):
+
+1. A batched SVD gives rank(W) (the rule of ``closure_lp.wrench_rank``) and R, the (B, 6, N)
+   orthonormal rows spanning W's row space (rows of negligible singular values are zeroed).
+   W alpha = 0 iff R alpha = 0, and R is far better conditioned than W.
+2. The LP is feasible iff 1 is not in the row space of R, i.e. iff rank([W; 1^T]) = rank(W) + 1;
+   when it is in it, all wrenches lie on an affine hyperplane off the origin (an open half-space),
+   the LP is infeasible and t* = -inf. This is decided up front.
+3. With alpha = t 1 + s, s >= 0, the sum row gives t = (1 - 1^T s) / N, and the free variable t is
+   eliminated (rather than kept in an augmented (8, 8) system): the LP becomes the standard form
+   ``min 1^T s  s.t.  (R - r 1^T / N) s = -r / N,  s >= 0`` with r = R 1, so t* = (1 - 1^T s*) / N.
+   It is always bounded (t* <= 1/N), and feasible whenever step 2 says so.
+
+Trust, then verify: the converged alpha is projected onto {R alpha = 0, 1^T alpha = 1} and re-checked
+against the original W by the same conditions as ``closure_lp.verify_certificate`` (vectorized).
+An element whose iteration does not converge, or whose certificate fails, is reported with
+``converged`` False and is never called form-closure.
+"""
+
+from dataclasses import dataclass
+import logging
+
+import numpy as np
+
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+LOGGER = logging.getLogger(__name__)
+
+# The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
+# cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of
+# the cut-off; every other element is decided by the SVD, as in ``closure_lp.wrench_rank``.
+RANK_CERTAINTY = 100.0
+
+# Interior-point settings. These are solver internals, not grasp tolerances: the stopping test
+# makes the relative residuals and duality gap far smaller than ``agreement_band`` (1e-5), so the
+# verdict is decided by the LP margin, not by when the iteration stopped.
+IPM_MAX_ITERATIONS = 60
+# Relative primal residual, dual residual and duality gap at which an element stops.
+IPM_STOP = 1e-9
+# An element whose stopping measure has not improved for this many iterations is stopped (near
+# degenerate optima, rounding in the normal equations eventually makes the steps worse).
+IPM_STALL = 4
+# Fraction of the step to the boundary of the positive orthant (keeps iterates interior).
+IPM_STEP_TO_BOUNDARY = 0.995
+
+# A Cholesky pivot that has cancelled to below this fraction of its diagonal entry is treated as
+# zero (about the relative rounding of the entry) ...
+CHOLESKY_PIVOT_FLOOR = 1e-14
+# ... and replaced by this, so the corresponding solution component becomes negligible.
+CHOLESKY_HUGE_PIVOT = 1e128
+
+# The certificate conditions of ``closure_lp.verify_certificate``, with the same constants (that
+# module keeps them inline): alpha may undershoot the margin by this many ``tol.zero`` ...
+CERT_ALPHA_SLACK_ZEROS = 1e3
+# ... sum(alpha) may miss 1 by this ...
+CERT_SUM_SLACK = 1e-6
+# ... and max|W alpha| / max(1, max|W|) may be at most this times the margin.
+CERT_RESIDUAL_PER_MARGIN = 1e-6
+
+
+@dataclass(frozen=True)
+class _IpmOutput:
+    """Per-element results of ``solve_standard_lps``, filled as elements stop."""
+
+    x: np.ndarray
+    measure: np.ndarray
+    iterations: np.ndarray
+
+
+@dataclass(frozen=True)
+class BatchVerdict:
+    """
+    Outcome of the batched test, one entry per batch element.
+
+    Attributes
+    ----------
+    form_closure : (B,) bool
+        True only when rank 6, converged, margin above ``tol.closure_margin`` and the certificate
+        re-checks against W.
+    margin : (B,) float
+        The LP margin t* (dimensionless): ``-inf`` when the LP is infeasible (all wrenches in an
+        open half-space), ``nan`` when the element did not converge.
+    rank : (B,) int
+        Numerical rank of each W (``closure_lp.wrench_rank``'s rule).
+    converged : (B,) bool
+        False when the interior-point method hit its iteration limit, broke down, or produced a
+        closure certificate that failed verification. Such elements are not form-closure.
+
+    """
+
+    form_closure: np.ndarray
+    margin: np.ndarray
+    rank: np.ndarray
+    converged: np.ndarray
+
+    def __len__(self):
+        """Return the batch size B."""
+        return int(self.form_closure.shape[0])
+
+    @property
+    def n_unconverged(self):
+        """Return how many elements did not converge (and were therefore called not closure)."""
+        return int(np.count_nonzero(~self.converged))
+
+
+def _check_batch(W):
+    """Return W as a float (B, 6, N) array, or raise ValueError."""
+    W = np.asarray(W, dtype=float)
+    if W.ndim != 3 or W.shape[1] != 6 or not np.all(np.isfinite(W)):
+        raise ValueError('W must be a finite (B, 6, N) array')
+    return W
+
+
+def _row_space_svd(W, tol):
+    """
+    Return rank(W) and orthonormal rows spanning each W's row space, by a stacked SVD.
+
+    The plain path (LAPACK per matrix); ``_row_space`` uses it where the fast path is unsure.
+
+    Returns
+    -------
+    rank : (B,) int
+        ``closure_lp.wrench_rank``'s rule: singular values above ``tol.rank_relative`` times
+        the largest, and 0 when the largest is at most ``tol.zero``.
+    rows : (B, k, N) float
+        k = min(6, N); rows of singular values at or below the rank cut-off are zero.
+    removed : (B, k) bool
+        Which rows were zeroed.
+
+    """
+    _, sing, vh = np.linalg.svd(W, full_matrices=False)
+    top = sing[:, :1]
+    keep = (sing > tol.rank_relative * top) & (top > tol.zero)
+    rank = np.count_nonzero(keep, axis=1)
+    return rank, vh * keep[..., None], ~keep
+
+
+def _gram_schmidt(W):
+    """
+    Return Q (B, 6, N) with orthonormal rows and lower-triangular T (B, 6, 6) with W = T Q.
+
+    Classical Gram-Schmidt with one re-orthogonalization ("twice is enough": orthonormal to
+    rounding whenever W is numerically of full row rank). Hand-written because it runs over the
+    whole batch in a few dozen numpy steps, where a stacked SVD or QR calls LAPACK once per
+    matrix. Rows that vanish give non-finite entries, which ``_surely_full_rank`` rejects.
+    """
+    batch, k, _ = W.shape
+    basis = []
+    T = np.zeros((batch, k, k))
+    for j in range(k):
+        v = W[:, j].copy()
+        for _ in range(2):
+            for i, q in enumerate(basis):
+                c = np.sum(q * v, axis=1)
+                v -= c[:, None] * q
+                T[:, j, i] += c
+        T[:, j, j] = np.sqrt(np.sum(v * v, axis=1))
+        basis.append(v / T[:, j, j, None])
+    return np.stack(basis, axis=1), T
+
+
+def _surely_full_rank(T, tol):
+    """
+    Return where rank 6 is certain from T = the Gram-Schmidt factor (same singular values as W).
+
+    s_max >= ||T||_F / sqrt(6) and s_min / s_max >= 1 / (||T||_F ||T^-1||_F); rank 6 is certain
+    when the first exceeds ``tol.zero`` and the second exceeds ``RANK_CERTAINTY`` times
+    ``tol.rank_relative``.
+    """
+    batch, k, _ = T.shape
+    inv = np.zeros_like(T)
+    for i in range(k):
+        unit = np.zeros((batch, k))
+        unit[:, i] = 1.0
+        inv[:, i] = (unit - np.einsum('bp,bpj->bj', T[:, i, :i], inv[:, :i])) / T[:, i, i, None]
+    fro = np.linalg.norm(T, axis=(1, 2))
+    fro_inv = np.linalg.norm(inv, axis=(1, 2))
+    return (fro / np.sqrt(k) > tol.zero) & (fro * fro_inv * RANK_CERTAINTY * tol.rank_relative < 1.0)
+
+
+def _row_space(W, tol):
+    """
+    Return rank(W) and orthonormal rows spanning each W's row space (see ``_row_space_svd``).
+
+    Fast path: Gram-Schmidt wherever it proves rank 6; the SVD decides the rest (rank-deficient
+    or nearly so, or N < 6). Both give the same rank and the same row space.
+    """
+    batch, k, n = W.shape
+    if n < k:
+        return _row_space_svd(W, tol)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        rows, T = _gram_schmidt(W)
+        sure = _surely_full_rank(T, tol)
+    rank = np.full(batch, k)
+    removed = np.zeros((batch, k), dtype=bool)
+    if not np.all(sure):
+        unsure = ~sure
+        rank[unsure], rows[unsure], removed[unsure] = _row_space_svd(W[unsure], tol)
+    return rank, rows, removed
+
+
+def _feasible(rows, tol):
+    """
+    Return whether sum(alpha) = 1, R alpha = 0 has a solution (1 not in the row space of R).
+
+    The component of 1 / sqrt(N) orthogonal to the row space is compared with
+    ``tol.rank_relative``: it is (up to a factor sqrt(2)) the smallest singular value of
+    [R; 1^T / sqrt(N)], so this is the rank rule applied to rank([W; 1^T]).
+    """
+    n = rows.shape[-1]
+    ones = np.ones(n)
+    across = rows @ ones
+    outside = ones - np.einsum('bk,bkn->bn', across, rows)
+    return np.linalg.norm(outside, axis=1) / np.sqrt(n) > tol.rank_relative
+
+
+def _standard_form(rows):
+    """
+    Return (A, b) of ``min 1^T s  s.t.  A s = b,  s >= 0`` equivalent to the margin LP.
+
+    Parameters
+    ----------
+    rows : (B, k, N) float
+        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0.
+
+    Returns
+    -------
+    A : (B, k, N) float
+        R - (R 1) 1^T / N (the row-space coordinates of the wrenches minus their mean).
+    b : (B, k) float
+        -(R 1) / N.
+
+    """
+    mean = rows.mean(axis=-1)
+    return rows - mean[..., None], -mean
+
+
+def _cholesky(M):
+    """
+    Return the lower Cholesky factors of a stack of symmetric positive semi-definite matrices.
+
+    Hand-written because numpy's stacked ``linalg.solve``/``cholesky`` call LAPACK once per 6 x 6
+    matrix, and that per-call overhead dominates; this loops over the k(k+1)/2 entries instead,
+    each step a numpy operation over the whole batch (batch axis last, contiguous). A pivot that
+    cancels to below ``CHOLESKY_PIVOT_FLOOR`` of its diagonal entry (a direction the iterate has
+    made singular) is replaced by ``CHOLESKY_HUGE_PIVOT``, which zeroes that component of the
+    solution instead of dividing by rounding noise (the safeguard of LIPSOL and PCx). Never raises.
+
+    Parameters
+    ----------
+    M : (B, k, k) float
+
+    Returns
+    -------
+    (k, k, B) float
+        L with L L^T = M (up to the replaced pivots), batch axis last.
+
+    """
+    k = M.shape[1]
+    M = np.ascontiguousarray(np.moveaxis(M, 0, -1))
+    L = np.zeros_like(M)
+    for j in range(k):
+        pivot = M[j, j] - np.sum(L[j, :j] ** 2, axis=0)
+        small = ~(pivot > CHOLESKY_PIVOT_FLOOR * np.abs(M[j, j]))
+        L[j, j] = np.sqrt(np.where(small, CHOLESKY_HUGE_PIVOT, pivot))
+        for i in range(j + 1, k):
+            L[i, j] = (M[i, j] - np.sum(L[i, :j] * L[j, :j], axis=0)) / L[j, j]
+    return L
+
+
+def _cholesky_solve(L, rhs):
+    """Solve L L^T v = rhs for factors L (k, k, B) from ``_cholesky`` and rhs (B, k)."""
+    k = L.shape[0]
+    v = np.empty((k, rhs.shape[0]))
+    for i in range(k):
+        v[i] = (rhs[:, i] - np.sum(L[i, :i] * v[:i], axis=0)) / L[i, i]
+    for i in reversed(range(k)):
+        v[i] = (v[i] - np.sum(L[i + 1:, i] * v[i + 1:], axis=0)) / L[i, i]
+    return v.T
+
+
+def _normal_matrix(A, d, removed):
+    """Return A diag(d) A^T, with 1 on the diagonal of removed (all-zero) rows, (B, k, k)."""
+    M = np.einsum('bin,bn,bjn->bij', A, d, A, optimize=True)
+    k = A.shape[1]
+    M[:, np.arange(k), np.arange(k)] += removed
+    return M
+
+
+def _starting_point(A, b, removed):
+    """
+    Return Mehrotra's starting point (x, y, z) for ``min 1^T x, A x = b, x >= 0``.
+
+    The least-norm x and least-squares (y, z) are shifted into the positive orthant and then
+    balanced so that the complementarity products are of similar size.
+    """
+    n = A.shape[-1]
+    gram = _cholesky(_normal_matrix(A, np.ones((A.shape[0], n)), removed))
+    x = np.einsum('bkn,bk->bn', A, _cholesky_solve(gram, b))
+    y = _cholesky_solve(gram, A.sum(axis=-1))
+    z = 1.0 - np.einsum('bkn,bk->bn', A, y)
+    x = x + np.maximum(-1.5 * x.min(axis=1), 0.0)[:, None]
+    z = z + np.maximum(-1.5 * z.min(axis=1), 0.0)[:, None]
+    xz = np.sum(x * z, axis=1)
+    x_shift = 0.5 * xz / np.sum(z, axis=1)
+    z_shift = 0.5 * xz / np.sum(x, axis=1)
+    x = x + x_shift[:, None]
+    z = z + z_shift[:, None]
+    # Degenerate data (b = 0 or 1 in the range of A^T) can leave x or z at zero: restart those
+    # coordinates from the uniform point (s = 1/N, the scale of s at alpha = 1/N) and z = 1.
+    x = np.where(x > 0.0, x, 1.0 / n)
+    z = np.where(z > 0.0, z, 1.0)
+    return x, y, z
+
+
+def _newton(A, factor, d, x, z, rp, rd, rc):
+    """
+    Solve the Newton system for (dx, dy, dz) given the Cholesky factor of A diag(d) A^T.
+
+    A dx = rp,  A^T dy + dz = rd,  Z dx + X dz = rc   (d = x / z).
+    """
+    rhs = rp + np.einsum('bkn,bn->bk', A, d * rd - rc / z)
+    dy = _cholesky_solve(factor, rhs)
+    dz = rd - np.einsum('bkn,bk->bn', A, dy)
+    dx = (rc - x * dz) / z
+    return dx, dy, dz
+
+
+def _max_step(v, dv):
+    """Return the largest step in [0, 1] keeping v + step dv >= 0, per row (v > 0)."""
+    steepest = np.min(dv / v, axis=1)
+    return np.where(steepest < -1.0, -1.0 / steepest, 1.0)
+
+
+def _residuals(A, b, x, y, z):
+    """Return primal, dual residuals and the scaled stopping measure (max of three), per row."""
+    rp = b - np.einsum('bkn,bn->bk', A, x)
+    rd = 1.0 - np.einsum('bkn,bk->bn', A, y) - z
+    cx = x.sum(axis=1)
+    gap = np.abs(cx - np.sum(b * y, axis=1)) / (1.0 + np.abs(cx))
+    p = np.linalg.norm(rp, axis=1) / (1.0 + np.linalg.norm(b, axis=1))
+    dual = np.linalg.norm(rd, axis=1) / (1.0 + np.sqrt(x.shape[1]))
+    return rp, rd, np.maximum(np.maximum(p, dual), gap)
+
+
+def _mehrotra_step(A, removed, x, y, z, rp, rd):
+    """Take one predictor-corrector step; return the new (x, y, z)."""
+    d = x / z
+    factor = _cholesky(_normal_matrix(A, d, removed))
+    dxa, _, dza = _newton(A, factor, d, x, z, rp, rd, -x * z)
+    ap, ad = _max_step(x, dxa), _max_step(z, dza)
+    mu = np.mean(x * z, axis=1)
+    mu_aff = np.mean((x + ap[:, None] * dxa) * (z + ad[:, None] * dza), axis=1)
+    sigma = (mu_aff / mu) ** 3
+    rc = (sigma * mu)[:, None] - x * z - dxa * dza
+    dx, dy, dz = _newton(A, factor, d, x, z, rp, rd, rc)
+    ap = IPM_STEP_TO_BOUNDARY * _max_step(x, dx)
+    ad = IPM_STEP_TO_BOUNDARY * _max_step(z, dz)
+    return x + ap[:, None] * dx, y + ad[:, None] * dy, z + ad[:, None] * dz
+
+
+def solve_standard_lps(A, b, removed):
+    """
+    Solve ``min 1^T x  s.t.  A x = b,  x >= 0`` for a stack of LPs by Mehrotra's method.
+
+    Each element stops when its stopping measure (largest of the relative primal residual, dual
+    residual and duality gap) is at most ``IPM_STOP``, or when it has not improved for
+    ``IPM_STALL`` iterations (rounding has taken over), or at ``IPM_MAX_ITERATIONS``. The best
+    iterate seen is returned, and converged tells whether it met ``IPM_STOP``.
+
+    Parameters
+    ----------
+    A : (B, k, N) float
+        Constraint rows; rows flagged in ``removed`` must be all zero (with b zero there).
+    b : (B, k) float
+    removed : (B, k) bool
+
+    Returns
+    -------
+    x : (B, N) float
+        Primal solutions (best iterate).
+    converged : (B,) bool
+    iterations : (B,) int
+        Iterations used per element.
+
+    """
+    batch = A.shape[0]
+    removed = removed.astype(float)
+    out = _IpmOutput(np.full((batch, A.shape[2]), np.nan), np.full(batch, np.inf),
+                     np.zeros(batch, dtype=int))
+    idx = np.arange(batch)
+    x, y, z = _starting_point(A, b, removed)
+    best, stall = np.full(batch, np.inf), np.zeros(batch, dtype=int)
+    for it in range(IPM_MAX_ITERATIONS + 1):
+        rp, rd, measure = _residuals(A, b, x, y, z)
+        improved = measure < best
+        out.x[idx[improved]] = x[improved]
+        best = np.where(improved, measure, best)
+        stall = np.where(improved, 0, stall + 1)
+        stop = (best <= IPM_STOP) | (stall >= IPM_STALL) | (it == IPM_MAX_ITERATIONS)
+        out.measure[idx[stop]], out.iterations[idx[stop]] = best[stop], it
+        if np.all(stop):
+            break
+        if np.any(stop):
+            go = ~stop
+            A, b, removed, x, y, z, rp, rd, idx, best, stall = (
+                v[go] for v in (A, b, removed, x, y, z, rp, rd, idx, best, stall))
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+            x, y, z = _mehrotra_step(A, removed, x, y, z, rp, rd)
+    return out.x, out.measure <= IPM_STOP, out.iterations
+
+
+def _certificate(rows, ones_out, s):
+    """
+    Return alpha = t 1 + s projected onto {R alpha = 0, 1^T alpha = 1}, (B, N) float.
+
+    ``ones_out`` is the component of 1 orthogonal to the row space of R.
+    """
+    n = s.shape[1]
+    alpha = s + ((1.0 - s.sum(axis=1)) / n)[:, None]
+    alpha = alpha - np.einsum('bk,bkn->bn', np.einsum('bkn,bn->bk', rows, alpha), rows)
+    fix = (1.0 - alpha.sum(axis=1)) / np.sum(ones_out, axis=1)
+    return alpha + fix[:, None] * ones_out
+
+
+def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
+    """
+    Re-check closure certificates, vectorized ``closure_lp.verify_certificate``.
+
+    Parameters
+    ----------
+    W : (B, 6, N) float
+    alpha : (B, N) float
+        Weights claimed to satisfy W alpha = 0, sum(alpha) = 1, alpha >= margin.
+    margin : (B,) float
+
+    Returns
+    -------
+    (B,) bool
+        True where margin > ``tol.closure_margin``, min(alpha) >= margin - 1e3 ``tol.zero``,
+        |sum(alpha) - 1| <= 1e-6 and max|W alpha| / max(1, max|W|) <= 1e-6 margin.
+
+    """
+    if W.shape[0] == 0:
+        return np.zeros(0, dtype=bool)
+    scale = np.maximum(1.0, np.max(np.abs(W), axis=(1, 2), initial=0.0))
+    with np.errstate(invalid='ignore'):
+        residual = np.max(np.abs(np.einsum('bdn,bn->bd', W, alpha)), axis=1) / scale
+        return ((margin > tol.closure_margin)
+                & (np.min(alpha, axis=1) >= margin - CERT_ALPHA_SLACK_ZEROS * tol.zero)
+                & (np.abs(np.sum(alpha, axis=1) - 1.0) <= CERT_SUM_SLACK)
+                & (residual <= CERT_RESIDUAL_PER_MARGIN * margin))
+
+
+def _solve_margins(W, rows, removed, feasible):
+    """Return (margin, converged, alpha) for the feasible elements; others get -inf, True."""
+    batch, n = W.shape[0], W.shape[2]
+    margin = np.full(batch, -np.inf)
+    converged = np.ones(batch, dtype=bool)
+    alpha = np.full((batch, n), np.nan)
+    if not np.any(feasible):
+        return margin, converged, alpha
+    rows_f = rows[feasible]
+    A, b = _standard_form(rows_f)
+    s, ok, _ = solve_standard_lps(A, b, removed[feasible])
+    ones_out = 1.0 - np.einsum('bk,bkn->bn', rows_f.sum(axis=2), rows_f)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        alpha_f = _certificate(rows_f, ones_out, s)
+    margin[feasible] = np.where(ok, np.min(alpha_f, axis=1), np.nan)
+    converged[feasible] = ok
+    alpha[feasible] = alpha_f
+    return margin, converged, alpha
+
+
+def batched_closure(W, tol=DEFAULT_TOLERANCES):
+    """
+    Decide form-closure of a stack of wrench matrices at once.
+
+    Parameters
+    ----------
+    W : (B, 6, N) float
+        Wrench matrices (torque divided by L), batch axis first; not modified.
+    tol : Tolerances
+        ``rank_relative``, ``zero``, ``closure_margin``.
+
+    Returns
+    -------
+    BatchVerdict
+        Same verdict as ``closure_lp.reference_closure`` on each element wherever
+        |t*| > ``tol.agreement_band``; conservative (not closure) inside it and wherever the
+        iteration did not converge.
+
+    Raises
+    ------
+    ValueError
+        When W is not a finite (B, 6, N) array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]), np.hstack([np.eye(6)] * 2)])
+    >>> batched_closure(W).form_closure.tolist()
+    [True, False]
+
+    """
+    W = _check_batch(W)
+    batch, n = W.shape[0], W.shape[2]
+    if batch == 0 or n == 0:
+        rank = np.zeros(batch, dtype=int)
+        return BatchVerdict(np.zeros(batch, dtype=bool), np.full(batch, -np.inf), rank,
+                            np.ones(batch, dtype=bool))
+    rank, rows, removed = _row_space(W, tol)
+    feasible = _feasible(rows, tol)
+    margin, converged, alpha = _solve_margins(W, rows, removed, feasible)
+    claim = (rank == 6) & converged & (margin > tol.closure_margin)
+    verified = verify_certificates(W, alpha, margin, tol)
+    failed = claim & ~verified
+    converged = converged & ~failed
+    margin = np.where(failed, np.nan, margin)
+    if np.any(~converged):
+        LOGGER.debug('batched_closure: %d of %d elements did not converge (%d failed the '
+                     'certificate check)', np.count_nonzero(~converged), batch,
+                     np.count_nonzero(failed))
+    return BatchVerdict(claim & verified, margin, rank, converged)
+
+
+def reference_batched_closure(W, tol=DEFAULT_TOLERANCES):
+    """
+    Decide form-closure of a stack of wrench matrices by looping over the reference LP.
+
+    The plain path beside ``batched_closure``: one ``closure_lp.reference_closure`` per element.
+    ``converged`` is False where HiGHS reported a numerical failure.
+
+    Parameters
+    ----------
+    W : (B, 6, N) float
+    tol : Tolerances
+
+    Returns
+    -------
+    BatchVerdict
+
+    """
+    W = _check_batch(W)
+    verdicts = [reference_closure(w, tol) for w in W]
+    return BatchVerdict(
+        np.array([v.form_closure for v in verdicts], dtype=bool),
+        np.array([v.margin for v in verdicts], dtype=float),
+        np.array([v.rank for v in verdicts], dtype=int),
+        np.array([v.status != 'numerical_failure' for v in verdicts], dtype=bool))

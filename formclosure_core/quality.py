@@ -1,0 +1,194 @@
+"""
+Grasp quality measures: the Ferrari-Canny epsilon, a convex-hull closure test, the paper's index u.
+
+Data forms: W is a (6, N) float wrench matrix as in ``wrench`` (columns are the primitive wrenches
+of unit-length pyramid edges, w = (f, (p - c) x f / L), dimensionless). Positions and centres are
+(n, 3) / (3,) float in the object frame, mesh units.
+
+The hull-based functions use Qhull through ``scipy.spatial.ConvexHull``. Qhull reports each facet
+as ``normal . x + offset <= 0`` for points inside, with a unit outward normal, so ``-offset`` is
+the signed distance from the origin to the facet's plane (positive when the origin is on the
+inner side). Flat or degenerate hulls make Qhull raise ``QhullError``; here that means "no
+full-dimensional hull", i.e. not form-closure, and never escapes these functions.
+"""
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+WRENCH_DIM = 6
+
+
+def _check_wrenches(W):
+    """Return W as a finite float (6, N) array, or raise ValueError."""
+    W = np.asarray(W, dtype=float)
+    if W.ndim != 2 or W.shape[0] != WRENCH_DIM or not np.all(np.isfinite(W)):
+        raise ValueError('W must be a finite (6, N) array')
+    return W
+
+
+def _facet_distances(W):
+    """
+    Return the signed distances from the origin to the hull's facet planes, or None.
+
+    Parameters
+    ----------
+    W : (6, N) float
+
+    Returns
+    -------
+    (F,) float or None
+        ``-offset`` per facet (positive: origin on the inner side of that facet). None when the
+        hull is not full-dimensional (fewer than 7 columns, or Qhull reports a flat or
+        degenerate input).
+
+    """
+    if W.shape[1] <= WRENCH_DIM:
+        return None
+    try:
+        hull = ConvexHull(W.T)
+    except QhullError:
+        return None
+    return -hull.equations[:, -1]
+
+
+def epsilon_quality(W, tol=DEFAULT_TOLERANCES):
+    """
+    Return the Ferrari-Canny L1 epsilon quality of a grasp.
+
+    The L1 variant: the radius of the largest origin-centred ball inside the convex hull of the
+    primitive wrenches themselves (W's columns: unit-length pyramid edges, torque divided by L),
+    i.e. the wrenches resistible when the contact force magnitudes sum to at most 1. It is the
+    smallest distance from the origin to a facet plane of that hull.
+
+    Parameters
+    ----------
+    W : (6, N) float
+        Wrench matrix (dimensionless).
+    tol : Tolerances
+        Unused by the computation (Qhull applies its own precision); accepted so that every
+        quality function has the same signature.
+
+    Returns
+    -------
+    float
+        Epsilon, dimensionless (force per unit total force; torque per unit total force and L).
+        0.0 when the origin is not strictly inside the hull (not form-closure), including flat
+        hulls, coincident contacts and fewer than 7 columns; never raises for those.
+
+    Raises
+    ------
+    ValueError
+        When W is not a finite (6, N) array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> round(epsilon_quality(np.hstack([np.eye(6), -np.eye(6)])) * np.sqrt(6), 12)
+    1.0
+
+    """
+    distances = _facet_distances(_check_wrenches(W))
+    if distances is None:
+        return 0.0
+    return float(max(0.0, np.min(distances)))
+
+
+def hull_closure(W, tol=DEFAULT_TOLERANCES):
+    """
+    Decide form-closure by the convex hull of the primitive wrenches.
+
+    Form-closure iff the origin is strictly inside the hull: every facet plane lies farther than
+    ``tol.closure_margin`` from the origin on its outer side (every Qhull offset < -margin). The
+    per-grasp baseline for the batched and LP tests.
+
+    Parameters
+    ----------
+    W : (6, N) float
+        Wrench matrix (dimensionless).
+    tol : Tolerances
+        ``closure_margin``, used here as a distance in wrench space.
+
+    Returns
+    -------
+    bool
+        False also when the hull is flat or degenerate (Qhull error) or N < 7.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> hull_closure(np.hstack([np.eye(6), -np.ones((6, 1))])), hull_closure(np.eye(6))
+    (True, False)
+
+    """
+    distances = _facet_distances(_check_wrenches(W))
+    return bool(distances is not None and np.all(distances > tol.closure_margin))
+
+
+def centroid_index(positions, center):
+    """
+    Return the paper's performance index u (its section 3.4.1).
+
+    u is the squared distance between the centroid of the contact points and the centre of mass;
+    smaller is better (the contacts are centred about the centre of mass).
+
+    Parameters
+    ----------
+    positions : (n, 3) float
+        Contact points, object frame, mesh units; n >= 1.
+    center : (3,) float
+        Centre of mass, object frame, mesh units.
+
+    Returns
+    -------
+    float
+        u, in mesh units squared.
+
+    Examples
+    --------
+    >>> centroid_index([[1.0, 0.0, 0.0], [-1.0, 2.0, 0.0]], [0.0, 0.0, 0.0])
+    1.0
+
+    """
+    p = np.asarray(positions, dtype=float)
+    c = np.asarray(center, dtype=float)
+    if p.ndim != 2 or p.shape[0] == 0 or p.shape[1] != 3 or c.shape != (3,):
+        raise ValueError('positions must be (n, 3) with n >= 1 and center (3,)')
+    offset = p.mean(axis=0) - c
+    return float(offset @ offset)
+
+
+def com_projection_index(positions, projections):
+    """
+    Return the objective of the paper's section 4 for the free fingers.
+
+    Sum over the free fingers of the squared distance between each finger's contact point and
+    the projection of the centre of mass onto that finger's face plane: the paper's
+    ``u = (lambda1 - 2)^2 + (lambda2 - 2)^2`` for one finger on a 4 x 4 face whose centre-of-mass
+    projection is at (2, 2) in face coordinates, summed over fingers. 0 when every free finger
+    sits at its projection (the paper's starting point).
+
+    Parameters
+    ----------
+    positions : (k, 3) float
+        Free fingers' contact points, object frame, mesh units.
+    projections : (k, 3) float
+        For each finger, the centre of mass projected onto its face's plane (same frame, units).
+
+    Returns
+    -------
+    float
+        Mesh units squared; 0.0 for k = 0.
+
+    Examples
+    --------
+    >>> com_projection_index([[0.0, 1.0, 2.0]], [[0.0, 2.0, 2.0]])
+    1.0
+
+    """
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    q = np.asarray(projections, dtype=float).reshape(-1, 3)
+    if p.shape != q.shape:
+        raise ValueError('positions and projections must both be (k, 3)')
+    return float(np.sum((p - q) ** 2))

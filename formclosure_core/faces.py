@@ -17,9 +17,9 @@ accepting only triangles that pass the same check. The face's plane is its seed'
 distance and angle guarantees hold by construction.
 
 Ordering (stable indices). Faces are sorted by descending area rounded to
-``tol.coplanar_distance * L**2``, then by centroid x, y, z rounded to ``tol.coplanar_distance * L``, then by smallest
-triangle index. On meshes with distinct face areas or centroids the order does not depend on the
-order of the triangles in the file.
+``tol.coplanar_distance * L**2``, then by centroid x, y, z rounded to
+``tol.coplanar_distance * L``, then by smallest triangle index. On meshes with distinct face areas
+or centroids the order does not depend on the order of the triangles in the file.
 
 Frame (rigid-motion invariant). The outer boundary loop runs counter-clockwise seen from outside;
 collinear boundary vertices are merged into straight edges. lambda1 runs along the longest such
@@ -39,7 +39,7 @@ import math
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.errors import MeshError
 
@@ -455,8 +455,17 @@ def planar_faces(mesh, tol, length):
     normals, areas = triangle_normals(mesh, tol, length)
     tri = np.asarray(mesh.triangles, dtype=float)
     groups = _ordered_groups(labels, areas, tri.mean(axis=1), tol, length)
-    return tuple(_build_face(i, mesh, members, normals, areas, tol, length)
-                 for i, members in enumerate(groups))
+    single = np.array([len(g) == 1 for g in groups], dtype=bool)
+    faces = [None] * len(groups)
+    if single.any():
+        positions = np.flatnonzero(single)
+        members = np.array([groups[i][0] for i in positions], dtype=np.int64)
+        for i, face in zip(positions, triangle_faces(positions, members, mesh, normals, areas,
+                                                     tol, length)):
+            faces[i] = face
+    for i in np.flatnonzero(~single):
+        faces[i] = _build_face(int(i), mesh, groups[i], normals, areas, tol, length)
+    return tuple(faces)
 
 
 def _ordered_groups(labels, areas, centroids, tol, length):
@@ -476,7 +485,7 @@ def _ordered_groups(labels, areas, centroids, tol, length):
 
 
 def _build_face(index, mesh, members, normals, areas, tol, length):
-    """Assemble one PlanarFace from its triangle indices."""
+    """Assemble one PlanarFace from its triangle indices (the plain path for any face)."""
     seed = members[_seed_order(areas[members])[0]]
     normal = normals[seed]
     vertices = np.asarray(mesh.vertices, dtype=float)
@@ -554,13 +563,17 @@ def _classify_loops(loops, vertices, normal):
 
 
 def _corner_mask(points, eps):
-    """Return which loop vertices are corners (not within ``eps`` of their neighbours' chord)."""
-    prev, nxt = np.roll(points, 1, axis=0), np.roll(points, -1, axis=0)
+    """
+    Return which loop vertices are corners (not within ``eps`` of their neighbours' chord).
+
+    ``points`` is ``(..., q, 3)``: one loop, or a batch of loops of equal length.
+    """
+    prev, nxt = np.roll(points, 1, axis=-2), np.roll(points, -1, axis=-2)
     chord = nxt - prev
-    length = np.linalg.norm(chord, axis=1)
+    length = np.linalg.norm(chord, axis=-1)
     rel = points - prev
-    t = np.einsum('ij,ij->i', rel, chord) / np.where(length > 0.0, length ** 2, 1.0)
-    off = np.linalg.norm(rel - t[:, None] * chord, axis=1)
+    t = np.einsum('...ij,...ij->...i', rel, chord) / np.where(length > 0.0, length ** 2, 1.0)
+    off = np.linalg.norm(rel - t[..., None] * chord, axis=-1)
     straight = (length > 0.0) & (off <= eps) & (t > 0.0) & (t < 1.0)
     return ~straight
 
@@ -596,11 +609,71 @@ def hull_constraints(points_2d):
     h : (e,) float
 
     """
-    hull = ConvexHull(points_2d)
-    ring = points_2d[hull.vertices]  # counter-clockwise for 2-D input
+    if len(points_2d) == 3:  # a triangle is its own hull (and Qhull refuses thin ones)
+        ring = np.asarray(points_2d, dtype=float)
+    else:
+        try:
+            ring = points_2d[ConvexHull(points_2d).vertices]  # counter-clockwise in 2-D
+        except QhullError:  # nearly collinear outline: joggled input, exact points kept
+            ring = points_2d[ConvexHull(points_2d, qhull_options='QJ').vertices]
     if _signed_area(ring) < 0.0:
         ring = ring[::-1]
     ring = np.roll(ring, -int(np.argmin(np.linalg.norm(ring, axis=1))), axis=0)
     d = np.roll(ring, -1, axis=0) - ring
     G = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
     return G, np.einsum('ij,ij->i', G, ring)
+
+
+def triangle_faces(indices, members, mesh, normals, areas, tol, length):
+    """
+    Build single-triangle faces in one vectorized pass (fast path of ``_build_face``).
+
+    Dense meshes of curved objects are mostly single-triangle faces, where the per-face plain path
+    costs about a millisecond each. Triangles thinner than the corner tolerance go through the
+    plain path, to keep one rule.
+
+    Parameters
+    ----------
+    indices : (k,) int
+        Face indices to give.
+    members : (k,) int
+        The triangle of each face.
+
+    Returns
+    -------
+    list of PlanarFace
+
+    """
+    tris = np.asarray(mesh.faces, dtype=np.int64)[members]
+    start = np.argmin(tris, axis=1)  # boundary_loops starts a loop at its lowest vertex
+    loops = np.take_along_axis(tris, (start[:, None] + np.arange(3)) % 3, axis=1)
+    points = np.asarray(mesh.vertices, dtype=float)[loops]
+    n = normals[members]
+    eps = tol.coplanar_distance * length
+    direction = np.roll(points, -1, axis=1) - points
+    direction -= np.einsum('kij,kj->ki', direction, n)[..., None] * n[:, None, :]
+    lengths = np.linalg.norm(direction, axis=-1)
+    tied = lengths >= lengths.max(axis=1, keepdims=True) - eps
+    k = np.argmin(np.where(tied, loops, np.iinfo(np.int64).max), axis=1)
+    rows = np.arange(len(members))
+    axis1 = direction[rows, k] / lengths[rows, k][:, None]
+    axes = np.stack([axis1, np.cross(n, axis1), n], axis=1)
+    origin = points[rows, k]
+    lam = np.einsum('kqj,kaj->kqa', points - origin[:, None, :], axes[:, :2])
+    ring = np.roll(lam, 0, axis=1)[rows[:, None], (k[:, None] + np.arange(3)) % 3]
+    d = np.roll(ring, -1, axis=1) - ring
+    G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / np.linalg.norm(d, axis=-1)[..., None]
+    h = np.einsum('kij,kij->ki', G, ring)
+    thin = ~_corner_mask(points, eps).all(axis=1)
+    out = []
+    for r in range(len(members)):
+        if thin[r]:
+            out.append(_build_face(int(indices[r]), mesh, members[r:r + 1], normals, areas, tol,
+                                   length))
+            continue
+        out.append(PlanarFace(index=int(indices[r]), normal=n[r], origin=origin[r], axes=axes[r],
+                              area=float(areas[members[r]]), centroid=points[r].mean(axis=0),
+                              triangles=members[r:r + 1], loops_3d=(points[r],),
+                              loops_2d=(lam[r],), is_convex=True, G=G[r], h=h[r],
+                              loop_vertices=(loops[r],)))
+    return out

@@ -115,6 +115,9 @@ def read_mesh(path, scale=1.0, max_faces=None):
                         f'supported: {", ".join(SUPPORTED_SUFFIXES)}')
     try:
         scene = trimesh.load_scene(path, process=False)
+    except ImportError as exc:  # e.g. text that is not UTF-8: trimesh's encoding guesser
+        raise MeshError(f'cannot read mesh file {path!r}: trimesh needs the optional package '
+                        f'{exc.name!r} for this file (is it a valid {suffix} file?)') from exc
     except Exception as exc:  # trimesh's parsers raise many types on bad bytes
         raise MeshError(f'cannot read mesh file {path!r}: {type(exc).__name__}: {exc}') from exc
     vertices, faces = _scene_arrays(scene, path)

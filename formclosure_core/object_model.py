@@ -128,7 +128,8 @@ class ObjectModel:
         face_index : (n,) int
             Planar face of the nearest point. Where several faces are within
             ``tol.coplanar_distance * L`` of the nearest distance (a point nearest to an edge
-            between faces), the lowest face index wins.
+            between faces), the lowest face index wins; the returned point may then lie on the
+            neighbouring face, within that tolerance of the chosen one.
 
         """
         points = _as_points(points)
@@ -152,11 +153,8 @@ class ObjectModel:
         dist = np.linalg.norm(feet - points[:, None, :], axis=-1)
         best = dist.min(axis=1, keepdims=True)
         near = dist <= best + self.tol.coplanar_distance * self.characteristic_length
-        faces = np.where(near, self.triangle_face[None, :], np.iinfo(np.int64).max)
-        face = faces.min(axis=1)
-        # among the triangles of the winning face, the nearest one gives the point
-        pick = np.argmin(np.where(self.triangle_face[None, :] == face[:, None], dist, np.inf),
-                         axis=1)
+        face = np.where(near, self.triangle_face[None, :], np.iinfo(np.int64).max).min(axis=1)
+        pick = np.argmin(dist, axis=1)
         rows = np.arange(n)
         return feet[rows, pick], dist[rows, pick], face
 

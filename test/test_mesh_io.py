@@ -1,0 +1,259 @@
+"""Tests of mesh loading and cleaning (formclosure_core.mesh_io)."""
+
+from pathlib import Path
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+import trimesh
+
+from formclosure_core import mesh_io
+from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
+from formclosure_core.mesh_io import load_mesh, merge_vertices, prepare_mesh
+
+EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
+
+
+def _write_obj(path, vertices, faces, objects=None):
+    """Write a plain OBJ (1-based indices); ``objects`` splits faces into named objects."""
+    lines = ['v ' + ' '.join(repr(float(c)) for c in v) for v in vertices]
+    groups = objects or [faces]
+    for k, group in enumerate(groups):
+        lines.append(f'o piece{k}')
+        lines += ['f ' + ' '.join(str(int(i) + 1) for i in f) for f in group]
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+def _boxes_obj(path, bounds_list):
+    """Write closed boxes (one OBJ object each) to ``path``."""
+    vertices, groups = [], []
+    for lo, hi in bounds_list:
+        box = trimesh.creation.box(bounds=[lo, hi])
+        groups.append(np.asarray(box.faces) + len(vertices))
+        vertices += np.asarray(box.vertices).tolist()
+    return _write_obj(path, vertices, None, objects=groups)
+
+
+def test_load_mesh_textured_cube_seams_merged_closed():
+    raw = trimesh.load_scene(EXAMPLES / 'cube.obj', process=False)
+    (geometry,) = raw.geometry.values()
+    assert len(geometry.vertices) == 24 and not geometry.is_watertight  # split at the UV seams
+    mesh = load_mesh(EXAMPLES / 'cube.obj')
+    assert len(mesh.vertices) == 8 and len(mesh.faces) == 12
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    np.testing.assert_allclose(mesh.volume, 8.0, rtol=1e-14)
+    np.testing.assert_allclose(mesh.center_mass, [0.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_load_mesh_scale_multiplies_coordinates():
+    mesh = load_mesh(EXAMPLES / 'cube.obj', scale=0.25)
+    np.testing.assert_allclose(mesh.bounds, [[-0.25] * 3, [0.25] * 3], rtol=1e-15)
+    np.testing.assert_allclose(mesh.volume, 0.125, rtol=1e-14)
+
+
+@pytest.mark.parametrize('scale', [0.0, -1.0, float('nan'), float('inf'), 'big', None])
+def test_load_mesh_bad_scale_raises_invalid_parameter(scale):
+    with pytest.raises(InvalidParameter, match='scale'):
+        load_mesh(EXAMPLES / 'cube.obj', scale=scale)
+
+
+def test_load_mesh_missing_file_raises_mesh_not_found(tmp_path):
+    with pytest.raises(MeshNotFound, match='not found') as info:
+        load_mesh(tmp_path / 'nothing.stl')
+    assert info.value.code == 'mesh_not_found'
+
+
+def test_load_mesh_directory_raises_mesh_error(tmp_path):
+    folder = tmp_path / 'folder.stl'
+    folder.mkdir()
+    with pytest.raises(MeshError, match='not a regular file'):
+        load_mesh(folder)
+
+
+def test_load_mesh_unsupported_suffix_raises_mesh_error(tmp_path):
+    path = tmp_path / 'cube.txt'
+    path.write_text((EXAMPLES / 'cube.obj').read_text())
+    with pytest.raises(MeshError, match='unsupported mesh format'):
+        load_mesh(path)
+
+
+@pytest.mark.parametrize('suffix', ['.stl', '.ply', '.glb', '.off', '.obj'])
+def test_load_mesh_garbage_bytes_raises_mesh_error(tmp_path, suffix):
+    rng = np.random.default_rng(7)
+    path = tmp_path / f'garbage{suffix}'
+    path.write_bytes(rng.integers(0, 256, size=300, dtype=np.uint8).tobytes())
+    with pytest.raises(MeshError) as info:
+        load_mesh(path)
+    assert not isinstance(info.value, MeshNotFound)
+
+
+@pytest.mark.parametrize('suffix', ['.obj', '.stl', '.off'])
+def test_load_mesh_empty_file_raises_mesh_error(tmp_path, suffix):
+    path = tmp_path / f'empty{suffix}'
+    path.write_text('')
+    with pytest.raises(MeshError):
+        load_mesh(path)
+
+
+def test_load_mesh_vertices_only_raises_no_mesh(tmp_path):
+    path = tmp_path / 'points.obj'
+    path.write_text('v 0 0 0\nv 1 0 0\nv 0 1 0\n')
+    with pytest.raises(MeshError, match='no triangle mesh|no faces'):
+        load_mesh(path)
+
+
+def test_load_mesh_nan_vertex_raises_non_finite(tmp_path):
+    path = _write_obj(tmp_path / 'nan.obj', [[0, 0, 0], [1, 0, 0], [0, float('nan'), 0]],
+                      [[0, 1, 2]])
+    with pytest.raises(MeshError, match='non-finite'):
+        load_mesh(path)
+
+
+def test_load_mesh_zero_area_raises_mesh_error(tmp_path):
+    path = _write_obj(tmp_path / 'flat.obj', [[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]],
+                      [[0, 1, 2], [1, 2, 3]])
+    with pytest.raises(MeshError, match='zero area'):
+        load_mesh(path)
+
+
+def test_load_mesh_overlapping_boxes_united_volume_counts_overlap_once():
+    mesh = load_mesh(EXAMPLES / 'two_boxes_overlap.obj')
+    # A = [0,2]^3 (8) and B = [1,3] x [0.5,1.5]^2 (2) overlap in [1,2] x [0.5,1.5]^2 (1)
+    assert mesh.is_watertight and mesh.is_winding_consistent
+    np.testing.assert_allclose(mesh.volume, 9.0, rtol=1e-12)
+    np.testing.assert_allclose(mesh.center_mass, [(8 * 1.0 + 1 * 2.5) / 9, 1.0, 1.0], rtol=1e-12)
+    # the outer surface only: no vertex strictly inside A
+    inside = np.all((mesh.vertices > 1e-9) & (mesh.vertices < 2 - 1e-9), axis=1)
+    assert not inside.any()
+
+
+def test_load_mesh_union_keeps_input_vertices_exact():
+    mesh = load_mesh(EXAMPLES / 'two_boxes_overlap.obj', scale=0.1)
+    raw = trimesh.load_scene(EXAMPLES / 'two_boxes_overlap.obj', process=False)
+    (geometry,) = raw.geometry.values()
+    original = {tuple(v) for v in (np.asarray(geometry.vertices) * 0.1).tolist()}
+    exact = sum(tuple(v) in original for v in mesh.vertices.tolist())
+    assert exact == 12  # A's 8 corners and B's 4 outer corners survive bit for bit
+
+
+def test_load_mesh_disjoint_boxes_refused_with_count(tmp_path):
+    path = _boxes_obj(tmp_path / 'apart.obj', [([0, 0, 0], [1, 1, 1]), ([3, 0, 0], [4, 1, 1])])
+    with pytest.raises(MeshError, match='2 pieces that stay disconnected'):
+        load_mesh(path)
+
+
+def test_load_mesh_three_disjoint_boxes_refused_with_count(tmp_path):
+    bounds = [([0, 0, 0], [1, 1, 1]), ([0.5, 0.5, 0.5], [1.5, 1.5, 1.5]), ([5, 0, 0], [6, 1, 1]),
+              ([9, 0, 0], [10, 1, 1])]
+    path = _boxes_obj(tmp_path / 'apart3.obj', bounds)
+    with pytest.raises(MeshError, match='3 pieces that stay disconnected'):
+        load_mesh(path)
+
+
+def test_load_mesh_open_pieces_refused(tmp_path):
+    box = trimesh.creation.box()
+    faces = np.asarray(box.faces)
+    other = faces[:-2] + 8  # a second box with one side missing
+    vertices = np.vstack([box.vertices, np.asarray(box.vertices) + [3.0, 0.0, 0.0]])
+    path = _write_obj(tmp_path / 'open_pieces.obj', vertices, None, objects=[faces, other])
+    with pytest.raises(MeshError, match='2 disconnected pieces and 1 of them are not closed'):
+        load_mesh(path)
+
+
+def test_load_mesh_max_faces_refused_before_union(tmp_path, monkeypatch):
+    def fail(*args, **kwargs):
+        raise AssertionError('union reached')
+
+    monkeypatch.setattr(mesh_io, '_unite', fail)
+    with pytest.raises(MeshTooLarge, match='24 triangles'):
+        load_mesh(EXAMPLES / 'two_boxes_overlap.obj', max_faces=23)
+
+
+def test_load_mesh_glb_scene_concatenated_with_transforms(tmp_path):
+    scene = trimesh.Scene()
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    scene.add_geometry(box, node_name='a', geom_name='a')
+    moved = trimesh.transformations.translation_matrix([1.0, 0.0, 0.0])
+    scene.add_geometry(box.copy(), node_name='b', geom_name='b', transform=moved)
+    path = tmp_path / 'scene.glb'
+    path.write_bytes(scene.export(file_type='glb'))
+    mesh = load_mesh(path)
+    # [-1,1]^3 and [0,2] x [-1,1]^2 unite into [-1,2] x [-1,1]^2
+    np.testing.assert_allclose(mesh.bounds, [[-1, -1, -1], [2, 1, 1]], atol=1e-6)
+    np.testing.assert_allclose(mesh.volume, 12.0, rtol=1e-6)
+
+
+@pytest.mark.parametrize('file_type', ['ply', 'off', 'stl', 'stl_ascii', 'obj'])
+def test_load_mesh_formats_round_trip_same_solid(tmp_path, file_type):
+    box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    suffix = 'stl' if file_type.startswith('stl') else file_type
+    path = tmp_path / f'box.{suffix}'
+    data = box.export(file_type=file_type)
+    path.write_bytes(data if isinstance(data, bytes) else data.encode())
+    mesh = load_mesh(path)
+    assert len(mesh.vertices) == 8 and mesh.is_watertight
+    np.testing.assert_allclose(mesh.volume, 6.0, rtol=1e-6)
+
+
+def test_load_mesh_inverted_winding_reoriented(tmp_path):
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    path = _write_obj(tmp_path / 'inverted.obj', box.vertices, np.asarray(box.faces)[:, ::-1])
+    mesh = load_mesh(path)
+    np.testing.assert_allclose(mesh.volume, 8.0, rtol=1e-14)
+
+
+def test_load_mesh_inconsistent_winding_fixed(tmp_path):
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    faces = np.asarray(box.faces).copy()
+    faces[[1, 4, 7]] = faces[[1, 4, 7]][:, ::-1]
+    path = _write_obj(tmp_path / 'mixed.obj', box.vertices, faces)
+    mesh = load_mesh(path)
+    assert mesh.is_winding_consistent
+    np.testing.assert_allclose(mesh.volume, 8.0, rtol=1e-14)
+
+
+def test_load_mesh_open_prism_kept_open_normals_out():
+    mesh = load_mesh(EXAMPLES / 'prism_open.stl')
+    assert not mesh.is_watertight and mesh.is_winding_consistent
+    assert len(mesh.faces) == 16 and len(mesh.vertices) == 12
+    centres = mesh.triangles_center
+    outward = np.einsum('ij,ij->i', mesh.face_normals, centres - [0.0, 0.0, 0.0])
+    assert np.all(outward > 0.0)
+
+
+def test_load_mesh_open_prism_inverted_file_flipped_out(tmp_path):
+    raw = load_mesh(EXAMPLES / 'prism_open.stl')
+    path = _write_obj(tmp_path / 'inside_out.obj', raw.vertices, np.asarray(raw.faces)[:, ::-1])
+    mesh = load_mesh(path)
+    outward = np.einsum('ij,ij->i', mesh.face_normals, mesh.triangles_center)
+    assert np.all(outward > 0.0)
+
+
+def test_prepare_mesh_bad_indices_raises_mesh_error():
+    with pytest.raises(MeshError, match='out of range'):
+        prepare_mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 3]])
+
+
+def test_prepare_mesh_duplicate_triangles_dropped():
+    box = trimesh.creation.box()
+    faces = np.vstack([box.faces, box.faces[:3]])
+    mesh = prepare_mesh(box.vertices, faces)
+    assert len(mesh.faces) == 12 and mesh.is_watertight
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_merge_vertices_duplicated_shuffled_input_same_triangles(seed):
+    rng = np.random.default_rng(seed)
+    box = trimesh.creation.box(extents=rng.uniform(0.5, 3.0, size=3))
+    corners = np.asarray(box.triangles).reshape(-1, 3)  # one copy per triangle corner
+    order = rng.permutation(len(corners))
+    vertices = corners[order]
+    faces = np.argsort(order).reshape(-1, 3)  # the same triangles, through the shuffle
+    merged_vertices, merged_faces = merge_vertices(vertices, faces)
+    assert len(merged_vertices) == 8
+    np.testing.assert_array_equal(merged_vertices[merged_faces], box.triangles)
+    first_seen = [tuple(v) for v in vertices.tolist()]
+    positions = [first_seen.index(tuple(v)) for v in merged_vertices.tolist()]
+    assert positions == sorted(positions)  # first-occurrence order kept

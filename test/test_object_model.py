@@ -1,0 +1,214 @@
+"""Tests of the object model (formclosure_core.object_model)."""
+
+import doctest
+import importlib
+import math
+from pathlib import Path
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+import trimesh
+
+from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
+from formclosure_core.object_model import (face_distance, load_object, object_from_mesh,
+                                           SURFACE_COM_WARNING)
+from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+
+object_model_module = importlib.import_module('formclosure_core.object_model')
+EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
+
+
+@pytest.fixture(scope='module')
+def cube():
+    return load_object(EXAMPLES / 'cube.obj')
+
+
+@pytest.fixture(scope='module')
+def l_block():
+    return load_object(EXAMPLES / 'l_block.obj')
+
+
+def test_load_object_cube_closed_centre_length(cube):
+    assert cube.watertight and cube.warnings == ()
+    np.testing.assert_allclose(cube.center_of_mass, [0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(cube.characteristic_length, math.sqrt(3.0), rtol=1e-15)
+    np.testing.assert_allclose(cube.mesh.volume, 8.0, rtol=1e-14)
+    assert len(cube.faces) == 6 and cube.source.endswith('cube.obj')
+
+
+def test_load_object_tetrahedron_centroid_and_length():
+    model = load_object(EXAMPLES / 'tetrahedron.off')
+    np.testing.assert_allclose(model.center_of_mass, [0.75, 0.75, 0.75], rtol=1e-14)
+    # farthest vertex from (3/4, 3/4, 3/4): any of (3, 0, 0), (0, 3, 0), (0, 0, 3)
+    np.testing.assert_allclose(model.characteristic_length,
+                               math.sqrt(2.25 ** 2 + 2 * 0.75 ** 2), rtol=1e-14)
+
+
+def test_load_object_two_boxes_united_centre_counts_overlap_once():
+    model = load_object(EXAMPLES / 'two_boxes_overlap.obj')
+    assert model.watertight and len(model.faces) == 11
+    np.testing.assert_allclose(model.center_of_mass, [10.5 / 9.0, 1.0, 1.0], rtol=1e-12)
+
+
+def test_load_object_open_prism_surface_centroid_with_warning():
+    model = load_object(EXAMPLES / 'prism_open.stl')
+    assert not model.watertight
+    assert SURFACE_COM_WARNING in model.warnings
+    cap = 1.5 * math.sqrt(3.0)  # regular hexagon, circumradius 1, at z = -1
+    sides = 6 * 2.0  # six 1 x 2 rectangles centred at z = 0
+    np.testing.assert_allclose(model.center_of_mass, [0.0, 0.0, -cap / (cap + sides)],
+                               atol=1e-15)
+
+
+def test_load_object_centre_override_kept_and_scales_length():
+    model = load_object(EXAMPLES / 'prism_open.stl', center_of_mass=[0.0, 0.0, 0.5])
+    np.testing.assert_array_equal(model.center_of_mass, [0.0, 0.0, 0.5])
+    assert SURFACE_COM_WARNING not in model.warnings
+    np.testing.assert_allclose(model.characteristic_length, math.sqrt(1.0 + 1.5 ** 2),
+                               rtol=1e-14)
+
+
+@pytest.mark.parametrize('com', [[0.0, 0.0], [0.0, float('nan'), 0.0], 'middle'])
+def test_load_object_bad_centre_override_raises_invalid_parameter(com):
+    with pytest.raises((InvalidParameter, ValueError)):
+        load_object(EXAMPLES / 'cube.obj', center_of_mass=com)
+
+
+def test_object_from_mesh_input_not_modified():
+    box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    faces = np.asarray(box.faces)[:, ::-1].copy()  # inside out
+    mesh = trimesh.Trimesh(box.vertices, faces, process=False)
+    before = np.array(mesh.faces)
+    model = object_from_mesh(mesh)
+    np.testing.assert_array_equal(mesh.faces, before)
+    np.testing.assert_allclose(model.mesh.volume, 6.0, rtol=1e-14)
+
+
+def test_object_model_arrays_read_only(cube):
+    for array in (cube.center_of_mass, cube.triangle_face, cube.mesh.vertices, cube.mesh.faces):
+        with pytest.raises(ValueError):
+            array[0] = 0
+
+
+def test_face_of_triangle_scalar_and_array_match_faces(cube):
+    for face in cube.faces:
+        for t in face.triangles:
+            assert cube.face_of_triangle(int(t)) == face.index
+    every = cube.face_of_triangle(np.arange(12))
+    assert sorted(np.bincount(every).tolist()) == [2] * 6
+
+
+@pytest.mark.parametrize('point, expected, distance', [
+    ([3.0, 0.2, -0.4], [1.0, 0.2, -0.4], 2.0),  # facing the +x face
+    ([2.0, 2.0, 0.5], [1.0, 1.0, 0.5], math.sqrt(2.0)),  # facing the +x/+y edge
+    ([2.0, -3.0, 4.0], [1.0, -1.0, 1.0], math.sqrt(1 + 4 + 9)),  # facing a corner
+    ([0.2, 0.1, 0.7], [0.2, 0.1, 1.0], 0.3),  # inside, nearest the +z face
+    ([-1.0, 0.3, 0.3], [-1.0, 0.3, 0.3], 0.0),  # on the surface
+])
+def test_closest_point_cube_analytic(cube, point, expected, distance):
+    closest, dist, face = cube.closest_point(point)
+    np.testing.assert_allclose(closest[0], expected, atol=1e-14)
+    np.testing.assert_allclose(dist[0], distance, atol=1e-14)
+    assert cube.faces[face[0]].contains(cube.faces[face[0]].lam(closest[0]), margin=-1e-12)
+
+
+def test_closest_point_cube_edge_tie_lowest_face(cube):
+    _, _, face = cube.closest_point([2.0, 2.0, 0.5])
+    touching = [f.index for f in cube.faces if f.normal[0] > 0.5 or f.normal[1] > 0.5]
+    assert face[0] == min(touching)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1),
+       name=st.sampled_from(['l_block.obj', 'two_boxes_overlap.obj', 'cylinder.stl']))
+def test_closest_point_random_points_agree_with_reference(seed, name):
+    rng = np.random.default_rng(seed)
+    model = load_object(EXAMPLES / name)
+    lo, hi = model.mesh.bounds
+    points = rng.uniform(lo - 1.0, hi + 1.0, size=(30, 3))
+    closest, distance, face = model.closest_point(points)
+    ref_closest, ref_distance, _ = model.closest_point_reference(points)
+    np.testing.assert_allclose(distance, ref_distance, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(closest - points, axis=1), distance, atol=1e-12)
+    tie = TOL.coplanar_distance * model.characteristic_length  # the documented tie rule
+    for p, d, f in zip(points, distance, face):  # the reported face is at that distance
+        assert d - 1e-12 <= face_distance(model.faces[f], p) <= d + tie
+
+
+def test_closest_point_many_points_batched_same_as_one_by_one(cube, monkeypatch):
+    rng = np.random.default_rng(11)
+    points = rng.uniform(-2.0, 2.0, size=(50, 3))
+    whole = cube.closest_point(points)
+    monkeypatch.setattr(object_model_module, 'CLOSEST_POINT_BATCH', 12 * 7)  # 7 points a batch
+    batched = cube.closest_point(points)
+    for a, b in zip(whole, batched):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_closest_point_bad_shape_raises_invalid_parameter(cube):
+    with pytest.raises(InvalidParameter):
+        cube.closest_point([[0.0, 1.0]])
+
+
+def test_select_face_index_returns_face(cube):
+    assert cube.select_face(3) is cube.faces[3]
+    assert cube.select_face(np.int64(2)) is cube.faces[2]
+
+
+@pytest.mark.parametrize('index', [-1, 6, 100])
+def test_select_face_unknown_index_lists_range(cube, index):
+    with pytest.raises(UnknownFace, match=r'valid range is 0\.\.5'):
+        cube.select_face(index)
+
+
+def test_select_face_normal_point_picks_matching_face(cube):
+    face = cube.select_face({'normal': [0.0, 0.0, 1.0], 'point': [0.3, -0.2, 1.0]})
+    np.testing.assert_allclose(face.normal, [0.0, 0.0, 1.0], atol=1e-15)
+    tilted = [math.sin(math.radians(3.0)), 0.0, math.cos(math.radians(3.0))]
+    assert cube.select_face({'normal': tilted, 'point': [0.0, 0.0, 5.0]}) is face
+
+
+def test_select_face_normal_beyond_angle_raises_unknown_listing_nearest(cube):
+    tilted = [math.sin(math.radians(10.0)), 0.0, math.cos(math.radians(10.0))]
+    with pytest.raises(UnknownFace, match='nearest: ') as info:
+        cube.select_face({'normal': tilted, 'point': [0.0, 0.0, 1.0]})
+    assert str(cube.select_face({'normal': [0, 0, 1], 'point': [0, 0, 1]}).index) in str(
+        info.value)
+
+
+def test_select_face_l_block_nearest_of_parallel_faces(l_block):
+    outer = l_block.select_face({'normal': [1, 0, 0], 'point': [1.9, 0.5, 0.5]})
+    inner = l_block.select_face({'normal': [1, 0, 0], 'point': [1.2, 1.5, 0.5]})
+    np.testing.assert_allclose(outer.centroid, [2.0, 0.5, 0.5], atol=1e-15)
+    np.testing.assert_allclose(inner.centroid, [1.0, 1.5, 0.5], atol=1e-15)
+
+
+def test_select_face_l_block_equally_near_raises_ambiguous(l_block):
+    with pytest.raises(AmbiguousFace) as info:
+        l_block.select_face({'normal': [1, 0, 0], 'point': [1.5, 1.0, 0.5]})
+    parallel = sorted(f.index for f in l_block.faces if f.normal[0] > 0.5)
+    assert f'faces {parallel}' in str(info.value)
+
+
+@pytest.mark.parametrize('selector', [True, 'top', {'normal': [0, 0, 1]}, [0, 0, 1],
+                                      {'normal': [0, 0, 2], 'point': [0, 0, 1]},
+                                      {'normal': [0, 0, 1], 'point': [0, 1]}])
+def test_select_face_malformed_selector_raises_invalid_parameter(cube, selector):
+    with pytest.raises(InvalidParameter):
+        cube.select_face(selector)
+
+
+def test_object_model_docstring_examples_pass():
+    result = doctest.testmod(object_model_module)
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_load_object_scale_scales_length_and_faces():
+    model = load_object(EXAMPLES / 'l_block.obj', scale=0.001)
+    ref = load_object(EXAMPLES / 'l_block.obj')
+    np.testing.assert_allclose(model.characteristic_length, 0.001 * ref.characteristic_length,
+                               rtol=1e-14)
+    np.testing.assert_allclose([f.area for f in model.faces],
+                               [1e-6 * f.area for f in ref.faces], rtol=1e-12)
+    assert TOL.coplanar_distance > 0  # the same relative tolerances apply at every scale

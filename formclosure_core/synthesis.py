@@ -426,6 +426,20 @@ def relaxed_wrenches(problem, fingers):
     return np.concatenate(blocks, axis=1)
 
 
+def reduction_of(ctx):
+    """
+    Return the paper's Algorithm 1 on the problem's (constant) forces, computed once per context.
+
+    Columns of one contact with equal forces are merged (``groups`` = contact index), which
+    changes no hull (``reduction.reduce_forces``).
+    """
+    if 'reduction' not in ctx.cache:
+        from formclosure_core.reduction import reduce_forces
+        groups = np.repeat(np.arange(ctx.problem.n_contacts), ctx.problem.m)
+        ctx.cache['reduction'] = reduce_forces(ctx.wrenches.forces, ctx.tol, groups=groups)
+    return ctx.cache['reduction']
+
+
 def infeasibility(ctx):
     """
     Return a proof that no placement of the free fingers is form-closure, or None.
@@ -437,11 +451,9 @@ def infeasibility(ctx):
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']
-    from formclosure_core.reduction import reduce_forces
-    reduction = ctx.cache.get('reduction') or reduce_forces(ctx.wrenches.forces, ctx.tol)
-    ctx.cache['reduction'] = reduction
+    reduction = reduction_of(ctx)
     reason = None
-    if reduction.status != 'ok':
+    if not reduction.feasible:
         reason = ('the contact forces cannot positively span R^3 wherever the free fingers go '
                   f'(the paper\'s Algorithm 1 step-2 exit: {reduction.reason})')
     else:

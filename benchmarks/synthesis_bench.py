@@ -1,0 +1,192 @@
+"""
+Benchmark the synthesis methods on generated problems that have a known witness.
+
+With a fixed seed, each problem is made by sampling a form-closure grasp on a mesh (contacts at
+random points of random faces, area-weighted, confirmed by the reference LP) and then freeing k of
+its fingers (1 to 3) onto their faces: a placement is known to exist (the witness), any
+form-closure placement counts as a success. Meshes: the examples (a cube, a 16-sided cylinder, a
+non-convex L-block, an open (non-watertight) prism, a tetrahedron, a non-convex union of two
+boxes). Times are per problem with the mesh already loaded (``synthesis.solve``: search,
+reference-LP confirmation and quality), by ``time.perf_counter``, after a warm-up.
+
+Prints, for each method, the success rate, the median and 95th-percentile time, the median u,
+then the paper-like cases (its Example 1 Cases I and II, Example 2; see test/test_synthesis.py for
+how they were read), and last one machine-readable line:
+``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>``.
+
+    python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
+                                         [--methods default,search,potential]
+"""
+
+import argparse
+from pathlib import Path
+import time
+
+import numpy as np
+
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.object_model import load_object
+from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.synthesis import solve
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import wrench_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
+          'two_boxes_overlap.obj')
+# Witness contacts keep this fraction of sqrt(face area) from the face's edges.
+WITNESS_INSET = 0.05
+WITNESS_TRIES = 400
+
+
+def point_in_face(face, rng, inset_fraction=WITNESS_INSET):
+    """Return a uniform random lam inside a face, inset from its edges (rejection sampling)."""
+    outer = np.asarray(face.loops_2d[0])
+    low, high = outer.min(axis=0), outer.max(axis=0)
+    for _ in range(1000):
+        lam = rng.uniform(low, high)
+        if face.contains(lam, inset_fraction * np.sqrt(face.area)):
+            return lam
+    return face.lam(face.centroid)
+
+
+def contact_on(face, lam):
+    """Return the Contact of a finger at ``lam`` on ``face``."""
+    return Contact(face.point(lam), face.inward_normal, face.index, lam, face.axes[0])
+
+
+def witness_grasp(obj, rng, n, mu, m, tol=DEFAULT_TOLERANCES):
+    """Return n contacts forming a form-closure grasp (reference LP), or None after many tries."""
+    areas = np.array([face.area for face in obj.faces])
+    for _ in range(WITNESS_TRIES):
+        faces = [obj.faces[i] for i in rng.choice(len(areas), n, p=areas / areas.sum())]
+        contacts = [contact_on(face, point_in_face(face, rng)) for face in faces]
+        W = wrench_matrix([c.position for c in contacts], [c.inward_normal for c in contacts],
+                          mu, m, obj.center_of_mass, obj.characteristic_length,
+                          [c.first_tangent for c in contacts])
+        if reference_closure(W, tol).form_closure:
+            return contacts
+    return None
+
+
+def witness_problem(obj, rng, k, method, budget, tol=DEFAULT_TOLERANCES):
+    """
+    Return a generated ``Problem`` with k free fingers and a known witness, or None.
+
+    Returns
+    -------
+    (Problem, witness lam (2k,)) or None
+
+    """
+    n = k + int(rng.integers(1, 4))
+    mu = float(rng.uniform(0.3, 0.8))
+    m = int(rng.choice([4, 6, 8]))
+    contacts = witness_grasp(obj, rng, max(n, 3), mu, m, tol)
+    if contacts is None:
+        return None
+    free = np.sort(rng.choice(len(contacts), k, replace=False))
+    fixed = tuple(c for i, c in enumerate(contacts) if i not in set(free))
+    objective = 'centroid' if rng.random() < 0.5 else 'com_projection'
+    problem = Problem(obj, fixed, tuple(obj.faces[contacts[i].face] for i in free), mu, m,
+                      method, objective, budget)
+    return problem, np.concatenate([contacts[i].lam for i in free])
+
+
+def generate(count, seed, budget):
+    """Return ``count`` (mesh name, Problem) pairs, generated with ``default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    objects = {name: load_object(ROOT / 'examples' / name) for name in MESHES}
+    problems = []
+    while len(problems) < count:
+        name = MESHES[len(problems) % len(MESHES)]
+        made = witness_problem(objects[name], rng, 1 + len(problems) % 3, 'default', budget)
+        if made is not None:
+            problems.append((name, made[0]))
+    return problems
+
+
+def with_method(problem, method):
+    """Return the problem with another method."""
+    return Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
+                   problem.m, method, problem.objective, problem.time_budget_s, problem.options)
+
+
+def run(problems, method):
+    """Solve every problem with ``method``; return (successes, times (s), u of successes)."""
+    solve(with_method(problems[0][1], method))  # warm-up (imports, caches)
+    ok, times, u = [], [], []
+    for _, problem in problems:
+        problem = with_method(problem, method)
+        start = time.perf_counter()
+        result = solve(problem)
+        times.append(time.perf_counter() - start)
+        ok.append(result.status is Status.OK)
+        if result.status is Status.OK:
+            u.append(result.quality.u)
+    return np.array(ok), np.array(times), np.array(u)
+
+
+def paper_cases():
+    """Return the paper-like problems (name, Problem) as read in test/test_synthesis.py."""
+    cube = load_object(ROOT / 'examples' / 'cube.obj', 2.0)
+    tetra = load_object(ROOT / 'examples' / 'tetrahedron.off')
+    cases = []
+    for name, fixed in (('example1_case1', ((2, 0, 0), (0, 2, 0), (0, 0, 2))),
+                        ('example1_case2', ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2)))):
+        contacts = tuple(_fixed(cube, p) for p in fixed)
+        face = cube.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
+        cases.append((name, Problem(cube, contacts, (face,), 0.3, 8, 'default',
+                                    'com_projection', 1.0)))
+    contacts = tuple(_fixed(tetra, p) for p in ((0.5, 2.0, 0.0), (0.0, 0.6, 2.0),
+                                                (1.2, 1.2, 0.6)))
+    face = tetra.select_face({'normal': [0, -1, 0], 'point': [1, 0, 1]})
+    cases.append(('example2_case1', Problem(tetra, contacts, (face,), 0.6, 8, 'default',
+                                            'com_projection', 1.0)))
+    return cases
+
+
+def _fixed(obj, position):
+    _, _, index = obj.closest_point(np.asarray(position, float)[None, :])
+    face = obj.faces[int(index[0])]
+    return Contact(np.asarray(position, float), face.inward_normal, face.index,
+                   face.lam(position), face.axes[0])
+
+
+def _row(name, ok, times, u):
+    median_u = f'{np.median(u):10.4f}' if len(u) else f'{"-":>10}'
+    return (f'{name:<12} {ok.mean():8.3f} {1e3 * np.median(times):11.2f} '
+            f'{1e3 * np.percentile(times, 95):9.2f} {median_u}')
+
+
+def main(argv=None):
+    """Run the benchmark and print the table and the RESULT line."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    parser.add_argument('--problems', type=int, default=240)
+    parser.add_argument('--seed', type=int, default=7)
+    parser.add_argument('--budget', type=float, default=1.0, help='time_budget_s per problem')
+    parser.add_argument('--methods', default='default,search,potential')
+    args = parser.parse_args(argv)
+    problems = generate(args.problems, args.seed, args.budget)
+    print(f'{len(problems)} problems with a witness over {len(MESHES)} meshes, seed {args.seed}, '
+          f'budget {args.budget:g} s')
+    print(f'{"method":<12} {"success":>8} {"median ms":>11} {"p95 ms":>9} {"median u":>10}')
+    results = {}
+    for method in args.methods.split(','):
+        results[method] = run(problems, method)
+        print(_row(method, *results[method]), flush=True)
+    print('paper-like cases (default method; ms per case, median of 20):')
+    for name, problem in paper_cases():
+        solve(problem)
+        times = []
+        for _ in range(20):
+            start = time.perf_counter()
+            result = solve(problem)
+            times.append(time.perf_counter() - start)
+        print(f'  {name:<16} {result.status.value:<12} {1e3 * np.median(times):8.2f} ms')
+    ok, times, _ = results.get('default', run(problems, 'default'))
+    print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
+          f'default_p95_ms={1e3 * np.percentile(times, 95):.2f}')
+
+
+if __name__ == '__main__':
+    main()

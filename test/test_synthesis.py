@@ -1,0 +1,318 @@
+"""
+Specification of grasp synthesis: the joint parameterization, u, the methods, the confirmation.
+
+How the paper's examples are read (its OCR is garbled in places):
+
+- Example 1 (a cube with 4 x 4 faces, mu = 0.3, 8 pyramid edges): ``examples/cube.obj`` scaled by 2
+  is [-2, 2]^3 with the centre of mass at the origin (the paper: "the center of the polyhedron").
+  Finger 4 goes on the face with outward normal (0, -1, 0) (the paper's nrm_4 and its "left
+  face"); the fixed fingers' positions are the paper's r_1, r_2, r_3. Every Case II position lies
+  on the cube ([2, 1.5, 1.5] on x = 2, [0.2, 2, -1.5] on y = 2, [-0.5, -0.5, 2] on z = 2), so
+  nrm_1 = (0, 0, 1) must be a misprint of (1, 0, 0); in Case I r_2 = (0, 1.5, 0) is inside the
+  cube and is read as (0, 2, 0), the centre of the face y = 2 that nrm_2 names. The objective is
+  the paper's u = (lambda1 - 2)^2 + (lambda2 - 2)^2, i.e. ``com_projection``: the start is the
+  centre of the free face. Our face frame of y = -2 (origin (-2, -2, -2), axes x and z) matches
+  the paper's lambdas: its Case II answer lambda = (2.0, 1.5) is the point (0, -2, -0.5), which is
+  form-closure in this reading (checked below), while the centre is not (Case II: the search must
+  move); in Case I the centre itself is form-closure.
+- Example 2 (a tetrahedron, mu = 0.6): ``examples/tetrahedron.off`` is the corner tetrahedron with
+  vertices (0,0,0), (3,0,0), (0,3,0), (0,0,3), whose faces have the paper's normals (x = 0,
+  y = 0, z = 0 and the face normal to (1, 1, 1)). The paper's Case I positions do not all lie on
+  it (r_1 = (0.5, 2.6, -1.0), r_2 = (0.0, 0.6, 3.0)); we read them as (0.5, 2.0, 0.0) on z = 0
+  and (0.0, 0.6, 2.0) on x = 0, keep r_3 = (1.2, 1.2, 0.6) on the slanted face, and free finger 4
+  on y = 0 (nrm_4). The paper's answer (0.4, 0.0, 0.4) is not form-closure in this reading, so
+  the test asks only that a form-closure placement is found and confirmed.
+"""
+
+from pathlib import Path
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.object_model import load_object
+from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.quality import centroid_index, com_projection_index
+from formclosure_core.synthesis import affine_wrenches, com_projections, FreeFingers
+from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
+from formclosure_core.synthesis import start_point
+from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+from formclosure_core.wrench import wrench_matrix
+
+ROOT = Path(__file__).resolve().parents[1]
+MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
+          'two_boxes_overlap.obj')
+METHODS = ('default',)
+
+
+@pytest.fixture(scope='module')
+def objects():
+    return {name: load_object(ROOT / 'examples' / name) for name in MESHES}
+
+
+@pytest.fixture(scope='module')
+def cube4():
+    return load_object(ROOT / 'examples' / 'cube.obj', 2.0)
+
+
+@pytest.fixture(scope='module')
+def tetra():
+    return load_object(ROOT / 'examples' / 'tetrahedron.off')
+
+
+def fixed_contact(obj, position):
+    """Return the fixed Contact at ``position`` on its nearest face."""
+    position = np.asarray(position, dtype=float)
+    _, distance, index = obj.closest_point(position[None, :])
+    assert distance[0] < 1e-9
+    face = obj.faces[int(index[0])]
+    return Contact(position, face.inward_normal, face.index, face.lam(position), face.axes[0])
+
+
+def point_in_face(face, rng, inset=0.05):
+    outer = np.asarray(face.loops_2d[0])
+    while True:
+        lam = rng.uniform(outer.min(axis=0), outer.max(axis=0))
+        if face.contains(lam, inset * np.sqrt(face.area)):
+            return lam
+
+
+def witness_problem(obj, rng, k, method='default', budget=2.0):
+    """Sample a form-closure grasp on obj, free k of its fingers; return (Problem, witness lam)."""
+    areas = np.array([f.area for f in obj.faces])
+    while True:
+        n = max(3, k + int(rng.integers(1, 4)))
+        mu, m = float(rng.uniform(0.3, 0.8)), int(rng.choice([4, 6, 8]))
+        faces = [obj.faces[i] for i in rng.choice(len(areas), n, p=areas / areas.sum())]
+        lams = [point_in_face(f, rng) for f in faces]
+        W = wrench_matrix([f.point(lam) for f, lam in zip(faces, lams)],
+                          [f.inward_normal for f in faces], mu, m, obj.center_of_mass,
+                          obj.characteristic_length, [f.axes[0] for f in faces])
+        if reference_closure(W).form_closure:
+            break
+    free = set(rng.choice(n, k, replace=False).tolist())
+    fixed = tuple(Contact(f.point(lam), f.inward_normal, f.index, lam, f.axes[0])
+                  for i, (f, lam) in enumerate(zip(faces, lams)) if i not in free)
+    objective = ('centroid', 'com_projection')[int(rng.integers(2))]
+    problem = Problem(obj, fixed, tuple(faces[i] for i in sorted(free)), mu, m, method,
+                      objective, budget)
+    return problem, np.concatenate([lams[i] for i in sorted(free)])
+
+
+def recheck(problem, result):
+    """Independently re-verify an ok result: on the faces, in order, closure by the reference."""
+    assert result.status is Status.OK and result.form_closure
+    contacts = result.contacts
+    assert len(contacts) == problem.n_contacts
+    assert contacts[:len(problem.fixed_contacts)] == problem.fixed_contacts
+    for contact, face in zip(contacts[len(problem.fixed_contacts):], problem.free_faces):
+        assert contact.face == face.index
+        assert face.contains(contact.lam, -1e-9 * problem.obj.characteristic_length)
+        np.testing.assert_allclose(contact.position, face.point(contact.lam), atol=1e-12)
+        np.testing.assert_allclose(contact.inward_normal, face.inward_normal, atol=1e-12)
+    W = wrench_matrix([c.position for c in contacts], [c.inward_normal for c in contacts],
+                      problem.mu, problem.m, problem.obj.center_of_mass,
+                      problem.obj.characteristic_length, [c.first_tangent for c in contacts])
+    verdict = reference_closure(W)
+    assert verdict.form_closure and verdict.rank == 6
+    assert result.quality.lp_margin == pytest.approx(verdict.margin, rel=1e-6, abs=1e-12)
+    assert result.quality.epsilon > 0.0
+
+
+def example1(cube4, case, method='default'):
+    fixed = {1: ((2, 0, 0), (0, 2, 0), (0, 0, 2)),
+             2: ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2))}[case]
+    face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
+    return Problem(cube4, tuple(fixed_contact(cube4, p) for p in fixed), (face,), 0.3, 8,
+                   method, 'com_projection', 2.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# joint parameterization, affine wrenches, objective, start
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), k=st.integers(1, 4))
+def test_fingers_positions_fast_path_agrees_with_face_point(objects, seed, k):
+    rng = np.random.default_rng(seed)
+    obj = objects[MESHES[seed % len(MESHES)]]
+    fingers = FreeFingers.from_faces([obj.faces[i] for i in rng.integers(len(obj.faces), size=k)])
+    lam = rng.uniform(-2.0, 2.0, (5, 2 * k))
+    fast = fingers.positions(lam)
+    for b in range(5):
+        np.testing.assert_allclose(fast[b], fingers.positions_reference(lam[b]), atol=1e-13)
+    np.testing.assert_array_equal(fingers.split(lam).reshape(5, -1), lam)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1))
+def test_affine_wrenches_agree_with_rebuilt_wrench_matrix(objects, seed):
+    rng = np.random.default_rng(seed)
+    problem, witness = witness_problem(objects[MESHES[seed % len(MESHES)]], rng,
+                                       1 + seed % 3)
+    fingers = FreeFingers.from_faces(problem.free_faces)
+    model = affine_wrenches(problem, fingers)
+    for lam in (witness, witness + rng.normal(size=witness.shape)):
+        np.testing.assert_allclose(model.at(lam), grasp_wrenches(problem, fingers, lam),
+                                   atol=1e-12)
+    batch = rng.normal(size=(3,) + witness.shape)
+    np.testing.assert_allclose(model.at(batch)[2], grasp_wrenches(problem, fingers, batch[2]),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize('objective', ['centroid', 'com_projection'])
+def test_objective_quadratic_agrees_with_quality_indices(objects, objective):
+    rng = np.random.default_rng(11)
+    for trial in range(12):
+        problem, witness = witness_problem(objects[MESHES[trial % len(MESHES)]], rng,
+                                           1 + trial % 3)
+        problem = Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
+                          problem.m, objective=objective)
+        fingers = FreeFingers.from_faces(problem.free_faces)
+        u = objective_of(problem, fingers)
+        lam = witness + rng.normal(size=witness.shape)
+        free = fingers.positions_reference(lam)
+        center = problem.obj.center_of_mass
+        if objective == 'centroid':
+            fixed = [c.position for c in problem.fixed_contacts]
+            expected = centroid_index(np.vstack([fixed, free]), center)
+        else:
+            faces = problem.free_faces
+            projections = [f.point(f.lam(center)) for f in faces]  # in-plane foot of c
+            expected = com_projection_index(free, projections)
+        assert float(u.value(lam)) == pytest.approx(expected, rel=1e-12, abs=1e-14)
+        step = 1e-6
+        numeric = [(u.value(lam + step * e) - u.value(lam - step * e)) / (2 * step)
+                   for e in np.eye(len(lam))]
+        np.testing.assert_allclose(u.gradient(lam), numeric, rtol=1e-6, atol=1e-8)
+
+
+def test_com_projections_lie_on_face_planes(objects):
+    obj = objects['tetrahedron.off']
+    fingers = FreeFingers.from_faces(obj.faces)
+    feet = com_projections(obj.center_of_mass, fingers)
+    for face, foot in zip(obj.faces, feet):
+        assert (foot - face.origin) @ face.normal == pytest.approx(0.0, abs=1e-12)
+        offset = obj.center_of_mass - foot
+        assert np.linalg.norm(np.cross(offset, face.normal)) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_start_point_cube_face_centre(cube4):
+    problem = example1(cube4, 2)
+    fingers = FreeFingers.from_faces(problem.free_faces)
+    start = start_point(objective_of(problem, fingers), fingers)
+    np.testing.assert_allclose(start, [2.0, 2.0], atol=1e-12)  # the paper's (2, 2)
+    np.testing.assert_allclose(fingers.positions(start)[0], [0.0, -2.0, 0.0], atol=1e-12)
+
+
+def test_start_point_centroid_objective_not_beaten_by_samples(objects):
+    rng = np.random.default_rng(5)
+    for trial in range(6):
+        problem, _ = witness_problem(objects[MESHES[trial]], rng, 2 + trial % 2)
+        problem = Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
+                          problem.m, objective='centroid')
+        fingers = FreeFingers.from_faces(problem.free_faces)
+        u = objective_of(problem, fingers)
+        start = start_point(u, fingers)
+        assert fingers.contains(start, -1e-9)
+        samples = np.array([np.concatenate([point_in_face(f, rng, 0.0) for f in fingers.faces])
+                            for _ in range(300)])
+        assert u.value(start) <= u.value(samples).min() + 1e-9
+
+
+# ---------------------------------------------------------------------------------------------
+# the paper's examples
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_example1_case1_start_is_closure_found_at_once(cube4, method):
+    problem = example1(cube4, 1, method)
+    result = solve(problem)
+    recheck(problem, result)
+    np.testing.assert_allclose(result.contacts[-1].lam, [2.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(result.contacts[-1].position, [0.0, -2.0, 0.0], atol=1e-12)
+    assert result.quality.u == pytest.approx(0.0, abs=1e-20)
+    assert result.search.closure_evaluations == 1
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_example1_case2_search_moves_and_is_confirmed(cube4, method):
+    problem = example1(cube4, 2, method)
+    ctx = prepare(problem)
+    assert not ctx.reference(ctx.start).form_closure  # the centre is not closure
+    paper = grasp_wrenches(problem, ctx.fingers, np.array([2.0, 1.5]))
+    assert reference_closure(paper).form_closure  # the paper's answer is, in our reading
+    result = solve(problem)
+    recheck(problem, result)
+    assert result.search.closure_evaluations > 1
+    assert 0.0 < result.quality.u <= 0.25 + 1e-9  # at least as good as the paper's (2.0, 1.5)
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_example2_tetrahedron_found_and_confirmed(tetra, method):
+    fixed = tuple(fixed_contact(tetra, p) for p in ((0.5, 2.0, 0.0), (0.0, 0.6, 2.0),
+                                                    (1.2, 1.2, 0.6)))
+    face = tetra.select_face({'normal': [0, -1, 0], 'point': [1, 0, 1]})
+    problem = Problem(tetra, fixed, (face,), 0.6, 8, method, 'com_projection', 2.0)
+    result = solve(problem)
+    recheck(problem, result)
+    paper = np.vstack([[c.position for c in fixed], [[0.4, 0.0, 0.4]]])
+    W = wrench_matrix(paper, [c.inward_normal for c in fixed] + [face.inward_normal], 0.6, 8,
+                      tetra.center_of_mass, tetra.characteristic_length,
+                      [c.first_tangent for c in fixed] + [face.axes[0]])
+    assert not reference_closure(W).form_closure  # documented above: the paper's answer is not
+
+
+# ---------------------------------------------------------------------------------------------
+# generated problems with a known witness, infeasible problems
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_generated_witness_problems_all_found_and_confirmed(objects, method):
+    rng = np.random.default_rng(2024)
+    for trial in range(18):
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3,
+                                     method)
+        result = solve(problem)
+        recheck(problem, result)
+
+
+def test_default_method_is_deterministic_for_a_seed(objects):
+    problem, _ = witness_problem(objects['l_block.obj'], np.random.default_rng(3), 2)
+    first, second = solve(problem), solve(problem)
+    for a, b in zip(first.contacts, second.contacts):
+        np.testing.assert_array_equal(a.position, b.position)
+
+
+def parallel_faces_problem(cube4, method, mu):
+    """Every contact on the faces x = +-2: forces never span R^3."""
+    fixed = tuple(fixed_contact(cube4, p) for p in ((2, 0.5, 0.5), (2, -1, 0), (-2, 1, -1)))
+    face = cube4.select_face({'normal': [-1, 0, 0], 'point': [-2, 0, 0]})
+    return Problem(cube4, fixed, (face, face), mu, 8, method, 'centroid', 0.5)
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_parallel_faces_frictionless_infeasible_by_algorithm1(cube4, method):
+    result = solve(parallel_faces_problem(cube4, method, 0.0))
+    assert result.status is Status.INFEASIBLE and not result.contacts
+    assert 'Algorithm 1' in result.message and 'R^3' in result.message
+
+
+@pytest.mark.parametrize('method', METHODS)
+def test_six_frictionless_contacts_never_ok(cube4, method):
+    fixed = tuple(fixed_contact(cube4, p) for p in ((2, 0.5, 0.5), (-2, -1, 0), (1, 2, 0),
+                                                    (0, -2, 1), (0.5, 0.5, 2)))
+    face = cube4.select_face({'normal': [0, 0, -1], 'point': [0, 0, -2]})
+    problem = Problem(cube4, fixed, (face,), 0.0, 4, method, 'centroid', 0.3)
+    result = solve(problem)
+    assert result.status in (Status.INFEASIBLE, Status.NO_SOLUTION) and not result.contacts
+    assert result.message
+
+
+def test_relaxation_proof_when_one_free_face_cannot_help(cube4):
+    # two frictional contacts on x = 2 and one free finger on the same face: all forces push -x
+    fixed = tuple(fixed_contact(cube4, p) for p in ((2, 0.5, 0.5), (2, -1, 0)))
+    face = cube4.select_face({'normal': [1, 0, 0], 'point': [2, 0, 0]})
+    result = solve(Problem(cube4, fixed, (face,), 0.5, 8, 'default', 'centroid', 0.5))
+    assert result.status is Status.INFEASIBLE and 'R^3' in result.message

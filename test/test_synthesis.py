@@ -43,7 +43,7 @@ from formclosure_core.wrench import wrench_matrix
 ROOT = Path(__file__).resolve().parents[1]
 MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
           'two_boxes_overlap.obj')
-METHODS = ('default',)
+METHODS = ('default', 'search')
 
 
 @pytest.fixture(scope='module')

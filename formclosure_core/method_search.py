@@ -1,0 +1,122 @@
+"""
+The paper's Method 1 (its section 3.4.2 and Algorithm 2): emptiness checks, searched in layers.
+
+Per problem, once: Algorithm 1 on the forces (``synthesis.reduction_of``), which do not depend on
+lam; its combinations M give the reduced 3-D points ``Q(lam) = Q0 + sum_j lam_j dQ_j`` (K, 3)
+(``reduction.reduced_points`` of the affine wrenches' base and slopes). Per candidate lam: the two
+inequality systems (14) ``A z <= d`` and (15) ``A z <= -d`` with ``A = Q[:, :2]``, ``d = Q[:, 2]``
+in their non-strict form (the paper's Proposition 4: the grasp is not form-closure iff either is
+consistent), each decided by the emptiness check of its section 3.4.2
+(``emptiness.is_empty``). A candidate is form-closure by this test when both are empty; the
+reference LP confirms it afterwards (``synthesis.solve``).
+
+Search (Algorithm 2): step 1 the start that minimizes u inside the faces; step 2 test it;
+step 3 layers r = 0..p: 8 * 2^r directions at radius (r + 1) * ``radius_step`` around the start,
+keeping only candidates inside every face polygon (the paper's edge constraints f(lam) <= 0;
+``PlanarFace.contains`` is exact for non-convex faces too). Within a layer candidates are tested by
+increasing u, and the first form-closure one ends the search (the smallest u of its layer). With
+one free finger the directions are the angles 2 pi j / (8 * 2^r); with k > 1 fingers (lam in
+R^{2k}) they are 8 * 2^r seeded quasi-uniform unit vectors of R^{2k} (Gaussian, normalized).
+
+Defaults: ``layers`` p = 6 (1016 directions in all); ``radius_step`` = the largest distance from
+the start to a vertex of its face (over the free fingers) divided by p + 1, so the last layer
+reaches every corner.
+"""
+
+import numpy as np
+
+from formclosure_core.emptiness import is_empty
+from formclosure_core.reduction import reduced_points
+from formclosure_core.synthesis import infeasibility, MethodOutcome, reduction_of
+
+DEFAULT_LAYERS = 6
+BASE_DIRECTIONS = 8
+
+
+def directions(count, dim, rng):
+    """
+    Return ``count`` unit directions of R^dim, (count, dim) float.
+
+    dim = 2: the evenly spaced angles 2 pi j / count; otherwise seeded Gaussian vectors,
+    normalized (the paper gives no rule for R^{2k}).
+    """
+    if dim == 2:
+        angles = 2.0 * np.pi * np.arange(count) / count
+        return np.column_stack([np.cos(angles), np.sin(angles)])
+    vectors = rng.standard_normal((count, dim))
+    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
+
+
+def default_radius_step(ctx, layers):
+    """Return the default radius step: the farthest face vertex from the start / (p + 1)."""
+    per = ctx.fingers.split(ctx.start)
+    reach = max(float(np.max(np.linalg.norm(np.asarray(face.loops_2d[0]) - per[i], axis=1)))
+                for i, face in enumerate(ctx.fingers.faces))
+    return reach / (layers + 1)
+
+
+class ReducedPoints:
+    """Q(lam) = Q0 + sum_j lam_j dQ_j, the reduced points as an affine function of lam."""
+
+    def __init__(self, ctx, reduction):
+        self.base = reduced_points(reduction, ctx.wrenches.base)
+        self.slopes = reduced_points(reduction, ctx.wrenches.slopes)
+
+    def at(self, lam):
+        """Return Q(lam), (K, 3) float (torque / L)."""
+        return self.base + np.tensordot(np.asarray(lam, dtype=float), self.slopes, axes=1)
+
+
+def systems_empty(Q, tol):
+    """Return whether systems (14) and (15) of reduced points Q (K, 3) are both empty."""
+    A, d = Q[:, :2], Q[:, 2]
+    return bool(is_empty(A, d, strict=False, tol=tol) and is_empty(A, -d, strict=False, tol=tol))
+
+
+def layer_candidates(ctx, radius, count):
+    """Return one layer's candidates inside the faces, by increasing u, (n, 2k) float."""
+    lam = ctx.start + radius * directions(count, 2 * ctx.k, ctx.rng)
+    lam = lam[ctx.fingers.contains(lam)]
+    return lam[np.argsort(ctx.objective.value(lam), kind='stable')]
+
+
+def search(ctx):
+    """
+    Run the paper's Method 1 on a prepared ``synthesis.SearchContext``.
+
+    Options: ``layers`` (p, default 6), ``radius_step`` (mesh units, default see the module
+    docstring), ``seed``.
+
+    Returns
+    -------
+    synthesis.MethodOutcome
+
+    """
+    reduction = reduction_of(ctx)
+    if not reduction.feasible:
+        return MethodOutcome((), 0, 0, 'search method: Algorithm 1 stopped early',
+                             infeasibility(ctx))
+    points = ReducedPoints(ctx, reduction)
+    layers = int(ctx.option('layers', DEFAULT_LAYERS))
+    step = float(ctx.option('radius_step', default_radius_step(ctx, layers)))
+    evaluations = 1
+    if systems_empty(points.at(ctx.start), ctx.tol):
+        return MethodOutcome((ctx.start,), 0, 1, 'search method: the u-optimal start is '
+                             'form-closure by the emptiness check')
+    for r in range(layers + 1):
+        for lam in layer_candidates(ctx, (r + 1) * step, BASE_DIRECTIONS * 2 ** r):
+            if ctx.expired():
+                return MethodOutcome((), r, evaluations, _searched(r, step, evaluations, True))
+            evaluations += 1
+            if systems_empty(points.at(lam), ctx.tol):
+                return MethodOutcome((lam,), r + 1, evaluations,
+                                     _searched(r, step, evaluations, False))
+    return MethodOutcome((), layers + 1, evaluations,
+                         _searched(layers, step, evaluations, False))
+
+
+def _searched(layer, step, evaluations, expired):
+    text = (f'search method: the u-optimal start and layers 0..{layer} (8 * 2^r directions at '
+            f'radius (r + 1) * {step:.4g}), {evaluations} placements tested by the emptiness '
+            f'check of systems (14) and (15) on the reduced points')
+    return text + ('; the time budget ran out' if expired else '')

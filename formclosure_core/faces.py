@@ -6,15 +6,17 @@ polygon that may be non-convex or have holes. Single triangles are faces too. Da
 ``(..., 3) float`` in the object frame, mesh units; face coordinates ``lam`` ``(..., 2) float``
 (lambda1, lambda2) in mesh units.
 
-Coplanarity (``coplanar_groups``). Triangles are joined across shared edges whose two normals
-differ by less than ``tol.coplanar_angle``; then each group is checked against the plane of its
-seed, its largest triangle (lowest triangle index on ties): every triangle normal within
-``tol.coplanar_angle`` of the seed's normal and every vertex within ``tol.coplanar_distance * L``
-of the seed's plane. A group that fails (a finely tessellated curved surface, where a
-neighbour-angle test alone lets a "face" bend) is re-grown from seeds in order of decreasing area,
-accepting only triangles that pass the same check. The face's plane is its seed's plane: its
-``normal`` is the seed's unit normal (outward: right-hand rule on the vertex order), so the
-distance and angle guarantees hold by construction.
+Coplanarity (``coplanar_groups``). A face's plane is its area-weighted mean unit normal through
+its area centroid, and the guarantee is: every triangle normal of the face within
+``tol.coplanar_angle`` of the face's normal, and every vertex within ``tol.coplanar_distance * L``
+of its plane. Triangles are first joined across shared edges whose two normals differ by less than
+``tol.coplanar_angle``, and each such group that meets the guarantee is a face. A group that does
+not (a finely tessellated curved surface, where a neighbour-angle test alone lets a "face" bend) is
+region-grown: from seeds in order of decreasing area (lowest index on ties), breadth-first,
+accepting a neighbour when it fits the plane of the triangles accepted so far; then triangles that
+do not fit the final region's plane are dropped (keeping the part connected to its largest
+triangle) until all fit. Dropped triangles seed later faces. ``normal`` is outward: the right-hand
+rule on the triangles' vertex order.
 
 Ordering (stable indices). Faces are sorted by descending area rounded to
 ``tol.coplanar_distance * L**2``, then by centroid x, y, z rounded to
@@ -26,13 +28,15 @@ collinear boundary vertices are merged into straight edges. lambda1 runs along t
 edge (lengths within ``tol.coplanar_distance * L`` tie; ties go to the edge whose start vertex has
 the lowest mesh index), the origin is that edge's start vertex, and lambda2 = normal x lambda1, so
 that lambda1 x lambda2 = outward normal. A point on the face is
-``origin + lam1 * axes[0] + lam2 * axes[1]``.
+``origin + lam1 * axes[0] + lam2 * axes[1]``; the frame's plane passes through the origin vertex,
+parallel to the face's plane (within ``tol.coplanar_distance * L`` of it).
 
 Edge constraints. ``G @ lam <= h`` (one row per edge of the convex hull of the outer boundary, CCW,
 unit outward row normals, Qhull through scipy) are the paper's f(lambda) <= 0; exact when
 ``is_convex``, the convex hull's otherwise. ``contains`` is the exact polygon test (holes too).
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 
@@ -101,7 +105,7 @@ class PlanarFace:
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         for name in ('loops_3d', 'loops_2d', 'loop_vertices'):
             object.__setattr__(self, name, tuple(_frozen(a) for a in getattr(self, name)))
-        edges = np.concatenate([np.stack([lp, np.roll(lp, -1, axis=0)], axis=1)
+        edges = np.concatenate([np.stack([lp, _cyclic(lp, 1)], axis=1)
                                 for lp in self.loops_2d]) if self.loops_2d else np.zeros((0, 2, 2))
         object.__setattr__(self, '_edges', _frozen(edges))
 
@@ -227,6 +231,12 @@ class PlanarFace:
         return out.reshape(lam.shape)
 
 
+def _cyclic(array, shift, axis=0):
+    """Return ``array`` with entry i replaced by entry (i + shift) mod q along ``axis``."""
+    q = array.shape[axis]
+    return np.take(array, (np.arange(q) + shift) % q, axis=axis)
+
+
 def _frozen(array):
     """Return a read-only copy of ``array``."""
     out = np.array(array)
@@ -329,31 +339,122 @@ def _angle_pairs(mesh, normals, tol):
     return pairs[cos > math.cos(tol.coplanar_angle)]
 
 
-def _fits_seed(tri, normals, members, seeds, tol, length):
-    """Return which triangles ``members`` pass the plane check against triangles ``seeds``."""
-    n_seed = normals[seeds]
-    p_seed = tri[seeds].mean(axis=1)
-    cos = np.einsum('ij,ij->i', normals[members], n_seed)
-    offsets = np.einsum('ikj,ij->ik', tri[members] - p_seed[:, None, :], n_seed)
+def group_planes(tri, normals, areas, labels, count):
+    """
+    Return each group's plane: area-weighted mean unit normal and area centroid.
+
+    Parameters
+    ----------
+    tri : (t, 3, 3) float
+    normals : (t, 3) float
+    areas : (t,) float
+    labels : (t,) int
+        Group per triangle, 0..count-1.
+    count : int
+
+    Returns
+    -------
+    normal : (count, 3) float
+    centre : (count, 3) float
+
+    """
+    weighted = np.zeros((count, 3))
+    np.add.at(weighted, labels, areas[:, None] * normals)
+    moment = np.zeros((count, 3))
+    np.add.at(moment, labels, areas[:, None] * tri.mean(axis=1))
+    total = np.bincount(labels, weights=areas, minlength=count)
+    return (weighted / np.linalg.norm(weighted, axis=1, keepdims=True),
+            moment / total[:, None])
+
+
+def fits_plane(tri, normals, plane_normal, plane_centre, tol, length):
+    """
+    Return which triangles lie in the given planes (the coplanarity check).
+
+    A triangle fits when its normal is within ``tol.coplanar_angle`` of ``plane_normal`` and its
+    three vertices are within ``tol.coplanar_distance * length`` of the plane.
+
+    Parameters
+    ----------
+    tri : (k, 3, 3) float
+    normals : (k, 3) float
+    plane_normal, plane_centre : (k, 3) float
+        One plane per triangle.
+
+    Returns
+    -------
+    (k,) bool
+
+    """
+    cos = np.einsum('ij,ij->i', normals, plane_normal)
+    offsets = np.einsum('ikj,ij->ik', tri - plane_centre[:, None, :], plane_normal)
     near = np.abs(offsets).max(axis=1) <= tol.coplanar_distance * length
     return (cos > math.cos(tol.coplanar_angle)) & near
 
 
-def _grow(candidates, neighbours, fits, labels, next_label):
-    """Grow regions from ``candidates`` in order, writing ``labels``; return the next label."""
-    for seed in candidates:
-        if labels[seed] >= 0:
-            continue
-        labels[seed] = next_label
-        stack = [seed]
-        while stack:
-            t = stack.pop()
-            for u in neighbours[t]:
-                if labels[u] < 0 and fits(u, seed):
-                    labels[u] = next_label
-                    stack.append(u)
-        next_label += 1
-    return next_label
+class _Grower:
+    """Region growing of planar faces over a triangle graph (plain Python, one face at a time)."""
+
+    def __init__(self, tri, normals, areas, neighbours, tol, length):
+        self.tri, self.normals, self.areas = tri, normals, areas
+        self.centroids = tri.mean(axis=1)
+        self.neighbours, self.tol, self.length = neighbours, tol, length
+
+    def run(self, candidates, labels, next_label):
+        """Label every triangle of ``candidates`` (in seed order); return the next free label."""
+        for seed in candidates:
+            while labels[seed] < 0:
+                members = self.settle(self.grow(seed, labels))
+                labels[members] = next_label
+                next_label += 1
+        return next_label
+
+    def grow(self, seed, labels):
+        """Grow breadth-first from ``seed``, testing each triangle against the running plane."""
+        members, taken = [seed], {seed}
+        weighted = self.areas[seed] * self.normals[seed]
+        moment, total = self.areas[seed] * self.centroids[seed], self.areas[seed]
+        queue = deque([seed])
+        while queue:
+            for u in self.neighbours[queue.popleft()]:
+                if labels[u] >= 0 or u in taken:
+                    continue
+                normal = weighted / np.linalg.norm(weighted)
+                if fits_plane(self.tri[u:u + 1], self.normals[u:u + 1], normal[None],
+                              (moment / total)[None], self.tol, self.length)[0]:
+                    members.append(u)
+                    taken.add(u)
+                    queue.append(u)
+                    weighted = weighted + self.areas[u] * self.normals[u]
+                    moment = moment + self.areas[u] * self.centroids[u]
+                    total += self.areas[u]
+        return np.array(members, dtype=np.int64)
+
+    def settle(self, members):
+        """Shrink a grown region until every triangle fits the region's own plane."""
+        while len(members) > 1:
+            normal, centre = group_planes(self.tri[members], self.normals[members],
+                                          self.areas[members], np.zeros(len(members), int), 1)
+            ok = fits_plane(self.tri[members], self.normals[members],
+                            np.repeat(normal, len(members), 0), np.repeat(centre, len(members), 0),
+                            self.tol, self.length)
+            if ok.all():
+                break
+            kept = members[ok]
+            if len(kept) == 0:
+                return members[:1]
+            members = self.connected(kept, kept[_seed_order(self.areas[kept])[0]])
+        return members
+
+    def connected(self, members, start):
+        """Return the members edge-connected to ``start`` through members."""
+        inside, seen, queue = set(members.tolist()), {int(start)}, deque([int(start)])
+        while queue:
+            for u in self.neighbours[queue.popleft()]:
+                if u in inside and u not in seen:
+                    seen.add(u)
+                    queue.append(u)
+        return np.array(sorted(seen), dtype=np.int64)
 
 
 def _neighbour_lists(pairs, count, allowed=None):
@@ -368,7 +469,7 @@ def _neighbour_lists(pairs, count, allowed=None):
 
 def coplanar_groups_reference(mesh, tol, length):
     """
-    Label triangles by planar face with plain region growing (the reference path).
+    Label triangles by planar face with region growing alone (the plain reference path).
 
     Returns
     -------
@@ -379,21 +480,18 @@ def coplanar_groups_reference(mesh, tol, length):
     tri = np.asarray(mesh.triangles, dtype=float)
     normals, areas = triangle_normals(mesh, tol, length)
     neighbours = _neighbour_lists(_angle_pairs(mesh, normals, tol), len(tri))
-
-    def fits(u, seed):
-        return bool(_fits_seed(tri, normals, [u], [seed], tol, length)[0])
-
     labels = np.full(len(tri), -1, dtype=np.int64)
-    _grow(_seed_order(areas), neighbours, fits, labels, 0)
+    _Grower(tri, normals, areas, neighbours, tol, length).run(_seed_order(areas), labels, 0)
     return labels
 
 
 def coplanar_groups(mesh, tol, length):
     """
-    Label triangles by planar face (fast path; same partition as ``coplanar_groups_reference``).
+    Label triangles by planar face (fast path of ``coplanar_groups_reference``).
 
-    Components of the neighbour-angle graph are checked against their seed plane at once; only the
-    components that fail are re-grown one triangle at a time.
+    Every component of the neighbour-angle graph is checked against its own plane at once
+    (vectorized); only the components that fail are region-grown triangle by triangle. On meshes
+    whose faces are planar to well within the tolerance both paths give the same partition.
 
     Returns
     -------
@@ -406,21 +504,17 @@ def coplanar_groups(mesh, tol, length):
     pairs = _angle_pairs(mesh, normals, tol)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
                        shape=(len(tri), len(tri)))
-    _, comp = connected_components(graph, directed=False)
-    order = _seed_order(areas)
-    seed_of = np.full(comp.max() + 1, -1, dtype=np.int64)
-    seed_of[comp[order[::-1]]] = order[::-1]  # the last write wins: first in seed order
-    ok = _fits_seed(tri, normals, np.arange(len(tri)), seed_of[comp], tol, length)
-    bad_comp = np.bincount(comp[~ok], minlength=len(seed_of)) > 0
+    count, comp = connected_components(graph, directed=False)
+    plane_normal, plane_centre = group_planes(tri, normals, areas, comp, count)
+    ok = fits_plane(tri, normals, plane_normal[comp], plane_centre[comp], tol, length)
+    bad_comp = np.bincount(comp[~ok], minlength=count) > 0
     labels = np.where(bad_comp[comp], -1, comp).astype(np.int64)
     if bad_comp.any():
         allowed = bad_comp[comp]
         neighbours = _neighbour_lists(pairs, len(tri), allowed)
-
-        def fits(u, seed):
-            return bool(_fits_seed(tri, normals, [u], [seed], tol, length)[0])
-
-        _grow(order[allowed[order]], neighbours, fits, labels, len(seed_of))
+        order = _seed_order(areas)
+        _Grower(tri, normals, areas, neighbours, tol, length).run(order[allowed[order]], labels,
+                                                                  count)
     return labels
 
 
@@ -486,8 +580,12 @@ def _ordered_groups(labels, areas, centroids, tol, length):
 
 def _build_face(index, mesh, members, normals, areas, tol, length):
     """Assemble one PlanarFace from its triangle indices (the plain path for any face)."""
-    seed = members[_seed_order(areas[members])[0]]
-    normal = normals[seed]
+    if len(members) == 1:
+        normal = normals[members[0]]
+    else:
+        tri = np.asarray(mesh.triangles, dtype=float)[members]
+        normal = group_planes(tri, normals[members], areas[members],
+                              np.zeros(len(members), dtype=np.int64), 1)[0][0]
     vertices = np.asarray(mesh.vertices, dtype=float)
     faces = np.asarray(mesh.faces, dtype=np.int64)[members]
     loops = boundary_loops(faces)
@@ -546,7 +644,7 @@ def boundary_loops(faces):
 def _signed_area(points_2d):
     """Return the shoelace signed area of a closed 2-D polygon (CCW positive)."""
     x, y = points_2d[:, 0], points_2d[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    return 0.5 * float(np.sum(x * _cyclic(y, 1) - _cyclic(x, 1) * y))
 
 
 def _classify_loops(loops, vertices, normal):
@@ -568,7 +666,7 @@ def _corner_mask(points, eps):
 
     ``points`` is ``(..., q, 3)``: one loop, or a batch of loops of equal length.
     """
-    prev, nxt = np.roll(points, 1, axis=-2), np.roll(points, -1, axis=-2)
+    prev, nxt = _cyclic(points, -1, axis=-2), _cyclic(points, 1, axis=-2)
     chord = nxt - prev
     length = np.linalg.norm(chord, axis=-1)
     rel = points - prev
@@ -584,7 +682,7 @@ def _frame_edge(outer, vertices, normal, eps):
     corners = outer[_corner_mask(points, eps)]
     if len(corners) < 3:
         corners = outer
-    start, end = vertices[corners], vertices[np.roll(corners, -1)]
+    start, end = vertices[corners], vertices[_cyclic(corners, 1)]
     direction = end - start
     direction -= np.outer(direction @ normal, normal)
     lengths = np.linalg.norm(direction, axis=1)
@@ -618,8 +716,8 @@ def hull_constraints(points_2d):
             ring = points_2d[ConvexHull(points_2d, qhull_options='QJ').vertices]
     if _signed_area(ring) < 0.0:
         ring = ring[::-1]
-    ring = np.roll(ring, -int(np.argmin(np.linalg.norm(ring, axis=1))), axis=0)
-    d = np.roll(ring, -1, axis=0) - ring
+    ring = _cyclic(ring, int(np.argmin(np.linalg.norm(ring, axis=1))))
+    d = _cyclic(ring, 1) - ring
     G = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
     return G, np.einsum('ij,ij->i', G, ring)
 
@@ -650,7 +748,7 @@ def triangle_faces(indices, members, mesh, normals, areas, tol, length):
     points = np.asarray(mesh.vertices, dtype=float)[loops]
     n = normals[members]
     eps = tol.coplanar_distance * length
-    direction = np.roll(points, -1, axis=1) - points
+    direction = _cyclic(points, 1, axis=1) - points
     direction -= np.einsum('kij,kj->ki', direction, n)[..., None] * n[:, None, :]
     lengths = np.linalg.norm(direction, axis=-1)
     tied = lengths >= lengths.max(axis=1, keepdims=True) - eps
@@ -660,8 +758,8 @@ def triangle_faces(indices, members, mesh, normals, areas, tol, length):
     axes = np.stack([axis1, np.cross(n, axis1), n], axis=1)
     origin = points[rows, k]
     lam = np.einsum('kqj,kaj->kqa', points - origin[:, None, :], axes[:, :2])
-    ring = np.roll(lam, 0, axis=1)[rows[:, None], (k[:, None] + np.arange(3)) % 3]
-    d = np.roll(ring, -1, axis=1) - ring
+    ring = lam[rows[:, None], (k[:, None] + np.arange(3)) % 3]
+    d = _cyclic(ring, 1, axis=1) - ring
     G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / np.linalg.norm(d, axis=-1)[..., None]
     h = np.einsum('kij,kij->ki', G, ring)
     thin = ~_corner_mask(points, eps).all(axis=1)

@@ -190,6 +190,15 @@ def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
         No faces, bad indices, non-finite coordinates, zero total area, or pieces that cannot be
         united into one connected body.
 
+    Examples
+    --------
+    A cube given as a triangle soup (every corner repeated per triangle) comes out closed:
+
+    >>> soup = trimesh.creation.box().triangles.reshape(-1, 3)
+    >>> mesh = prepare_mesh(soup, np.arange(len(soup)).reshape(-1, 3))
+    >>> len(mesh.vertices), mesh.is_watertight, round(float(mesh.volume), 12)
+    (8, True, 1.0)
+
     """
     vertices, faces = _validate_arrays(vertices, faces)
     vertices, faces = merge_vertices(vertices, faces)

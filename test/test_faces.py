@@ -156,7 +156,7 @@ def test_face_loops_examples_areas_agree_with_triangles(name):
         signed = [_shoelace(lp) for lp in face.loops_2d]
         assert signed[0] > 0.0 and all(s < 0.0 for s in signed[1:])
         np.testing.assert_allclose(sum(signed), face.area, rtol=1e-6)
-        plane = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[face.triangles]] - face.origin
+        plane = np.asarray(mesh.vertices)[np.asarray(mesh.faces)[face.triangles]] - face.centroid
         assert np.abs(plane @ face.normal).max() <= TOL.coplanar_distance * _length(mesh)
 
 
@@ -240,7 +240,7 @@ def test_coplanar_groups_fine_cylinder_side_does_not_bend():
     assert len(faces) > 3  # an angle test alone would make the whole side one face
     vertices, tris = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     for face in faces:
-        offsets = (vertices[tris[face.triangles]] - face.origin) @ face.normal
+        offsets = (vertices[tris[face.triangles]] - face.centroid) @ face.normal
         assert np.abs(offsets).max() <= TOL.coplanar_distance * length
 
 
@@ -352,3 +352,17 @@ def test_triangle_faces_batched_agrees_with_plain_path(make):
         np.testing.assert_allclose(fast.loops_2d[0], plain.loops_2d[0], atol=1e-14)
         np.testing.assert_array_equal(fast.loop_vertices[0], plain.loop_vertices[0])
         assert fast.area == plain.area and fast.is_convex == plain.is_convex
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_planar_faces_noise_below_tolerance_same_faces(seed):
+    rng = np.random.default_rng(seed)
+    mesh = load_mesh(EXAMPLES / 'l_block.obj').subdivide().subdivide()
+    length = _length(mesh)
+    noise = 0.1 * TOL.coplanar_distance * length
+    noisy = trimesh.Trimesh(np.asarray(mesh.vertices) + rng.uniform(-noise, noise, (len(mesh.vertices), 3)),
+                            mesh.faces, process=False)
+    faces = planar_faces(noisy, TOL, length)
+    assert len(faces) == 8
+    np.testing.assert_allclose(sorted(f.area for f in faces), [1, 1, 1, 1, 2, 2, 3, 3], rtol=1e-5)

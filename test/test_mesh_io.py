@@ -1,5 +1,6 @@
 """Tests of mesh loading and cleaning (formclosure_core.mesh_io)."""
 
+import doctest
 from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
@@ -257,3 +258,8 @@ def test_merge_vertices_duplicated_shuffled_input_same_triangles(seed):
     first_seen = [tuple(v) for v in vertices.tolist()]
     positions = [first_seen.index(tuple(v)) for v in merged_vertices.tolist()]
     assert positions == sorted(positions)  # first-occurrence order kept
+
+
+def test_mesh_io_docstring_examples_pass():
+    result = doctest.testmod(mesh_io)
+    assert result.attempted > 0 and result.failed == 0

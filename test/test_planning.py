@@ -1,0 +1,213 @@
+"""Specification of the plan document layer: requests, results, defaults and every error code."""
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formclosure_core.errors import MeshTooLarge, PathNotAllowed
+from formclosure_core.object_model import load_object
+from formclosure_core.planning import error_result, plan, plan_text
+from formclosure_core.schemas import load_schema, validate
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((ROOT / 'examples').glob('plan_*.json'))
+
+
+@pytest.fixture(autouse=True)
+def at_root(monkeypatch):
+    """Run from the repository root: example mesh paths are relative to it."""
+    monkeypatch.chdir(ROOT)
+
+
+def cube_request(**fields):
+    request = json.loads((ROOT / 'examples' / 'plan_cube.json').read_text())
+    request.update(fields)
+    return request
+
+
+def assert_result(document):
+    validate(document, 'grasp_result')
+    return document
+
+
+def assert_error(document, code):
+    assert_result(document)
+    assert document['status'] == 'error' and not document['form_closure']
+    assert document['error']['code'] == code, document['error']
+    assert document['message'] and document['contacts'] == []
+    return document
+
+
+@pytest.mark.parametrize('path', EXAMPLES, ids=lambda p: p.name)
+def test_plan_examples_ok_and_valid(path):
+    request = json.loads(path.read_text())
+    validate(request, 'grasp_request')
+    result = assert_result(plan(request))
+    assert result['status'] == 'ok' and result['form_closure'], result['message']
+    assert result['request_id'] == request['request_id']
+    assert result['frame_id'] == request['frame_id']
+    fixed = request.get('fixed_contacts', [])
+    roles = [c['role'] for c in result['contacts']]
+    assert roles == ['fixed'] * len(fixed) + ['free'] * len(request['free_faces'])
+    assert [c['finger'] for c in result['contacts']] == list(range(len(roles)))
+    for given, contact in zip(fixed, result['contacts']):
+        assert contact['position'] == pytest.approx(given['position'])
+    for contact in result['contacts']:
+        normal, inward = np.array(contact['normal']), np.array(contact['inward_normal'])
+        axis = np.array(contact['lambda1_axis'])
+        np.testing.assert_allclose(normal, -inward)
+        assert np.linalg.norm(axis) == pytest.approx(1.0) and abs(axis @ inward) < 1e-12
+    assert set(result['quality']) >= {'lp_margin', 'epsilon', 'u', 'objective'}
+    assert result['quality']['lp_margin'] > 0.0
+    assert {'total_s', 'load_s', 'solve_s', 'verify_s'} <= set(result['timings'])
+
+
+def test_plan_cube_free_finger_on_selected_face_with_lambda():
+    result = plan(cube_request())
+    free = result['contacts'][-1]
+    assert free['face'] == 1 and free['position'][1] == pytest.approx(-2.0)
+    assert free['normal'] == pytest.approx([0.0, -1.0, 0.0])
+    # lambda is the position in the face frame: origin (-2, -2, -2), axes x and z
+    assert free['lambda'] == pytest.approx([free['position'][0] + 2, free['position'][2] + 2])
+    assert result['units'].startswith('mesh units')
+    assert result['friction_coefficient'] == 0.3 and result['cone_edges'] == 8
+
+
+def test_plan_defaults_fill_missing_fields_and_request_overrides():
+    request = cube_request()
+    del request['friction_coefficient']
+    low = plan(request, defaults={'friction_coefficient': 0.0, 'time_budget_s': 0.3})
+    assert low['friction_coefficient'] == 0.0 and low['status'] in ('infeasible', 'no_solution')
+    request['friction_coefficient'] = 0.3
+    high = plan(request, defaults={'friction_coefficient': 0.0})
+    assert high['friction_coefficient'] == 0.3 and high['status'] == 'ok'
+
+
+def test_plan_unknown_default_is_invalid_parameter():
+    assert_error(plan(cube_request(), defaults={'mesh_path': 'x'}), 'invalid_parameter')
+
+
+def test_plan_uses_given_mesh_loader_and_center_override():
+    calls = []
+
+    def loader(path, scale):
+        calls.append((path, scale))
+        return load_object(path, scale)
+    result = plan(cube_request(center_of_mass=[0.1, 0.0, 0.0]), mesh_loader=loader)
+    assert calls == [('examples/cube.obj', 2.0)]
+    assert result['center_of_mass'] == [0.1, 0.0, 0.0]
+
+
+def test_plan_error_document_is_a_valid_result():
+    assert_error(error_result('r', 'busy', 'queue full', 'object'), 'busy')
+    assert error_result('r', 'busy', 'queue full', 'object')['frame_id'] == 'object'
+
+
+@pytest.mark.parametrize('document', [
+    [1, 2],
+    {'request_id': 'r'},
+    {'request_id': 'r', 'mesh_path': 'examples/cube.obj', 'free_faces': []},
+    {'request_id': 'r', 'mesh_path': 'examples/cube.obj', 'free_faces': ['top']},
+    {'request_id': 'r', 'mesh_path': 'examples/cube.obj', 'free_faces': [0], 'colour': 'red'},
+    {'request_id': 'r', 'mesh_path': 'examples/cube.obj', 'free_faces': [0], 'method': 'fast'},
+])
+def test_plan_malformed_document_invalid_request(document):
+    result = assert_error(plan(document), 'invalid_request')
+    assert result['request_id'] == (document.get('request_id', '') if isinstance(document, dict)
+                                    else '')
+
+
+@pytest.mark.parametrize('text', ['{"request_id": "r", ', '{"request_id": "r", "x": NaN}',
+                                  '[Infinity]'])
+def test_plan_text_bad_json_invalid_request(text):
+    result = assert_error(plan_text(text), 'invalid_request')
+    assert result['request_id'] == ''
+
+
+def test_plan_text_parses_and_plans():
+    result = assert_result(plan_text((ROOT / 'examples' / 'plan_cube.json').read_text()))
+    assert result['status'] == 'ok'
+
+
+def test_plan_missing_mesh_mesh_not_found():
+    assert_error(plan(cube_request(mesh_path='examples/no_such_mesh.obj')), 'mesh_not_found')
+
+
+def test_plan_garbage_mesh_mesh_error(tmp_path):
+    garbage = tmp_path / 'garbage.obj'
+    garbage.write_text('this is not a mesh\n')
+    assert_error(plan(cube_request(mesh_path=str(garbage))), 'mesh_error')
+
+
+@pytest.mark.parametrize('error, code', [(PathNotAllowed('outside'), 'path_not_allowed'),
+                                         (MeshTooLarge('too big'), 'mesh_too_large')])
+def test_plan_loader_errors_keep_their_codes(error, code):
+    def loader(path, scale):
+        raise error
+    assert_error(plan(cube_request(), mesh_loader=loader), code)
+
+
+def test_plan_unexpected_exception_internal_error_logged(caplog):
+    def loader(path, scale):
+        raise RuntimeError('disk on fire')
+    with caplog.at_level(logging.ERROR, logger='formclosure_core.planning'):
+        result = assert_error(plan(cube_request(), mesh_loader=loader), 'internal_error')
+    assert 'disk on fire' in result['error']['message']
+    assert any(record.exc_info for record in caplog.records)
+
+
+@pytest.mark.parametrize('fields', [
+    {'free_faces': [6]},
+    {'free_faces': [-1]},
+    {'free_faces': [{'normal': [0.6, 0.8, 0.0], 'point': [0.0, 0.0, 0.0]}]},
+    {'fixed_contacts': [{'position': [2.0, 0.0, 0.0], 'face': 17}]},
+])
+def test_plan_unknown_face(fields):
+    result = assert_error(plan(cube_request(**fields)), 'unknown_face')
+    assert 'face' in result['message']
+
+
+def test_plan_ambiguous_selector_lists_candidates():
+    request = json.loads((ROOT / 'examples' / 'plan_l_block.json').read_text())
+    request['free_faces'] = [{'normal': [0.0, 1.0, 0.0], 'point': [1.0, 1.5, 0.5]}]
+    result = assert_error(plan(request), 'ambiguous_face')
+    assert '4' in result['message'] and '6' in result['message']
+
+
+@pytest.mark.parametrize('contact', [
+    {'position': [0.0, 0.0, 0.0]},
+    {'position': [2.5, 0.0, 0.0]},
+    {'position': [2.0, 0.0, 0.0], 'face': 1},
+])
+def test_plan_contact_off_surface(contact):
+    result = assert_error(plan(cube_request(fixed_contacts=[contact])), 'contact_off_surface')
+    assert 'fixed_contacts[0]' in result['message']
+
+
+@pytest.mark.parametrize('fields, words', [
+    ({'friction_coefficient': -0.1}, 'friction_coefficient'),
+    ({'cone_edges': 2}, 'cone_edges'),
+    ({'cone_edges': 65}, 'cone_edges'),
+    ({'free_faces': [0, 1, 2, 3, 4]}, 'free fingers'),
+    ({'time_budget_s': 0.0}, 'time_budget_s'),
+    ({'fixed_contacts': [{'position': [2.0, 0.0, 0.0], 'normal': [2.0, 0.0, 0.0]}]}, 'unit'),
+    ({'free_faces': [{'normal': [0.0, -0.5, 0.0], 'point': [0.0, -2.0, 0.0]}]}, 'unit'),
+])
+def test_plan_bad_parameter_invalid_parameter(fields, words):
+    result = assert_error(plan(cube_request(**fields)), 'invalid_parameter')
+    assert words in result['message']
+
+
+def test_result_schema_error_codes_match_error_schema():
+    codes = load_schema('grasp_result')['properties']['error']['properties']['code']['enum']
+    assert codes == load_schema('error')['properties']['error']['properties']['code']['enum']
+
+
+def test_plan_request_schema_describes_units_and_normals():
+    schema = load_schema('grasp_request')
+    assert 'OUTWARD' in schema['description'] and 'mesh units' in schema['description']
+    result = load_schema('grasp_result')
+    assert 'inward_normal' in result['description']

@@ -31,11 +31,6 @@ import trimesh
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
-# Vertices closer than this fraction of the bounding-box diagonal are one vertex. Requested as a
-# ``Tolerances`` field (``merge_distance``); until then a named constant. Duplicates at UV seams
-# are bit-identical, so any small value works for them.
-MERGE_RELATIVE = 1e-9
-
 # manifold3d computes in float32; an output vertex within this many float32 ulps (of the largest
 # coordinate) of an input vertex is snapped back to the exact float64 input vertex.
 SNAP_FLOAT32_ULPS = 8.0
@@ -201,7 +196,7 @@ def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
 
     """
     vertices, faces = _validate_arrays(vertices, faces)
-    vertices, faces = merge_vertices(vertices, faces)
+    vertices, faces = merge_vertices(vertices, faces, tol)
     faces = _drop_degenerate(vertices, faces, tol)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     labels = face_components(mesh)
@@ -231,11 +226,11 @@ def _validate_arrays(vertices, faces):
     return vertices, faces
 
 
-def merge_vertices(vertices, faces):
+def merge_vertices(vertices, faces, tol=DEFAULT_TOLERANCES):
     """
     Merge vertices at the same position (texture coordinates and normals play no part).
 
-    Positions are rounded to ``MERGE_RELATIVE`` times the bounding-box diagonal. The merged vertex
+    Positions are rounded to ``tol.merge_distance`` times the bounding-box diagonal. The merged vertex
     keeps the position of its first occurrence, merged vertices keep the order of their first
     occurrence, and unreferenced vertices are dropped.
 
@@ -248,7 +243,7 @@ def merge_vertices(vertices, faces):
     used = np.zeros(len(vertices), dtype=bool)
     used[faces.ravel()] = True
     diagonal = float(np.linalg.norm(np.ptp(vertices[used], axis=0)))
-    quantum = MERGE_RELATIVE * diagonal if diagonal > 0.0 else 1.0
+    quantum = tol.merge_distance * diagonal if diagonal > 0.0 else 1.0
     keys = np.round(vertices / quantum).astype(np.int64)
     keys[~used] = np.iinfo(np.int64).min  # unreferenced vertices gather in one dropped group
     _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)

@@ -38,6 +38,9 @@ class Tolerances:
         Fraction of L. Every vertex of a planar face lies within this distance of the face's plane.
     on_surface_distance : float
         Fraction of L. A contact position farther than this from the mesh surface is an error.
+    merge_distance : float
+        Fraction of the mesh's bounding-box diagonal. Vertices closer than this are merged on
+        loading (texture coordinates and vertex normals play no part).
     unit_normal : float
         A given normal must have a norm within this of 1 (it is then normalized).
     face_selector_angle : float
@@ -52,6 +55,7 @@ class Tolerances:
     coplanar_angle: float = math.radians(0.5)
     coplanar_distance: float = 1e-5
     on_surface_distance: float = 1e-3
+    merge_distance: float = 1e-9
     unit_normal: float = 1e-3
     face_selector_angle: float = math.radians(5.0)
 

@@ -170,6 +170,12 @@ def _outside_band(verdict):
     return abs(verdict.margin) > TOL.agreement_band if np.isfinite(verdict.margin) else True
 
 
+def _well_conditioned(verdict):
+    # Margins far below zero (|t*| >> 1/N) come from nearly singular [W; 1] (e.g. mu ~ 1e-8):
+    # their value is ill-conditioned and only says "far from closure"; compare the rest.
+    return np.isfinite(verdict.margin) and abs(verdict.margin) <= 1.0
+
+
 @settings(max_examples=60, deadline=None)
 @given(grasp_params)
 def test_reference_verdict_invariant_under_rigid_motion(params):
@@ -184,7 +190,7 @@ def test_reference_verdict_invariant_under_rigid_motion(params):
     v1, v2 = reference_closure(W), reference_closure(W2)
     if _outside_band(v1):
         assert v1.form_closure == v2.form_closure
-    if np.isfinite(v1.margin):
+    if _well_conditioned(v1):
         assert v2.margin == pytest.approx(v1.margin, rel=1e-6, abs=1e-7)
 
 
@@ -198,7 +204,7 @@ def test_reference_verdict_invariant_under_permutation_and_scaling(params, scale
     v2 = reference_closure(wrench_matrix(points[order] * scale, -normals[order], mu, m,
                                          np.zeros(3), L_CUBE * scale))
     assert v1.form_closure == v2.form_closure or not _outside_band(v1)
-    if np.isfinite(v1.margin):
+    if _well_conditioned(v1):
         assert v2.margin == pytest.approx(v1.margin, rel=1e-6, abs=1e-7)
 
 

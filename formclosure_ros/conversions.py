@@ -68,6 +68,9 @@ def contact_quaternions(inward_normals, lambda1_axes, tol=DEFAULT_TOLERANCES):
     """
     Return the contact frames as unit quaternions ``(x, y, z, w)`` with ``w >= 0``.
 
+    Vectorized through ``scipy.spatial.transform.Rotation``; ``contact_quaternion`` is the plain
+    per-contact path the node uses for the few contacts of one result (tested to agree).
+
     Parameters
     ----------
     inward_normals, lambda1_axes : (n, 3) float
@@ -91,6 +94,64 @@ def contact_quaternions(inward_normals, lambda1_axes, tol=DEFAULT_TOLERANCES):
         return np.zeros((0, 4))
     quats = Rotation.from_matrix(rotations).as_quat()  # scipy: scalar last, like ROS
     return quats * np.where(quats[:, 3:] < 0.0, -1.0, 1.0)
+
+
+def _unit(v, name, tol):
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if abs(norm - 1.0) > tol.unit_normal:
+        raise ValueError(f'{name} is not a unit vector')
+    return [v[0] / norm, v[1] / norm, v[2] / norm]
+
+
+def contact_quaternion(inward_normal, lambda1_axis, tol=DEFAULT_TOLERANCES):
+    """
+    Return one contact frame as a unit quaternion ``(x, y, z, w)``, ``w >= 0``, in plain Python.
+
+    Hand-written because numpy and scipy cost ~100 us per call on 3-vectors, a tenth of the
+    node's whole overhead budget; ``contact_quaternions`` (scipy) is the reference. Same frame,
+    checks and errors as ``contact_rotations``; the matrix -> quaternion step is Shepperd's
+    method (the largest of w, x, y, z is computed first, for accuracy).
+
+    Parameters
+    ----------
+    inward_normal, lambda1_axis : sequence of 3 float
+        z and x axes, see ``contact_rotations``.
+    tol : Tolerances
+
+    Returns
+    -------
+    tuple of 4 float
+
+    """
+    z = _unit(inward_normal, 'inward_normal', tol)
+    x = _unit(lambda1_axis, 'lambda1_axis', tol)
+    dot = x[0] * z[0] + x[1] * z[1] + x[2] * z[2]
+    if abs(dot) > tol.unit_normal:
+        raise ValueError('lambda1_axis is not perpendicular to inward_normal')
+    x = _unit([x[k] - dot * z[k] for k in range(3)], 'lambda1_axis', tol)
+    y = [z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]]
+    return _matrix_to_quaternion(((x[0], y[0], z[0]), (x[1], y[1], z[1]), (x[2], y[2], z[2])))
+
+
+def _matrix_to_quaternion(m):
+    trace = m[0][0] + m[1][1] + m[2][2]
+    squares = (1.0 + trace, 1.0 + 2 * m[0][0] - trace, 1.0 + 2 * m[1][1] - trace,
+               1.0 + 2 * m[2][2] - trace)  # 4 w^2, 4 x^2, 4 y^2, 4 z^2
+    k = max(range(4), key=squares.__getitem__)
+    r = 0.5 * math.sqrt(squares[k])  # the largest component; the others follow from it
+    if k == 0:
+        q = ((m[2][1] - m[1][2]) / (4 * r), (m[0][2] - m[2][0]) / (4 * r),
+             (m[1][0] - m[0][1]) / (4 * r), r)
+    elif k == 1:
+        q = (r, (m[0][1] + m[1][0]) / (4 * r), (m[0][2] + m[2][0]) / (4 * r),
+             (m[2][1] - m[1][2]) / (4 * r))
+    elif k == 2:
+        q = ((m[0][1] + m[1][0]) / (4 * r), r, (m[1][2] + m[2][1]) / (4 * r),
+             (m[0][2] - m[2][0]) / (4 * r))
+    else:
+        q = ((m[0][2] + m[2][0]) / (4 * r), (m[1][2] + m[2][1]) / (4 * r), r,
+             (m[1][0] - m[0][1]) / (4 * r))
+    return tuple(-c for c in q) if q[3] < 0.0 else q
 
 
 def make_header(stamp, frame_id):
@@ -118,15 +179,12 @@ def contacts_to_pose_array(result, header, tol=DEFAULT_TOLERANCES):
         x = lambda1 axis); empty when the document has no contacts.
 
     """
-    contacts = result.get('contacts') or []
     poses = []
-    if contacts:
-        quats = contact_quaternions([c['inward_normal'] for c in contacts],
-                                    [c['lambda1_axis'] for c in contacts], tol)
-        for contact, q in zip(contacts, quats):
-            x, y, z = (float(v) for v in contact['position'])
-            poses.append(Pose(position=Point(x=x, y=y, z=z),
-                              orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
+    for contact in result.get('contacts') or []:
+        q = contact_quaternion(contact['inward_normal'], contact['lambda1_axis'], tol)
+        x, y, z = (float(v) for v in contact['position'])
+        poses.append(Pose(position=Point(x=x, y=y, z=z),
+                          orientation=Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])))
     return PoseArray(header=header, poses=poses)
 
 

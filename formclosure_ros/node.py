@@ -244,14 +244,16 @@ class GraspPlannerNode(Node):
 
     # -- results ---------------------------------------------------------------------------
     def _messages(self, result, document, settings, cache):
+        """Return [(publisher, message or thunk)] in publish order; markers are made last."""
         frame = frame_of(document, settings.object_frame)
         header = conversions.make_header(self.get_clock().now().to_msg(), frame)
         messages = [(self.contacts_pub, conversions.contacts_to_pose_array(result, header)),
                     (self.closure_pub, conversions.closure_to_bool(result)),
                     (self.result_pub, conversions.result_to_string(result))]
         if settings.publish_markers:
-            messages.append((self.markers_pub,
-                             self._markers(result, document, header, settings, cache)))
+            # built after the result is out: markers are for RViz and need not delay it
+            messages.append((self.markers_pub, lambda: self._markers(
+                result, document, header, settings, cache)))
         return messages
 
     def _markers(self, result, document, header, settings, cache):
@@ -264,34 +266,34 @@ class GraspPlannerNode(Node):
                                              size=size, face_triangles=faces)
 
     def _answer(self, result, received, document=None, settings=None, cache=None):
-        """Publish one result (all topics, one stamp) and log one info line; never raise."""
+        """Publish one result (all topics, one stamp), then log one info line; never raise."""
         settings = settings or self._settings
         try:
             messages = self._messages(result, document, settings, cache)
         except Exception as exc:  # noqa: B902 - a conversion bug must still get an answer
             self.get_logger().error(f'conversion failed: {exc!r}')
             result = error_result(result.get('request_id', ''), 'internal_error',
-                                              f'conversion failed: {exc!r}')
+                                  f'conversion failed: {exc!r}')
             messages = self._messages(result, None, settings, None)
-        self._log(result, received)
         if self._outbox_guard is None:
-            self._publish(messages)
+            self._publish(messages, result, received)
         else:
-            self._outbox.append(messages)
+            self._outbox.append((messages, result, received))
             self._outbox_guard.trigger()
 
     def outbox_callback(self):
         """Publish the results handed over by the solver thread (``publish_in='executor'``)."""
         while self._outbox:
-            self._publish(self._outbox.popleft())
+            self._publish(*self._outbox.popleft())
 
-    def _publish(self, messages):
+    def _publish(self, messages, result, received):
         try:
             with self._publish_lock:  # keep one request's messages together and in order
                 for publisher, message in messages:
-                    publisher.publish(message)
+                    publisher.publish(message() if callable(message) else message)
         except Exception as exc:  # noqa: B902 - e.g. the context is shutting down
             self.get_logger().warning(f'publish failed: {exc!r}')
+        self._log(result, received)
 
     def _log(self, result, received):
         ms = 1e3 * (time.perf_counter() - received)

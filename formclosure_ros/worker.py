@@ -25,7 +25,7 @@ class RequestWorker:
     max_queue : int
         Most requests waiting at once (>= 1).
     on_error : callable, optional
-        ``on_error(item, exc)``; default: ignore.
+        ``on_error(item, exc)``; default: ignore. Its own exceptions are swallowed.
     name : str
         Thread name.
 
@@ -115,4 +115,7 @@ class RequestWorker:
             try:
                 self._handle(item)
             except Exception as exc:  # noqa: B902 - the thread must outlive any bad request
-                self._on_error(item, exc)
+                try:
+                    self._on_error(item, exc)
+                except Exception:  # noqa: B902 - nor may a failing error handler stop it
+                    pass

@@ -197,3 +197,38 @@ def test_result_to_markers_no_contacts_only_delete_all():
     result = dict(cube_result(), status='no_solution', form_closure=False, contacts=[])
     msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=8, size=0.1)
     assert [m.action for m in msg.markers] == [Marker.DELETEALL]
+
+
+@settings(max_examples=80, deadline=None)
+@given(unit3, unit3)
+def test_contact_quaternion_plain_equals_scipy_reference(normal, other):
+    tangent = np.cross(normal, other)
+    if np.linalg.norm(tangent) < 0.1:
+        return
+    tangent /= np.linalg.norm(tangent)
+    plain = conversions.contact_quaternion(normal.tolist(), tangent.tolist())
+    reference = conversions.contact_quaternions(normal[None], tangent[None])[0]
+    if abs(reference[3]) < 1e-9:  # w = 0: q and -q are the same rotation
+        reference = reference * np.sign(np.dot(reference, plain))
+    np.testing.assert_allclose(plain, reference, atol=1e-12)
+
+
+@pytest.mark.parametrize('normal, axis', [
+    ([0, 0, 1], [1, 0, 0]), ([0, 0, -1], [1, 0, 0]), ([0, 0, -1], [0, 1, 0]),
+    ([1, 0, 0], [0, 0, -1]), ([0, -1, 0], [-1, 0, 0]), ([-1, 0, 0], [0, -1, 0]),
+    ([0, 0, 1], [-1, 0, 0]),
+])
+def test_contact_quaternion_axis_aligned_every_branch_agrees(normal, axis):
+    """Half turns and quarter turns reach every branch of the matrix -> quaternion step."""
+    q = conversions.contact_quaternion(normal, axis)
+    np.testing.assert_allclose(rotate(q, [0, 0, 1]), normal, atol=1e-12)
+    np.testing.assert_allclose(rotate(q, [1, 0, 0]), axis, atol=1e-12)
+
+
+@pytest.mark.parametrize('normal, axis, fragment', [
+    ([0.0, 0.0, 2.0], [1.0, 0.0, 0.0], 'inward_normal is not a unit'),
+    ([0.0, 0.0, 1.0], [S2, 0.0, S2], 'not perpendicular'),
+])
+def test_contact_quaternion_bad_axes_raise(normal, axis, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        conversions.contact_quaternion(normal, axis, TOL)

@@ -286,8 +286,9 @@ def test_node_burst_beyond_queue_every_request_answered(harness_factory):
              for v in by_id.values() for r in v]
     counts = {c: codes.count(c) for c in set(codes)}
     print(f'burst of {BURST} with max_queue=4: {counts}')
+    # at least the first request (solving) and 4 waiting are accepted; the rest may be busy
     assert set(counts) <= {'ok', 'busy'} and counts.get('ok', 0) >= 5 and counts.get('busy', 0)
-    assert len(harness.got['grasp_contacts']) == BURST and len(harness.got['form_closure']) == BURST
+    assert len(harness.got['grasp_contacts']) == len(harness.got['form_closure']) == BURST
 
 
 def test_node_late_subscriber_gets_last_result(harness):

@@ -8,15 +8,19 @@ lifted state ``y = (lam, z1, z2, lam z1, lam z2)`` (6k + 2 coordinates for k fre
 convex polytope, an obstacle: a grasp lam is not form-closure iff some z puts y(lam, z) inside
 either one (the paper's Proposition 4).
 
-Distance to an obstacle. For one lam, the signed depth of obstacle P = {C y <= k} is
+Distance to an obstacle. Row i of a lifted system reads ``a_i(lam) . z <= b_i(lam)`` with
+``(a_i, b_i) = (Q_i[:2], +-Q_i[2])``, the reduced point q_i(lam) up to the sign of its third entry.
+For one lam, the signed depth of the obstacle is
 
-    D(lam) = max over z (|z_i| <= Z_BOUND) of min_i (k_i - C_i y(lam, z)) / |C_i|,
+    D(lam) = max over z (|z_i| <= Z_BOUND) of min_i (b_i - a_i . z) / |q_i(lam)|,
 
 one LP in (z1, z2, s) (HiGHS through ``scipy.optimize.linprog``): D > 0 when the system is
-strictly consistent (the grasp is inside the obstacle), D < 0 when it is not, and -D is then the
-smallest facet clearance in y-space, our ``rho(y)`` (the paper's Euclidean distance would need a
-quadratic program per step; scipy has no QP solver and the facet distance has the same zero set).
-Its gradient in lam comes from the LP's dual (envelope theorem), so each step costs two LPs.
+strictly consistent (the grasp is inside the obstacle), D < 0 when it is not, and -D is then our
+``rho(y)``: the smallest clearance of the separating-plane constraints, each normalized by its
+point's length so that far and near points count alike. (The paper's Euclidean distance to
+{C y <= k} in y-space would need a quadratic program per step, which scipy lacks, and it grows
+without bound with z; this clearance has the same zero set.) Its gradient in lam comes from the
+LP's dual (envelope theorem), so each step costs two LPs.
 
 Potential. ``U(lam) = u(lam) / L^2 + U_rep``, with the paper's repulsion
 ``U_rep = eta / 2 (1 / rho - 1 / rho0)^2`` where ``rho <= rho0`` and 0 beyond, rho the smaller
@@ -24,13 +28,16 @@ clearance of the two obstacles. Steps of fixed length ``step * L`` along -grad U
 the faces (``FreeFingers.clip``), halving the step when U does not decrease.
 
 Escape. When the start lies inside an obstacle (the paper's two-step measure), the point first
-moves along -grad D of the deepest obstacle (the direction to its nearest boundary), with doubling
-steps, until it is outside both; then the potential descent starts. A start that cannot escape
+moves along -grad D (the sum of the unit depth gradients of the obstacles that hold it: the way
+to their nearest boundaries), doubling the step after a success and halving it after a failure,
+until it is outside both; then the potential descent starts. A start that cannot escape
 (the gradient vanishes, or the faces' edges stop it) is replaced by a seeded random point of the
 faces (our addition: the paper does not say what to do then), until the time budget is spent.
 
-Every visited point outside both obstacles is a candidate (both systems inconsistent: the
-paper's Proposition 3); they are returned by increasing u for the reference-LP confirmation.
+Every visited point outside both obstacles by more than ``tol.agreement_band`` (both systems
+inconsistent with a clearance: the paper's Proposition 3; points closer to the boundary tend to fail
+the reference test) is a candidate; they are returned by increasing u for the reference-LP
+confirmation.
 """
 
 from dataclasses import dataclass
@@ -48,11 +55,14 @@ DEFAULT_MAX_ITERATIONS = 200
 # |z1|, |z2| bound of the depth LP: z parameterizes the separating plane normal (-z1, -z2, 1) of
 # system (14); a bound keeps the LP bounded when the system's region is unbounded. Planes steeper
 # than this are missed, which can only make a grasp look closure; the reference LP then decides.
-Z_BOUND = 1e3
+Z_BOUND = 1e2
 # A step shorter than this fraction of the first one ends a descent.
 MIN_STEP_FRACTION = 1e-3
-# Doubling steps tried by the escape before giving up on a start.
-ESCAPE_STEPS = 12
+# Constraint generation in the depth LP: rows per round, and a bound on the rounds.
+WORKING_ROWS = 48
+MAX_ROUNDS = 50
+# Steps (doubling after a success, halving after a failure) the escape tries before giving up.
+ESCAPE_STEPS = 20
 
 
 @dataclass(frozen=True)
@@ -69,8 +79,9 @@ class Obstacle:
     lam_z : (2, R, 2k) float
         Columns of lam z1 and lam z2.
     k : (R,) float
-    norm : (R,) float
-        |C_i| (rows with a zero norm are dropped).
+    zero : float
+        Rows whose point |q_i(lam)| is at most ``zero`` times the largest are dropped (a point at
+        the origin separates nothing).
 
     """
 
@@ -78,39 +89,76 @@ class Obstacle:
     z: np.ndarray
     lam_z: np.ndarray
     k: np.ndarray
-    norm: np.ndarray
+    zero: float
 
     @classmethod
-    def from_lifted(cls, C, k, dim):
-        """Return the obstacle of ``C y < k`` with y = (lam, z1, z2, lam z1, lam z2), lam in R^dim."""
+    def from_lifted(cls, C, k, dim, zero):
+        """Return the obstacle of ``C y <= k``, y = (lam, z1, z2, lam z1, lam z2), lam in R^dim."""
         C, k = np.asarray(C, dtype=float), np.asarray(k, dtype=float)
-        norm = np.linalg.norm(C, axis=1)
-        keep = norm > 0.0
-        C, k, norm = C[keep], k[keep], norm[keep]
         lam_z = np.stack([C[:, dim + 2:2 * dim + 2], C[:, 2 * dim + 2:3 * dim + 2]])
-        return cls(C[:, :dim], C[:, dim:dim + 2], lam_z, k, norm)
+        return cls(C[:, :dim], C[:, dim:dim + 2], lam_z, k, zero)
 
-    def depth(self, lam):
+    def rows(self, lam):
+        """Return a_i(lam) (R, 2), b_i(lam) (R,) and |q_i(lam)| (R,) of every row."""
+        A = self.z + np.einsum('crj,j->rc', self.lam_z, lam)
+        b = self.k - self.lam @ lam
+        return A, b, np.sqrt(np.sum(A * A, axis=1) + b * b)
+
+    def depth(self, lam, z_hint=None):
         """
-        Return the signed depth D(lam) and its gradient (see the module docstring).
+        Return the signed depth D(lam), its gradient and the maximizing z.
+
+        The LP has thousands of rows (one per reduced point) but three variables, so it is
+        solved by constraint generation: first on the ``WORKING_ROWS`` rows with the least slack
+        at ``z_hint`` (the previous z), then adding the most violated rows until none is; the
+        answer is the LP's over every row (HiGHS on each small LP).
 
         Returns
         -------
         depth : float
             > 0 inside the obstacle (the system is strictly consistent), < 0 outside.
         gradient : (2k,) float
+        z : (2,) float
 
         """
-        A = self.z + np.einsum('crj,j->rc', self.lam_z, lam)
-        b = self.k - self.lam @ lam
-        a_ub = np.hstack([A, self.norm[:, None]])
-        bounds = [(-Z_BOUND, Z_BOUND)] * 2 + [(None, None)]
-        res = linprog([0.0, 0.0, -1.0], A_ub=a_ub, b_ub=b, bounds=bounds, method='highs')
-        if res.status != 0:
-            return -np.inf, np.zeros_like(lam)
-        z, pi = res.x[:2], -res.ineqlin.marginals
-        dconstraint = self.lam + np.einsum('crj,c->rj', self.lam_z, z)
-        return float(res.x[2]), -(pi @ dconstraint)
+        A, b, scale = self.rows(lam)
+        keep = np.flatnonzero(scale > self.zero * max(1.0, float(scale.max(initial=0.0))))
+        if not len(keep):
+            return -np.inf, np.zeros_like(lam), np.zeros(2)
+        A, b, scale = A[keep], b[keep], scale[keep]
+        z = np.zeros(2) if z_hint is None else np.asarray(z_hint, dtype=float)
+        work = np.argsort((b - A @ z) / scale, kind='stable')[:WORKING_ROWS]
+        for _ in range(MAX_ROUNDS):
+            res = _depth_lp(A[work], b[work], scale[work])
+            if res is None:
+                return -np.inf, np.zeros_like(lam), z
+            z, s = res.x[:2], res.x[2]
+            violation = A @ z + s * scale - b
+            worst = np.argsort(-violation, kind='stable')[:WORKING_ROWS]
+            worst = worst[violation[worst] > self.zero * max(1.0, abs(s))]
+            if not len(worst):
+                break
+            work = np.union1d(work, worst)
+        pi = np.zeros(len(b))
+        pi[work] = -res.ineqlin.marginals
+        return float(s), self._gradient(lam, keep, A, b, scale, z, s, pi), z
+
+    def _gradient(self, lam, keep, A, b, scale, z, s, pi):
+        """Return dD/dlam by the envelope theorem from the LP's duals pi (R',)."""
+        lam_z = self.lam_z[:, keep]
+        dA = np.einsum('crj,c->rj', lam_z, z)                      # d(a_i . z) / dlam
+        db = -self.lam[keep]                                       # d b_i / dlam
+        dscale = np.einsum('rc,crj->rj', A, lam_z) + b[:, None] * db
+        dscale /= scale[:, None]
+        return -(pi @ (dA + s * dscale - db))
+
+
+def _depth_lp(A, b, scale):
+    """Solve max s s.t. A z + s scale <= b, |z| <= Z_BOUND; return the scipy result or None."""
+    a_ub = np.hstack([A, scale[:, None]])
+    bounds = [(-Z_BOUND, Z_BOUND)] * 2 + [(None, None)]
+    res = linprog([0.0, 0.0, -1.0], A_ub=a_ub, b_ub=b, bounds=bounds, method='highs')
+    return res if res.status == 0 else None
 
 
 def obstacles(ctx):
@@ -122,7 +170,9 @@ def obstacles(ctx):
     c_plus, k_plus, c_minus, k_minus = lifted_systems(reduction, ctx.wrenches.base,
                                                       ctx.wrenches.slopes)
     dim = 2 * ctx.k
-    return Obstacle.from_lifted(c_plus, k_plus, dim), Obstacle.from_lifted(c_minus, k_minus, dim)
+    zero = ctx.tol.zero
+    return (Obstacle.from_lifted(c_plus, k_plus, dim, zero),
+            Obstacle.from_lifted(c_minus, k_minus, dim, zero))
 
 
 class _Walker:
@@ -137,15 +187,27 @@ class _Walker:
         self.max_iterations = int(ctx.option('max_iterations', DEFAULT_MAX_ITERATIONS))
         self.evaluations = self.iterations = 0
         self.found = []
+        self.z_hint = [None, None]
 
     def deepest(self, lam):
-        """Return (D, grad D) of the deeper obstacle at lam; record lam when outside both."""
+        """
+        Return (D, grad D) of the deeper obstacle at lam; record lam when outside both.
+
+        Inside (D >= 0) the gradient is the sum of the unit gradients of every obstacle that
+        holds lam, the direction that leaves both fastest.
+        """
         self.evaluations += 1
-        (d1, g1), (d2, g2) = (obstacle.depth(lam) for obstacle in self.pair)
-        depth, gradient = (d1, g1) if d1 >= d2 else (d2, g2)
-        if depth < -self.ctx.tol.zero:
+        depths = []
+        for i, obstacle in enumerate(self.pair):
+            depth, gradient, self.z_hint[i] = obstacle.depth(lam, self.z_hint[i])
+            depths.append((depth, gradient))
+        depth = max(d for d, _ in depths)
+        if depth < -self.ctx.tol.agreement_band:
             self.found.append(np.array(lam))
-        return depth, gradient
+            return depth, max(depths, key=lambda pair: pair[0])[1]
+        units = [g / n for d, g in depths
+                 if d >= -self.ctx.tol.zero and (n := np.linalg.norm(g)) > 0.0]
+        return depth, np.sum(units, axis=0) if units else np.zeros_like(lam)
 
     def potential(self, lam, depth, gradient):
         """Return U(lam) and grad U given the deeper obstacle's (D, grad D)."""
@@ -161,7 +223,7 @@ class _Walker:
         return value, grad
 
     def escape(self, lam):
-        """Move lam out of both obstacles along -grad D; return the new lam or None."""
+        """Move lam out of both obstacles by steps along -grad D; return the new lam or None."""
         depth, gradient = self.deepest(lam)
         step = self.step
         for _ in range(ESCAPE_STEPS):
@@ -170,11 +232,12 @@ class _Walker:
             norm = float(np.linalg.norm(gradient))
             if norm == 0.0 or self.ctx.expired():
                 return None
-            moved = self.ctx.fingers.clip(lam - step * gradient / norm)
-            if np.allclose(moved, lam):
-                return None
-            lam, step = moved, 2.0 * step
-            depth, gradient = self.deepest(lam)
+            trial = self.ctx.fingers.clip(lam - step * gradient / norm)
+            t_depth, t_gradient = self.deepest(trial)
+            if t_depth < depth:
+                lam, depth, gradient, step = trial, t_depth, t_gradient, 2.0 * step
+            else:
+                step *= 0.5
         return None
 
     def descend(self, lam):
@@ -221,6 +284,9 @@ def potential(ctx):
         return MethodOutcome((), 0, 0, 'potential method: Algorithm 1 stopped early',
                              infeasibility(ctx))
     walker = _Walker(ctx, pair)
+    if walker.deepest(ctx.start)[0] < -ctx.tol.zero:
+        return MethodOutcome((ctx.start,), 0, 1, 'potential method: the u-optimal start lies '
+                             'outside both obstacles')
     lam, starts = ctx.start, 0
     while not ctx.expired() and walker.iterations < walker.max_iterations:
         starts += 1

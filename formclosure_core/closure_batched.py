@@ -48,7 +48,7 @@ LOGGER = logging.getLogger(__name__)
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
 # cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of
 # the cut-off; every other element is decided by the SVD, as in ``closure_lp.wrench_rank``.
-RANK_CERTAINTY = 100.0
+RANK_CERTAINTY = 1000.0
 
 # Interior-point settings. These are solver internals, not grasp tolerances: the stopping test
 # makes the relative residuals and duality gap far smaller than ``agreement_band`` (1e-5), so the
@@ -60,7 +60,7 @@ IPM_STOP = 1e-9
 # degenerate optima, rounding in the normal equations eventually makes the steps worse).
 IPM_STALL = 4
 # Fraction of the step to the boundary of the positive orthant (keeps iterates interior).
-IPM_STEP_TO_BOUNDARY = 0.995
+IPM_STEP_TO_BOUNDARY = 0.9995
 
 # A Cholesky pivot that has cancelled to below this fraction of its diagonal entry is treated as
 # zero (about the relative rounding of the entry) ...
@@ -154,62 +154,58 @@ def _row_space_svd(W, tol):
     return rank, vh * keep[..., None], ~keep
 
 
-def _gram_schmidt(W):
+def _cholesky_qr(W):
     """
-    Return Q (B, 6, N) with orthonormal rows and lower-triangular T (B, 6, 6) with W = T Q.
+    Return Q (B, 6, N), T^-1 (B, 6, 6) with W = T Q, Q orthonormal rows, by Cholesky QR twice.
 
-    Classical Gram-Schmidt with one re-orthogonalization ("twice is enough": orthonormal to
-    rounding whenever W is numerically of full row rank). Hand-written because it runs over the
-    whole batch in a few dozen numpy steps, where a stacked SVD or QR calls LAPACK once per
-    matrix. Rows that vanish give non-finite entries, which ``_surely_full_rank`` rejects.
+    A third output (B,) bool flags where a Gram matrix was numerically singular (a Cholesky
+    pivot replaced): there Q and T^-1 mean nothing.
+
+    Each pass factors the Gram matrix G = W W^T = L L^T and replaces W by L^-1 W; the second pass
+    restores orthonormality to rounding whenever the condition number of W is below about
+    1e8 (Yamamoto et al., 2015), which ``_surely_full_rank`` makes sure of (it accepts at most
+    1 / (``RANK_CERTAINTY`` ``rank_relative``)). Hand-written because it takes a few passes over
+    the batch, where a stacked SVD or QR calls LAPACK once per 6 x N matrix.
     """
-    batch, k, _ = W.shape
-    basis = []
-    T = np.zeros((batch, k, k))
-    for j in range(k):
-        v = W[:, j].copy()
-        for _ in range(2):
-            for i, q in enumerate(basis):
-                c = np.sum(q * v, axis=1)
-                v -= c[:, None] * q
-                T[:, j, i] += c
-        T[:, j, j] = np.sqrt(np.sum(v * v, axis=1))
-        basis.append(v / T[:, j, j, None])
-    return np.stack(basis, axis=1), T
+    inv_t, rows = None, W
+    singular = np.zeros(W.shape[0], dtype=bool)
+    for _ in range(2):
+        inv, replaced = _inverse_cholesky(np.matmul(rows, np.swapaxes(rows, 1, 2)))
+        inv = np.moveaxis(inv, -1, 0)
+        rows = np.matmul(inv, rows)
+        inv_t = inv if inv_t is None else np.matmul(inv, inv_t)
+        singular |= replaced
+    return rows, inv_t, singular
 
 
-def _surely_full_rank(T, tol):
+def _surely_full_rank(W, inv_t, tol):
     """
-    Return where rank 6 is certain from T = the Gram-Schmidt factor (same singular values as W).
+    Return where rank 6 is certain, given T^-1 from ``_cholesky_qr`` (W = T Q).
 
-    s_max >= ||T||_F / sqrt(6) and s_min / s_max >= 1 / (||T||_F ||T^-1||_F); rank 6 is certain
-    when the first exceeds ``tol.zero`` and the second exceeds ``RANK_CERTAINTY`` times
-    ``tol.rank_relative``.
+    T has W's singular values, so s_max >= ||W||_F / sqrt(6) and
+    s_min / s_max >= 1 / (||W||_F ||T^-1||_F). Rank 6 is certain when the first exceeds
+    ``tol.zero`` and the second exceeds ``RANK_CERTAINTY`` times ``tol.rank_relative``.
     """
-    batch, k, _ = T.shape
-    inv = np.zeros_like(T)
-    for i in range(k):
-        unit = np.zeros((batch, k))
-        unit[:, i] = 1.0
-        inv[:, i] = (unit - np.einsum('bp,bpj->bj', T[:, i, :i], inv[:, :i])) / T[:, i, i, None]
-    fro = np.linalg.norm(T, axis=(1, 2))
-    fro_inv = np.linalg.norm(inv, axis=(1, 2))
-    return (fro / np.sqrt(k) > tol.zero) & (fro * fro_inv * RANK_CERTAINTY * tol.rank_relative < 1.0)
+    k = W.shape[1]
+    fro = np.sqrt(np.sum(W * W, axis=(1, 2)))
+    fro_inv = np.sqrt(np.sum(inv_t * inv_t, axis=(1, 2)))
+    bound = fro * fro_inv * RANK_CERTAINTY * tol.rank_relative
+    return (fro / np.sqrt(k) > tol.zero) & (bound < 1.0)
 
 
 def _row_space(W, tol):
     """
     Return rank(W) and orthonormal rows spanning each W's row space (see ``_row_space_svd``).
 
-    Fast path: Gram-Schmidt wherever it proves rank 6; the SVD decides the rest (rank-deficient
+    Fast path: Cholesky QR wherever it proves rank 6; the SVD decides the rest (rank-deficient
     or nearly so, or N < 6). Both give the same rank and the same row space.
     """
     batch, k, n = W.shape
     if n < k:
         return _row_space_svd(W, tol)
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        rows, T = _gram_schmidt(W)
-        sure = _surely_full_rank(T, tol)
+        rows, inv_t, singular = _cholesky_qr(W)
+        sure = _surely_full_rank(W, inv_t, tol) & ~singular
     rank = np.full(batch, k)
     removed = np.zeros((batch, k), dtype=bool)
     if not np.all(sure):
@@ -237,33 +233,48 @@ def _standard_form(rows):
     """
     Return (A, b) of ``min 1^T s  s.t.  A s = b,  s >= 0`` equivalent to the margin LP.
 
+    The constraint (R - r 1^T / N) s = -r / N (r = R 1) has Gram matrix I - r r^T / N, whose
+    smallest eigenvalue sigma^2 = 1 - |r|^2 / N is tiny when the LP is nearly infeasible. Both
+    sides are multiplied by its inverse square root, I + (1 / sigma - 1) r r^T / |r|^2 (the same
+    feasible set), so that A has orthonormal rows and the normal equations of the interior-point
+    method are conditioned by its iterates alone.
+
     Parameters
     ----------
     rows : (B, k, N) float
-        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0.
+        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0; 1 not in their span.
 
     Returns
     -------
     A : (B, k, N) float
-        R - (R 1) 1^T / N (the row-space coordinates of the wrenches minus their mean).
+        Orthonormal (or zero) rows spanning those of R - r 1^T / N.
     b : (B, k) float
-        -(R 1) / N.
+        -r / (N sigma).
 
     """
-    mean = rows.mean(axis=-1)
-    return rows - mean[..., None], -mean
+    n = rows.shape[-1]
+    r = rows.sum(axis=-1)
+    centred = rows - r[..., None] / n
+    ones_out = 1.0 - np.einsum('bk,bkn->bn', r, rows)
+    sigma = np.sqrt(np.sum(ones_out * ones_out, axis=1) / n)
+    norm = np.sqrt(np.sum(r * r, axis=1))
+    unit = np.divide(r, norm[:, None], out=np.zeros_like(r), where=norm[:, None] > 0.0)
+    along = np.einsum('bk,bkn->bn', unit, centred)
+    A = centred + np.einsum('bk,bn->bkn', (1.0 / sigma - 1.0)[:, None] * unit, along)
+    return A, -r / (n * sigma[:, None])
 
 
-def _cholesky(M):
+def _inverse_cholesky(M):
     """
-    Return the lower Cholesky factors of a stack of symmetric positive semi-definite matrices.
+    Return the inverses of the lower Cholesky factors of stacked positive semi-definite matrices.
 
     Hand-written because numpy's stacked ``linalg.solve``/``cholesky`` call LAPACK once per 6 x 6
-    matrix, and that per-call overhead dominates; this loops over the k(k+1)/2 entries instead,
-    each step a numpy operation over the whole batch (batch axis last, contiguous). A pivot that
-    cancels to below ``CHOLESKY_PIVOT_FLOOR`` of its diagonal entry (a direction the iterate has
-    made singular) is replaced by ``CHOLESKY_HUGE_PIVOT``, which zeroes that component of the
-    solution instead of dividing by rounding noise (the safeguard of LIPSOL and PCx). Never raises.
+    matrix, and that per-call overhead dominates; this loops over the k columns instead, each
+    step a numpy operation over the whole batch (batch axis last, contiguous). With the inverse
+    factor, each later solve is two stacked products. A pivot that cancels to below
+    ``CHOLESKY_PIVOT_FLOOR`` of its diagonal entry (a direction the iterate has made singular) is
+    replaced by ``CHOLESKY_HUGE_PIVOT``, which zeroes that component of the solution instead of
+    dividing by rounding noise (the safeguard of LIPSOL and PCx). Never raises.
 
     Parameters
     ----------
@@ -271,78 +282,88 @@ def _cholesky(M):
 
     Returns
     -------
-    (k, k, B) float
-        L with L L^T = M (up to the replaced pivots), batch axis last.
+    inv : (k, k, B) float
+        The lower-triangular inverse of L, where L L^T = M (up to the replaced pivots).
+    replaced : (B,) bool
+        Where a pivot was replaced (M numerically singular).
 
     """
     k = M.shape[1]
     M = np.ascontiguousarray(np.moveaxis(M, 0, -1))
     L = np.zeros_like(M)
+    replaced = np.zeros(M.shape[-1], dtype=bool)
     for j in range(k):
-        pivot = M[j, j] - np.sum(L[j, :j] ** 2, axis=0)
-        small = ~(pivot > CHOLESKY_PIVOT_FLOOR * np.abs(M[j, j]))
-        L[j, j] = np.sqrt(np.where(small, CHOLESKY_HUGE_PIVOT, pivot))
-        for i in range(j + 1, k):
-            L[i, j] = (M[i, j] - np.sum(L[i, :j] * L[j, :j], axis=0)) / L[j, j]
-    return L
-
-
-def _cholesky_solve(L, rhs):
-    """Solve L L^T v = rhs for factors L (k, k, B) from ``_cholesky`` and rhs (B, k)."""
-    k = L.shape[0]
-    v = np.empty((k, rhs.shape[0]))
+        col = M[j:, j] - np.einsum('ipb,pb->ib', L[j:, :j], L[j, :j])
+        small = ~(col[0] > CHOLESKY_PIVOT_FLOOR * M[j, j])
+        replaced |= small
+        root = np.sqrt(np.where(small, CHOLESKY_HUGE_PIVOT, col[0]))
+        L[j + 1:, j] = col[1:] / root
+        L[j, j] = root
+    inv = np.zeros_like(L)
     for i in range(k):
-        v[i] = (rhs[:, i] - np.sum(L[i, :i] * v[:i], axis=0)) / L[i, i]
-    for i in reversed(range(k)):
-        v[i] = (v[i] - np.sum(L[i + 1:, i] * v[i + 1:], axis=0)) / L[i, i]
-    return v.T
+        inv[i, i] = 1.0 / L[i, i]
+        inv[i, :i] = -np.einsum('pb,pjb->jb', L[i, :i], inv[:i, :i]) * inv[i, i]
+    return inv, replaced
+
+
+def _inverse_cholesky_solve(inv, rhs):
+    """Solve M v = rhs given ``inv`` (k, k, B) from ``_inverse_cholesky`` and rhs (B, k)."""
+    half = np.einsum('ijb,bj->ib', inv, rhs)
+    return np.einsum('jib,jb->bi', inv, half)
 
 
 def _normal_matrix(A, d, removed):
     """Return A diag(d) A^T, with 1 on the diagonal of removed (all-zero) rows, (B, k, k)."""
-    M = np.einsum('bin,bn,bjn->bij', A, d, A, optimize=True)
+    M = np.matmul(A * d[:, None, :], np.swapaxes(A, 1, 2))
     k = A.shape[1]
     M[:, np.arange(k), np.arange(k)] += removed
     return M
 
 
-def _starting_point(A, b, removed):
+def _starting_point(A, b):
     """
-    Return Mehrotra's starting point (x, y, z) for ``min 1^T x, A x = b, x >= 0``.
+    Return Mehrotra's starting point (x, y, z, A^T y) for ``min 1^T x, A x = b, x >= 0``.
 
-    The least-norm x and least-squares (y, z) are shifted into the positive orthant and then
-    balanced so that the complementarity products are of similar size.
+    A has orthonormal (or zero) rows (``_standard_form``), so the least-norm x is A^T b and the
+    least-squares y is A 1. They are shifted into the positive orthant and then balanced so that
+    the complementarity products are of similar size.
     """
     n = A.shape[-1]
-    gram = _cholesky(_normal_matrix(A, np.ones((A.shape[0], n)), removed))
-    x = np.einsum('bkn,bk->bn', A, _cholesky_solve(gram, b))
-    y = _cholesky_solve(gram, A.sum(axis=-1))
-    z = 1.0 - np.einsum('bkn,bk->bn', A, y)
+    x = np.einsum('bkn,bk->bn', A, b)
+    y = A.sum(axis=-1)
+    aty = np.einsum('bkn,bk->bn', A, y)
+    z = 1.0 - aty
     x = x + np.maximum(-1.5 * x.min(axis=1), 0.0)[:, None]
     z = z + np.maximum(-1.5 * z.min(axis=1), 0.0)[:, None]
-    xz = np.sum(x * z, axis=1)
-    x_shift = 0.5 * xz / np.sum(z, axis=1)
-    z_shift = 0.5 * xz / np.sum(x, axis=1)
-    x = x + x_shift[:, None]
-    z = z + z_shift[:, None]
+    xz = np.sum(x * z, axis=1, keepdims=True)
+    sum_x, sum_z = np.sum(x, axis=1, keepdims=True), np.sum(z, axis=1, keepdims=True)
+    x = x + 0.5 * np.divide(xz, sum_z, out=np.zeros_like(xz), where=sum_z > 0.0)
+    z = z + 0.5 * np.divide(xz, sum_x, out=np.zeros_like(xz), where=sum_x > 0.0)
     # Degenerate data (b = 0 or 1 in the range of A^T) can leave x or z at zero: restart those
     # coordinates from the uniform point (s = 1/N, the scale of s at alpha = 1/N) and z = 1.
     x = np.where(x > 0.0, x, 1.0 / n)
     z = np.where(z > 0.0, z, 1.0)
-    return x, y, z
+    return x, y, z, aty
 
 
-def _newton(A, factor, d, x, z, rp, rd, rc):
+def _newton(A, inv, d, z, rp, rd, rc):
     """
-    Solve the Newton system for (dx, dy, dz) given the Cholesky factor of A diag(d) A^T.
+    Solve the Newton system given the inverse Cholesky factor of A D A^T (d = x / z).
 
-    A dx = rp,  A^T dy + dz = rd,  Z dx + X dz = rc   (d = x / z).
+    A dx = rp,  A^T dy + dz = rd,  Z dx + X dz = rc.
+
+    Returns
+    -------
+    dx, dy, dz, atdy
+        The step and A^T dy (B, N).
+
     """
     rhs = rp + np.einsum('bkn,bn->bk', A, d * rd - rc / z)
-    dy = _cholesky_solve(factor, rhs)
-    dz = rd - np.einsum('bkn,bk->bn', A, dy)
-    dx = (rc - x * dz) / z
-    return dx, dy, dz
+    dy = _inverse_cholesky_solve(inv, rhs)
+    atdy = np.einsum('bkn,bk->bn', A, dy)
+    dz = rd - atdy
+    dx = rc / z - d * dz
+    return dx, dy, dz, atdy
 
 
 def _max_step(v, dv):
@@ -351,31 +372,68 @@ def _max_step(v, dv):
     return np.where(steepest < -1.0, -1.0 / steepest, 1.0)
 
 
-def _residuals(A, b, x, y, z):
-    """Return primal, dual residuals and the scaled stopping measure (max of three), per row."""
-    rp = b - np.einsum('bkn,bn->bk', A, x)
-    rd = 1.0 - np.einsum('bkn,bk->bn', A, y) - z
+def _measure(A, b, state):
+    """
+    Return the residuals and the stopping measure of an iterate (x, y, z, A^T y).
+
+    Returns
+    -------
+    rp : (B, k) float
+        b - A x.
+    rd : (B, N) float
+        1 - A^T y - z.
+    measure : (B,) float
+        Largest of the relative primal residual, dual residual and duality gap.
+
+    """
+    x, y, z, aty = state
+    rp, rd = b - np.einsum('bkn,bn->bk', A, x), 1.0 - aty - z
     cx = x.sum(axis=1)
     gap = np.abs(cx - np.sum(b * y, axis=1)) / (1.0 + np.abs(cx))
-    p = np.linalg.norm(rp, axis=1) / (1.0 + np.linalg.norm(b, axis=1))
-    dual = np.linalg.norm(rd, axis=1) / (1.0 + np.sqrt(x.shape[1]))
-    return rp, rd, np.maximum(np.maximum(p, dual), gap)
+    primal = np.sqrt(np.sum(rp * rp, axis=1) / (1.0 + np.sum(b * b, axis=1)))
+    dual = np.sqrt(np.sum(rd * rd, axis=1) / (1.0 + x.shape[1]))
+    return rp, rd, np.maximum(np.maximum(primal, dual), gap)
 
 
-def _mehrotra_step(A, removed, x, y, z, rp, rd):
-    """Take one predictor-corrector step; return the new (x, y, z)."""
+def _mehrotra_step(A, removed, state, rp, rd):
+    """
+    Take one predictor-corrector step from ``state`` = (x, y, z, A^T y); return the next.
+
+    A^T y is carried along (A^T dy is a by-product of the step) instead of recomputed, which
+    saves a pass over A per step; ``solve_standard_lps`` recomputes it before accepting
+    convergence.
+    """
+    x, y, z, aty = state
+    xz = x * z
     d = x / z
-    factor = _cholesky(_normal_matrix(A, d, removed))
-    dxa, _, dza = _newton(A, factor, d, x, z, rp, rd, -x * z)
+    inv, _ = _inverse_cholesky(_normal_matrix(A, d, removed))
+    dxa, _, dza, _ = _newton(A, inv, d, z, rp, rd, -xz)
     ap, ad = _max_step(x, dxa), _max_step(z, dza)
-    mu = np.mean(x * z, axis=1)
+    mu = np.mean(xz, axis=1)
     mu_aff = np.mean((x + ap[:, None] * dxa) * (z + ad[:, None] * dza), axis=1)
     sigma = (mu_aff / mu) ** 3
-    rc = (sigma * mu)[:, None] - x * z - dxa * dza
-    dx, dy, dz = _newton(A, factor, d, x, z, rp, rd, rc)
-    ap = IPM_STEP_TO_BOUNDARY * _max_step(x, dx)
-    ad = IPM_STEP_TO_BOUNDARY * _max_step(z, dz)
-    return x + ap[:, None] * dx, y + ad[:, None] * dy, z + ad[:, None] * dz
+    rc = (sigma * mu)[:, None] - xz - dxa * dza
+    dx, dy, dz, atdy = _newton(A, inv, d, z, rp, rd, rc)
+    ap = (IPM_STEP_TO_BOUNDARY * _max_step(x, dx))[:, None]
+    ad = (IPM_STEP_TO_BOUNDARY * _max_step(z, dz))[:, None]
+    return x + ap * dx, y + ad * dy, z + ad * dz, aty + ad * atdy
+
+
+def _recheck(A, b, state, rp, rd, measure):
+    """
+    Recompute A^T y exactly where ``measure`` claims convergence; return the update.
+
+    Returns (state, rp, rd, measure) with the exact values substituted for those elements.
+    """
+    claim = measure <= IPM_STOP
+    if not np.any(claim):
+        return state, rp, rd, measure
+    x, y, z, aty = state
+    aty = aty.copy()
+    aty[claim] = np.einsum('bkn,bk->bn', A[claim], y[claim])
+    state = (x, y, z, aty)
+    rp, rd, measure = _measure(A, b, state)
+    return state, rp, rd, measure
 
 
 def solve_standard_lps(A, b, removed):
@@ -383,9 +441,10 @@ def solve_standard_lps(A, b, removed):
     Solve ``min 1^T x  s.t.  A x = b,  x >= 0`` for a stack of LPs by Mehrotra's method.
 
     Each element stops when its stopping measure (largest of the relative primal residual, dual
-    residual and duality gap) is at most ``IPM_STOP``, or when it has not improved for
-    ``IPM_STALL`` iterations (rounding has taken over), or at ``IPM_MAX_ITERATIONS``. The best
-    iterate seen is returned, and converged tells whether it met ``IPM_STOP``.
+    residual and duality gap, with exactly recomputed residuals) is at most ``IPM_STOP``, or
+    when it has not improved for ``IPM_STALL`` iterations (rounding has taken over), or at
+    ``IPM_MAX_ITERATIONS``. The best iterate seen is returned, and converged tells whether it
+    met ``IPM_STOP``.
 
     Parameters
     ----------
@@ -408,12 +467,12 @@ def solve_standard_lps(A, b, removed):
     out = _IpmOutput(np.full((batch, A.shape[2]), np.nan), np.full(batch, np.inf),
                      np.zeros(batch, dtype=int))
     idx = np.arange(batch)
-    x, y, z = _starting_point(A, b, removed)
+    state = _starting_point(A, b)
     best, stall = np.full(batch, np.inf), np.zeros(batch, dtype=int)
     for it in range(IPM_MAX_ITERATIONS + 1):
-        rp, rd, measure = _residuals(A, b, x, y, z)
+        state, rp, rd, measure = _recheck(A, b, state, *_measure(A, b, state))
         improved = measure < best
-        out.x[idx[improved]] = x[improved]
+        out.x[idx[improved]] = state[0][improved]
         best = np.where(improved, measure, best)
         stall = np.where(improved, 0, stall + 1)
         stop = (best <= IPM_STOP) | (stall >= IPM_STALL) | (it == IPM_MAX_ITERATIONS)
@@ -422,10 +481,11 @@ def solve_standard_lps(A, b, removed):
             break
         if np.any(stop):
             go = ~stop
-            A, b, removed, x, y, z, rp, rd, idx, best, stall = (
-                v[go] for v in (A, b, removed, x, y, z, rp, rd, idx, best, stall))
+            A, b, removed, rp, rd, idx, best, stall = (
+                v[go] for v in (A, b, removed, rp, rd, idx, best, stall))
+            state = tuple(v[go] for v in state)
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-            x, y, z = _mehrotra_step(A, removed, x, y, z, rp, rd)
+            state = _mehrotra_step(A, removed, state, rp, rd)
     return out.x, out.measure <= IPM_STOP, out.iterations
 
 
@@ -517,7 +577,8 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
     Examples
     --------
     >>> import numpy as np
-    >>> W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]), np.hstack([np.eye(6)] * 2)])
+    >>> W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]),
+    ...               np.hstack([np.eye(6), np.ones((6, 1))])])
     >>> batched_closure(W).form_closure.tolist()
     [True, False]
 

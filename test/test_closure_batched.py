@@ -1,0 +1,329 @@
+"""Specification of the batched form-closure test: same verdict and margin as the reference LP."""
+
+import doctest
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import ConvexHull
+from scipy.spatial.transform import Rotation
+
+from formclosure_core import closure_batched
+from formclosure_core.closure_batched import (batched_closure, reference_batched_closure,
+                                              verify_certificates)
+from formclosure_core.closure_lp import reference_closure, verify_certificate
+from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+from formclosure_core.wrench import wrench_matrix
+
+# Margins from HiGHS carry its default primal/dual feasibility tolerance (1e-7); the batched
+# margins are compared with them at this tolerance, relative to max(1, |t*|).
+MARGIN_AGREEMENT = 1e-6
+# Analytic margins are known exactly; the interior-point method stops at a relative gap of
+# ``closure_batched.IPM_STOP`` (1e-9), so they must match to well within this.
+ANALYTIC_MARGIN = 1e-8
+# The agreement suite must exercise both verdicts in quantity.
+MIN_CLASS_COUNT = 300
+# A small share of the random grasps may fail to converge (they are then not closure).
+MAX_UNCONVERGED_SHARE = 0.005
+
+CUBE_OUTWARD = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
+                        dtype=float)
+
+
+def box_vertices():
+    """Return the 8 vertices of the box [-1, 1] x [-0.6, 0.6] x [-0.4, 0.4]."""
+    return np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-0.6, 0.6) for z in (-0.4, 0.4)])
+
+
+def tetrahedron_vertices():
+    """Return the 4 vertices of a regular tetrahedron centred at the origin."""
+    return np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=float)
+
+
+def random_polyhedron_vertices(rng):
+    """Return the vertices of the convex hull of 14 random points (a random convex polyhedron)."""
+    points = rng.normal(size=(14, 3)) * np.array([1.0, 0.8, 0.6])
+    return points[ConvexHull(points).vertices]
+
+
+SHAPES = {'box': lambda rng: box_vertices(),
+          'tetrahedron': lambda rng: tetrahedron_vertices(),
+          'polyhedron': random_polyhedron_vertices}
+
+
+def random_grasps(rng, vertices, count, contacts, m, mu_range=(0.0, 1.0)):
+    """
+    Return (count, 6, contacts * m) wrench matrices of random grasps on conv(vertices).
+
+    Each contact lies at a uniform point of a hull triangle picked with probability proportional
+    to its area; inward normal = minus the facet's outward normal; mu uniform in ``mu_range``.
+    """
+    hull = ConvexHull(vertices)
+    tri = vertices[hull.simplices]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    center = vertices.mean(axis=0)
+    length = float(np.max(np.linalg.norm(vertices - center, axis=1)))
+    out = []
+    for _ in range(count):
+        pick = rng.choice(len(tri), size=contacts, p=area / area.sum())
+        u = rng.random((contacts, 2))
+        u = np.where(u.sum(axis=1, keepdims=True) > 1.0, 1.0 - u, u)
+        t = tri[pick]
+        p = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+        mu = rng.uniform(*mu_range)
+        out.append(wrench_matrix(p, -hull.equations[pick, :3], mu, m, center, length))
+    return np.stack(out)
+
+
+def cube_wrenches(points, faces, mu, m):
+    """Return W for contacts at ``points`` on faces ``faces`` of the cube [-1, 1]^3 (L = 1)."""
+    inward = -CUBE_OUTWARD[list(faces)]
+    return wrench_matrix(np.asarray(points, dtype=float), inward, mu, m, np.zeros(3), 1.0)
+
+
+def seven_contact_cube():
+    """
+    Return a frictionless 7-contact grasp of the cube [-1, 1]^3 and its null vector.
+
+    Derived by hand (wrench (n, p x n)): with weights (1, 1, 2, 1, 1, 1, 1) the three force pairs
+    cancel and each torque coordinate sums to 0.5 + 0.5 - 0.5 - 0.5 = 0. The seven wrenches have
+    rank 6, so their null space is spanned by that positive vector: form-closure, and the only
+    alpha with sum 1 is the weights / 8, so t* = min alpha = 1/8.
+    """
+    points = [[1, 0.5, 0.5], [1, 0.5, -0.5], [-1, 0, 0], [0.5, 1, 0.5], [-0.5, -1, -0.5],
+              [0.5, 0.5, 1], [0.5, -0.5, -1]]
+    faces = [0, 0, 1, 2, 3, 4, 5]
+    return cube_wrenches(points, faces, 0.0, 1), np.array([1, 1, 2, 1, 1, 1, 1.0])
+
+
+@pytest.fixture(scope='module')
+def agreement_suite():
+    """Return (W groups, batched verdicts, reference verdicts) on 2,160 random grasps."""
+    rng = np.random.default_rng(20240607)
+    groups = []
+    for shape in SHAPES.values():
+        vertices = shape(rng)
+        for m in (4, 6, 8):
+            for contacts in (3, 4, 5, 6):
+                groups.append(random_grasps(rng, vertices, 60, contacts, m))
+    fast = [batched_closure(W, TOL) for W in groups]
+    slow = [reference_batched_closure(W, TOL) for W in groups]
+    return groups, fast, slow
+
+
+def test_batched_random_grasps_outside_band_agree_with_reference(agreement_suite):
+    groups, fast, slow = agreement_suite
+    closure = np.concatenate([v.form_closure for v in fast])
+    reference = np.concatenate([v.form_closure for v in slow])
+    margin = np.concatenate([v.margin for v in slow])
+    outside = np.abs(margin) > TOL.agreement_band
+    disagreements = np.count_nonzero((closure != reference) & outside)
+    assert sum(len(W) for W in groups) >= 2000
+    assert disagreements == 0
+    assert np.count_nonzero(reference & outside) >= MIN_CLASS_COUNT
+    assert np.count_nonzero(~reference & outside) >= MIN_CLASS_COUNT
+    # Inside the band the batched test may only be more conservative than its own margin says.
+    assert not np.any(closure & ~(np.concatenate([v.margin for v in fast]) > TOL.closure_margin))
+
+
+def test_batched_random_grasps_margins_match_reference(agreement_suite):
+    _, fast, slow = agreement_suite
+    t_fast = np.concatenate([v.margin for v in fast])
+    t_ref = np.concatenate([v.margin for v in slow])
+    both = (np.concatenate([v.converged for v in fast]) & np.concatenate([v.converged for v in slow])
+            & np.isfinite(t_ref) & np.isfinite(t_fast))
+    assert np.count_nonzero(both) >= 0.9 * len(t_ref)
+    error = np.abs(t_fast[both] - t_ref[both]) / np.maximum(1.0, np.abs(t_ref[both]))
+    assert np.max(error) <= MARGIN_AGREEMENT
+    # Infeasible LPs (-inf) are recognised by both.
+    assert np.array_equal(np.isneginf(t_fast), np.isneginf(t_ref))
+
+
+def test_batched_random_grasps_ranks_match_reference(agreement_suite):
+    _, fast, slow = agreement_suite
+    assert all(np.array_equal(f.rank, s.rank) for f, s in zip(fast, slow))
+
+
+def test_batched_random_grasps_unconverged_are_few_and_not_closure(agreement_suite):
+    _, fast, _ = agreement_suite
+    unconverged = sum(v.n_unconverged for v in fast)
+    assert unconverged <= MAX_UNCONVERGED_SHARE * sum(len(v) for v in fast)
+    assert not any(np.any(v.form_closure & ~v.converged) for v in fast)
+
+
+def test_batched_seven_frictionless_cube_contacts_closure_with_known_margin():
+    W, weights = seven_contact_cube()
+    assert np.allclose(W @ weights, 0.0, atol=1e-15)  # the hand derivation, checked
+    assert np.linalg.matrix_rank(W) == 6
+    verdict = batched_closure(W[None], TOL)
+    assert verdict.form_closure.tolist() == [True]
+    assert verdict.margin[0] == pytest.approx(1.0 / 8.0, abs=ANALYTIC_MARGIN)
+    assert verdict.rank.tolist() == [6] and verdict.converged.tolist() == [True]
+
+
+@pytest.mark.parametrize('W, margin', [
+    (np.hstack([np.eye(6), -np.ones((6, 1))]), 1.0 / 7.0),   # unique alpha = 1/7
+    (np.hstack([np.eye(6), -np.eye(6)]), 1.0 / 12.0),        # uniform alpha maximizes min
+])
+def test_batched_simplex_and_cross_polytope_known_margins(W, margin):
+    verdict = batched_closure(W[None], TOL)
+    assert verdict.form_closure[0]
+    assert verdict.margin[0] == pytest.approx(margin, abs=ANALYTIC_MARGIN)
+
+
+def test_batched_two_antipodal_frictional_contacts_never_closure():
+    W = np.stack([cube_wrenches([[1, y, z], [-1, y, z]], [0, 1], mu, 8)
+                  for mu in (0.1, 0.5, 1.0, 3.0) for y, z in ((0, 0), (0.3, -0.2))])
+    verdict = batched_closure(W, TOL)
+    assert not np.any(verdict.form_closure)
+    assert np.all(verdict.rank < 6)  # no torque about the line through the two contacts
+
+
+def test_batched_six_frictionless_contacts_never_closure():
+    rng = np.random.default_rng(6)
+    W = np.concatenate([random_grasps(rng, shape(rng), 40, 6, 1, (0.0, 0.0))
+                        for shape in SHAPES.values()])
+    verdict = batched_closure(W, TOL)
+    assert not np.any(verdict.form_closure)
+    # Six columns of rank 6 leave no alpha with sum 1 and W alpha = 0: the LP is infeasible.
+    assert np.all(np.isneginf(verdict.margin[verdict.rank == 6]))
+
+
+def test_batched_contacts_on_a_single_face_never_closure():
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.uniform(-0.9, 0.9, (5, 2)), np.ones(5)])
+    W = np.stack([cube_wrenches(points, [4] * 5, mu, 8) for mu in (0.0, 0.5, 1.0, 2.0)])
+    verdict = batched_closure(W, TOL)
+    assert not np.any(verdict.form_closure)
+    assert np.all(verdict.margin < -TOL.agreement_band)  # every force pushes along -z
+
+
+def test_batched_origin_exactly_on_a_facet_not_closure():
+    # All columns have x6 >= 0 and the origin is on the facet x6 = 0: t* = 0 exactly.
+    W = np.hstack([np.eye(6)[:, :5], -np.eye(6)[:, :5], np.eye(6)[:, 5:]])
+    verdict = batched_closure(W[None], TOL)
+    assert not verdict.form_closure[0]
+    assert verdict.rank[0] == 6
+    assert abs(verdict.margin[0]) <= ANALYTIC_MARGIN
+
+
+def test_batched_empty_batch_returns_empty_arrays():
+    verdict = batched_closure(np.zeros((0, 6, 32)), TOL)
+    assert len(verdict) == 0 and verdict.n_unconverged == 0
+    for field in (verdict.form_closure, verdict.margin, verdict.rank, verdict.converged):
+        assert field.shape == (0,)
+
+
+def test_batched_single_grasp_matches_reference():
+    W, _ = seven_contact_cube()
+    W = W + 0.05 * np.random.default_rng(3).normal(size=W.shape)
+    fast, slow = batched_closure(W[None], TOL), reference_closure(W, TOL)
+    assert fast.form_closure[0] == slow.form_closure
+    assert fast.margin[0] == pytest.approx(slow.margin, abs=MARGIN_AGREEMENT)
+
+
+@pytest.mark.parametrize('columns', [0, 1, 3, 6])
+def test_batched_fewer_than_seven_columns_not_closure(columns):
+    rng = np.random.default_rng(columns)
+    W = rng.normal(size=(5, 6, columns))
+    verdict = batched_closure(W, TOL)
+    assert not np.any(verdict.form_closure)
+    assert np.all(verdict.rank <= columns)
+    assert np.array_equal(verdict.rank, reference_batched_closure(W, TOL).rank)
+
+
+def test_batched_duplicate_columns_keep_verdict_and_agree_with_reference():
+    rng = np.random.default_rng(11)
+    W = random_grasps(rng, box_vertices(), 120, 4, 4)
+    doubled = np.repeat(W, 2, axis=2)
+    fast, slow = batched_closure(doubled, TOL), reference_batched_closure(doubled, TOL)
+    outside = np.abs(slow.margin) > TOL.agreement_band
+    assert np.array_equal(fast.form_closure[outside], slow.form_closure[outside])
+    original = batched_closure(W, TOL)
+    clear = np.abs(original.margin) > TOL.agreement_band
+    assert np.array_equal(fast.form_closure[clear], original.form_closure[clear])
+
+
+@pytest.mark.parametrize('contacts', [7, 9, 12])
+def test_batched_frictionless_grasps_agree_with_reference(contacts):
+    rng = np.random.default_rng(contacts)
+    W = random_grasps(rng, box_vertices(), 60, contacts, 3, (0.0, 0.0))
+    fast, slow = batched_closure(W, TOL), reference_batched_closure(W, TOL)
+    outside = np.abs(slow.margin) > TOL.agreement_band
+    assert np.array_equal(fast.form_closure[outside], slow.form_closure[outside])
+    assert np.array_equal(fast.rank, slow.rank)
+
+
+def test_batched_input_not_modified_and_read_only_accepted():
+    rng = np.random.default_rng(13)
+    W = random_grasps(rng, box_vertices(), 30, 4, 8)
+    copy = W.copy()
+    W.setflags(write=False)
+    batched_closure(W, TOL)
+    assert np.array_equal(W, copy)
+
+
+@pytest.mark.parametrize('bad', [np.zeros((6, 8)), np.zeros((2, 5, 8)),
+                                 np.full((1, 6, 8), np.nan), np.full((1, 6, 8), np.inf)])
+def test_batched_malformed_input_raises_value_error(bad):
+    with pytest.raises(ValueError, match='finite'):
+        batched_closure(bad, TOL)
+
+
+def test_batched_iteration_limit_reached_not_closure_and_counted(monkeypatch):
+    monkeypatch.setattr(closure_batched, 'IPM_MAX_ITERATIONS', 1)
+    W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]), seven_contact_cube()[0]])
+    verdict = batched_closure(W, TOL)
+    assert not np.any(verdict.form_closure)
+    assert verdict.n_unconverged == 2
+    assert np.all(np.isnan(verdict.margin))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_batched_column_permutation_and_rotation_keep_margin(seed):
+    rng = np.random.default_rng(seed)
+    W = random_grasps(rng, box_vertices(), 8, 4, 6, (0.2, 1.0))
+    rotation = Rotation.random(random_state=rng).as_matrix()
+    spin = np.kron(np.eye(2), rotation)  # rotates force and torque alike
+    moved = np.einsum('ij,bjn->bin', spin, W)[:, :, rng.permutation(W.shape[2])]
+    before, after = batched_closure(W, TOL), batched_closure(moved, TOL)
+    ok = before.converged & after.converged & np.isfinite(before.margin)
+    assert np.allclose(before.margin[ok], after.margin[ok], atol=MARGIN_AGREEMENT)
+    clear = np.abs(before.margin) > TOL.agreement_band
+    assert np.array_equal(before.form_closure[clear], after.form_closure[clear])
+
+
+@pytest.mark.parametrize('contacts, m, mu', [(4, 8, (0.0, 1.0)), (2, 8, (0.2, 1.0)),
+                                             (5, 3, (0.0, 0.0)), (3, 4, (0.0, 0.0))])
+def test_row_space_fast_path_matches_svd_including_rank_deficient(contacts, m, mu):
+    rng = np.random.default_rng(14)
+    W = random_grasps(rng, box_vertices(), 50, contacts, m, mu)
+    rank, rows, _ = closure_batched._row_space(W, TOL)
+    rank_svd, rows_svd, _ = closure_batched._row_space_svd(W, TOL)
+    assert np.array_equal(rank, rank_svd)
+    projector = np.einsum('bkn,bkm->bnm', rows, rows)
+    projector_svd = np.einsum('bkn,bkm->bnm', rows_svd, rows_svd)
+    assert np.allclose(projector, projector_svd, atol=1e-9)
+
+
+def test_verify_certificates_matches_plain_check():
+    rng = np.random.default_rng(15)
+    W = random_grasps(rng, box_vertices(), 40, 5, 4, (0.5, 1.0))
+    verdicts = [reference_closure(w, TOL) for w in W]
+    closure = [i for i, v in enumerate(verdicts) if v.form_closure]
+    assert len(closure) >= 10
+    alpha = np.stack([verdicts[i].alpha for i in closure])
+    margin = np.array([verdicts[i].margin for i in closure])
+    cases = [(alpha, margin), (alpha + 1e-3, margin), (alpha, np.full_like(margin, 1e-9)),
+             (alpha[::-1], margin)]
+    for a, t in cases:
+        fast = verify_certificates(W[closure], a, t, TOL)
+        plain = [verify_certificate(w, ai, ti, TOL) for w, ai, ti in zip(W[closure], a, t)]
+        assert fast.tolist() == plain
+    assert verify_certificates(W[closure], alpha, margin, TOL).all()
+
+
+def test_batched_docstring_examples_run():
+    result = doctest.testmod(closure_batched)
+    assert result.attempted > 0 and result.failed == 0

@@ -1,0 +1,463 @@
+"""
+Algorithm 1 of the paper: the recursive reduction of the wrench hull from R^6 to R^3.
+
+Data forms
+----------
+- ``W`` (6, N) float: primitive wrenches as columns, forces in rows 0-2, torques divided by L in
+  rows 3-5 (see ``wrench``). ``F = W[:3]`` (3, N) are the forces, ``T = W[3:]`` the torques / L.
+- A reduced point is a convex combination ``q = W alpha`` (alpha >= 0, sum 1) with ``F alpha = 0``;
+  its torque part ``T alpha`` (3,) is the paper's 3-D point.
+- ``Reduction.combination`` ``M`` (K, N) float: row r is the alpha of reduced point r (at most 4
+  nonzeros, all >= 0, summing to 1). The reduced points are ``Q = M @ W[3:6].T`` (K, 3).
+
+The method (paper section 3.2)
+------------------------------
+Theorem 1: the origin is strictly inside conv(W) iff W has points with x1 > 0 and x1 < 0 and the
+origin is strictly inside (relative to the hyperplane) the slice conv(W) n {x1 = 0}. Proposition 2:
+the slice is the hull of the points where the segments between the x1 > 0 and x1 < 0 points cross
+x1 = 0, together with the points already on it. Algorithm 1 applies this to x1, x2, x3 in turn,
+and stops early when a side is empty (then the forces do not positively span R^3 and no grasp
+with these force directions is form-closure).
+
+The key fact: x1, x2, x3 are FORCE coordinates. The forces of a contact do not depend on where it
+sits on its face (the paper's lambda); only the torques do. So every sign and every segment
+parameter of the recursion is independent of lambda, and every reduced point is a FIXED convex
+combination alpha of the original columns: ``Q(lambda) = M @ T(lambda).T``, affine in lambda
+(the paper's remark after Algorithm 1). ``reduce_forces`` runs the combinatorics once per problem;
+``reduced_points`` then evaluates Q for any W (or a batch of them) by one matrix product.
+
+Keeping the point count tractable
+---------------------------------
+The literal algorithm keeps every crossing segment: 32 wrenches -> ~256 -> ~16k -> ~10^7 points
+(the paper's "negative effect"). Two exact reductions keep only what matters:
+
+(a) Duplicate columns are merged before slicing. Columns that share a ``group`` label (e.g. the
+    contact index) and have the same force are the same wrench for every lambda (same point, same
+    force), e.g. the m identical edges of a frictionless contact. One representative is kept.
+(b) After slicing k coordinates only the VERTICES of the slice are kept. The slice of conv(W) by
+    {x1 = .. = xk = 0} is the image under W of the polytope A_k = {alpha in simplex : F_1..k alpha
+    = 0}, so its vertices are images of vertices of A_k. A vertex of A_k (k + 1 equalities,
+    counting sum(alpha) = 1) has a support (columns with nonzero weight) of at most k + 1 columns
+    whose lifted columns (F_1..k w, 1) are linearly independent, and it is the only point of A_k
+    with that support. Every point the recursion makes lies in A_k and carries the union of its
+    parents' supports. A point that is not a vertex has a dependent support, so moving along the
+    dependence until a weight vanishes writes it as a convex combination of points of A_k with
+    strictly smaller supports, hence of vertices with strictly smaller supports, which the
+    recursion also makes (every vertex of A_k is a vertex of A_(k-1) on the hyperplane or the
+    crossing of an edge of A_(k-1), and edges join vertices of opposite signs). A vertex never
+    strictly contains another point's support (two points of A_k whose supports nest differ by a
+    dependence). Hence the exact rule, applied after each slice: drop a point whose support
+    strictly contains the support of another point, drop points with more than k + 1 columns
+    (they always contain one), and keep one point per support. What remains is exactly the
+    vertex set of A_k, independent of lambda; the final M lists the vertices of
+    {alpha in simplex : F alpha = 0}. Supports are combinatorial (unions of parents' supports),
+    so the pruning uses no tolerance; only the sign tests do (``tol.zero`` on force coordinates,
+    which are dimensionless: combinations of unit edge directions).
+
+Pairs whose union of supports would exceed k + 1 columns are discarded with bit masks before any
+point is formed, so the cross products E+ x E- never materialize as dense alpha rows.
+``reduce_forces_reference`` is the literal, unpruned Algorithm 1 (small N only), kept beside the
+fast path and tested to span the same hull.
+"""
+
+from dataclasses import dataclass
+import itertools
+
+import numpy as np
+
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+FORCE_DIM = 3
+MAX_SUPPORT = FORCE_DIM + 1
+# Supports are encoded as integers in base (R + 1) with MAX_SUPPORT digits; this bound on the
+# number of distinct columns keeps the codes inside int64.
+MAX_COLUMNS = 2 ** 15 - 2
+STATUS_OK = 'ok'
+STATUS_INFEASIBLE = 'infeasible'
+
+
+@dataclass(frozen=True)
+class Reduction:
+    """
+    The lambda-independent result of Algorithm 1 for one set of force directions.
+
+    Attributes
+    ----------
+    combination : (K, N) float
+        Row r is the alpha of reduced point r: nonnegative, summing to 1, at most 4 nonzeros,
+        with ``F @ alpha = 0``. Empty (0, N) when ``status`` is ``'infeasible'``. Read-only.
+    support : (K, 4) int
+        Column indices of the nonzeros of each row, ascending, padded with -1. Read-only.
+    weights : (K, 4) float
+        The matching weights, padded with 0. Read-only.
+    status : str
+        ``'ok'`` or ``'infeasible'`` (a group E+ or E- was empty: the forces do not positively
+        span R^3, so no placement of these contacts is form-closure).
+    reason : str
+        Human-readable explanation of ``status``.
+    level_counts : tuple of int
+        Number of points kept after slicing x1, x2, x3 (fewer entries when stopped early).
+    n_columns : int
+        N, the number of columns of the input.
+
+    """
+
+    combination: np.ndarray
+    support: np.ndarray
+    weights: np.ndarray
+    status: str
+    reason: str
+    level_counts: tuple
+    n_columns: int
+
+    @property
+    def n_points(self):
+        """Return K, the number of reduced points."""
+        return int(self.combination.shape[0])
+
+    @property
+    def feasible(self):
+        """Return True when the reduction completed (the forces positively span R^3)."""
+        return self.status == STATUS_OK
+
+
+def _readonly(array):
+    array = np.ascontiguousarray(array)
+    array.setflags(write=False)
+    return array
+
+
+def _representatives(F, groups):
+    """
+    Return the first column of each class of interchangeable columns, ascending.
+
+    Columns are interchangeable when they have the same group label and bit-identical forces.
+    """
+    n = F.shape[1]
+    if groups is None or n == 0:
+        return np.arange(n)
+    groups = np.asarray(groups)
+    if groups.shape != (n,):
+        raise ValueError('groups must have one label per column')
+    _, labels = np.unique(groups, return_inverse=True)
+    rows = np.concatenate([labels[:, None].astype(float), F.T], axis=1)
+    _, first = np.unique(rows, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _forces_of(F, idx, wt):
+    """Return the forces (P, 3) of points given by padded supports ``idx`` and weights ``wt``."""
+    padded = np.concatenate([F, np.zeros((F.shape[0], 1))], axis=1)
+    return np.einsum('ps,cps->pc', wt, padded[:, idx])
+
+
+def _cross(a, b):
+    """Return all pairs (a_i, b_j) of two index arrays, as two flat arrays."""
+    return np.repeat(a, b.size), np.tile(b, a.size)
+
+
+def _subset_codes(idx, size, need, base):
+    """
+    Return the codes of all ``need``-subsets of the first ``size`` entries of each row.
+
+    Returns
+    -------
+    codes, owner : (P * C(size, need),) int64
+        Subset code and the row it came from.
+
+    """
+    codes, owner = [], []
+    rows = np.arange(idx.shape[0])
+    for combo in itertools.combinations(range(size), need):
+        codes.append(_keys(idx[:, list(combo)], base))
+        owner.append(rows)
+    return np.concatenate(codes), np.concatenate(owner)
+
+
+def _join(codes_a, codes_b):
+    """Return index arrays (ia, ib) of all pairs with ``codes_a[ia] == codes_b[ib]``."""
+    order = np.argsort(codes_b, kind='stable')
+    sorted_b = codes_b[order]
+    left = np.searchsorted(sorted_b, codes_a, side='left')
+    count = np.searchsorted(sorted_b, codes_a, side='right') - left
+    ia = np.repeat(np.arange(codes_a.size), count)
+    start = np.repeat(left - np.concatenate([[0], np.cumsum(count)[:-1]]), count)
+    return ia, order[start + np.arange(ia.size)]
+
+
+def _compatible_pairs(idx, ip, im, limit, sentinel):
+    """
+    Return the pairs (i in ip, j in im) whose union of supports has at most ``limit`` columns.
+
+    Hand-written join instead of the full cross product E+ x E-: two supports of sizes s1, s2
+    have a union of at most ``limit`` columns iff they share a subset of ``need = s1 + s2 -
+    limit`` columns, so pairs are found by matching the codes of those subsets (a sort-merge
+    join), which costs about as much as the output instead of |E+| |E-|.
+    """
+    size = np.sum(idx < sentinel, axis=1)
+    base = sentinel + 1
+    out_i, out_j = [np.zeros(0, dtype=np.int64)], [np.zeros(0, dtype=np.int64)]
+    for s1 in np.unique(size[ip]):
+        group_p = ip[size[ip] == s1]
+        for s2 in np.unique(size[im]):
+            group_m = im[size[im] == s2]
+            need = int(s1 + s2 - limit)
+            if need <= 0:
+                i, j = _cross(group_p, group_m)
+            else:
+                codes_p, owner_p = _subset_codes(idx[group_p], s1, need, base)
+                codes_m, owner_m = _subset_codes(idx[group_m], s2, need, base)
+                a, b = _join(codes_p, codes_m)
+                pair = np.unique(group_p[owner_p[a]] * idx.shape[0] + group_m[owner_m[b]])
+                i, j = np.divmod(pair, idx.shape[0])
+            out_i.append(i)
+            out_j.append(j)
+    return np.concatenate(out_i), np.concatenate(out_j)
+
+
+def _canonical(idx, wt, width, sentinel):
+    """
+    Merge repeated column indices (adding weights), sort supports, trim to ``width`` columns.
+
+    Each index occurs at most twice in a row (once per parent), so one pass suffices.
+    """
+    order = np.argsort(idx, axis=1, kind='stable')
+    idx = np.take_along_axis(idx, order, axis=1)
+    wt = np.take_along_axis(wt, order, axis=1)
+    repeat = (idx[:, 1:] == idx[:, :-1]) & (idx[:, 1:] < sentinel)
+    wt[:, :-1] += np.where(repeat, wt[:, 1:], 0.0)
+    idx[:, 1:] = np.where(repeat, sentinel, idx[:, 1:])
+    wt[:, 1:] = np.where(repeat, 0.0, wt[:, 1:])
+    order = np.argsort(idx, axis=1, kind='stable')
+    idx = np.take_along_axis(idx, order, axis=1)[:, :width]
+    wt = np.take_along_axis(wt, order, axis=1)[:, :width]
+    return idx, wt
+
+
+def _keys(idx, base):
+    """Encode sorted, sentinel-padded supports (P, s) as int64 codes in base ``base``."""
+    key = np.zeros(idx.shape[0], dtype=np.int64)
+    for col in idx.T:
+        key = key * base + col
+    return key
+
+
+def prune_to_vertices(idx, wt, sentinel):
+    """
+    Keep one point per support and drop every point whose support strictly contains another's.
+
+    Parameters
+    ----------
+    idx : (P, s) int
+        Supports, ascending, padded with ``sentinel``.
+    wt : (P, s) float
+        Matching weights.
+    sentinel : int
+        The padding index (the number of columns).
+
+    Returns
+    -------
+    idx, wt : (P', s)
+        The surviving points, ordered by support code. See the module docstring for why this
+        keeps exactly the vertices of A_k.
+
+    """
+    base = sentinel + 1
+    width = idx.shape[1]
+    keys, first = np.unique(_keys(idx, base), return_index=True)
+    idx, wt = idx[first], wt[first]
+    size = np.sum(idx < sentinel, axis=1)
+    present = np.unique(size)
+    drop = np.zeros(idx.shape[0], dtype=bool)
+    for s in present:
+        rows = np.nonzero(size == s)[0]
+        for sub in present[present < s]:
+            codes, owner = _subset_codes(idx[rows], s, sub, base)
+            # Pad the subset's code to the full width, as the keys of the present points are.
+            codes = codes * base ** (width - sub) + _keys(np.full((1, width - sub), sentinel),
+                                                          base)[0]
+            pos = np.minimum(np.searchsorted(keys, codes), keys.size - 1)
+            drop[rows[owner[keys[pos] == codes]]] = True
+    return idx[~drop], wt[~drop]
+
+
+def _slice(F, idx, wt, coord, tol):
+    """
+    Slice the current points by x_coord = 0 (steps 2-3 of Algorithm 1) and prune.
+
+    Returns
+    -------
+    (idx, wt) of the new points, or ``None`` and the name of the empty side.
+
+    """
+    sentinel = F.shape[1]
+    x = _forces_of(F, idx, wt)[:, coord]
+    plus, minus = x > tol.zero, x < -tol.zero
+    if not plus.any() or not minus.any():
+        return None, 'x{} > 0'.format(coord + 1) if not plus.any() else 'x{} < 0'.format(coord + 1)
+    width = coord + 2
+    i, j = _compatible_pairs(idx, np.nonzero(plus)[0], np.nonzero(minus)[0], width, sentinel)
+    xi, xj = x[i], x[j]
+    ti, tj = -xj / (xi - xj), xi / (xi - xj)  # both in (0, 1), ti xi + tj xj = 0
+    new_idx = np.concatenate([idx[i], idx[j]], axis=1)
+    new_wt = np.concatenate([ti[:, None] * wt[i], tj[:, None] * wt[j]], axis=1)
+    new_idx, new_wt = _canonical(new_idx, new_wt, width, sentinel)
+    zero = ~(plus | minus)
+    pad = width - idx.shape[1]
+    keep_idx = np.pad(idx[zero], ((0, 0), (0, pad)), constant_values=sentinel)
+    keep_wt = np.pad(wt[zero], ((0, 0), (0, pad)))
+    all_idx = np.concatenate([keep_idx, new_idx])
+    all_wt = np.concatenate([keep_wt, new_wt])
+    return prune_to_vertices(all_idx, all_wt, sentinel), None
+
+
+def _finish(reps, n, idx, wt, status, reason, counts):
+    """Build a ``Reduction`` from supports over representatives ``reps`` of N columns."""
+    k = idx.shape[0]
+    sentinel = reps.size
+    valid = idx < sentinel
+    support = np.where(valid, reps[np.minimum(idx, sentinel - 1)], -1) if k else idx
+    support = np.pad(support, ((0, 0), (0, MAX_SUPPORT - support.shape[1])), constant_values=-1)
+    weights = np.pad(np.where(valid, wt, 0.0), ((0, 0), (0, MAX_SUPPORT - wt.shape[1])))
+    order = np.argsort(np.where(support < 0, n, support), axis=1, kind='stable')
+    support = np.take_along_axis(support, order, axis=1)
+    weights = np.take_along_axis(weights, order, axis=1)
+    combination = np.zeros((k, n))
+    rows = np.repeat(np.arange(k), MAX_SUPPORT)
+    cols, vals = support.ravel(), weights.ravel()
+    mask = cols >= 0
+    combination[rows[mask], cols[mask]] = vals[mask]  # supports hold distinct columns
+    return Reduction(_readonly(combination), _readonly(support.astype(np.int64)),
+                     _readonly(weights), status, reason, tuple(counts), n)
+
+
+def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
+    """
+    Run Algorithm 1 on the force rows once; the result serves every lambda.
+
+    Parameters
+    ----------
+    F : (3, N) float
+        Force directions of the primitive wrenches (``W[:3]``), object frame, dimensionless.
+    tol : Tolerances
+        ``tol.zero`` decides the sign classes E+, E0, E- of a force coordinate.
+    groups : (N,) int, optional
+        Columns with equal label and identical force are merged (one representative is used):
+        pass the contact index of each column (``np.repeat(np.arange(n), m)``) so that the m
+        identical edges of a frictionless contact count once. Default: no merging.
+
+    Returns
+    -------
+    Reduction
+        ``status`` ``'infeasible'`` (with the empty side in ``reason``) when Algorithm 1 stops
+        early; otherwise ``combination`` holds the vertices of {alpha in simplex : F alpha = 0}.
+
+    Raises
+    ------
+    ValueError
+        When F is not a finite (3, N) array or has too many columns.
+
+    Examples
+    --------
+    >>> F = np.array([[1.0, -1.0, 0, 0, 0, 0], [0, 0, 1.0, -1.0, 0, 0], [0, 0, 0, 0, 1.0, -1.0]])
+    >>> red = reduce_forces(F)
+    >>> red.status, red.n_points, red.combination[0].tolist()
+    ('ok', 1, [0.5, 0.5, 0.0, 0.0, 0.0, 0.0])
+
+    """
+    F = np.asarray(F, dtype=float)
+    if F.ndim != 2 or F.shape[0] != FORCE_DIM or not np.all(np.isfinite(F)):
+        raise ValueError('F must be a finite (3, N) array')
+    n = F.shape[1]
+    if n > MAX_COLUMNS:
+        raise ValueError(f'at most {MAX_COLUMNS} columns are supported, got {n}')
+    reps = _representatives(F, groups)
+    fr = F[:, reps]
+    idx = np.arange(reps.size)[:, None]
+    wt = np.ones((reps.size, 1))
+    counts = []
+    for coord in range(FORCE_DIM):
+        (new, empty_side) = _slice(fr, idx, wt, coord, tol)
+        if new is None:
+            reason = (f'forces do not positively span R^3: after slicing {coord} coordinate(s) '
+                      f'no reduced point has {empty_side}')
+            empty = np.zeros((0, coord + 1), dtype=np.int64)
+            return _finish(reps, n, empty, np.zeros((0, coord + 1)), STATUS_INFEASIBLE,
+                           reason, counts)
+        idx, wt = new
+        counts.append(int(idx.shape[0]))
+    return _finish(reps, n, idx, wt, STATUS_OK, 'ok', counts)
+
+
+def reduce_forces_reference(F, tol=DEFAULT_TOLERANCES):
+    """
+    Run the literal Algorithm 1 (every crossing segment, no merging, no pruning).
+
+    The plain path beside ``reduce_forces``; its point count explodes, so use small N only.
+
+    Parameters
+    ----------
+    F : (3, N) float
+        Force directions.
+    tol : Tolerances
+        ``tol.zero`` for the sign classes.
+
+    Returns
+    -------
+    alphas : (P, N) float or None
+        Dense convex combinations (rows), or None when a group E+ or E- is empty.
+
+    """
+    F = np.asarray(F, dtype=float)
+    alphas = np.eye(F.shape[1])
+    for coord in range(FORCE_DIM):
+        x = alphas @ F[coord]
+        plus, minus = alphas[x > tol.zero], alphas[x < -tol.zero]
+        if plus.shape[0] == 0 or minus.shape[0] == 0:
+            return None
+        xp, xm = plus @ F[coord], minus @ F[coord]
+        tp = (-xm[None, :] / (xp[:, None] - xm[None, :]))[..., None]
+        new = tp * plus[:, None, :] + (1.0 - tp) * minus[None, :, :]
+        alphas = np.concatenate([alphas[np.abs(x) <= tol.zero], new.reshape(-1, F.shape[1])])
+    return alphas
+
+
+def reduced_points(reduction, W):
+    """
+    Evaluate the reduced 3-D points Q = M @ T.T for one wrench matrix or a batch of them.
+
+    Parameters
+    ----------
+    reduction : Reduction
+        From ``reduce_forces`` on the force rows of ``W`` (the forces must be the same; only
+        the torque rows may differ, e.g. when contacts slide on their faces).
+    W : (..., 6, N) float
+        Wrench matrices (torque divided by L); only rows 3-5 are read.
+
+    Returns
+    -------
+    (..., K, 3) float
+        Reduced points (torque / L, object frame): slice of conv(W) by {f = 0}.
+
+    Raises
+    ------
+    ValueError
+        When the column count differs from the reduction's.
+
+    """
+    W = np.asarray(W, dtype=float)
+    if W.shape[-2:] != (6, reduction.n_columns):
+        raise ValueError(f'W must be (..., 6, {reduction.n_columns}), got {W.shape}')
+    return np.swapaxes(W[..., FORCE_DIM:, :] @ reduction.combination.T, -1, -2)
+
+
+def groups_from_wrenches(W):
+    """
+    Return labels (N,) int that are equal exactly for bit-identical columns of W (6, N).
+
+    Pass them as ``groups`` to ``reduce_forces`` to merge duplicate wrenches of one matrix.
+    """
+    W = np.asarray(W, dtype=float)
+    if W.shape[1] == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.unique(W.T, axis=0, return_inverse=True)[1].ravel()

@@ -46,11 +46,12 @@ from visualization_msgs.msg import MarkerArray
 
 NODE_NAME = 'formclosure_planner'
 
-# Requests: reliable, deep history, so a burst is held until the executor takes it (a depth of
-# 100 lost ~190 of 300 requests sent at once; the burst test checks 200 with this depth).
+# Requests: reliable, keep all, so DDS itself never drops a burst before the executor takes it
+# (the callback only parses and queues). Measured, 300 requests sent at once: keep-last 100 lost
+# 200, keep-last 1000 lost none; 2000 at once: keep-last 1000 lost 966, keep-all none.
 REQUEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE,
-                         history=HistoryPolicy.KEEP_LAST, depth=1000)
+                         history=HistoryPolicy.KEEP_ALL)
 # Contacts, flag, result: reliable and transient_local, so a late subscriber gets the latest
 # results (the last `depth`; subscribe with depth 1 for only the newest). Deep enough that a
 # subscriber keeping up with a burst loses none.

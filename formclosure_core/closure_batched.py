@@ -29,8 +29,9 @@ Reformulation (exact, no approximation):
    ``min 1^T s  s.t.  (R - r 1^T / N) s = -r / N,  s >= 0`` with r = R 1, so t* = (1 - 1^T s*) / N.
    It is always bounded (t* <= 1/N), and feasible whenever step 2 says so.
 
-Trust, then verify: the converged alpha is projected onto {R alpha = 0, 1^T alpha = 1} and re-checked
-against the original W by the same conditions as ``closure_lp.verify_certificate`` (vectorized).
+Trust, then verify: the converged alpha is projected onto {R alpha = 0, 1^T alpha = 1} and
+re-checked against the original W by the conditions of ``closure_lp.verify_certificate``
+(vectorized).
 An element whose iteration does not converge, or whose certificate fails, is reported with
 ``converged`` False and is never called form-closure.
 """

@@ -85,7 +85,7 @@ def epsilon_quality(W, tol=DEFAULT_TOLERANCES):
     Examples
     --------
     >>> import numpy as np
-    >>> round(epsilon_quality(np.hstack([np.eye(6), -np.eye(6)])) * np.sqrt(6), 12)
+    >>> round(epsilon_quality(np.hstack([np.eye(6), -np.eye(6)])) * 6 ** 0.5, 12)
     1.0
 
     """

@@ -130,7 +130,8 @@ def test_batched_random_grasps_margins_match_reference(agreement_suite):
     _, fast, slow = agreement_suite
     t_fast = np.concatenate([v.margin for v in fast])
     t_ref = np.concatenate([v.margin for v in slow])
-    both = (np.concatenate([v.converged for v in fast]) & np.concatenate([v.converged for v in slow])
+    converged = np.concatenate([v.converged for v in fast] + [v.converged for v in slow])
+    both = (converged[:len(t_ref)] & converged[len(t_ref):]
             & np.isfinite(t_ref) & np.isfinite(t_fast))
     assert np.count_nonzero(both) >= 0.9 * len(t_ref)
     error = np.abs(t_fast[both] - t_ref[both]) / np.maximum(1.0, np.abs(t_ref[both]))

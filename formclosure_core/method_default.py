@@ -8,7 +8,7 @@ about as much for 32 candidates as the reference LP for one. Stages:
 
 1. The u-optimal start (``synthesis.start_point``), tested by the reference LP: when it is
    form-closure it is the answer (no placement in the faces has a smaller u).
-2. Global candidates: per finger, a scrambled Halton sample of its face polygon, inset from the
+2. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
    edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
    chunks of growing size, smallest u first. The first closure placement found has the smallest
@@ -25,7 +25,6 @@ Candidates are returned best first; ``synthesis.solve`` confirms them with the r
 """
 
 import numpy as np
-from scipy.stats import qmc
 
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 
@@ -52,6 +51,31 @@ CLIMB_RADIUS_MIN = 1e-3
 SAMPLE_ROUNDS = 8
 
 
+def halton(count, rng, start=1):
+    """
+    Return ``count`` points of the 2-D Halton sequence (bases 2 and 3), randomly shifted mod 1.
+
+    Hand-written (a radical inverse, as in the textbooks) because ``scipy.stats.qmc`` costs about a
+    second to import, more than a typical time budget; the random shift (Cranley-Patterson
+    rotation, seeded by ``rng``) plays the role of scrambling.
+
+    Returns
+    -------
+    (count, 2) float
+        In [0, 1)^2.
+
+    """
+    index = np.arange(start, start + count)
+    points = np.zeros((count, 2))
+    for axis, base in enumerate((2, 3)):
+        n, scale = index.copy(), 1.0
+        while np.any(n > 0):
+            scale /= base
+            points[:, axis] += scale * (n % base)
+            n //= base
+    return np.mod(points + rng.random(2), 1.0)
+
+
 def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):
     """
     Return up to ``count`` quasi-random points inside a face polygon, in its lam frame.
@@ -61,7 +85,7 @@ def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):
     face : PlanarFace
     count : int
     rng : numpy.random.Generator
-        Seeds the scrambled Halton sequence.
+        Seeds the shift of the Halton sequence.
     inset_fraction : float
         Points keep ``inset_fraction * sqrt(face.area)`` from the edges (0 when that leaves none).
 
@@ -75,11 +99,10 @@ def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):
     low, high = outer.min(axis=0), outer.max(axis=0)
     box = float(np.prod(np.maximum(high - low, 1e-300)))
     draw = int(np.ceil(count * min(box / max(face.area, 1e-300), 1e4) * 1.5)) + 8
-    sampler = qmc.Halton(d=2, scramble=True, rng=rng)
     for inset in (inset_fraction * np.sqrt(face.area), 0.0):
         found = []
-        for _ in range(SAMPLE_ROUNDS):
-            points = qmc.scale(sampler.random(draw), low, high)
+        for round_ in range(SAMPLE_ROUNDS):
+            points = low + (high - low) * halton(draw, rng, 1 + round_ * draw)
             found.append(points[face.contains(points, inset)])
             if sum(len(f) for f in found) >= count:
                 break
@@ -143,6 +166,8 @@ def first_closure(tally, pool):
     """
     Test ``pool`` (sorted by u) in chunks of growing size; return the index of the first closure.
 
+    The first chunk is tested whatever the budget says, so that a tight budget still searches.
+
     Returns
     -------
     index : int or None
@@ -153,7 +178,7 @@ def first_closure(tally, pool):
     """
     margins = np.full(len(pool), np.nan)
     begin, size = 0, FIRST_CHUNK
-    while begin < len(pool) and not tally.ctx.expired():
+    while begin < len(pool) and (begin == 0 or not tally.ctx.expired()):
         verdict = tally.test(pool[begin:begin + size])
         margins[begin:begin + len(verdict)] = verdict.margin
         hits = np.flatnonzero(verdict.form_closure)

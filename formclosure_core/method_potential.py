@@ -35,8 +35,8 @@ until it is outside both; then the potential descent starts. A start that cannot
 faces (our addition: the paper does not say what to do then), until the time budget is spent.
 
 Every visited point outside both obstacles by more than ``tol.agreement_band`` (both systems
-inconsistent with a clearance: the paper's Proposition 3; points closer to the boundary tend to fail
-the reference test) is a candidate; they are returned by increasing u for the reference-LP
+inconsistent with a clearance: the paper's Proposition 3; points closer to the boundary tend to
+fail the reference test) is a candidate; they are returned by increasing u for the reference-LP
 confirmation.
 """
 

@@ -3,8 +3,8 @@ The plan document layer: grasp_request document -> Problem -> synthesis -> Resul
 
 Documents are plain dicts defined by ``msg_schemas/grasp_request.schema.json`` and
 ``msg_schemas/grasp_result.schema.json``; the command line (``formclosure plan``), the Python API
-(``formclosure_core.plan``) and the ROS node carry the same ones. Positions are in the object frame,
-in mesh units (after ``mesh_scale``); ``normal`` is the OUTWARD surface normal and
+(``formclosure_core.plan``) and the ROS node carry the same ones. Positions are in the object
+frame, in mesh units (after ``mesh_scale``); ``normal`` is the OUTWARD surface normal and
 ``inward_normal`` the direction a fingertip pushes. ``plan`` never raises for bad input: every
 ``errors.FormClosureError`` becomes a result with ``status: "error"`` and ``error: {code,
 message}``, and an unexpected exception becomes code ``internal_error`` (logged with traceback).
@@ -95,7 +95,7 @@ def plan_text(text, **kw):
 
 
 def error_result(request_id, code, message, frame_id=None):
-    """Return a ``grasp_result`` document with ``status: "error"`` and ``error: {code, message}``."""
+    """Return a ``grasp_result`` document with status ``error`` and ``error: {code, message}``."""
     answer = {'request_id': request_id, 'status': 'error', 'form_closure': False,
               'message': message, 'contacts': [], 'warnings': [],
               'timings': {'total_s': 0.0}, 'error': {'code': code, 'message': message}}

@@ -1,9 +1,10 @@
 """
 The typed grasp-synthesis problem and its result.
 
-Data forms: every vector is a read-only ``(3,)`` float array in the object frame, mesh units (after
-``mesh_scale``); a contact's ``lam`` is a read-only ``(2,)`` float array, the position in its face's
-frame (origin at a face vertex, axes ``face.axes[0]`` and ``face.axes[1]``, mesh units). Contacts
+Data forms: every vector is a read-only ``(3,)`` float array in the object frame, mesh units
+(after ``mesh_scale``); a contact's ``lam`` is a read-only ``(2,)`` float array, the position in
+its face's frame (origin at a face vertex, axes ``face.axes[0]`` and ``face.axes[1]``, mesh
+units). Contacts
 carry the INWARD normal (the direction the fingertip pushes, the friction cone's axis); documents
 carry the outward one. Arrays are converted, checked (shape, finite, unit) and frozen once, at
 construction: a ``Problem`` or ``Result`` that exists is well formed.

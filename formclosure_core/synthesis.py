@@ -14,10 +14,10 @@ of mass) or its section 4 one (``com_projection``: sum over free fingers of the 
 the centre of mass's projection onto the finger's face plane).
 
 ``solve`` dispatches on ``problem.method`` (``method_default``, ``method_search``,
-``method_potential``), then confirms the method's candidates, best first, with the reference LP test
-(``closure_lp.reference_closure``) on a wrench matrix rebuilt from scratch (``wrench.wrench_matrix``):
-nothing is called ``ok`` that this confirmation rejects. Infeasibility is claimed only with a
-proof (``infeasibility``).
+``method_potential``), then confirms the method's candidates, best first, with the reference LP
+test (``closure_lp.reference_closure``) on a wrench matrix rebuilt from scratch
+(``wrench.wrench_matrix``): nothing is called ``ok`` that this confirmation rejects.
+Infeasibility is claimed only with a proof (``infeasibility``).
 """
 
 from dataclasses import dataclass, field
@@ -31,6 +31,8 @@ from formclosure_core.closure_batched import batched_closure
 from formclosure_core.closure_lp import reference_closure
 from formclosure_core.friction import pyramid_edges
 from formclosure_core.problem import Contact, Quality, Result, SearchStats, Status
+from formclosure_core.quality import centroid_index, com_projection_index, epsilon_quality
+from formclosure_core.reduction import reduce_forces
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_core.wrench import wrench_matrix, wrenches_from_edges
 
@@ -261,7 +263,6 @@ def objective_of(problem, fingers):
 
 def objective_reference(problem, fingers, lam):
     """Return u at ``lam (2k,)`` through ``quality``'s index functions (plain path)."""
-    from formclosure_core.quality import centroid_index, com_projection_index
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
     free = fingers.positions_reference(lam)
     if problem.objective == 'centroid':
@@ -434,7 +435,6 @@ def reduction_of(ctx):
     changes no hull (``reduction.reduce_forces``).
     """
     if 'reduction' not in ctx.cache:
-        from formclosure_core.reduction import reduce_forces
         groups = np.repeat(np.arange(ctx.problem.n_contacts), ctx.problem.m)
         ctx.cache['reduction'] = reduce_forces(ctx.wrenches.forces, ctx.tol, groups=groups)
     return ctx.cache['reduction']
@@ -468,16 +468,20 @@ def infeasibility(ctx):
     return reason
 
 
-def _run_method(ctx):
-    """Dispatch on ``problem.method``; return its ``MethodOutcome``."""
-    if ctx.problem.method == 'search':
+def method_function(method):
+    """
+    Return the function of a method name (``default``, ``search``, ``potential``).
+
+    Imported here, not at the top: the method modules import this one.
+    """
+    if method == 'search':
         from formclosure_core.method_search import search
-        return search(ctx)
-    if ctx.problem.method == 'potential':
+        return search
+    if method == 'potential':
         from formclosure_core.method_potential import potential
-        return potential(ctx)
+        return potential
     from formclosure_core.method_default import default_method
-    return default_method(ctx)
+    return default_method
 
 
 def confirm(ctx, candidates):
@@ -512,7 +516,6 @@ def free_contacts(fingers, lam):
 
 def quality_of(ctx, lam, verdict):
     """Return the ``Quality`` of a confirmed placement."""
-    from formclosure_core.quality import centroid_index, epsilon_quality
     problem = ctx.problem
     W = grasp_wrenches(problem, ctx.fingers, lam)
     positions, _, _ = fixed_arrays(problem)
@@ -537,11 +540,14 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     Result
         ``ok`` only when the reference LP test confirms the placement; ``infeasible`` only with a
         proof (see ``infeasibility``); otherwise ``no_solution`` with what was searched.
+        ``timings``: ``solve_s`` (the method), ``verify_s`` (the reference confirmation),
+        ``quality_s`` (epsilon and u, with ``ok``), ``total_s``.
 
     """
+    run = method_function(problem.method)  # before the clock starts: a first import is slow
     start = time.perf_counter()
     ctx = prepare(problem, tol, start)
-    outcome = _run_method(ctx)
+    outcome = run(ctx)
     solved = time.perf_counter()
     lam, verdict = (None, None) if outcome.infeasible else confirm(ctx, outcome.candidates)
     verified = time.perf_counter()
@@ -550,6 +556,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     timings = {'solve_s': solved - start, 'verify_s': verified - solved}
     if lam is not None:
         quality = quality_of(ctx, lam, verdict)
+        timings['quality_s'] = time.perf_counter() - verified
         timings['total_s'] = time.perf_counter() - start
         return Result(Status.OK, problem.fixed_contacts + free_contacts(ctx.fingers, lam),
                       quality, stats, _ok_message(outcome, quality), timings, (),

@@ -47,9 +47,17 @@ def solvable_request(request_id, mesh=CUBE):
 
 
 def no_solution_request(request_id):
-    """Return the bundled cube example with a budget too short to find its placement."""
-    request = json.loads((EXAMPLES / 'plan_cube.json').read_text())
-    return dict(request, request_id=request_id, mesh_path=str(CUBE), time_budget_s=0.001)
+    """
+    Return a request with no solution that the planner cannot rule out before searching.
+
+    Two frictional contacts are never form-closure (no torque about the line through them), but
+    with the free finger at all four corners of its face at once there would be five contacts,
+    so the planner's infeasibility screens pass and it searches until the budget is spent.
+    """
+    return {'request_id': request_id, 'mesh_path': str(CUBE),
+            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
+            'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
+            'friction_coefficient': 0.5, 'time_budget_s': 0.2}
 
 
 def infeasible_request(request_id):

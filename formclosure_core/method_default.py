@@ -29,17 +29,17 @@ import numpy as np
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 
 DEFAULT_SAMPLES = 256
-DEFAULT_ROUNDS = 2
+DEFAULT_ROUNDS = 1
 # Candidate points keep this fraction of sqrt(face area) away from the face's edges, so that a
 # fingertip is not placed on an edge (where the face normal is undefined).
 INSET_FRACTION = 0.02
 # Chunk sizes of stage 2 (then doubling): a first small chunk keeps easy problems fast.
-FIRST_CHUNK = 64
+FIRST_CHUNK = 128
 # Points on the segment from the best placement to the start, per refinement round.
-SEGMENT_POINTS = 16
+SEGMENT_POINTS = 24
 # Gaussian perturbations per refinement round, and their first radius as a fraction of the
 # distance from the best placement to the start.
-LOCAL_POINTS = 16
+LOCAL_POINTS = 24
 LOCAL_RADIUS_FRACTION = 0.25
 # Margin-guided search: elite size, children per elite, first radius (fraction of sqrt(area)),
 # and the radius (same unit) below which a fresh global sample is drawn.
@@ -263,7 +263,7 @@ def default_method(ctx):
     Run the default method on a prepared ``synthesis.SearchContext``.
 
     Options: ``samples`` (joint candidates per global sample, default 256), ``rounds``
-    (refinement rounds, default 2), ``seed``.
+    (refinement rounds, default 1), ``seed``.
 
     Returns
     -------

@@ -29,9 +29,10 @@ from pathlib import Path
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from formclosure_core.closure_lp import reference_closure
-from formclosure_core.object_model import load_object
+from formclosure_core.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Contact, Problem, Status
 from formclosure_core.quality import centroid_index, com_projection_index
 from formclosure_core.synthesis import affine_wrenches, com_projections, FreeFingers
@@ -322,3 +323,26 @@ def test_relaxation_proof_when_one_free_face_cannot_help(cube4):
     face = cube4.select_face({'normal': [1, 0, 0], 'point': [2, 0, 0]})
     result = solve(Problem(cube4, fixed, (face,), 0.5, 8, 'default', 'centroid', 0.5))
     assert result.status is Status.INFEASIBLE and 'R^3' in result.message
+
+
+def test_default_answer_invariant_under_rigid_motion(cube4):
+    rotation = Rotation.from_rotvec([0.3, -0.5, 0.9]).as_matrix()
+    shift = np.array([0.7, -1.2, 3.0])
+    mesh = cube4.mesh.copy()
+    mesh.apply_transform(np.block([[rotation, shift[:, None]], [np.zeros((1, 3)), 1.0]]))
+    moved = object_from_mesh(mesh, center_of_mass=rotation @ cube4.center_of_mass + shift)
+    results = []
+    for obj, move in ((cube4, lambda p: np.asarray(p, float)),
+                      (moved, lambda p: rotation @ np.asarray(p, float) + shift)):
+        fixed = tuple(fixed_contact(obj, move(p))
+                      for p in ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2)))
+        face = obj.select_face({'normal': rotation @ [0, -1, 0] if obj is moved else [0, -1, 0],
+                                'point': move([0, -2, 0])})
+        problem = Problem(obj, fixed, (face,), 0.3, 8, 'default', 'com_projection', 2.0)
+        results.append(solve(problem))
+        recheck(problem, results[-1])
+    original, rotated = results
+    np.testing.assert_allclose(rotated.contacts[-1].lam, original.contacts[-1].lam, atol=1e-9)
+    np.testing.assert_allclose(rotated.contacts[-1].position,
+                               rotation @ original.contacts[-1].position + shift, atol=1e-9)
+    assert rotated.quality.u == pytest.approx(original.quality.u, rel=1e-9)

@@ -215,54 +215,61 @@ def _row_space(W, tol):
     return rank, rows, removed
 
 
-def _feasible(rows, tol):
+def _ones_outside(rows):
+    """
+    Return r = R 1 (B, k) and q = 1 - R^T R 1 (B, N), the part of 1 outside the row space of R.
+
+    The LP is feasible iff q != 0 (``_feasible``); q also fixes sum(alpha) = 1 in
+    ``_certificate`` and enters ``_standard_form``.
+    """
+    r = rows.sum(axis=-1)
+    return r, 1.0 - np.einsum('bk,bkn->bn', r, rows)
+
+
+def _feasible(ones_out, tol):
     """
     Return whether sum(alpha) = 1, R alpha = 0 has a solution (1 not in the row space of R).
 
-    The component of 1 / sqrt(N) orthogonal to the row space is compared with
-    ``tol.rank_relative``: it is (up to a factor sqrt(2)) the smallest singular value of
-    [R; 1^T / sqrt(N)], so this is the rank rule applied to rank([W; 1^T]).
+    |q| / sqrt(N), with q = ``ones_out`` the component of 1 orthogonal to the row space, is
+    compared with ``tol.rank_relative``: it is (up to a factor sqrt(2)) the smallest singular
+    value of [R; 1^T / sqrt(N)], so this is the rank rule applied to rank([W; 1^T]).
     """
-    n = rows.shape[-1]
-    ones = np.ones(n)
-    across = rows @ ones
-    outside = ones - np.einsum('bk,bkn->bn', across, rows)
-    return np.linalg.norm(outside, axis=1) / np.sqrt(n) > tol.rank_relative
+    n = ones_out.shape[-1]
+    return np.sqrt(np.sum(ones_out * ones_out, axis=1) / n) > tol.rank_relative
 
 
-def _standard_form(rows):
+def _standard_form(rows, r, ones_out):
     """
     Return (A, b) of ``min 1^T s  s.t.  A s = b,  s >= 0`` equivalent to the margin LP.
 
     The constraint (R - r 1^T / N) s = -r / N (r = R 1) has Gram matrix I - r r^T / N, whose
-    smallest eigenvalue sigma^2 = 1 - |r|^2 / N is tiny when the LP is nearly infeasible. Both
-    sides are multiplied by its inverse square root, I + (1 / sigma - 1) r r^T / |r|^2 (the same
-    feasible set), so that A has orthonormal rows and the normal equations of the interior-point
-    method are conditioned by its iterates alone.
+    smallest eigenvalue sigma^2 = 1 - |r|^2 / N = |q|^2 / N is tiny when the LP is nearly
+    infeasible. Both sides are multiplied by its inverse square root, S = I + c r r^T / |r|^2
+    with c = 1 / sigma - 1 (the same feasible set), so that A has orthonormal rows and the
+    normal equations of the interior-point method are conditioned by its iterates alone. Since
+    r^T R = (1 - q)^T, this is A = R + u 1^T - v q^T with v = c r / |r|^2, u = v - r / (N sigma).
 
     Parameters
     ----------
     rows : (B, k, N) float
         Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0; 1 not in their span.
+    r, ones_out : (B, k), (B, N) float
+        From ``_ones_outside``.
 
     Returns
     -------
     A : (B, k, N) float
-        Orthonormal (or zero) rows spanning those of R - r 1^T / N.
+        S (R - r 1^T / N): orthonormal (or zero) rows.
     b : (B, k) float
-        -r / (N sigma).
+        -S r / N = -r / (N sigma).
 
     """
     n = rows.shape[-1]
-    r = rows.sum(axis=-1)
-    centred = rows - r[..., None] / n
-    ones_out = 1.0 - np.einsum('bk,bkn->bn', r, rows)
-    sigma = np.sqrt(np.sum(ones_out * ones_out, axis=1) / n)
-    norm = np.sqrt(np.sum(r * r, axis=1))
-    unit = np.divide(r, norm[:, None], out=np.zeros_like(r), where=norm[:, None] > 0.0)
-    along = np.einsum('bk,bkn->bn', unit, centred)
-    A = centred + np.einsum('bk,bn->bkn', (1.0 / sigma - 1.0)[:, None] * unit, along)
-    return A, -r / (n * sigma[:, None])
+    sigma = np.sqrt(np.sum(ones_out * ones_out, axis=1, keepdims=True) / n)
+    r2 = np.sum(r * r, axis=1, keepdims=True)
+    v = np.divide((1.0 / sigma - 1.0) * r, r2, out=np.zeros_like(r), where=r2 > 0.0)
+    u = v - r / (n * sigma)
+    return rows + u[..., None] - v[..., None] * ones_out[:, None, :], -r / (n * sigma)
 
 
 def _inverse_cholesky(M):
@@ -347,24 +354,16 @@ def _starting_point(A, b):
     return x, y, z, aty
 
 
-def _newton(A, inv, d, z, rp, rd, rc):
+def _newton(A, inv, rhs_vector, rp, rd):
     """
-    Solve the Newton system given the inverse Cholesky factor of A D A^T (d = x / z).
+    Return (dy, dz) of a Newton step given the inverse Cholesky factor of A D A^T.
 
-    A dx = rp,  A^T dy + dz = rd,  Z dx + X dz = rc.
-
-    Returns
-    -------
-    dx, dy, dz, atdy
-        The step and A^T dy (B, N).
-
+    The step solves A dx = rp, A^T dy + dz = rd, Z dx + X dz = rc with d = x / z; the caller
+    passes ``rhs_vector`` = d rd - rc / z (B, N) and forms dx = rc / z - d dz itself.
     """
-    rhs = rp + np.einsum('bkn,bn->bk', A, d * rd - rc / z)
-    dy = _inverse_cholesky_solve(inv, rhs)
+    dy = _inverse_cholesky_solve(inv, rp + np.einsum('bkn,bn->bk', A, rhs_vector))
     atdy = np.einsum('bkn,bk->bn', A, dy)
-    dz = rd - atdy
-    dx = rc / z - d * dz
-    return dx, dy, dz, atdy
+    return dy, rd - atdy, atdy
 
 
 def _max_step(v, dv):
@@ -402,19 +401,26 @@ def _mehrotra_step(A, removed, state, rp, rd):
 
     A^T y is carried along (A^T dy is a by-product of the step) instead of recomputed, which
     saves a pass over A per step; ``solve_standard_lps`` recomputes it before accepting
-    convergence.
+    convergence. The affine step has rc = -x z, so rc / z = -x; the centring-corrector step has
+    rc / z = g - x with g = (sigma mu - dx_aff dz_aff) / z.
     """
     x, y, z, aty = state
     xz = x * z
     d = x / z
     inv, _ = _inverse_cholesky(_normal_matrix(A, d, removed))
-    dxa, _, dza, _ = _newton(A, inv, d, z, rp, rd, -xz)
+    affine = d * rd + x
+    _, dza, _ = _newton(A, inv, affine, rp, rd)
+    dxa = -x - d * dza
     ap, ad = _max_step(x, dxa), _max_step(z, dza)
-    mu = np.mean(xz, axis=1)
-    mu_aff = np.mean((x + ap[:, None] * dxa) * (z + ad[:, None] * dza), axis=1)
-    sigma = (mu_aff / mu) ** 3
-    rc = (sigma * mu)[:, None] - xz - dxa * dza
-    dx, dy, dz, atdy = _newton(A, inv, d, z, rp, rd, rc)
+    # mean((x + ap dxa)(z + ad dza)), using z dxa + x dza = -x z for the affine step.
+    xdz, dxdz = np.sum(x * dza, axis=1), dxa * dza
+    sum_xz = np.sum(xz, axis=1)
+    mu_aff = (sum_xz * (1.0 - ap) + (ad - ap) * xdz + ap * ad * np.sum(dxdz, axis=1))
+    mu = sum_xz / x.shape[1]
+    sigma = (np.maximum(mu_aff, 0.0) / x.shape[1] / mu) ** 3
+    g = ((sigma * mu)[:, None] - dxdz) / z
+    dy, dz, atdy = _newton(A, inv, affine - g, rp, rd)
+    dx = g - x - d * dz
     ap = (IPM_STEP_TO_BOUNDARY * _max_step(x, dx))[:, None]
     ad = (IPM_STEP_TO_BOUNDARY * _max_step(z, dz))[:, None]
     return x + ap * dx, y + ad * dy, z + ad * dz, aty + ad * atdy
@@ -532,18 +538,19 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
                 & (residual <= CERT_RESIDUAL_PER_MARGIN * margin))
 
 
-def _solve_margins(W, rows, removed, feasible):
-    """Return (margin, converged, alpha) for the feasible elements; others get -inf, True."""
+def _solve_margins(W, rows, removed, tol):
+    """Return (margin, converged, alpha); infeasible elements get -inf and converged True."""
     batch, n = W.shape[0], W.shape[2]
     margin = np.full(batch, -np.inf)
     converged = np.ones(batch, dtype=bool)
     alpha = np.full((batch, n), np.nan)
+    r, ones_out = _ones_outside(rows)
+    feasible = _feasible(ones_out, tol)
     if not np.any(feasible):
         return margin, converged, alpha
-    rows_f = rows[feasible]
-    A, b = _standard_form(rows_f)
+    rows_f, r, ones_out = rows[feasible], r[feasible], ones_out[feasible]
+    A, b = _standard_form(rows_f, r, ones_out)
     s, ok, _ = solve_standard_lps(A, b, removed[feasible])
-    ones_out = 1.0 - np.einsum('bk,bkn->bn', rows_f.sum(axis=2), rows_f)
     with np.errstate(invalid='ignore', divide='ignore'):
         alpha_f = _certificate(rows_f, ones_out, s)
     margin[feasible] = np.where(ok, np.min(alpha_f, axis=1), np.nan)
@@ -591,8 +598,7 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
         return BatchVerdict(np.zeros(batch, dtype=bool), np.full(batch, -np.inf), rank,
                             np.ones(batch, dtype=bool))
     rank, rows, removed = _row_space(W, tol)
-    feasible = _feasible(rows, tol)
-    margin, converged, alpha = _solve_margins(W, rows, removed, feasible)
+    margin, converged, alpha = _solve_margins(W, rows, removed, tol)
     claim = (rank == 6) & converged & (margin > tol.closure_margin)
     verified = verify_certificates(W, alpha, margin, tol)
     failed = claim & ~verified

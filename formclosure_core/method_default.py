@@ -64,6 +64,14 @@ def halton(count, rng, start=1):
     (count, 2) float
         In [0, 1)^2.
 
+    Examples
+    --------
+    >>> class NoShift:
+    ...     def random(self, n):
+    ...         return np.zeros(n)
+    >>> halton(3, NoShift()).tolist()
+    [[0.5, 0.3333333333333333], [0.25, 0.6666666666666666], [0.75, 0.1111111111111111]]
+
     """
     index = np.arange(start, start + count)
     points = np.zeros((count, 2))

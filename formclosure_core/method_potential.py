@@ -45,6 +45,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.inequality_systems import lifted_systems
+from formclosure_core.method_default import face_samples
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 from formclosure_core.synthesis import reduction_of
 
@@ -163,7 +165,6 @@ def _depth_lp(A, b, scale):
 
 def obstacles(ctx):
     """Return the two obstacles (systems (14) and (15) lifted), or None when infeasible."""
-    from formclosure_core.inequality_systems import lifted_systems
     reduction = reduction_of(ctx)
     if not reduction.feasible:
         return None
@@ -263,7 +264,6 @@ class _Walker:
 
 def _random_start(ctx):
     """Return a seeded random lam inside the faces (a restart)."""
-    from formclosure_core.method_default import face_samples
     return np.concatenate([face_samples(face, 1, ctx.rng)[0] for face in ctx.fingers.faces])
 
 

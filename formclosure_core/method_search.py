@@ -41,6 +41,12 @@ def directions(count, dim, rng):
 
     dim = 2: the evenly spaced angles 2 pi j / count; otherwise seeded Gaussian vectors,
     normalized (the paper gives no rule for R^{2k}).
+
+    Examples
+    --------
+    >>> np.round(directions(4, 2, None), 12).tolist()
+    [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [-0.0, -1.0]]
+
     """
     if dim == 2:
         angles = 2.0 * np.pi * np.arange(count) / count

@@ -45,6 +45,12 @@ def frozen_array(values, shape, what):
     InvalidParameter
         When the shape differs or an entry is not finite.
 
+    Examples
+    --------
+    >>> a = frozen_array([1, 2, 3], (3,), 'x')
+    >>> a.tolist(), a.flags.writeable
+    ([1.0, 2.0, 3.0], False)
+
     """
     array = np.array(values, dtype=float)
     if array.shape != tuple(shape) or not np.all(np.isfinite(array)):

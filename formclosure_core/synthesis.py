@@ -455,7 +455,7 @@ def infeasibility(ctx):
     reason = None
     if not reduction.feasible:
         reason = ('the contact forces cannot positively span R^3 wherever the free fingers go '
-                  f'(the paper\'s Algorithm 1 step-2 exit: {reduction.reason})')
+                  f'(the paper\'s Algorithm 1 step-2 exit; {reduction.reason})')
     else:
         verdict = reference_closure(relaxed_wrenches(ctx.problem, ctx.fingers), ctx.tol)
         if verdict.rank < 6:

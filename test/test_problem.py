@@ -110,3 +110,11 @@ def test_result_ok_requires_quality_and_contacts():
     none = Result('no_solution', (), None, stats, 'none', {'total_s': 0.1}, ['w'])
     assert none.status is Status.NO_SOLUTION and not none.form_closure
     assert none.warnings == ('w',)
+
+
+def test_docstring_examples_run():
+    import doctest
+    from formclosure_core import method_default, method_search, planning, problem
+    for module in (problem, planning, method_search, method_default):
+        result = doctest.testmod(module)
+        assert result.failed == 0 and result.attempted > 0, module.__name__

@@ -38,7 +38,6 @@ from formclosure_core.quality import centroid_index, com_projection_index
 from formclosure_core.synthesis import affine_wrenches, com_projections, FreeFingers
 from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
 from formclosure_core.synthesis import start_point
-from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from formclosure_core.wrench import wrench_matrix
 
 ROOT = Path(__file__).resolve().parents[1]

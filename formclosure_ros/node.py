@@ -149,8 +149,32 @@ class GraspPlannerNode(Node):
             raise ValueError("publish_in must be 'worker' or 'executor'")
         self._planner = planner or plan
         self._cache_factory = cache_factory or default_cache_factory
-        self._settings = None
+        self._state = None  # (PlannerSettings, mesh cache): replaced whole, read whole
         self._publish_lock = threading.Lock()
+        self._declare_parameters()
+        self._outbox = collections.deque()
+        self._outbox_guard = None
+        if publish_in == 'executor':
+            self._outbox_guard = self.create_guard_condition(self.outbox_callback)
+        self.contacts_pub = self.create_publisher(PoseArray, 'grasp_contacts', OUTPUT_QOS)
+        self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
+        self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
+        self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
+        self._worker = RequestWorker(self._solve, max_queue=self.settings.max_queue,
+                                     on_error=self._solver_failed).start()
+        self.request_sub = self.create_subscription(
+            String, 'grasp_request', self.request_callback, REQUEST_QOS)
+        self.get_logger().info(
+            f'ready: {self.get_fully_qualified_name()} listening on '
+            f'{self.request_sub.topic_name}, max_queue={self.settings.max_queue}')
+
+    @property
+    def settings(self):
+        """Return the current ``PlannerSettings``."""
+        return self._state[0]
+
+    # -- parameters ------------------------------------------------------------------------
+    def _declare_parameters(self):
         self.add_on_set_parameters_callback(self.parameters_callback)
         self.add_post_set_parameters_callback(self.post_parameters_callback)
         try:
@@ -161,23 +185,7 @@ class GraspPlannerNode(Node):
         except ParameterException:
             super().destroy_node()
             raise
-        self.contacts_pub = self.create_publisher(PoseArray, 'grasp_contacts', OUTPUT_QOS)
-        self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
-        self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
-        self._outbox = collections.deque()
-        self._outbox_guard = None
-        if publish_in == 'executor':
-            self._outbox_guard = self.create_guard_condition(self.outbox_callback)
-        self._worker = RequestWorker(self._solve, max_queue=self._settings.max_queue,
-                                     on_error=self._solver_failed).start()
-        self.request_sub = self.create_subscription(
-            String, 'grasp_request', self.request_callback, REQUEST_QOS)
-        self.get_logger().info(
-            f'ready: {self.get_fully_qualified_name()} listening on '
-            f'{self.request_sub.topic_name}, max_queue={self._settings.max_queue}')
 
-    # -- parameters ------------------------------------------------------------------------
     def parameters_callback(self, params):
         """Validate a proposed parameter set (ours only); reject it with the reason."""
         reason = check_parameters({p.name: p.value for p in params if p.name in SPEC_BY_NAME})
@@ -185,16 +193,17 @@ class GraspPlannerNode(Node):
 
     def post_parameters_callback(self, params):
         """Apply an accepted parameter set (after declaration is complete)."""
-        if self._settings is not None and any(p.name in SPEC_BY_NAME for p in params):
+        if self._state is not None and any(p.name in SPEC_BY_NAME for p in params):
             self._apply_settings()
 
     def _apply_settings(self):
         settings = PlannerSettings.from_mapping(
             {spec.name: self.get_parameter(spec.name).value for spec in SPECS})
-        old, self._settings = self._settings, settings
+        old, cache = self._state or (None, None)
         limits = ('allowed_mesh_dirs', 'max_mesh_bytes', 'max_mesh_faces')
         if old is None or any(getattr(old, n) != getattr(settings, n) for n in limits):
-            self._cache = self._cache_factory(settings)
+            cache = self._cache_factory(settings)
+        self._state = (settings, cache)
         if old is not None:
             self._worker.set_max_queue(settings.max_queue)
         self.get_logger().debug(f'settings: {settings}')
@@ -216,31 +225,29 @@ class GraspPlannerNode(Node):
             self._answer(error_result('', exc.code, exc.message), received)
             return
         if not self._worker.submit(_Request(document, received)):
-            settings = self._settings
             frame = document.get('frame_id') if isinstance(document, dict) else None
             message = (f'busy: {self._worker.max_queue} requests are waiting '
-                       f'(max_queue={settings.max_queue}); retry later')
+                       f'(max_queue); retry later')
             doc = error_result(request_id_of(document), 'busy', message,
-                                           frame if isinstance(frame, str) else None)
+                               frame if isinstance(frame, str) else None)
             self._answer(doc, received, document)
 
     def _solve(self, request):
-        settings, cache = self._settings, self._cache  # one consistent snapshot
+        settings, cache = self._state  # one consistent snapshot
         try:
             result = self._planner(request.document, mesh_loader=cache.load,
                                    defaults=settings.planner_defaults())
         except Exception as exc:  # noqa: B902 - the contract says plan never raises; be safe
             self.get_logger().error(f'planner raised: {exc!r}')
-            result = error_result(request_id_of(request.document),
-                                              'internal_error', f'planner raised: {exc!r}')
+            result = error_result(request_id_of(request.document), 'internal_error',
+                                  f'planner raised: {exc!r}')
         if not result.get('request_id'):
             result['request_id'] = request_id_of(request.document)
         self._answer(result, request.received, request.document, settings, cache)
 
     def _solver_failed(self, request, exc):
         self.get_logger().error(f'solver thread: {exc!r}')
-        doc = error_result(request_id_of(request.document), 'internal_error',
-                                       repr(exc))
+        doc = error_result(request_id_of(request.document), 'internal_error', repr(exc))
         self._answer(doc, request.received, request.document)
 
     # -- results ---------------------------------------------------------------------------
@@ -268,7 +275,7 @@ class GraspPlannerNode(Node):
 
     def _answer(self, result, received, document=None, settings=None, cache=None):
         """Publish one result (all topics, one stamp), then log one info line; never raise."""
-        settings = settings or self._settings
+        settings = settings or self.settings
         try:
             messages = self._messages(result, document, settings, cache)
         except Exception as exc:  # noqa: B902 - a conversion bug must still get an answer
@@ -311,7 +318,7 @@ class GraspPlannerNode(Node):
         if worker is not None:
             for request in worker.stop(STOP_TIMEOUT_S):
                 doc = error_result(request_id_of(request.document), 'busy',
-                                               'busy: the node is shutting down')
+                                   'busy: the node is shutting down')
                 self._answer(doc, request.received, request.document)
         return super().destroy_node()
 

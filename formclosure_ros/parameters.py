@@ -90,7 +90,7 @@ def default_allowed_dirs():
     dirs = ['.']
     try:
         examples = schemas.schema_dir().parent / 'examples'
-    except (FileNotFoundError, IndexError):  # IndexError: schema_dir() on a shallow path
+    except FileNotFoundError:  # a broken install: the working directory only
         return dirs
     if examples.is_dir():
         dirs.append(str(examples))

@@ -345,6 +345,17 @@ def test_node_parameter_change_applies_to_next_request(harness):
     assert len(harness.got['grasp_markers']) == before
 
 
+def test_node_allowed_dirs_change_refuses_next_request(harness, tmp_path):
+    result, *_ = harness.answer(solvable_request('dirs-1'))
+    assert result['status'] == 'ok'
+    ok = harness.node.set_parameters([Parameter('allowed_mesh_dirs', value=[str(tmp_path)]),
+                                      Parameter('max_queue', value=7)])
+    assert all(r.successful for r in ok)
+    assert harness.node.settings.max_queue == 7 and harness.node._worker.max_queue == 7
+    result, *_ = harness.answer(solvable_request('dirs-2'))  # the cached model is not reused
+    assert_error(result, 'path_not_allowed', 'dirs-2')
+
+
 def test_node_defaults_feed_the_planner(harness_factory):
     """The friction_coefficient parameter is the default of a request without one."""
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)],

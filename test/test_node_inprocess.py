@@ -15,6 +15,7 @@ import uuid
 
 from formclosure_core.schemas import validate
 from formclosure_ros.node import GraspPlannerNode
+from formclosure_ros.worker import RequestWorker
 from geometry_msgs.msg import PoseArray
 import numpy as np
 import pytest
@@ -395,3 +396,90 @@ def test_node_publish_in_executor_same_answers(harness_factory):
     result, poses, flag, markers = harness.answer(solvable_request('exec-1'))
     assert result['status'] == 'ok' and flag.data is True
     assert len(poses.poses) == 4 and markers.markers[0].header.stamp == poses.header.stamp
+
+
+def test_client_request_python_api_returns_result(harness):
+    from formclosure_ros.client import request
+    result = request(solvable_request('api-1'), timeout=TIMEOUT_S, context=harness.probe.context,
+                     namespace=harness.namespace)
+    assert result['request_id'] == 'api-1' and result['status'] == 'ok'
+
+
+def test_client_request_no_node_raises_timeout(ros_context, ros_namespace):
+    from formclosure_ros.client import request
+    with pytest.raises(TimeoutError, match='no grasp_planner seen'):
+        request(solvable_request('api-2'), timeout=0.5, context=ros_context,
+                namespace=ros_namespace)
+
+
+# -- the worker alone (no ROS) ---------------------------------------------------------------
+
+
+def blocking_handler():
+    """Return (handle, started, gate, handled): handle blocks until gate is set."""
+    started, gate, handled = threading.Event(), threading.Event(), []
+
+    def handle(item):
+        started.set()
+        assert gate.wait(TIMEOUT_S)
+        handled.append(item)
+    return handle, started, gate, handled
+
+
+def test_worker_full_queue_refuses_and_keeps_fifo_order():
+    handle, started, gate, handled = blocking_handler()
+    worker = RequestWorker(handle, max_queue=2).start()
+    assert worker.submit('a') and started.wait(TIMEOUT_S)  # 'a' is being solved
+    assert worker.submit('b') and worker.submit('c')
+    assert not worker.submit('d')  # two waiting: full
+    worker.set_max_queue(3)
+    assert worker.submit('e') and not worker.submit('f')
+    assert worker.pending() == 3
+    assert worker.stop(timeout=0.01) == ['b', 'c', 'e']  # waiting, in arrival order
+    gate.set()
+    worker._thread.join(TIMEOUT_S)
+    assert handled == ['a']
+
+
+def test_worker_drains_in_fifo_order():
+    done, handled = threading.Event(), []
+
+    def handle(item):
+        handled.append(item)
+        if len(handled) == 5:
+            done.set()
+    worker = RequestWorker(handle, max_queue=10).start()
+    assert all(worker.submit(i) for i in range(5))
+    assert done.wait(TIMEOUT_S) and handled == [0, 1, 2, 3, 4]
+    assert worker.stop() == []
+
+
+def test_worker_handler_raising_reported_thread_survives():
+    errors, handled, done = [], [], threading.Event()
+
+    def handle(item):
+        if item == 'bad':
+            raise ValueError('bad item')
+        handled.append(item)
+        done.set()
+
+    def on_error(item, exc):
+        errors.append((item, str(exc)))
+        raise RuntimeError('the error handler fails too')
+    worker = RequestWorker(handle, max_queue=4, on_error=on_error).start()
+    assert worker.submit('bad') and worker.submit('good')
+    assert done.wait(TIMEOUT_S)
+    assert errors == [('bad', 'bad item')] and handled == ['good']
+    worker.stop()
+
+
+def test_worker_stop_returns_waiting_items_and_refuses_more():
+    handle, started, gate, handled = blocking_handler()
+    worker = RequestWorker(handle, max_queue=8).start()
+    assert worker.submit(0) and started.wait(TIMEOUT_S)
+    assert all(worker.submit(i) for i in (1, 2, 3))
+    assert worker.stop(timeout=0.01) == [1, 2, 3]  # 0 is still being solved
+    assert not worker.submit(9)
+    gate.set()
+    worker._thread.join(TIMEOUT_S)
+    assert handled == [0] and not worker._thread.is_alive()

@@ -7,7 +7,11 @@ the result whose ``request_id`` matches, prints the result document on stdout an
 summary (status, form_closure, contacts) on stderr.
 
 Exit status: 0 when a result came back with status ok, no_solution or infeasible; 1 when it came
-back with status error; 2 on a timeout or an unreadable request file.
+back with status error; 2 on a timeout or an unreadable request file; 130 when interrupted.
+
+From Python (rclpy initialized by the caller)::
+
+    result = formclosure_ros.client.request(document, timeout=10.0)
 """
 
 import argparse

@@ -171,7 +171,9 @@ def summary(result):
 
 def parse_args(argv):
     """Parse the client's own arguments (ROS arguments removed first)."""
-    parser = argparse.ArgumentParser(prog='grasp_client', description=__doc__.split('\n')[1])
+    parser = argparse.ArgumentParser(
+        prog='grasp_client',
+        description='Send one grasp request to the formclosure_planner node; print the result.')
     parser.add_argument('request', help='request document (JSON file, or - for stdin)')
     parser.add_argument('--timeout', type=float, default=10.0,
                         help='seconds to wait for the node and the answer (default 10)')

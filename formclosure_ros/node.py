@@ -15,6 +15,7 @@ code ``busy``. Every request gets exactly one result, and no request stops the n
 are specified and validated in ``parameters``; message conversions are in ``conversions``.
 """
 
+import argparse
 import collections
 from dataclasses import dataclass
 import signal
@@ -41,6 +42,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Bool, String
 from visualization_msgs.msg import MarkerArray
 
@@ -368,6 +370,19 @@ def install_signal_handlers():
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
 
 
+def parse_args(argv):
+    """Parse the node's own command line (``--help`` only; ROS arguments removed first)."""
+    lines = [f'  {s.name} ({s.kind}, default '
+             f'{default_allowed_dirs() if s.default is None else s.default!r}): {s.description}'
+             for s in SPECS]
+    parser = argparse.ArgumentParser(
+        prog='grasp_planner', formatter_class=argparse.RawDescriptionHelpFormatter,
+        description='The formclosure_planner node: grasp_request (std_msgs/String) in; '
+                    'grasp_contacts, form_closure, grasp_result, grasp_markers out.',
+        epilog='parameters (--ros-args -p NAME:=VALUE):\n' + '\n'.join(lines))
+    return parser.parse_args(remove_ros_args(argv)[1:])
+
+
 def main(args=None):
     """
     Run the node until SIGINT or SIGTERM; return the exit status.
@@ -378,6 +393,7 @@ def main(args=None):
         0 after a clean stop, 2 when the parameters are invalid.
 
     """
+    parse_args(sys.argv if args is None else args)
     install_signal_handlers()
     rclpy.init(args=args)
     node: Optional[GraspPlannerNode] = None

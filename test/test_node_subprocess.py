@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+from conftest import planner_command
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,3 +110,11 @@ def test_subprocess_client_unreadable_file_exits_two(tmp_path):
     bad.write_text('{not json')
     done = subprocess.run(CLIENT + [str(bad)], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'cannot read' in done.stderr
+
+
+def test_subprocess_planner_help_lists_parameters():
+    done = subprocess.run(planner_command() + ['--help'], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0
+    for name in ('friction_coefficient', 'allowed_mesh_dirs', 'max_queue', 'publish_markers'):
+        assert name in done.stdout

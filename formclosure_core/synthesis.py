@@ -488,13 +488,16 @@ def confirm(ctx, candidates):
     """
     Return the first candidate the reference LP confirms, with its verdict, or (None, None).
 
-    Candidates outside the face polygons are never confirmed. At most ``MAX_CONFIRMATIONS``
+    Candidates outside the face polygons are never confirmed; a point on an edge (the clipped
+    start, say) counts as inside within ``tol.coplanar_distance * L`` (``PlanarFace.contains``
+    with a negative margin, as its rounding note advises). At most ``MAX_CONFIRMATIONS``
     reference tests are run.
     """
     tried = 0
+    slack = -ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
     for lam in candidates:
         lam = np.asarray(lam, dtype=float)
-        if not bool(ctx.fingers.contains(lam)):
+        if not bool(ctx.fingers.contains(lam, slack)):
             continue
         verdict = ctx.reference(lam)
         if verdict.form_closure:

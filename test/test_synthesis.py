@@ -31,11 +31,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from formclosure_core.closure_lp import reference_closure
+from formclosure_core.closure_lp import ClosureVerdict, reference_closure
 from formclosure_core.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Contact, Problem, Status
 from formclosure_core.quality import centroid_index, com_projection_index
-from formclosure_core.synthesis import affine_wrenches, com_projections, FreeFingers
+from formclosure_core.synthesis import affine_wrenches, com_projections, confirm, FreeFingers
 from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
 from formclosure_core.synthesis import start_point
 from formclosure_core.wrench import wrench_matrix
@@ -345,3 +345,17 @@ def test_default_answer_invariant_under_rigid_motion(cube4):
     np.testing.assert_allclose(rotated.contacts[-1].position,
                                rotation @ original.contacts[-1].position + shift, atol=1e-9)
     assert rotated.quality.u == pytest.approx(original.quality.u, rel=1e-9)
+
+
+def test_confirm_accepts_clipped_edge_points_rejects_outside(tetra):
+    # a point clipped onto a slanted edge may test outside by rounding; it is on the face
+    face = tetra.faces[2]
+    problem = Problem(tetra, (), (face,), 0.5, 4, 'default', 'centroid', 1.0)
+    ctx = prepare(problem)
+    on_edge = ctx.fingers.clip(np.array([5.0, 3.0]))
+    outward = on_edge + 1e-3 * tetra.characteristic_length * np.array([1.0, 1.0]) / np.sqrt(2)
+    assert face.boundary_distance(on_edge) < 1e-12 and not face.contains(outward)
+    for lam in (on_edge, outward):  # pretend the reference LP said closure at both
+        ctx.cache[('reference', lam.tobytes())] = ClosureVerdict(True, 0.1, 6, None, 'ok')
+    assert confirm(ctx, [outward])[0] is None
+    np.testing.assert_array_equal(confirm(ctx, [outward, on_edge])[0], on_edge)

@@ -19,8 +19,10 @@ import numpy as np
 from formclosure_core import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.errors import UnknownFace
+from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
 from formclosure_core.problem import Problem, unit_vector
+from formclosure_core.synthesis import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)
@@ -66,7 +68,6 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
         request = merged_request(document, defaults)
         obj = _load(request, mesh_loader, tol, timings)
         problem = problem_from_request(request, obj, tol)
-        from formclosure_core.synthesis import solve
         result = solve(problem, tol)
         answer = result_document(result, problem)
         answer['timings'].update(timings)
@@ -167,8 +168,6 @@ def _load(request, mesh_loader, tol, timings):
     start = time.perf_counter()
     scale = float(request.get('mesh_scale', 1.0))
     if mesh_loader is None:
-        from formclosure_core.object_model import load_object
-
         def mesh_loader(path, scale):
             return load_object(path, scale, tol=tol)
     obj = mesh_loader(request['mesh_path'], scale)

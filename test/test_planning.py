@@ -47,6 +47,7 @@ def test_plan_examples_ok_and_valid(path):
     validate(request, 'grasp_request')
     result = assert_result(plan(request))
     assert result['status'] == 'ok' and result['form_closure'], result['message']
+    assert json.loads(json.dumps(result, allow_nan=False)) == result  # strict JSON
     assert result['request_id'] == request['request_id']
     assert result['frame_id'] == request['frame_id']
     fixed = request.get('fixed_contacts', [])

@@ -174,15 +174,21 @@ def main(argv=None):
     for method in args.methods.split(','):
         results[method] = run(problems, method)
         print(_row(method, *results[method]), flush=True)
-    print('paper-like cases (default method; ms per case, median of 20):')
+    print('paper-like cases (default method; ms per case, median of 20; search = method + '
+          'reference confirmation, quality = epsilon (Qhull) and u):')
     for name, problem in paper_cases():
         solve(problem)
-        times = []
+        times, parts = [], []
         for _ in range(20):
             start = time.perf_counter()
             result = solve(problem)
             times.append(time.perf_counter() - start)
-        print(f'  {name:<16} {result.status.value:<12} {1e3 * np.median(times):8.2f} ms')
+            parts.append([result.timings['solve_s'] + result.timings['verify_s'],
+                          result.timings.get('quality_s', 0.0)])
+        search, quality = 1e3 * np.median(parts, axis=0)
+        print(f'  {name:<16} {result.status.value:<12} {1e3 * np.median(times):8.2f} ms '
+              f'(search {search:.2f} ms, quality {quality:.2f} ms, '
+              f'{result.search.closure_evaluations} placements tested)')
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
           f'default_p95_ms={1e3 * np.percentile(times, 95):.2f}')

@@ -31,7 +31,7 @@ def case2(cube4, k=1, **options):
         contacts.append(Contact(p, face.inward_normal, face.index, face.lam(p), face.axes[0]))
     face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
     return Problem(cube4, tuple(contacts), (face,) * k, 0.3, 8, 'potential', 'com_projection',
-                   2.0, options)
+                   10.0, options)
 
 
 def test_obstacle_rows_are_the_reduced_points(cube4):

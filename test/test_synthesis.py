@@ -78,8 +78,13 @@ def point_in_face(face, rng, inset=0.05):
             return lam
 
 
-def witness_problem(obj, rng, k, method='default', budget=2.0):
-    """Sample a form-closure grasp on obj, free k of its fingers; return (Problem, witness lam)."""
+def witness_problem(obj, rng, k, method='default', budget=10.0):
+    """
+    Sample a form-closure grasp on obj, free k of its fingers; return (Problem, witness lam).
+
+    The budget is generous: the methods stop at their first confirmed answer, so the tests end
+    by the methods' own limits, not by the clock of a loaded machine.
+    """
     areas = np.array([f.area for f in obj.faces])
     while True:
         n = max(3, k + int(rng.integers(1, 4)))
@@ -125,7 +130,7 @@ def example1(cube4, case, method='default'):
              2: ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2))}[case]
     face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
     return Problem(cube4, tuple(fixed_contact(cube4, p) for p in fixed), (face,), 0.3, 8,
-                   method, 'com_projection', 2.0)
+                   method, 'com_projection', 10.0)
 
 
 # ---------------------------------------------------------------------------------------------

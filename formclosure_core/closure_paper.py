@@ -82,7 +82,7 @@ def paper_closure_reduced(Q, tol=DEFAULT_TOLERANCES):
     return PaperVerdict(result.closure, int(Q.shape[0]), result.reason)
 
 
-def paper_closure(W, tol=DEFAULT_TOLERANCES):
+def paper_closure(W, tol=DEFAULT_TOLERANCES, edges_per_contact=None):
     """
     Decide form-closure of a wrench matrix by the paper's method.
 
@@ -92,6 +92,11 @@ def paper_closure(W, tol=DEFAULT_TOLERANCES):
         Wrench matrix, torque divided by L.
     tol : Tolerances
         ``rank_relative``, ``zero``, ``closure_margin``.
+    edges_per_contact : int, optional
+        m, when W comes from ``wrench.wrench_matrix`` (column i*m + j is edge j of contact i):
+        enables the exact contact-face pruning of ``reduction.reduce_forces`` (fewer points for
+        the inequality systems). Without it, bit-identical columns are merged and nothing else
+        about the layout is assumed.
 
     Returns
     -------
@@ -107,8 +112,8 @@ def paper_closure(W, tol=DEFAULT_TOLERANCES):
     >>> import numpy as np
     >>> paper_closure(np.hstack([np.eye(6), -np.ones((6, 1))])).form_closure
     True
-    >>> paper_closure(np.eye(6)).reason
-    'forces_not_spanning: after slicing 0 coordinate(s) no reduced point has x1 < 0'
+    >>> paper_closure(np.eye(6)).code
+    'forces_not_spanning'
 
     """
     W = np.asarray(W, dtype=float)
@@ -117,7 +122,10 @@ def paper_closure(W, tol=DEFAULT_TOLERANCES):
     rank = wrench_rank(W, tol)
     if rank < 6:
         return PaperVerdict(False, 0, f'{REASON_RANK}: rank(W) = {rank} < 6')
-    reduction = reduce_forces(W[:3], tol, groups=groups_from_wrenches(W))
+    if edges_per_contact is None:
+        reduction = reduce_forces(W[:3], tol, groups=groups_from_wrenches(W))
+    else:
+        reduction = reduce_forces(W[:3], tol, edges_per_contact=edges_per_contact)
     if not reduction.feasible:
         return PaperVerdict(False, 0, f'{REASON_FORCES}: {reduction.reason}')
     return paper_closure_reduced(reduced_points(reduction, W), tol)

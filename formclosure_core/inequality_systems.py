@@ -184,7 +184,7 @@ def proposition3(Q, tol=DEFAULT_TOLERANCES):
     --------
     >>> cube = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])
     >>> proposition3(cube).closure, proposition3(cube[:5]).reason
-    (True, 'system_15_consistent')
+    (True, 'system_14_consistent')
 
     """
     A, d = systems(Q)

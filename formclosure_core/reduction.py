@@ -72,6 +72,9 @@ MAX_SUPPORT = FORCE_DIM + 1
 # Supports are encoded as integers in base (R + 1) with MAX_SUPPORT digits; this bound on the
 # number of distinct columns keeps the codes inside int64.
 MAX_COLUMNS = 2 ** 15 - 2
+# Containment is tested with bit masks for all (row, smaller support) pairs at once when there
+# are at most this many pairs (memory bound: 32 MB of uint64 per mask word).
+DENSE_ENTRIES = 2 ** 22
 STATUS_OK = 'ok'
 STATUS_INFEASIBLE = 'infeasible'
 
@@ -215,22 +218,45 @@ def _compatible_pairs(idx, ip, im, limit, sentinel):
     return np.concatenate(out_i), np.concatenate(out_j)
 
 
-def _canonical(idx, wt, width, sentinel):
+def _sort_small(keys, vals):
     """
-    Merge repeated column indices (adding weights), sort supports, trim to ``width`` columns.
+    Sort the columns of small (w, C) key rows ascending, carrying ``vals``; in place.
 
-    Each index occurs at most twice in a row (once per parent), so one pass suffices.
+    Hand-written odd-even transposition network: w is at most 6, and w rounds of vectorized
+    compare-exchanges over contiguous rows beat ``argsort`` along a short axis.
     """
-    order = np.argsort(idx, axis=1, kind='stable')
-    idx = np.take_along_axis(idx, order, axis=1)
-    wt = np.take_along_axis(wt, order, axis=1)
-    repeat = (idx[:, 1:] == idx[:, :-1]) & (idx[:, 1:] < sentinel)
-    wt[:, :-1] += np.where(repeat, wt[:, 1:], 0.0)
-    idx[:, 1:] = np.where(repeat, sentinel, idx[:, 1:])
-    wt[:, 1:] = np.where(repeat, 0.0, wt[:, 1:])
-    order = np.argsort(idx, axis=1, kind='stable')
-    idx = np.take_along_axis(idx, order, axis=1)[:, :width]
-    wt = np.take_along_axis(wt, order, axis=1)[:, :width]
+    width = keys.shape[0]
+    for r in range(width):
+        for a in range(r % 2, width - 1, 2):
+            ka, kb, va, vb = keys[a], keys[a + 1], vals[a], vals[a + 1]
+            swap = ka > kb
+            low_v, high_v = np.where(swap, vb, va), np.where(swap, va, vb)
+            keys[a], keys[a + 1] = np.minimum(ka, kb), np.maximum(ka, kb)
+            vals[a], vals[a + 1] = low_v, high_v
+
+
+def _combine(parent_i, parent_j, ti, tj, width, sentinel):
+    """
+    Return supports and weights (C, width) of ti alpha_i + tj alpha_j for pairs of points.
+
+    The parents' entries are sorted together, a column present in both parents gets the sum of
+    its two weights (weights are positive, so the support is the union), and the surviving
+    entries are packed to the left, ascending, padded with ``sentinel``.
+    """
+    (idx_i, wt_i), (idx_j, wt_j) = parent_i, parent_j
+    keys = np.concatenate([idx_i.T, idx_j.T])
+    vals = np.concatenate([wt_i.T * ti, wt_j.T * tj])
+    _sort_small(keys, vals)
+    repeat = np.zeros(keys.shape, dtype=bool)
+    repeat[1:] = keys[1:] == keys[:-1]
+    vals[:-1] += np.where(repeat[1:], vals[1:], 0.0)
+    keep = ~repeat & (keys < sentinel)
+    pos = np.cumsum(keep, axis=0) - 1
+    slot, row = np.nonzero(keep)
+    idx = np.full((keys.shape[1], width), sentinel)
+    wt = np.zeros((keys.shape[1], width))
+    idx[row, pos[slot, row]] = keys[slot, row]
+    wt[row, pos[slot, row]] = vals[slot, row]
     return idx, wt
 
 
@@ -269,9 +295,16 @@ def prune_to_vertices(idx, wt, sentinel):
     size = np.sum(idx < sentinel, axis=1)
     present = np.unique(size)
     drop = np.zeros(idx.shape[0], dtype=bool)
+    masks = _bitmasks(idx, sentinel) if present.size > 1 else None
     for s in present:
         rows = np.nonzero(size == s)[0]
         for sub in present[present < s]:
+            small = np.nonzero(size == sub)[0]
+            if small.size * rows.size <= DENSE_ENTRIES:
+                # Few smaller supports: test containment with bit masks, all pairs at once.
+                inside = (masks[rows, None, :] & masks[None, small, :]) == masks[None, small, :]
+                drop[rows[np.any(np.all(inside, axis=2), axis=1)]] = True
+                continue
             codes, owner = _subset_codes(idx[rows], s, sub, base)
             # Pad the subset's code to the full width, as the keys of the present points are.
             codes = codes * base ** (width - sub) + _keys(np.full((1, width - sub), sentinel),
@@ -279,6 +312,18 @@ def prune_to_vertices(idx, wt, sentinel):
             pos = np.minimum(np.searchsorted(keys, codes), keys.size - 1)
             drop[rows[owner[keys[pos] == codes]]] = True
     return idx[~drop], wt[~drop]
+
+
+def _bitmasks(idx, n_columns):
+    """Return (P, n_words) uint64 bit masks of supports; the padding ``n_columns`` is skipped."""
+    n_words = max(1, -(-n_columns // 64))
+    masks = np.zeros((idx.shape[0], n_words), dtype=np.uint64)
+    for col in idx.T:
+        valid = col < n_columns
+        bit = np.left_shift(np.uint64(1), (col % 64).astype(np.uint64))
+        for w in range(n_words):
+            masks[:, w] |= np.where(valid & (col // 64 == w), bit, np.uint64(0))
+    return masks
 
 
 def _slice(F, idx, wt, coord, tol):
@@ -299,9 +344,7 @@ def _slice(F, idx, wt, coord, tol):
     i, j = _compatible_pairs(idx, np.nonzero(plus)[0], np.nonzero(minus)[0], width, sentinel)
     xi, xj = x[i], x[j]
     ti, tj = -xj / (xi - xj), xi / (xi - xj)  # both in (0, 1), ti xi + tj xj = 0
-    new_idx = np.concatenate([idx[i], idx[j]], axis=1)
-    new_wt = np.concatenate([ti[:, None] * wt[i], tj[:, None] * wt[j]], axis=1)
-    new_idx, new_wt = _canonical(new_idx, new_wt, width, sentinel)
+    new_idx, new_wt = _combine((idx[i], wt[i]), (idx[j], wt[j]), ti, tj, width, sentinel)
     zero = ~(plus | minus)
     pad = width - idx.shape[1]
     keep_idx = np.pad(idx[zero], ((0, 0), (0, pad)), constant_values=sentinel)
@@ -331,7 +374,72 @@ def _finish(reps, n, idx, wt, status, reason, counts):
                      _readonly(weights), status, reason, tuple(counts), n)
 
 
-def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
+def contact_faces(columns, edges_per_contact):
+    """
+    Return the face dimension sum and the face key of points given by their supports.
+
+    With m = ``edges_per_contact``, column ``i*m + j`` is edge j of contact i's m-sided pyramid,
+    edges in cyclic order (as ``friction.pyramid_edges`` makes them, mu > 0). The edges of one
+    contact in a support pick the minimal face of its cone that holds the contact's force: one
+    edge (dimension 1), two cyclically adjacent edges (a facet, 2), otherwise the interior (3).
+
+    Parameters
+    ----------
+    columns : (K, s) int
+        Supports as original column indices, padded with -1.
+    edges_per_contact : int
+        m >= 3.
+
+    Returns
+    -------
+    dims : (K,) int
+        Sum over contacts of the face dimensions.
+    keys : (K,) int64
+        Equal exactly for points with the same (contact, face) tuple.
+
+    """
+    m = int(edges_per_contact)
+    valid = columns >= 0
+    contact = np.where(valid, columns // m, -1)
+    edge = columns % m
+    same = (contact[:, :, None] == contact[:, None, :]) & valid[:, :, None] & valid[:, None, :]
+    count = same.sum(axis=2)
+    step = (edge[:, None, :] - edge[:, :, None]) % m              # partner minus self
+    adjacent = same & ((step == 1) | (step == m - 1))
+    facet = (count == 2) & adjacent.any(axis=2)
+    dim = np.where(valid, np.where(count == 1, 1, np.where(facet, 2, 3)), 0)
+    dims = np.rint(np.sum(dim / np.maximum(count, 1), axis=1)).astype(np.int64)
+    partner = np.sum(np.where(same & ~np.eye(columns.shape[1], dtype=bool), edge[:, None, :],
+                              0), axis=2)
+    lower = np.where((partner - edge) % m == 1, edge, partner)    # first edge of the facet
+    # Face codes: edge j -> j, facet (j, j + 1) -> m + j, interior -> 2 m.
+    code = np.where(count == 1, edge, np.where(facet, m + lower, 2 * m))
+    n_labels = (int(contact.max(initial=0)) + 1) * (2 * m + 1)
+    labels = np.where(valid, contact * (2 * m + 1) + code, n_labels)
+    labels = np.sort(labels, axis=1)
+    labels[:, 1:] = np.where(labels[:, 1:] == labels[:, :-1], n_labels, labels[:, 1:])
+    return dims, _keys(np.sort(labels, axis=1), n_labels + 1)
+
+
+def _prune_by_faces(idx, wt, reps, edges_per_contact):
+    """
+    Keep one point per (contact, face) tuple among those with face dimensions summing to <= 4.
+
+    See ``reduce_forces``: the reduced point depends on alpha only through the contact forces,
+    and only extreme rays of the cone of equilibrium contact forces are needed.
+    """
+    sentinel = reps.size
+    columns = np.where(idx < sentinel, reps[np.minimum(idx, sentinel - 1)], -1)
+    dims, keys = contact_faces(columns, edges_per_contact)
+    size = np.sum(idx < sentinel, axis=1)
+    ok = np.nonzero(dims <= MAX_SUPPORT)[0]
+    order = ok[np.lexsort((size[ok], keys[ok]))]
+    _, first = np.unique(keys[order], return_index=True)
+    keep = np.sort(order[first])
+    return idx[keep], wt[keep]
+
+
+def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None, edges_per_contact=None):
     """
     Run Algorithm 1 on the force rows once; the result serves every lambda.
 
@@ -344,13 +452,26 @@ def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
     groups : (N,) int, optional
         Columns with equal label and identical force are merged (one representative is used):
         pass the contact index of each column (``np.repeat(np.arange(n), m)``) so that the m
-        identical edges of a frictionless contact count once. Default: no merging.
+        identical edges of a frictionless contact count once. Default: no merging, or the
+        contact index when ``edges_per_contact`` is given.
+    edges_per_contact : int, optional
+        m, when the columns are contacts' pyramid edges in ``wrench``'s order (column i*m + j,
+        edges j in cyclic order, mu > 0 or merged duplicates). Then the final points are pruned
+        further, exactly: a reduced point is T alpha = sum_i [p_i - c]x f_i / L, a function of
+        the contact forces f_i = sum_j alpha_ij s_ij alone, and the cone of contact forces in
+        equilibrium (f_i in cone_i, sum_i f_i = 0) is generated by its extreme rays. An extreme
+        ray lies in a product of faces of the cones whose dimensions sum to at most 4 (one per
+        equation plus its own), and it is the only ray of that face product; each has a vertex
+        of {alpha in simplex : F alpha = 0} above it. So points with face dimensions summing to
+        more than 4 are dropped (``contact_faces``) and one point per face tuple is kept. The
+        reduced points then span the same cone for every lambda.
 
     Returns
     -------
     Reduction
         ``status`` ``'infeasible'`` (with the empty side in ``reason``) when Algorithm 1 stops
-        early; otherwise ``combination`` holds the vertices of {alpha in simplex : F alpha = 0}.
+        early; otherwise ``combination`` holds the vertices of {alpha in simplex : F alpha = 0}
+        (a subset of them with ``edges_per_contact``).
 
     Raises
     ------
@@ -362,7 +483,7 @@ def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
     >>> F = np.array([[1.0, -1.0, 0, 0, 0, 0], [0, 0, 1.0, -1.0, 0, 0], [0, 0, 0, 0, 1.0, -1.0]])
     >>> red = reduce_forces(F)
     >>> red.status, red.n_points, red.combination[0].tolist()
-    ('ok', 1, [0.5, 0.5, 0.0, 0.0, 0.0, 0.0])
+    ('ok', 3, [0.5, 0.5, 0.0, 0.0, 0.0, 0.0])
 
     """
     F = np.asarray(F, dtype=float)
@@ -371,6 +492,11 @@ def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
     n = F.shape[1]
     if n > MAX_COLUMNS:
         raise ValueError(f'at most {MAX_COLUMNS} columns are supported, got {n}')
+    if edges_per_contact is not None:
+        if edges_per_contact < 3 or n % edges_per_contact:
+            raise ValueError('edges_per_contact must be >= 3 and divide the number of columns')
+        if groups is None:
+            groups = np.arange(n) // edges_per_contact
     reps = _representatives(F, groups)
     fr = F[:, reps]
     idx = np.arange(reps.size)[:, None]
@@ -386,6 +512,8 @@ def reduce_forces(F, tol=DEFAULT_TOLERANCES, groups=None):
                            reason, counts)
         idx, wt = new
         counts.append(int(idx.shape[0]))
+    if edges_per_contact is not None:
+        idx, wt = _prune_by_faces(idx, wt, reps, edges_per_contact)
     return _finish(reps, n, idx, wt, STATUS_OK, 'ok', counts)
 
 
@@ -448,7 +576,10 @@ def reduced_points(reduction, W):
     W = np.asarray(W, dtype=float)
     if W.shape[-2:] != (6, reduction.n_columns):
         raise ValueError(f'W must be (..., 6, {reduction.n_columns}), got {W.shape}')
-    return np.swapaxes(W[..., FORCE_DIM:, :] @ reduction.combination.T, -1, -2)
+    # A gather of the (at most 4) columns per point: cheaper than the dense product with M.
+    support = np.maximum(reduction.support, 0)
+    torques = W[..., FORCE_DIM:, :][..., support]                 # (..., 3, K, 4)
+    return np.einsum('kp,...ckp->...kc', reduction.weights, torques)
 
 
 def groups_from_wrenches(W):

@@ -1,13 +1,16 @@
 """Tests of Algorithm 1 (the recursive reduction) and its vertex pruning."""
 
+import doctest
 import itertools
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from scipy.optimize import nnls
 from scipy.spatial import ConvexHull, QhullError
 
-from formclosure_core.reduction import (groups_from_wrenches, reduce_forces,
+from formclosure_core import reduction
+from formclosure_core.reduction import (contact_faces, groups_from_wrenches, reduce_forces,
                                         reduce_forces_reference, reduced_points)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_core.wrench import wrench_matrix
@@ -233,3 +236,61 @@ def test_reduced_points_wrong_columns_raises():
 def test_reduce_forces_groups_length_checked():
     with pytest.raises(ValueError, match='groups'):
         reduce_forces(np.eye(3), groups=[0, 1])
+
+
+def test_contact_faces_dimensions_and_distinct_keys():
+    m = 8
+    rows = np.array([[0, -1, -1, -1],      # one edge: 1
+                     [0, 1, -1, -1],       # adjacent edges: a facet, 2
+                     [0, 7, -1, -1],       # adjacent across the wrap: 2
+                     [0, 2, -1, -1],       # not adjacent: interior, 3
+                     [9, 11, 13, -1],      # three edges of contact 1: interior, 3
+                     [0, 8, -1, -1],       # two contacts, one edge each: 2
+                     [0, 1, 8, 16],        # facet + edge + edge: 4
+                     [0, 8, 9, 16],        # edge + facet + edge: 4 (another face tuple)
+                     [2, 6, 9, -1],        # interior of contact 0 (via 2, 6) + edge 1 of 1
+                     [3, 5, 9, -1],        # interior of contact 0 (via 3, 5) + edge 1 of 1
+                     [1, 3, 5, -1]])       # interior of contact 0 again (three edges)
+    dims, keys = contact_faces(rows, m)
+    assert dims.tolist() == [1, 2, 2, 3, 3, 2, 4, 4, 4, 4, 3]
+    assert keys[8] == keys[9]                              # same face tuple
+    assert len(set(keys[:8].tolist())) == 8               # all other tuples differ
+    assert keys[10] == keys[3]                             # keys compare within one call
+
+
+def test_reduce_forces_contact_faces_keep_the_cone_for_every_lambda():
+    # Pruned by faces, the reduced points still span the cone of the unpruned ones wherever
+    # the contacts sit (forces fixed, positions moved): every unpruned point is a nonnegative
+    # combination of the pruned ones.
+    rng = np.random.default_rng(31)
+    tried = 0
+    while tried < 6:
+        n, m = int(rng.integers(3, 5)), int(rng.choice([3, 4, 6]))
+        normals = rng.normal(size=(n, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        mu = rng.uniform(0.2, 1.0)
+        W = wrench_matrix(-normals, normals, mu, m, np.zeros(3), 1.0)
+        full = reduce_forces(W[:3], groups=np.repeat(np.arange(n), m))
+        faces = reduce_forces(W[:3], edges_per_contact=m)
+        if not full.feasible:
+            assert not faces.feasible
+            continue
+        tried += 1
+        assert faces.n_points <= full.n_points
+        for _ in range(4):
+            moved = wrench_matrix(-normals + rng.normal(size=(n, 3)), normals, mu, m,
+                                  np.zeros(3), 1.0)
+            q_full, q_faces = reduced_points(full, moved), reduced_points(faces, moved)
+            for q in q_full:
+                residual = nnls(q_faces.T, q)[1]
+                assert residual <= 1e-9 * max(1.0, np.linalg.norm(q))
+
+
+@pytest.mark.parametrize('m', [2, 5])
+def test_reduce_forces_edges_per_contact_checked(m):
+    with pytest.raises(ValueError, match='edges_per_contact'):
+        reduce_forces(np.ones((3, 8)), edges_per_contact=m)
+
+
+def test_reduction_docstring_examples_run():
+    assert doctest.testmod(reduction, raise_on_error=False).failed == 0

@@ -8,7 +8,7 @@ that the planner's time is small beside the ROS plumbing; ``--request FILE`` rea
 In the same run it measures
 
 1. the same problem solved in-process (``formclosure_core.planning.plan`` with a warm
-   ``MeshCache``): the baseline;
+   ``MeshCache``): the baseline, alternated with
 2. the round trip through ROS, one request at a time: a client publishes on ``grasp_request``
    and waits for the ``grasp_result`` with its ``request_id``. The node runs in this process on
    its own executor thread (``--node inprocess``) or as a ``python -m formclosure_ros``
@@ -16,8 +16,9 @@ In the same run it measures
 3. throughput under a burst: ``--burst`` requests published at once, ``max_queue`` large enough
    to hold them, timed from the first publish to the last result.
 
-ROS overhead per request = round trip minus the node's own ``timings.total_s`` for that request;
-the difference of the medians (round trip minus in-process solve) is printed beside it.
+ROS overhead per request = round trip minus the node's own ``timings.total_s`` for that request
+(robust to the machine's load, which changes solve times); the median of the paired differences
+round trip minus in-process solve is printed beside it.
 The last line is ``RESULT ros_overhead_median_ms=<x> ros_overhead_p95_ms=<y> burst_rps=<z>``.
 Run with DDS kept on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` is set here when
 absent, and a ``ROS_DOMAIN_ID`` of its own is advised.
@@ -94,18 +95,19 @@ def percentile_ms(values, q):
     return 1e3 * float(np.percentile(np.asarray(values, dtype=float), q))
 
 
-def bench_in_process(request, count, warmup):
-    """Return per-request seconds of ``plan`` with a warm cache (the baseline)."""
+def local_planner(request):
+    """Return ``solve(request_id) -> seconds``: ``plan`` in this process with a warm cache."""
     from formclosure_core.mesh_cache import MeshCache
     from formclosure_core.planning import plan
     cache = MeshCache(allowed_dirs=[str(Path(request['mesh_path']).parent)])
-    times, status = [], None
-    for i in range(warmup + count):
+
+    def solve(request_id):
         start = time.perf_counter()
-        status = plan(dict(request, request_id=f'local-{i}'), mesh_loader=cache.load)['status']
-        if i >= warmup:
-            times.append(time.perf_counter() - start)
-    return times, status
+        status = plan(dict(request, request_id=request_id), mesh_loader=cache.load)['status']
+        if status != 'ok':
+            raise RuntimeError(f'benchmark: in-process status {status}, expected ok')
+        return time.perf_counter() - start
+    return solve
 
 
 class Client:
@@ -149,10 +151,20 @@ class Client:
         self.node.destroy_node()
 
 
-def round_trips(client, request, count, warmup):
-    """Return (round-trip seconds, node-side total_s seconds, statuses) one request at a time."""
-    trips, inside, statuses = [], [], []
+def round_trips(client, request, count, warmup, solve):
+    """
+    Time ``count`` round trips, one request at a time, each paired with an in-process solve.
+
+    Returns
+    -------
+    dict of lists
+        ``trip`` (publish -> result received), ``inside`` (the node's ``timings.total_s``),
+        ``local`` (the in-process ``plan``) in seconds, and ``status``.
+
+    """
+    out = {'trip': [], 'inside': [], 'local': [], 'status': []}
     for i in range(warmup + count):
+        local = solve(f'local-{i}')  # alternated, so both see the same machine load
         rid = f'rt-{i}'
         text = json.dumps(dict(request, request_id=rid))
         start = time.perf_counter()
@@ -160,10 +172,11 @@ def round_trips(client, request, count, warmup):
         client.wait(lambda: rid in client.arrived, ANSWER_TIMEOUT_S)
         arrived, doc = client.arrived[rid]
         if i >= warmup:
-            trips.append(arrived - start)
-            inside.append(doc['timings']['total_s'])
-            statuses.append(doc['status'])
-    return trips, inside, statuses
+            out['trip'].append(arrived - start)
+            out['inside'].append(doc['timings']['total_s'])
+            out['local'].append(local)
+            out['status'].append(doc['status'])
+    return out
 
 
 def burst(client, request, count):
@@ -209,23 +222,22 @@ def start_node(options, context, namespace, max_queue):
     return stop
 
 
-def report(local, trips, inside, statuses, burst_s, counts, count_burst):
+def report(trips, burst_s, counts, count_burst):
     """Print the measurements, ratios and the RESULT line."""
-    overhead = np.asarray(trips) - np.asarray(inside)
-    print(f'in-process plan (warm cache): median {percentile_ms(local, 50):.3f} ms, '
-          f'p95 {percentile_ms(local, 95):.3f} ms over {len(local)}')
-    print(f'ROS round trip:               median {percentile_ms(trips, 50):.3f} ms, '
-          f'p95 {percentile_ms(trips, 95):.3f} ms over {len(trips)} '
-          f'(statuses {sorted(set(statuses))})')
-    print(f'node-side plan (total_s):     median {percentile_ms(inside, 50):.3f} ms')
-    print(f'round trip / in-process solve (medians): '
-          f'{np.median(trips) / np.median(local):.3f}x; difference of medians '
-          f'{percentile_ms(trips, 50) - percentile_ms(local, 50):.3f} ms')
-    print(f'ROS overhead per request (round trip - node total_s): median '
-          f'{percentile_ms(overhead, 50):.3f} ms, p95 {percentile_ms(overhead, 95):.3f} ms')
+    trip, inside, local = (np.asarray(trips[k]) for k in ('trip', 'inside', 'local'))
+    overhead = trip - inside
+    for name, values in (('in-process plan (warm cache)', local), ('ROS round trip', trip),
+                         ('node-side plan (total_s)', inside), ('ROS overhead', overhead)):
+        print(f'{name:30s} median {percentile_ms(values, 50):8.3f} ms, '
+              f'p95 {percentile_ms(values, 95):8.3f} ms')
+    print(f'over {len(trip)} requests (statuses {sorted(set(trips["status"]))}); ROS overhead '
+          f'= round trip - the node\'s own total_s for that request')
+    print(f'round trip / in-process solve (medians) {np.median(trip) / np.median(local):.3f}x; '
+          f'round trip - in-process solve: median of paired differences '
+          f'{percentile_ms(trip - local, 50):.3f} ms')
     rps = count_burst / burst_s
     print(f'burst of {count_burst}: {burst_s:.3f} s to the last result, {rps:.1f} requests/s, '
-          f'{counts}; in-process bound {1.0 / np.median(local):.1f} requests/s')
+          f'{counts}; one in-process solver would manage {1.0 / np.median(local):.1f}/s')
     print(f'RESULT ros_overhead_median_ms={percentile_ms(overhead, 50):.3f} '
           f'ros_overhead_p95_ms={percentile_ms(overhead, 95):.3f} burst_rps={rps:.1f}')
 
@@ -234,9 +246,8 @@ def main(argv=None):
     """Run the benchmark; return 0."""
     options = parse_args(argv)
     request = load_request(options)
-    local, status = bench_in_process(request, options.requests, options.warmup)
-    print(f'problem: {options.request or options.problem} (in-process status {status}); '
-          f'node {options.node}, '
+    solve = local_planner(request)
+    print(f'problem: {options.request or options.problem}; node {options.node}, '
           f'publish_in {options.publish_in}, markers {options.markers}')
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -245,13 +256,13 @@ def main(argv=None):
     client = Client(context, namespace)
     try:
         client.wait(client.matched, MATCH_TIMEOUT_S)
-        trips, inside, statuses = round_trips(client, request, options.requests, options.warmup)
+        trips = round_trips(client, request, options.requests, options.warmup, solve)
         burst_s, counts = burst(client, request, options.burst)
     finally:
         client.close()
         stop()
         context.try_shutdown()
-    report(local, trips, inside, statuses, burst_s, counts, options.burst)
+    report(trips, burst_s, counts, options.burst)
     return 0
 
 

@@ -22,21 +22,23 @@ In the remaining case every P+ row is an upper bound y <= m_i x + c_i, every P- 
 y >= m_j x + c_j, and the P0 rows give lo <= x <= hi. M is not empty iff the vertical gap
 f(x) = min_i (m_i x + c_i) - max_j (m_j x + c_j), a concave piecewise-linear function, reaches
 0 on [lo, hi] (> 0 on the open interval for a strict system). It is maximized by prune and search
-(Megiddo's linear-time 2-D method, the exact use of (iii)): pair the upper lines and the lower
-lines; a pair whose crossing lies outside [lo, hi] loses its dominated line at once; otherwise
-evaluate f and its one-sided slopes at the median crossing, which tells on which side the maximum
-lies (or that it is here), and every pair crossing on the other side loses one line. Each round
-removes a quarter of the lines, with numpy over all of them at once. When few lines remain, the
-plain method (``max_gap_plain``: f at every kink and finite end, slopes at infinite ends) finishes
-exactly. ``check_emptiness_reference`` applies the plain method to the whole system, as the
-reference that the fast path is tested against.
+(after Megiddo's linear-time 2-D method; (iii) is what makes discarding lines safe): pair the
+upper lines and the lower lines; a pair whose crossing lies outside [lo, hi] loses its dominated
+line at once; f and its one-sided slopes are evaluated at ``PROBES`` crossings of evenly spaced
+ranks at once, which brackets the maximum between two neighbouring probes (or finds it, or finds
+f >= 0: not empty), and every pair crossing outside the bracket loses a line. On the (finite)
+bracket, every line that lies beyond the two-line envelope of the bracket's end lines is dropped
+too (``_bulk_drops``, exact). On the reduced points of a grasp one or two rounds leave a handful
+of lines, and the plain method (``max_gap_plain``: f at every kink and finite end, slopes at
+infinite ends) finishes exactly. ``check_emptiness_reference`` applies the plain method to the
+whole system, as the reference that the fast path is tested against.
 
-Certificates (the paper's Theorem 2, a Motzkin transposition theorem)
---------------------------------------------------------------------
-{A z < b} is empty iff some y >= 0, y != 0 has y^T A = 0 and y^T b <= 0; {A z <= b} is empty iff
-some y >= 0 has y^T A = 0 and y^T b < 0. (The paper writes "alpha > 0"; the theorem needs only
-alpha >= 0, alpha != 0.) At the maximizer x* of f an empty system has such a y supported on at most
-three rows: active upper and lower lines whose slopes average to the same value (0 is a
+Certificates (the paper's Theorem 2)
+------------------------------------
+Theorem 2 is a Motzkin transposition theorem: {A z < b} is empty iff some y >= 0, y != 0 has
+y^T A = 0 and y^T b <= 0; {A z <= b} is empty iff some y >= 0 has y^T A = 0 and y^T b < 0. (The
+paper writes "alpha > 0"; the theorem needs only alpha >= 0, alpha != 0.) At the maximizer x* of
+f an empty system has such a y supported on at most three rows: active upper and lower lines whose slopes average to the same value (0 is a
 subgradient of f), or, at an end of [lo, hi], an upper and a lower line and the P0 row that makes
 that end. ``EmptinessResult.certificate`` returns it (sum 1); a nonempty result returns a witness z.
 
@@ -110,12 +112,14 @@ class _Split:
 
 
 def _direction(direction):
+    """Return the unit v (default (0, 1)) and u = (v2, -v1)."""
     v = np.array([0.0, 1.0]) if direction is None else np.asarray(direction, dtype=float)
     v = v / np.linalg.norm(v)
     return v, np.array([v[1], -v[0]])
 
 
 def _validate(A, b):
+    """Return A (n, 2) and b (n,) as float arrays; raise ValueError on bad shapes or values."""
     A = np.asarray(A, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).ravel()
     if A.shape[0] != b.shape[0] or not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
@@ -381,6 +385,7 @@ def _witness(s, x, strict):
 
 
 def _interval_point(lo, hi):
+    """Return a point of the interval [lo, hi] (inside it when it is open)."""
     if np.isfinite(lo) and np.isfinite(hi):
         return 0.5 * (lo + hi)
     if np.isfinite(lo):
@@ -391,11 +396,13 @@ def _interval_point(lo, hi):
 
 
 def _interval_open(s, strict):
+    """Return True when the P0 interval is not empty (has interior when strict)."""
     width = s.hi - s.lo
     return width > s.eps if strict else width >= -s.eps
 
 
 def _gap_ok(value, tolerance, strict):
+    """Return True where a gap value proves the system not empty."""
     return np.asarray(value > tolerance if strict else value >= -tolerance)
 
 
@@ -509,8 +516,11 @@ def _certificate(A, b, s, x, reason):
 
 def _gap_certificate(s, x):
     """
-    Return {row: weight} at the maximizer x: active lines whose slopes average equally, or an
-    upper and a lower line plus the P0 row of the end of [lo, hi] that x sits on.
+    Return the certificate's nonzero weights {row: weight} at the maximizer x of the gap.
+
+    Either active upper and lower lines whose slopes average to the same value (0 is in the
+    subdifferential of f at x), or an upper and a lower line plus the P0 row of the end of
+    [lo, hi] that x sits on. None when neither is found (rounding).
     """
     rows = s.rows
     up, low = rows['plus'], rows['minus']
@@ -549,8 +559,8 @@ def certificate_holds(A, b, y, strict, tol=DEFAULT_TOLERANCES):
     """
     Check a Theorem 2 certificate: y >= 0, y != 0, y^T A = 0 and y^T b <= 0 (< 0 non-strict).
 
-    Residuals are judged relative to the size of the rows used (``tol.zero`` scaled by 1e3
-    for rounding in the construction: see ``CERTIFICATE_SLACK``).
+    Residuals are judged relative to the size of the rows used, within ``CERTIFICATE_SLACK``
+    times ``tol.zero`` (rounding in the construction).
 
     Returns
     -------

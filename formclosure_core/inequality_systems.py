@@ -9,7 +9,7 @@ Data forms
 - z (2,) float: the unknown of the systems (dimensionless).
 
 Derivation (in the paper's notation, with the OCR's garbling resolved)
----------------------------------------------------------------------
+----------------------------------------------------------------------
 The grasp is form-closure iff the origin is strictly inside conv{q_i} (after Algorithm 1), i.e.
 iff the q_i positively span R^3, i.e. iff NO c in R^3, c != 0, has c . q_i <= 0 for every i (a
 closed half-space through the origin holding every point). Split such a c by its third entry:

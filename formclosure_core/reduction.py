@@ -24,12 +24,13 @@ sits on its face (the paper's lambda); only the torques do. So every sign and ev
 parameter of the recursion is independent of lambda, and every reduced point is a FIXED convex
 combination alpha of the original columns: ``Q(lambda) = M @ T(lambda).T``, affine in lambda
 (the paper's remark after Algorithm 1). ``reduce_forces`` runs the combinatorics once per problem;
-``reduced_points`` then evaluates Q for any W (or a batch of them) by one matrix product.
+``reduced_points`` then evaluates Q for any W (or a batch of them) by a gather of at most four
+columns per point.
 
 Keeping the point count tractable
 ---------------------------------
 The literal algorithm keeps every crossing segment: 32 wrenches -> ~256 -> ~16k -> ~10^7 points
-(the paper's "negative effect"). Two exact reductions keep only what matters:
+(the paper's "negative effect"). Exact reductions keep only what matters:
 
 (a) Duplicate columns are merged before slicing. Columns that share a ``group`` label (e.g. the
     contact index) and have the same force are the same wrench for every lambda (same point, same
@@ -54,8 +55,15 @@ The literal algorithm keeps every crossing segment: 32 wrenches -> ~256 -> ~16k 
     so the pruning uses no tolerance; only the sign tests do (``tol.zero`` on force coordinates,
     which are dimensionless: combinations of unit edge directions).
 
-Pairs whose union of supports would exceed k + 1 columns are discarded with bit masks before any
-point is formed, so the cross products E+ x E- never materialize as dense alpha rows.
+(c) Optionally (``edges_per_contact``), after the last slice, points are kept per face of the
+    contacts' friction pyramids; see ``reduce_forces``. This one needs the columns' layout.
+
+Pairs whose union of supports would exceed k + 1 columns are never formed: two supports have a
+small enough union iff they share enough columns, so pairs are found by a join on shared column
+subsets instead of the full cross product E+ x E-. Measured (random grasps on a box, a
+tetrahedron and a random polyhedron, mu = 0.5): 4 contacts x 8 edges give K ~ 2,000-3,300
+points (the literal algorithm: 1.5-23 million), ~600-850 with (c); 3 x 8 give ~100-1,300
+(~25-120 with (c)); 7 frictionless contacts give 4-8; 6 x 8 give ~12,000-21,000.
 ``reduce_forces_reference`` is the literal, unpruned Algorithm 1 (small N only), kept beside the
 fast path and tested to span the same hull.
 """

@@ -12,15 +12,12 @@ from scipy.spatial import ConvexHull, QhullError
 from formclosure_core import reduction
 from formclosure_core.reduction import (contact_faces, groups_from_wrenches, reduce_forces,
                                         reduce_forces_reference, reduced_points)
-from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_core.wrench import wrench_matrix
 
-TOL = DEFAULT_TOLERANCES
 
-
-def supports(reduction):
+def supports(red):
     """Return the set of supports (tuples of column indices) of a reduction."""
-    return {tuple(int(c) for c in row[row >= 0]) for row in reduction.support}
+    return {tuple(int(c) for c in row[row >= 0]) for row in red.support}
 
 
 def brute_force_vertex_supports(F):

@@ -562,8 +562,8 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         timings['quality_s'] = time.perf_counter() - verified
         timings['total_s'] = time.perf_counter() - start
         return Result(Status.OK, problem.fixed_contacts + free_contacts(ctx.fingers, lam),
-                      quality, stats, _ok_message(outcome, quality), timings, (),
-                      len(problem.fixed_contacts))
+                      quality, stats, _ok_message(outcome, quality), timings,
+                      answer_warnings(ctx, lam, quality), len(problem.fixed_contacts))
     reason = outcome.infeasible or infeasibility(ctx)
     timings['total_s'] = time.perf_counter() - start
     if reason is not None:
@@ -575,6 +575,26 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
                     'not the reference LP confirmation')
     return Result(Status.NO_SOLUTION, (), None, stats, message, timings, (),
                   len(problem.fixed_contacts))
+
+
+def answer_warnings(ctx, lam, quality):
+    """
+    Return warnings about a confirmed placement a hand controller should know of.
+
+    A margin inside ``tol.agreement_band`` (the placement is at the edge of closure: a small
+    slip may break it) and a free finger on an edge of its face (within
+    ``tol.coplanar_distance * L``: the clipped u-optimal start can be there).
+    """
+    warnings = []
+    if quality.lp_margin <= ctx.tol.agreement_band:
+        warnings.append(f'LP margin {quality.lp_margin:.3g} is within {ctx.tol.agreement_band:g} '
+                        'of the closure boundary: a small slip may break form-closure')
+    edge = ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
+    per = ctx.fingers.split(lam)
+    for i, face in enumerate(ctx.fingers.faces):
+        if float(face.boundary_distance(per[i])) <= edge:
+            warnings.append(f'free finger {i} lies on an edge of face {face.index}')
+    return tuple(warnings)
 
 
 def _ok_message(outcome, quality):

@@ -212,3 +212,15 @@ def test_plan_request_schema_describes_units_and_normals():
     assert 'OUTWARD' in schema['description'] and 'mesh units' in schema['description']
     result = load_schema('grasp_result')
     assert 'inward_normal' in result['description']
+
+
+def test_plan_center_override_recomputes_length_and_drops_surface_warning():
+    request = json.loads((ROOT / 'examples' / 'plan_prism_open.json').read_text())
+    given = plan(request)
+    loaded = load_object(request['mesh_path'], 1.0, request['center_of_mass'])
+    assert given['characteristic_length'] == pytest.approx(loaded.characteristic_length)
+    assert list(loaded.warnings) == given['warnings']
+    assert not any('centroid of the surface' in w for w in given['warnings'])
+    del request['center_of_mass']
+    default = plan(request)
+    assert any('centroid of the surface' in w for w in default['warnings'])

@@ -38,6 +38,7 @@ from formclosure_core.quality import centroid_index, com_projection_index
 from formclosure_core.synthesis import affine_wrenches, com_projections, confirm, FreeFingers
 from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
 from formclosure_core.synthesis import start_point
+from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from formclosure_core.wrench import wrench_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -364,3 +365,19 @@ def test_confirm_accepts_clipped_edge_points_rejects_outside(tetra):
         ctx.cache[('reference', lam.tobytes())] = ClosureVerdict(True, 0.1, 6, None, 'ok')
     assert confirm(ctx, [outward])[0] is None
     np.testing.assert_array_equal(confirm(ctx, [outward, on_edge])[0], on_edge)
+
+
+def test_ok_warnings_for_small_margin_and_edge_contact(cube4):
+    # the centroid optimum of Case II's free finger is beyond the edge z = -2 of face y = -2
+    fixed = tuple(fixed_contact(cube4, p) for p in ((2, 1.5, 1.5), (0.2, 2, -1.5),
+                                                    (-0.5, -0.5, 2)))
+    face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
+    problem = Problem(cube4, fixed, (face,), 0.3, 8, 'default', 'centroid', 10.0)
+    ctx = prepare(problem)
+    assert face.boundary_distance(ctx.start) < 1e-12  # clipped onto the edge
+    result = solve(problem)
+    recheck(problem, result)
+    on_edge = face.boundary_distance(result.contacts[-1].lam) < 1e-9
+    assert on_edge == any('on an edge' in w for w in result.warnings)
+    small = result.quality.lp_margin <= TOL.agreement_band
+    assert small == any('closure boundary' in w for w in result.warnings)

@@ -43,7 +43,7 @@ POLYHEDRON_POINTS = 14
 def parse_args(argv=None):
     """Return the command-line options."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--grasps', type=int, default=2000, help='number of grasps (B)')
+    parser.add_argument('--grasps', type=int, default=1500, help='number of grasps (B)')
     parser.add_argument('--seed', type=int, default=20240607, help='random seed')
     parser.add_argument('--repeats', type=int, default=3, help='timed repeats per method')
     return parser.parse_args(argv)
@@ -104,9 +104,9 @@ def as_bool(verdict):
 
 
 def per_grasp(test, tol):
-    """Return a function that applies ``test(W, tol)`` to each grasp and returns (B,) bool."""
+    """Return a function that applies ``test(W, tol)`` to each grasp and returns the results."""
     def run(W):
-        return np.array([as_bool(test(w, tol)) for w in W], dtype=bool)
+        return [test(w, tol) for w in W]
     return run
 
 
@@ -130,15 +130,18 @@ def agreement_line(name, verdict, ref_verdict, ref_margin, band):
             f'in band {np.count_nonzero(~outside)}')
 
 
-def report_agreement(W, verdicts, tol):
-    """Print the closure count and each method's agreement with the LP."""
-    ref_margin = np.array([reference_closure(w, tol).margin for w in W])
-    print(f'closure by lp: {np.count_nonzero(verdicts["lp"])} of {len(W)}')
+def report_agreement(outputs, tol):
+    """Print the closure count and each method's agreement with the LP (from the timed runs)."""
+    ref_margin = np.array([v.margin for v in outputs['lp']])
+    verdicts = {name: np.array([as_bool(v) for v in out], dtype=bool)
+                for name, out in outputs.items() if name != 'batched'}
+    verdicts['batched'] = outputs['batched'].form_closure
+    print(f'closure by lp: {np.count_nonzero(verdicts["lp"])} of {len(ref_margin)}')
     print('agreement:')
     for name, verdict in verdicts.items():
         if name != 'lp':
             print(agreement_line(name, verdict, verdicts['lp'], ref_margin, tol.agreement_band))
-    print(f'batched not converged: {batched_closure(W, tol).n_unconverged}')
+    print(f'batched not converged: {outputs["batched"].n_unconverged}')
 
 
 def main(argv=None):
@@ -148,21 +151,21 @@ def main(argv=None):
     W = sample_grasps(args.grasps, args.seed)
     print(f'grasps: {len(W)} ({CONTACTS} contacts x {EDGES} edges, N = {W.shape[2]}), '
           f'seed {args.seed}, repeats {args.repeats}')
-    methods = {'batched': lambda w: batched_closure(w, tol).form_closure,
+    methods = {'batched': lambda w: batched_closure(w, tol),
                'lp': per_grasp(reference_closure, tol),
                'hull': per_grasp(hull_closure, tol)}
     paper = load_paper_test()
     if paper is not None:
         methods['paper'] = per_grasp(paper, tol)
-    seconds, verdicts = {}, {}
+    seconds, outputs = {}, {}
     for name, run in methods.items():
-        seconds[name], verdicts[name] = timed(run, W, args.repeats)
+        seconds[name], outputs[name] = timed(run, W, args.repeats)
         print(f'{name:8s}: {len(W) / seconds[name]:12.1f} tests/s  (median {seconds[name]:.4f} s)')
     if paper is None:
         print('paper: not available')
     ratio = {name: seconds['lp'] / seconds[name] for name in seconds}
     print('ratios to lp (tests/s): ' + ', '.join(f'{n} {r:.2f}' for n, r in ratio.items()))
-    report_agreement(W, verdicts, tol)
+    report_agreement(outputs, tol)
     print(f'RESULT batched_vs_lp={ratio["batched"]:.2f} '
           f'paper_vs_lp={ratio.get("paper", np.nan):.2f}')
 

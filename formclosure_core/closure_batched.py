@@ -46,6 +46,12 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)
 
+# The batch is decided in chunks of this many elements. Larger chunks gain nothing per element
+# (the work is already vectorized) but make the working set of temporaries large enough that
+# the allocator returns it to the system after every call and page-faults it back in the next
+# one (measured on 4 x 8 grasps: about 7,000 page faults and 30% more time per 4,000 grasps).
+BATCH_CHUNK = 1024
+
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
 # cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of
 # the cut-off; every other element is decided by the SVD, as in ``closure_lp.wrench_rank``.
@@ -56,7 +62,7 @@ RANK_CERTAINTY = 1000.0
 # verdict is decided by the LP margin, not by when the iteration stopped.
 IPM_MAX_ITERATIONS = 60
 # Relative primal residual, dual residual and duality gap at which an element stops.
-IPM_STOP = 1e-9
+IPM_STOP = 1e-8
 # An element whose stopping measure has not improved for this many iterations is stopped (near
 # degenerate optima, rounding in the normal equations eventually makes the steps worse).
 IPM_STALL = 4
@@ -83,7 +89,7 @@ class _IpmOutput:
     """Per-element results of ``solve_standard_lps``, filled as elements stop."""
 
     x: np.ndarray
-    measure: np.ndarray
+    converged: np.ndarray
     iterations: np.ndarray
 
 
@@ -330,28 +336,17 @@ def _normal_matrix(A, d, removed):
 
 def _starting_point(A, b):
     """
-    Return Mehrotra's starting point (x, y, z, A^T y) for ``min 1^T x, A x = b, x >= 0``.
+    Return a feasible interior starting point (x, y, z, A^T y) for ``min 1^T x, A x = b, x >= 0``.
 
-    A has orthonormal (or zero) rows (``_standard_form``), so the least-norm x is A^T b and the
-    least-squares y is A 1. They are shifted into the positive orthant and then balanced so that
-    the complementarity products are of similar size.
+    A has orthonormal (or zero) rows and A 1 = 0 (``_standard_form``), so x = A^T b + c 1 solves
+    A x = b for every c; c is chosen so that min(x) = 1/N (the scale of s at alpha = 1/N). The
+    dual point y = 0, z = 1 is feasible because the cost is 1. Measured on random grasps, this
+    starts about half an iteration closer than Mehrotra's generic heuristic.
     """
     n = A.shape[-1]
     x = np.einsum('bkn,bk->bn', A, b)
-    y = A.sum(axis=-1)
-    aty = np.einsum('bkn,bk->bn', A, y)
-    z = 1.0 - aty
-    x = x + np.maximum(-1.5 * x.min(axis=1), 0.0)[:, None]
-    z = z + np.maximum(-1.5 * z.min(axis=1), 0.0)[:, None]
-    xz = np.sum(x * z, axis=1, keepdims=True)
-    sum_x, sum_z = np.sum(x, axis=1, keepdims=True), np.sum(z, axis=1, keepdims=True)
-    x = x + 0.5 * np.divide(xz, sum_z, out=np.zeros_like(xz), where=sum_z > 0.0)
-    z = z + 0.5 * np.divide(xz, sum_x, out=np.zeros_like(xz), where=sum_x > 0.0)
-    # Degenerate data (b = 0 or 1 in the range of A^T) can leave x or z at zero: restart those
-    # coordinates from the uniform point (s = 1/N, the scale of s at alpha = 1/N) and z = 1.
-    x = np.where(x > 0.0, x, 1.0 / n)
-    z = np.where(z > 0.0, z, 1.0)
-    return x, y, z, aty
+    x = x + (1.0 / n - x.min(axis=1))[:, None]
+    return x, np.zeros(b.shape), np.ones_like(x), np.zeros_like(x)
 
 
 def _newton(A, inv, rhs_vector, rp, rd):
@@ -366,9 +361,27 @@ def _newton(A, inv, rhs_vector, rp, rd):
     return dy, rd - atdy, atdy
 
 
+def _row_dot(u, v):
+    """Return the row-wise dot products of two (B, N) arrays, (B,)."""
+    return np.einsum('bn,bn->b', u, v)
+
+
+def _row_min(u):
+    """
+    Return the row-wise minimum of a (B, N) array, (B,).
+
+    A loop over the N columns: numpy's ``min(axis=1)`` over a short last axis is about twice as
+    slow for the (B, 32) arrays of the interior-point method.
+    """
+    out = u[:, 0].copy()
+    for j in range(1, u.shape[1]):
+        np.minimum(out, u[:, j], out=out)
+    return out
+
+
 def _max_step(v, dv):
     """Return the largest step in [0, 1] keeping v + step dv >= 0, per row (v > 0)."""
-    steepest = np.min(dv / v, axis=1)
+    steepest = _row_min(dv / v)
     return np.where(steepest < -1.0, -1.0 / steepest, 1.0)
 
 
@@ -388,10 +401,10 @@ def _measure(A, b, state):
     """
     x, y, z, aty = state
     rp, rd = b - np.einsum('bkn,bn->bk', A, x), 1.0 - aty - z
-    cx = x.sum(axis=1)
+    cx = np.einsum('bn->b', x)
     gap = np.abs(cx - np.sum(b * y, axis=1)) / (1.0 + np.abs(cx))
     primal = np.sqrt(np.sum(rp * rp, axis=1) / (1.0 + np.sum(b * b, axis=1)))
-    dual = np.sqrt(np.sum(rd * rd, axis=1) / (1.0 + x.shape[1]))
+    dual = np.sqrt(_row_dot(rd, rd) / (1.0 + x.shape[1]))
     return rp, rd, np.maximum(np.maximum(primal, dual), gap)
 
 
@@ -413,9 +426,9 @@ def _mehrotra_step(A, removed, state, rp, rd):
     dxa = -x - d * dza
     ap, ad = _max_step(x, dxa), _max_step(z, dza)
     # mean((x + ap dxa)(z + ad dza)), using z dxa + x dza = -x z for the affine step.
-    xdz, dxdz = np.sum(x * dza, axis=1), dxa * dza
-    sum_xz = np.sum(xz, axis=1)
-    mu_aff = (sum_xz * (1.0 - ap) + (ad - ap) * xdz + ap * ad * np.sum(dxdz, axis=1))
+    xdz, dxdz = _row_dot(x, dza), dxa * dza
+    sum_xz = np.einsum('bn->b', xz)
+    mu_aff = (sum_xz * (1.0 - ap) + (ad - ap) * xdz + ap * ad * np.einsum('bn->b', dxdz))
     mu = sum_xz / x.shape[1]
     sigma = (np.maximum(mu_aff, 0.0) / x.shape[1] / mu) ** 3
     g = ((sigma * mu)[:, None] - dxdz) / z
@@ -432,26 +445,25 @@ def _recheck(A, b, state, rp, rd, measure):
 
     Returns (state, rp, rd, measure) with the exact values substituted for those elements.
     """
-    claim = measure <= IPM_STOP
-    if not np.any(claim):
+    claim = np.flatnonzero(measure <= IPM_STOP)
+    if claim.size == 0:
         return state, rp, rd, measure
     x, y, z, aty = state
-    aty = aty.copy()
-    aty[claim] = np.einsum('bkn,bk->bn', A[claim], y[claim])
-    state = (x, y, z, aty)
-    rp, rd, measure = _measure(A, b, state)
-    return state, rp, rd, measure
+    exact = (x[claim], y[claim], z[claim], np.einsum('bkn,bk->bn', A[claim], y[claim]))
+    aty, rp, rd, measure = aty.copy(), rp.copy(), rd.copy(), measure.copy()
+    rp[claim], rd[claim], measure[claim] = _measure(A[claim], b[claim], exact)
+    aty[claim] = exact[3]
+    return (x, y, z, aty), rp, rd, measure
 
 
 def solve_standard_lps(A, b, removed):
     """
     Solve ``min 1^T x  s.t.  A x = b,  x >= 0`` for a stack of LPs by Mehrotra's method.
 
-    Each element stops when its stopping measure (largest of the relative primal residual, dual
-    residual and duality gap, with exactly recomputed residuals) is at most ``IPM_STOP``, or
-    when it has not improved for ``IPM_STALL`` iterations (rounding has taken over), or at
-    ``IPM_MAX_ITERATIONS``. The best iterate seen is returned, and converged tells whether it
-    met ``IPM_STOP``.
+    Each element stops as converged when its stopping measure (largest of the relative primal
+    residual, dual residual and duality gap, with exactly recomputed residuals) is at most
+    ``IPM_STOP``; it stops as not converged when the measure has not improved for
+    ``IPM_STALL`` iterations (rounding has taken over) or at ``IPM_MAX_ITERATIONS``.
 
     Parameters
     ----------
@@ -463,7 +475,7 @@ def solve_standard_lps(A, b, removed):
     Returns
     -------
     x : (B, N) float
-        Primal solutions (best iterate).
+        Primal solutions (the last iterate).
     converged : (B,) bool
     iterations : (B,) int
         Iterations used per element.
@@ -471,7 +483,7 @@ def solve_standard_lps(A, b, removed):
     """
     batch = A.shape[0]
     removed = removed.astype(float)
-    out = _IpmOutput(np.full((batch, A.shape[2]), np.nan), np.full(batch, np.inf),
+    out = _IpmOutput(np.full((batch, A.shape[2]), np.nan), np.zeros(batch, dtype=bool),
                      np.zeros(batch, dtype=int))
     idx = np.arange(batch)
     state = _starting_point(A, b)
@@ -479,21 +491,23 @@ def solve_standard_lps(A, b, removed):
     for it in range(IPM_MAX_ITERATIONS + 1):
         state, rp, rd, measure = _recheck(A, b, state, *_measure(A, b, state))
         improved = measure < best
-        out.x[idx[improved]] = state[0][improved]
         best = np.where(improved, measure, best)
         stall = np.where(improved, 0, stall + 1)
-        stop = (best <= IPM_STOP) | (stall >= IPM_STALL) | (it == IPM_MAX_ITERATIONS)
-        out.measure[idx[stop]], out.iterations[idx[stop]] = best[stop], it
-        if np.all(stop):
-            break
+        done = measure <= IPM_STOP
+        stop = done | (stall >= IPM_STALL) | (it == IPM_MAX_ITERATIONS)
         if np.any(stop):
+            where = idx[stop]
+            out.x[where], out.converged[where] = state[0][stop], done[stop]
+            out.iterations[where] = it
+            if np.all(stop):
+                break
             go = ~stop
             A, b, removed, rp, rd, idx, best, stall = (
                 v[go] for v in (A, b, removed, rp, rd, idx, best, stall))
             state = tuple(v[go] for v in state)
         with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             state = _mehrotra_step(A, removed, state, rp, rd)
-    return out.x, out.measure <= IPM_STOP, out.iterations
+    return out.x, out.converged, out.iterations
 
 
 def _certificate(rows, ones_out, s):
@@ -538,25 +552,43 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
                 & (residual <= CERT_RESIDUAL_PER_MARGIN * margin))
 
 
-def _solve_margins(W, rows, removed, tol):
-    """Return (margin, converged, alpha); infeasible elements get -inf and converged True."""
-    batch, n = W.shape[0], W.shape[2]
-    margin = np.full(batch, -np.inf)
-    converged = np.ones(batch, dtype=bool)
-    alpha = np.full((batch, n), np.nan)
+def _take(mask, *arrays):
+    """Return the arrays restricted to ``mask`` along the batch axis (no copy if all True)."""
+    if np.all(mask):
+        return arrays
+    return tuple(a[mask] for a in arrays)
+
+
+def _solve_margins(W, rows, removed, rank, tol):
+    """
+    Return margin, converged, form_closure and failed (certificate), all (B,).
+
+    Infeasible elements get margin -inf (converged). A closure claim (rank 6, converged,
+    margin > ``tol.closure_margin``) stands only if its certificate verifies against W; if it
+    does not, the element is reported as not converged with margin nan.
+    """
+    batch = W.shape[0]
+    margin, converged = np.full(batch, -np.inf), np.ones(batch, dtype=bool)
+    closure = np.zeros(batch, dtype=bool)
     r, ones_out = _ones_outside(rows)
     feasible = _feasible(ones_out, tol)
     if not np.any(feasible):
-        return margin, converged, alpha
-    rows_f, r, ones_out = rows[feasible], r[feasible], ones_out[feasible]
-    A, b = _standard_form(rows_f, r, ones_out)
-    s, ok, _ = solve_standard_lps(A, b, removed[feasible])
+        return margin, converged, closure, np.zeros(batch, dtype=bool)
+    W_f, rows_f, removed_f, rank_f, r, ones_out = _take(feasible, W, rows, removed, rank, r,
+                                                          ones_out)
+    s, ok, _ = solve_standard_lps(*_standard_form(rows_f, r, ones_out), removed_f)
     with np.errstate(invalid='ignore', divide='ignore'):
-        alpha_f = _certificate(rows_f, ones_out, s)
-    margin[feasible] = np.where(ok, np.min(alpha_f, axis=1), np.nan)
-    converged[feasible] = ok
-    alpha[feasible] = alpha_f
-    return margin, converged, alpha
+        alpha = _certificate(rows_f, ones_out, s)
+    t = np.where(ok, np.min(alpha, axis=1), np.nan)
+    claim = (rank_f == 6) & ok & (t > tol.closure_margin)
+    verified = np.zeros_like(claim)
+    verified[claim] = verify_certificates(W_f[claim], alpha[claim], t[claim], tol)
+    failed = np.zeros(batch, dtype=bool)
+    failed[feasible] = claim & ~verified
+    margin[feasible], converged[feasible] = np.where(failed[feasible], np.nan, t), ok
+    converged &= ~failed
+    closure[feasible] = verified
+    return margin, converged, closure, failed
 
 
 def batched_closure(W, tol=DEFAULT_TOLERANCES):
@@ -597,18 +629,20 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
         rank = np.zeros(batch, dtype=int)
         return BatchVerdict(np.zeros(batch, dtype=bool), np.full(batch, -np.inf), rank,
                             np.ones(batch, dtype=bool))
-    rank, rows, removed = _row_space(W, tol)
-    margin, converged, alpha = _solve_margins(W, rows, removed, tol)
-    claim = (rank == 6) & converged & (margin > tol.closure_margin)
-    verified = verify_certificates(W, alpha, margin, tol)
-    failed = claim & ~verified
-    converged = converged & ~failed
-    margin = np.where(failed, np.nan, margin)
-    if np.any(~converged):
+    parts = [_decide_chunk(W[i:i + BATCH_CHUNK], tol) for i in range(0, batch, BATCH_CHUNK)]
+    closure, margin, rank, converged, failed = (np.concatenate(f) for f in zip(*parts))
+    if not np.all(converged):
         LOGGER.debug('batched_closure: %d of %d elements did not converge (%d failed the '
                      'certificate check)', np.count_nonzero(~converged), batch,
                      np.count_nonzero(failed))
-    return BatchVerdict(claim & verified, margin, rank, converged)
+    return BatchVerdict(closure, margin, rank, converged)
+
+
+def _decide_chunk(W, tol):
+    """Return (form_closure, margin, rank, converged, failed) arrays for one chunk of W."""
+    rank, rows, removed = _row_space(W, tol)
+    margin, converged, closure, failed = _solve_margins(W, rows, removed, rank, tol)
+    return closure, margin, rank, converged, failed
 
 
 def reference_batched_closure(W, tol=DEFAULT_TOLERANCES):

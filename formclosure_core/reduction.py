@@ -353,33 +353,34 @@ def _slice(F, idx, wt, coord, tol):
     xi, xj = x[i], x[j]
     ti, tj = -xj / (xi - xj), xi / (xi - xj)  # both in (0, 1), ti xi + tj xj = 0
     new_idx, new_wt = _combine((idx[i], wt[i]), (idx[j], wt[j]), ti, tj, width, sentinel)
-    zero = ~(plus | minus)
-    pad = width - idx.shape[1]
-    keep_idx = np.pad(idx[zero], ((0, 0), (0, pad)), constant_values=sentinel)
-    keep_wt = np.pad(wt[zero], ((0, 0), (0, pad)))
-    all_idx = np.concatenate([keep_idx, new_idx])
-    all_wt = np.concatenate([keep_wt, new_wt])
+    zero = np.nonzero(~(plus | minus))[0]
+    all_idx = np.full((zero.size + new_idx.shape[0], width), sentinel)
+    all_wt = np.zeros(all_idx.shape)
+    all_idx[:zero.size, :idx.shape[1]], all_wt[:zero.size, :idx.shape[1]] = idx[zero], wt[zero]
+    all_idx[zero.size:], all_wt[zero.size:] = new_idx, new_wt
     return prune_to_vertices(all_idx, all_wt, sentinel), None
 
 
 def _finish(reps, n, idx, wt, status, reason, counts):
-    """Build a ``Reduction`` from supports over representatives ``reps`` of N columns."""
-    k = idx.shape[0]
+    """
+    Build a ``Reduction`` from supports over representatives ``reps`` of N columns.
+
+    ``reps`` is ascending and supports are ascending with the padding last, so mapping them to
+    original columns keeps them sorted.
+    """
+    k, width = idx.shape
     sentinel = reps.size
     valid = idx < sentinel
-    support = np.where(valid, reps[np.minimum(idx, sentinel - 1)], -1) if k else idx
-    support = np.pad(support, ((0, 0), (0, MAX_SUPPORT - support.shape[1])), constant_values=-1)
-    weights = np.pad(np.where(valid, wt, 0.0), ((0, 0), (0, MAX_SUPPORT - wt.shape[1])))
-    order = np.argsort(np.where(support < 0, n, support), axis=1, kind='stable')
-    support = np.take_along_axis(support, order, axis=1)
-    weights = np.take_along_axis(weights, order, axis=1)
+    support = np.full((k, MAX_SUPPORT), -1, dtype=np.int64)
+    weights = np.zeros((k, MAX_SUPPORT))
+    if k:
+        support[:, :width] = np.where(valid, reps[np.minimum(idx, sentinel - 1)], -1)
+        weights[:, :width] = np.where(valid, wt, 0.0)
     combination = np.zeros((k, n))
-    rows = np.repeat(np.arange(k), MAX_SUPPORT)
-    cols, vals = support.ravel(), weights.ravel()
-    mask = cols >= 0
-    combination[rows[mask], cols[mask]] = vals[mask]  # supports hold distinct columns
-    return Reduction(_readonly(combination), _readonly(support.astype(np.int64)),
-                     _readonly(weights), status, reason, tuple(counts), n)
+    rows, slots = np.nonzero(support >= 0)
+    combination[rows, support[rows, slots]] = weights[rows, slots]  # distinct columns per row
+    return Reduction(_readonly(combination), _readonly(support), _readonly(weights), status,
+                     reason, tuple(counts), n)
 
 
 def contact_faces(columns, edges_per_contact):

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-from formclosure_core.inequality_systems import lifted_systems
+from formclosure_core.inequality_systems import lifted_systems, projection_spans
 from formclosure_core.method_default import face_samples
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 from formclosure_core.synthesis import reduction_of
@@ -203,12 +203,25 @@ class _Walker:
             depth, gradient, self.z_hint[i] = obstacle.depth(lam, self.z_hint[i])
             depths.append((depth, gradient))
         depth = max(d for d, _ in depths)
-        if depth < -self.ctx.tol.agreement_band:
+        if depth < -self.ctx.tol.agreement_band and self.spans(lam):
             self.found.append(np.array(lam))
             return depth, max(depths, key=lambda pair: pair[0])[1]
+        depth = max(depth, 0.0)  # outside both, but separated by a plane with c3 = 0
         units = [g / n for d, g in depths
                  if d >= -self.ctx.tol.zero and (n := np.linalg.norm(g)) > 0.0]
         return depth, np.sum(units, axis=0) if units else np.zeros_like(lam)
+
+    def spans(self, lam):
+        """
+        Return whether the projections a_i(lam) positively span R^2 (the case c3 = 0).
+
+        A plane through the x3-axis that holds every reduced point is no obstacle of either
+        system (z would be infinite); ``inequality_systems.projection_spans`` rules it out, with
+        the margin of ``inequality_systems.proposition3``.
+        """
+        A, b, scale = self.pair[0].rows(lam)
+        delta = self.ctx.tol.closure_margin * float(scale.max(initial=0.0))
+        return projection_spans(A, delta)
 
     def potential(self, lam, depth, gradient):
         """Return U(lam) and grad U given the deeper obstacle's (D, grad D)."""
@@ -284,7 +297,7 @@ def potential(ctx):
         return MethodOutcome((), 0, 0, 'potential method: Algorithm 1 stopped early',
                              infeasibility(ctx))
     walker = _Walker(ctx, pair)
-    if walker.deepest(ctx.start)[0] < -ctx.tol.zero:
+    if walker.deepest(ctx.start)[0] < -ctx.tol.agreement_band:
         return MethodOutcome((ctx.start,), 0, 1, 'potential method: the u-optimal start lies '
                              'outside both obstacles')
     lam, starts = ctx.start, 0

@@ -13,16 +13,17 @@ R^2 (the case c3 = 0 that neither proposition states; see ``inequality_systems``
 LP confirms the answer afterwards (``synthesis.solve``).
 
 Search (Algorithm 2): step 1 the start that minimizes u inside the faces; step 2 test it;
-step 3 layers r = 0..p: 8 * 2^r directions at radius (r + 1) * ``radius_step`` around the start,
-keeping only candidates inside every face polygon (the paper's edge constraints f(lam) <= 0;
-``PlanarFace.contains`` is exact for non-convex faces too). Within a layer candidates are tested by
-increasing u, and the first form-closure one ends the search (the smallest u of its layer). With
-one free finger the directions are the angles 2 pi j / (8 * 2^r); with k > 1 fingers (lam in
+step 3 layers r = 0..p: 8 * 2^r directions at radius (r + 1) * ``radius_step`` around the start
+(one radius per finger: a direction d of R^{2k} moves finger i by (r + 1) step_i (d_2i, d_2i+1)),
+each candidate moved into every face polygon where it left it (the paper's edge constraints
+f(lam) <= 0; ``PlanarFace.clip`` projects onto the exact polygon, non-convex faces too). Within
+a layer candidates are tested by increasing u, and the first form-closure one ends the search
+(the smallest u of its layer). With one free finger the directions are the angles 2 pi j / (8 * 2^r); with k > 1 fingers (lam in
 R^{2k}) they are 8 * 2^r seeded quasi-uniform unit vectors of R^{2k} (Gaussian, normalized).
 
-Defaults: ``layers`` p = 6 (1016 directions in all); ``radius_step`` = the largest distance from
-the start to a vertex of its face (over the free fingers) divided by p + 1, so the last layer
-reaches every corner.
+Defaults: ``layers`` p = 6 (1016 directions in all); ``radius_step`` of finger i = the largest
+distance from its start to a vertex of its face divided by p + 1, so the last layer reaches every
+corner of every face (an explicit ``radius_step`` serves every finger).
 """
 
 import numpy as np
@@ -55,12 +56,16 @@ def directions(count, dim, rng):
     return vectors / np.linalg.norm(vectors, axis=1, keepdims=True)
 
 
-def default_radius_step(ctx, layers):
-    """Return the default radius step: the farthest face vertex from the start / (p + 1)."""
+def default_radius_steps(ctx, layers):
+    """
+    Return the default radius step of each finger, (k,) float, mesh units.
+
+    The farthest vertex of the finger's face from its start coordinates, divided by p + 1: the
+    last layer reaches every corner of every face.
+    """
     per = ctx.fingers.split(ctx.start)
-    reach = max(float(np.max(np.linalg.norm(np.asarray(face.loops_2d[0]) - per[i], axis=1)))
-                for i, face in enumerate(ctx.fingers.faces))
-    return reach / (layers + 1)
+    return np.array([float(np.max(np.linalg.norm(np.asarray(face.loops_2d[0]) - per[i], axis=1)))
+                     for i, face in enumerate(ctx.fingers.faces)]) / (layers + 1)
 
 
 class ReducedPoints:
@@ -86,9 +91,23 @@ def systems_empty(Q, tol):
 
 
 def layer_candidates(ctx, radius, count):
-    """Return one layer's candidates inside the faces, by increasing u, (n, 2k) float."""
-    lam = ctx.start + radius * directions(count, 2 * ctx.k, ctx.rng)
-    lam = lam[ctx.fingers.contains(lam)]
+    """
+    Return one layer's candidates in the faces, by increasing u, (n, 2k) float.
+
+    Points outside a face are moved to its nearest point (``PlanarFace.clip``), so they meet the
+    edge constraints; repeats are dropped.
+
+    Parameters
+    ----------
+    radius : float or (k,) float
+        Mesh units; one per finger scales that finger's part of each direction.
+    count : int
+        Directions in R^{2k}.
+
+    """
+    scale = np.repeat(np.broadcast_to(np.asarray(radius, dtype=float), (ctx.k,)), 2)
+    lam = ctx.start + scale * directions(count, 2 * ctx.k, ctx.rng)
+    lam = np.unique(ctx.fingers.clip(lam), axis=0)
     return lam[np.argsort(ctx.objective.value(lam), kind='stable')]
 
 
@@ -96,8 +115,8 @@ def search(ctx):
     """
     Run the paper's Method 1 on a prepared ``synthesis.SearchContext``.
 
-    Options: ``layers`` (p, default 6), ``radius_step`` (mesh units, default see the module
-    docstring), ``seed``.
+    Options: ``layers`` (p, default 6), ``radius_step`` (mesh units, for every finger; default
+    one per finger, see the module docstring), ``seed``.
 
     Returns
     -------
@@ -110,7 +129,8 @@ def search(ctx):
                              infeasibility(ctx))
     points = ReducedPoints(ctx, reduction)
     layers = int(ctx.option('layers', DEFAULT_LAYERS))
-    step = float(ctx.option('radius_step', default_radius_step(ctx, layers)))
+    step = np.broadcast_to(ctx.option('radius_step', default_radius_steps(ctx, layers)),
+                           (ctx.k,)).astype(float)
     evaluations = 1
     if systems_empty(points.at(ctx.start), ctx.tol):
         return MethodOutcome((ctx.start,), 0, 1, 'search method: the u-optimal start is '
@@ -128,7 +148,8 @@ def search(ctx):
 
 
 def _searched(layer, step, evaluations, expired):
+    steps = ', '.join(f'{s:.4g}' for s in step)
     text = (f'search method: the u-optimal start and layers 0..{layer} (8 * 2^r directions at '
-            f'radius (r + 1) * {step:.4g}), {evaluations} placements tested by the emptiness '
+            f'radius (r + 1) * [{steps}]), {evaluations} placements tested by the emptiness '
             f'check of systems (14) and (15) on the reduced points')
     return text + ('; the time budget ran out' if expired else '')

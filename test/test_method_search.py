@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from formclosure_core.closure_lp import reference_closure
-from formclosure_core.method_search import default_radius_step, directions, layer_candidates
+from formclosure_core.method_search import default_radius_steps, directions, layer_candidates
 from formclosure_core.method_search import ReducedPoints, systems_empty
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, Problem
@@ -48,10 +48,10 @@ def test_directions_higher_dimension_unit_and_seeded():
 
 
 def test_default_radius_step_last_layer_reaches_farthest_corner(cube4):
-    ctx = prepare(case2(cube4))
-    step = default_radius_step(ctx, 6)
+    ctx = prepare(case2(cube4, k=2))
+    steps = default_radius_steps(ctx, 6)
     # start (2, 2) on a 4 x 4 face: the farthest corner is 2 sqrt(2) away
-    assert 7 * step == pytest.approx(2 * np.sqrt(2))
+    np.testing.assert_allclose(7 * steps, [2 * np.sqrt(2)] * 2)
 
 
 def test_layer_candidates_inside_faces_and_sorted_by_u(cube4):

@@ -18,8 +18,9 @@ step 3 layers r = 0..p: 8 * 2^r directions at radius (r + 1) * ``radius_step`` a
 each candidate moved into every face polygon where it left it (the paper's edge constraints
 f(lam) <= 0; ``PlanarFace.clip`` projects onto the exact polygon, non-convex faces too). Within
 a layer candidates are tested by increasing u, and the first form-closure one ends the search
-(the smallest u of its layer). With one free finger the directions are the angles 2 pi j / (8 * 2^r); with k > 1 fingers (lam in
-R^{2k}) they are 8 * 2^r seeded quasi-uniform unit vectors of R^{2k} (Gaussian, normalized).
+(the smallest u of its layer). With one free finger the directions are the angles
+2 pi j / (8 * 2^r); with k > 1 fingers (lam in R^{2k}) they are 8 * 2^r seeded quasi-uniform
+unit vectors of R^{2k} (Gaussian, normalized).
 
 Defaults: ``layers`` p = 6 (1016 directions in all); ``radius_step`` of finger i = the largest
 distance from its start to a vertex of its face divided by p + 1, so the last layer reaches every

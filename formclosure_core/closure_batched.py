@@ -3,37 +3,44 @@ Batched form-closure test: thousands of wrench matrices decided in one call.
 
 Data form: ``W`` is (B, 6, N) float, the batch axis first; each ``W[b]`` is a wrench matrix as in
 ``wrench`` (columns w = (f, (p - c) x f / L), dimensionless). Every batch element gets the SAME
-verdict as ``closure_lp.reference_closure``: rank(W) = 6 and the LP margin
+quantities as ``closure_lp.reference_closure``: rank(W) and the LP margin
 
-    t* = max t  s.t.  W alpha = 0,  sum(alpha) = 1,  alpha_i >= t
+    t* = max t  s.t.  W alpha = 0,  sum(alpha) = 1,  alpha_i >= t,
 
-exceeds ``tol.closure_margin``. Inside ``tol.agreement_band`` (|t*| small) the two may differ by
-rounding; this test is conservative there.
+and it is form-closure iff rank(W) = 6 and t* > ``tol.closure_margin``. Outside
+``tol.agreement_band`` (|t*| > band) the verdicts are equal (tested on thousands of random
+grasps); inside it they may differ by rounding, and this test is conservative there.
 
 Why a hand-written interior-point method: scipy's HiGHS solves one LP per call, and its per-call
 overhead (milliseconds) dominates an LP with 7 equality rows. A primal-dual interior-point method
 (Mehrotra predictor-corrector) takes the same short sequence of steps for every element, so numpy
-can run it over the whole batch at once: each iteration is two stacked (B, 6, 6) solves and a few
-(B, 6, N) products. numba is not a dependency; this is pure numpy.
+runs it over the whole batch at once: each iteration is one stacked 6 x 6 Cholesky factorization,
+two solves and a few (B, 6, N) products. numba is not a dependency; this is pure numpy.
 
-Reformulation (exact, no approximation):
+Steps (exact reformulations, no approximation):
 
-1. A batched SVD gives rank(W) (the rule of ``closure_lp.wrench_rank``) and R, the (B, 6, N)
-   orthonormal rows spanning W's row space (rows of negligible singular values are zeroed).
-   W alpha = 0 iff R alpha = 0, and R is far better conditioned than W.
-2. The LP is feasible iff 1 is not in the row space of R, i.e. iff rank([W; 1^T]) = rank(W) + 1;
-   when it is in it, all wrenches lie on an affine hyperplane off the origin (an open half-space),
-   the LP is infeasible and t* = -inf. This is decided up front.
-3. With alpha = t 1 + s, s >= 0, the sum row gives t = (1 - 1^T s) / N, and the free variable t is
-   eliminated (rather than kept in an augmented (8, 8) system): the LP becomes the standard form
-   ``min 1^T s  s.t.  (R - r 1^T / N) s = -r / N,  s >= 0`` with r = R 1, so t* = (1 - 1^T s*) / N.
-   It is always bounded (t* <= 1/N), and feasible whenever step 2 says so.
+1. Row space (``_row_space``): Cholesky QR (twice) gives orthonormal rows R spanning W's row
+   space wherever it proves rank 6 (a bound on the condition number); everywhere else a stacked
+   SVD decides, with the rule of ``closure_lp.wrench_rank``, and rows of negligible singular
+   values are zeroed. W alpha = 0 iff R alpha = 0, and R is far better conditioned than W.
+2. Feasibility (``_feasible``): the LP is feasible iff 1 is not in the row space of R (rank
+   [W; 1^T] = rank W + 1). Otherwise all wrenches lie on an affine hyperplane off the origin (an
+   open half-space) and t* = -inf, decided up front.
+3. Standard form (``_standard_form``): with alpha = t 1 + s, s >= 0, the sum row gives
+   t = (1 - 1^T s) / N, so the free variable t is eliminated (rather than kept in an augmented
+   (8, 8) system): ``min 1^T s  s.t.  (R - r 1^T / N) s = -r / N,  s >= 0`` with r = R 1, and
+   t* = (1 - 1^T s*) / N. The rows are then re-orthonormalized by a rank-one update, which keeps
+   the normal equations well conditioned even when the LP is nearly infeasible. The LP is bounded
+   (t* <= 1/N) and has an exactly feasible interior start (``_starting_point``).
+4. Interior point (``solve_standard_lps``): per element stop when the relative residuals and
+   duality gap are below ``IPM_STOP``; non-converged elements are reported.
+5. Trust, then verify: alpha is projected onto {R alpha = 0, 1^T alpha = 1}, margin = min(alpha),
+   and a closure claim is re-checked against the original W by the conditions of
+   ``closure_lp.verify_certificate`` (vectorized, ``verify_certificates``). An element whose
+   iteration does not converge, or whose certificate fails, is reported with ``converged`` False
+   and is never called form-closure.
 
-Trust, then verify: the converged alpha is projected onto {R alpha = 0, 1^T alpha = 1} and
-re-checked against the original W by the conditions of ``closure_lp.verify_certificate``
-(vectorized).
-An element whose iteration does not converge, or whose certificate fails, is reported with
-``converged`` False and is never called form-closure.
+``reference_batched_closure`` is the plain path (a loop over the reference LP) beside it.
 """
 
 from dataclasses import dataclass
@@ -48,8 +55,9 @@ LOGGER = logging.getLogger(__name__)
 
 # The batch is decided in chunks of this many elements. Larger chunks gain nothing per element
 # (the work is already vectorized) but make the working set of temporaries large enough that
-# the allocator returns it to the system after every call and page-faults it back in the next
-# one (measured on 4 x 8 grasps: about 7,000 page faults and 30% more time per 4,000 grasps).
+# glibc's allocator returns it to the system after every call and page-faults it back in on the
+# next (measured on 4 x 8 grasps, B = 2,000, one chunk: about 6,700 page faults and 25% more
+# time per call; chunks of 1024: none).
 BATCH_CHUNK = 1024
 
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
@@ -340,8 +348,8 @@ def _starting_point(A, b):
 
     A has orthonormal (or zero) rows and A 1 = 0 (``_standard_form``), so x = A^T b + c 1 solves
     A x = b for every c; c is chosen so that min(x) = 1/N (the scale of s at alpha = 1/N). The
-    dual point y = 0, z = 1 is feasible because the cost is 1. Measured on random grasps, this
-    starts about half an iteration closer than Mehrotra's generic heuristic.
+    dual point y = 0, z = 1 is feasible because the cost is 1. On random 4 x 8 grasps this needs
+    about 0.4 iterations fewer on average than Mehrotra's generic starting heuristic.
     """
     n = A.shape[-1]
     x = np.einsum('bkn,bk->bn', A, b)
@@ -351,7 +359,7 @@ def _starting_point(A, b):
 
 def _newton(A, inv, rhs_vector, rp, rd):
     """
-    Return (dy, dz) of a Newton step given the inverse Cholesky factor of A D A^T.
+    Return (dy, dz, A^T dy) of a Newton step given the inverse Cholesky factor of A D A^T.
 
     The step solves A dx = rp, A^T dy + dz = rd, Z dx + X dz = rc with d = x / z; the caller
     passes ``rhs_vector`` = d rd - rc / z (B, N) and forms dx = rc / z - d dz itself.

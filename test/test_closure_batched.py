@@ -2,9 +2,10 @@
 
 import doctest
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
@@ -306,6 +307,38 @@ def test_row_space_fast_path_matches_svd_including_rank_deficient(contacts, m, m
     projector = np.einsum('bkn,bkm->bnm', rows, rows)
     projector_svd = np.einsum('bkn,bkm->bnm', rows_svd, rows_svd)
     assert np.allclose(projector, projector_svd, atol=1e-9)
+
+
+def test_standard_form_orthonormal_rows_and_same_constraints():
+    rng = np.random.default_rng(16)
+    W = random_grasps(rng, random_polyhedron_vertices(rng), 40, 4, 8)
+    _, rows, removed = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    A, b = closure_batched._standard_form(rows, r, ones_out)
+    gram = np.einsum('bin,bjn->bij', A, A)
+    assert np.allclose(gram, np.eye(6)[None] * ~removed[:, None, :], atol=1e-10)
+    # Same solution set as (R - r 1^T / N) s = -r / N: the same row space, and a common point,
+    # s0 = q / |q|^2 (R s0 = 0 since q is outside the row space, and 1^T s0 = 1).
+    centred = rows - r[..., None] / W.shape[2]
+    assert np.allclose(np.einsum('bin,bjn,bjm->bim', centred, A, A), centred, atol=1e-9)
+    s0 = ones_out / np.sum(ones_out * ones_out, axis=1, keepdims=True)
+    assert np.allclose(np.einsum('bkn,bn->bk', centred, s0), -r / W.shape[2], atol=1e-12)
+    assert np.allclose(np.einsum('bkn,bn->bk', A, s0), b, atol=1e-9)
+
+
+def test_solve_standard_lps_matches_highs_objective():
+    rng = np.random.default_rng(17)
+    W = random_grasps(rng, box_vertices(), 30, 4, 6, (0.2, 1.0))
+    _, rows, removed = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    A, b = closure_batched._standard_form(rows, r, ones_out)
+    x, converged, iterations = closure_batched.solve_standard_lps(A, b, removed)
+    assert converged.all() and iterations.max() <= closure_batched.IPM_MAX_ITERATIONS
+    for Ai, bi, xi in zip(A, b, x):
+        res = linprog(np.ones(Ai.shape[1]), A_eq=Ai, b_eq=bi, bounds=(0, None), method='highs')
+        assert res.status == 0
+        assert xi.sum() == pytest.approx(res.fun, rel=MARGIN_AGREEMENT, abs=MARGIN_AGREEMENT)
+        assert np.all(xi >= 0.0)
 
 
 def test_verify_certificates_matches_plain_check():

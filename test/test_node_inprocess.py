@@ -207,7 +207,11 @@ def test_node_solvable_request_poses_match_document(harness):
     assert free['position'][1] == pytest.approx(1.0) and free['inward_normal'][1] < -0.99
     assert markers.markers[0].action == Marker.DELETEALL
     assert markers.markers[0].header.stamp == poses.header.stamp  # one shared stamp
-    assert {m.ns for m in markers.markers[1:]} >= {'contacts', 'friction_pyramids'}
+    by_ns = {m.ns: m for m in markers.markers[1:]}
+    assert set(by_ns) == {'contacts', 'friction_pyramids', 'free_faces'}
+    assert len(by_ns['contacts'].points) == 4
+    assert len(by_ns['free_faces'].points) == 6  # the +y face of the cube: two triangles
+    assert all(p.y == pytest.approx(1.0) for p in by_ns['free_faces'].points)
 
 
 def test_node_request_frame_id_overrides_object_frame(harness):
@@ -276,6 +280,12 @@ def test_node_mesh_too_large_refused(harness_factory):
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_bytes': 100})
     result, *_ = harness.answer(solvable_request('big-1'))
     assert_error(result, 'mesh_too_large', 'big-1')
+
+
+def test_node_mesh_with_too_many_faces_refused(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_faces': 4})
+    result, *_ = harness.answer(solvable_request('faces-1'))  # the cube has 12 triangles
+    assert_error(result, 'mesh_too_large', 'faces-1')
 
 
 def test_node_burst_beyond_queue_every_request_answered(harness_factory):

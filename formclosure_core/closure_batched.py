@@ -374,22 +374,9 @@ def _row_dot(u, v):
     return np.einsum('bn,bn->b', u, v)
 
 
-def _row_min(u):
-    """
-    Return the row-wise minimum of a (B, N) array, (B,).
-
-    A loop over the N columns: numpy's ``min(axis=1)`` over a short last axis is about twice as
-    slow for the (B, 32) arrays of the interior-point method.
-    """
-    out = u[:, 0].copy()
-    for j in range(1, u.shape[1]):
-        np.minimum(out, u[:, j], out=out)
-    return out
-
-
 def _max_step(v, dv):
     """Return the largest step in [0, 1] keeping v + step dv >= 0, per row (v > 0)."""
-    steepest = _row_min(dv / v)
+    steepest = np.min(dv / v, axis=1)
     return np.where(steepest < -1.0, -1.0 / steepest, 1.0)
 
 

@@ -135,6 +135,8 @@ class GraspPlannerNode(Node):
     publish_in : {'worker', 'executor'}
         Publish results from the solver thread (default; serialized by a lock), or hand them to
         the executor through a guard condition.
+    stop_timeout_s : float
+        How long ``destroy_node`` waits for the request being solved.
     **kwargs
         Passed to ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``...).
 
@@ -145,11 +147,13 @@ class GraspPlannerNode(Node):
 
     """
 
-    def __init__(self, *, planner=None, cache_factory=None, publish_in='worker', **kwargs):
+    def __init__(self, *, planner=None, cache_factory=None, publish_in='worker',
+                 stop_timeout_s=STOP_TIMEOUT_S, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         if publish_in not in ('worker', 'executor'):
             raise ValueError("publish_in must be 'worker' or 'executor'")
         self._planner = planner or plan
+        self._stop_timeout_s = float(stop_timeout_s)
         self._cache_factory = cache_factory or default_cache_factory
         self._state = None  # (PlannerSettings, mesh cache): replaced whole, read whole
         self._publish_lock = threading.Lock()
@@ -228,8 +232,8 @@ class GraspPlannerNode(Node):
             return
         if not self._worker.submit(_Request(document, received)):
             frame = document.get('frame_id') if isinstance(document, dict) else None
-            message = (f'busy: {self._worker.max_queue} requests are waiting '
-                       f'(max_queue); retry later')
+            message = (f'busy: {self._worker.max_queue} requests are already waiting '
+                       f'(the max_queue parameter); retry later')
             doc = error_result(request_id_of(document), 'busy', message,
                                frame if isinstance(frame, str) else None)
             self._answer(doc, received, document)
@@ -318,7 +322,10 @@ class GraspPlannerNode(Node):
         """Stop the solver (waiting requests are answered busy), then destroy the node."""
         worker = getattr(self, '_worker', None)
         if worker is not None:
-            for request in worker.stop(STOP_TIMEOUT_S):
+            left = worker.stop(self._stop_timeout_s)
+            self._outbox_guard = None  # the executor is gone: publish from here
+            self.outbox_callback()
+            for request in left:
                 doc = error_result(request_id_of(request.document), 'busy',
                                    'busy: the node is shutting down')
                 self._answer(doc, request.received, request.document)

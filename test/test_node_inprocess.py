@@ -401,6 +401,29 @@ def test_node_planner_raising_internal_error_node_survives(harness_factory):
     assert result['status'] == 'no_solution'
 
 
+def test_node_destroyed_with_waiting_requests_answers_them_busy(harness_factory):
+    started, gate = threading.Event(), threading.Event()
+
+    def blocking(document, *, mesh_loader, defaults):
+        started.set()
+        gate.wait(TIMEOUT_S)
+        return {'request_id': document['request_id'], 'status': 'no_solution',
+                'form_closure': False, 'message': 'fake', 'contacts': [], 'warnings': [],
+                'timings': {'total_s': 0.0}}
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)]}, planner=blocking,
+                              cache_factory=lambda settings: FakeCache(), stop_timeout_s=0.01)
+    for i in range(3):
+        harness.send({'request_id': f'wait-{i}'})
+    assert started.wait(TIMEOUT_S)
+    assert harness.wait(lambda: harness.node._worker.pending() == 2)
+    harness.executor.remove_node(harness.node)
+    harness.node.destroy_node()
+    gate.set()
+    assert harness.wait(lambda: len(harness.got['grasp_result']) >= 2)
+    busy = {r['request_id']: r['error']['code'] for r in harness.got['grasp_result']}
+    assert busy == {'wait-1': 'busy', 'wait-2': 'busy'}
+
+
 def test_node_publish_in_executor_same_answers(harness_factory):
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)]}, publish_in='executor')
     result, poses, flag, markers = harness.answer(solvable_request('exec-1'))

@@ -72,6 +72,9 @@ def parse_args(argv=None):
     parser.add_argument('--node', choices=('inprocess', 'subprocess'), default='inprocess')
     parser.add_argument('--publish-in', choices=('worker', 'executor'), default='worker')
     parser.add_argument('--markers', action='store_true', help='publish_markers:=true')
+    parser.add_argument('--planner', choices=('real', 'replay'), default='real',
+                        help='replay: the in-process node answers with one precomputed result '
+                             '(isolates the ROS plumbing: overhead and throughput)')
     parser.add_argument('--seed', type=int, default=0, help='options.seed of the request')
     return parser.parse_args(argv)
 
@@ -193,11 +196,29 @@ def burst(client, request, count):
     return last - start, {c: codes.count(c) for c in sorted(set(codes))}
 
 
-def start_node(options, context, namespace, max_queue):
+def replay_planner(request):
+    """Return a planner that answers every request with one precomputed result, instantly."""
+    from formclosure_core.mesh_cache import MeshCache
+    from formclosure_core.planning import plan
+    cache = MeshCache(allowed_dirs=[str(Path(request['mesh_path']).parent)])
+    text = json.dumps(plan(request, mesh_loader=cache.load))
+
+    def replay(document, *, mesh_loader, defaults):
+        start = time.perf_counter()
+        result = json.loads(text)
+        result['request_id'] = document['request_id']
+        result['timings'] = {'total_s': time.perf_counter() - start}
+        return result
+    return replay
+
+
+def start_node(options, context, namespace, max_queue, request):
     """Start the planner (in this process or as a subprocess); return a stop function."""
     params = {'max_queue': max_queue, 'publish_markers': options.markers,
               'allowed_mesh_dirs': [str(ROOT / 'examples')]}
     if options.node == 'subprocess':
+        if options.planner != 'real':
+            raise SystemExit('--planner replay needs --node inprocess')
         args = [sys.executable, '-m', 'formclosure_ros', '--ros-args', '-r',
                 f'__ns:={namespace}', '--log-level', 'warn']
         for name, value in params.items():
@@ -206,7 +227,9 @@ def start_node(options, context, namespace, max_queue):
         process = subprocess.Popen(args, stderr=subprocess.DEVNULL)
         return lambda: (process.terminate(), process.wait(10.0))
     from formclosure_ros.node import GraspPlannerNode
+    planner = replay_planner(request) if options.planner == 'replay' else None
     node = GraspPlannerNode(context=context, namespace=namespace, publish_in=options.publish_in,
+                            planner=planner,
                             parameter_overrides=[Parameter(k, value=v)
                                                  for k, v in params.items()])
     node.get_logger().set_level(LoggingSeverity.WARN)
@@ -247,12 +270,13 @@ def main(argv=None):
     options = parse_args(argv)
     request = load_request(options)
     solve = local_planner(request)
-    print(f'problem: {options.request or options.problem}; node {options.node}, '
+    print(f'problem: {options.request or options.problem}; planner {options.planner}; '
+          f'node {options.node}, '
           f'publish_in {options.publish_in}, markers {options.markers}')
     context = rclpy.Context()
     rclpy.init(context=context)
     namespace = '/bench_' + uuid.uuid4().hex[:8]
-    stop = start_node(options, context, namespace, max(options.burst, 1) + 1)
+    stop = start_node(options, context, namespace, max(options.burst, 1) + 1, request)
     client = Client(context, namespace)
     try:
         client.wait(client.matched, MATCH_TIMEOUT_S)

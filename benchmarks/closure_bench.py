@@ -11,8 +11,10 @@ is form-closure. Methods, all on the same wrench matrices:
 - paper: ``closure_paper.paper_closure`` (the paper's reduction), one call per grasp, when that
   module exists.
 
-Each method runs once on a few grasps (warm-up), then ``--repeats`` times on all of them; the
-median wall time (``time.perf_counter``) gives tests per second. Prints the rates, their ratios
+Each method runs once on a few grasps (warm-up), then ``--repeats`` times on all of them (the
+batched test, which takes well under a second, ``BATCHED_REPEAT_FACTOR`` times as often, so
+that one burst of load from other processes cannot decide its median); the median wall time
+(``time.perf_counter``) gives tests per second. Prints the rates, their ratios
 to the LP, the agreement counts against the LP, and last a machine-readable line
 ``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>``.
 
@@ -36,6 +38,7 @@ CONTACTS = 4
 EDGES = 8
 MU_RANGE = (0.3, 1.0)
 WARMUP_GRASPS = 10
+BATCHED_REPEAT_FACTOR = 10
 BOX_HALF_EXTENTS = np.array([1.0, 0.6, 0.4])
 POLYHEDRON_POINTS = 14
 
@@ -150,7 +153,7 @@ def main(argv=None):
     tol = DEFAULT_TOLERANCES
     W = sample_grasps(args.grasps, args.seed)
     print(f'grasps: {len(W)} ({CONTACTS} contacts x {EDGES} edges, N = {W.shape[2]}), '
-          f'seed {args.seed}, repeats {args.repeats}')
+          f'seed {args.seed}, repeats {args.repeats} (batched x{BATCHED_REPEAT_FACTOR})')
     methods = {'batched': lambda w: batched_closure(w, tol),
                'lp': per_grasp(reference_closure, tol),
                'hull': per_grasp(hull_closure, tol)}
@@ -159,7 +162,8 @@ def main(argv=None):
         methods['paper'] = per_grasp(paper, tol)
     seconds, outputs = {}, {}
     for name, run in methods.items():
-        seconds[name], outputs[name] = timed(run, W, args.repeats)
+        repeats = args.repeats * (BATCHED_REPEAT_FACTOR if name == 'batched' else 1)
+        seconds[name], outputs[name] = timed(run, W, repeats)
         print(f'{name:8s}: {len(W) / seconds[name]:12.1f} tests/s  (median {seconds[name]:.4f} s)')
     if paper is None:
         print('paper: not available')

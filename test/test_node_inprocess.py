@@ -244,6 +244,19 @@ def test_node_malformed_json_invalid_request_empty_id(harness):
     assert flag.data is False and poses.poses == []
 
 
+@pytest.mark.parametrize('text', ['[1, 2]', 'null', '"cube"', '{"request_id": 7}'])
+def test_node_json_not_a_request_invalid_request(harness, text):
+    result, *_ = harness.answer(text, request_id='')
+    assert_error(result, 'invalid_request', '')
+
+
+def test_node_deeply_nested_json_invalid_request_node_survives(harness):
+    result, *_ = harness.answer('[' * 100000, request_id='')
+    assert_error(result, 'invalid_request', '')
+    result, *_ = harness.answer(solvable_request('after-nested'))
+    assert result['status'] == 'ok'
+
+
 def test_node_nan_json_invalid_request(harness):
     result, *_ = harness.answer('{"request_id": "nan-1", "mesh_scale": NaN}', request_id='')
     assert_error(result, 'invalid_request', '')

@@ -391,6 +391,8 @@ def test_node_defaults_feed_the_planner(harness_factory):
     # 4 frictionless contacts are never form-closure (at least 7 are needed in 3-D)
     assert result['status'] in ('no_solution', 'infeasible'), result
     assert result.get('friction_coefficient', 0.0) == 0.0
+    result, *_ = harness.answer(solvable_request('mu-own'))  # its own 0.5 wins
+    assert result['status'] == 'ok' and result['friction_coefficient'] == 0.5
 
 
 # -- plumbing, with a planner injected -------------------------------------------------------

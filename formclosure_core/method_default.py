@@ -47,8 +47,12 @@ ELITE = 8
 CHILDREN = 8
 CLIMB_RADIUS = 0.25
 CLIMB_RADIUS_MIN = 1e-3
-# Halton draws per wanted sample are bounded by this many rounds of rejection.
+# Rejection sampling in a face's bounding box: draws per round are count * (box area / face
+# area, at most MAX_BOX_RATIO) * OVERSAMPLE + MIN_DRAW, for at most SAMPLE_ROUNDS rounds.
 SAMPLE_ROUNDS = 8
+OVERSAMPLE = 1.5
+MAX_BOX_RATIO = 1e4
+MIN_DRAW = 8
 
 
 def halton(count, rng, start=1):
@@ -105,8 +109,10 @@ def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):
     """
     outer = np.asarray(face.loops_2d[0], dtype=float)
     low, high = outer.min(axis=0), outer.max(axis=0)
-    box = float(np.prod(np.maximum(high - low, 1e-300)))
-    draw = int(np.ceil(count * min(box / max(face.area, 1e-300), 1e4) * 1.5)) + 8
+    tiny = np.finfo(float).tiny
+    box = float(np.prod(np.maximum(high - low, tiny)))
+    ratio = min(box / max(face.area, tiny), MAX_BOX_RATIO)
+    draw = int(np.ceil(count * ratio * OVERSAMPLE)) + MIN_DRAW
     for inset in (inset_fraction * np.sqrt(face.area), 0.0):
         found = []
         for round_ in range(SAMPLE_ROUNDS):

@@ -4,6 +4,7 @@ import json
 import logging
 from pathlib import Path
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -224,3 +225,23 @@ def test_plan_center_override_recomputes_length_and_drops_surface_warning():
     del request['center_of_mass']
     default = plan(request)
     assert any('centroid of the surface' in w for w in default['warnings'])
+
+
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 10)
+    | st.floats(-5, 5, allow_nan=False) | st.text(max_size=5),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=5), inner,
+                                                                  max_size=3),
+    max_leaves=8)
+FIELDS = sorted(load_schema('grasp_request')['properties'])
+
+
+@settings(max_examples=40, deadline=None)
+@given(base=st.booleans(), changes=st.dictionaries(st.sampled_from(FIELDS), JSON_VALUES,
+                                                   max_size=3))
+def test_plan_any_document_answers_with_a_valid_result(base, changes):
+    document = cube_request(time_budget_s=0.2) if base else {}
+    document.update(changes)
+    result = assert_result(plan(document))
+    assert result['status'] in ('ok', 'no_solution', 'infeasible', 'error')
+    assert (result['status'] == 'ok') == result['form_closure']

@@ -65,6 +65,10 @@ BATCH_CHUNK = 1024
 # the cut-off; every other element is decided by the SVD, as in ``closure_lp.wrench_rank``.
 RANK_CERTAINTY = 1000.0
 
+# One Cholesky QR pass leaves rows orthonormal to about eps kappa^2; below this bound on kappa
+# (1e-10 then) the second pass is skipped. Typical grasps have kappa around 10 to 100.
+CHOLESKY_QR_ONE_PASS = 1e3
+
 # Interior-point settings. These are solver internals, not grasp tolerances: the stopping test
 # makes the relative residuals and duality gap far smaller than ``agreement_band`` (1e-5), so the
 # verdict is decided by the LP margin, not by when the iteration stopped.
@@ -169,27 +173,34 @@ def _row_space_svd(W, tol):
     return rank, vh * keep[..., None], ~keep
 
 
+def _cholesky_qr_pass(W):
+    """Return (L^-1 W, L^-1, replaced) for G = W W^T = L L^T; L^-1 is (B, 6, 6)."""
+    inv, replaced = _inverse_cholesky(np.matmul(W, np.swapaxes(W, 1, 2)))
+    inv = np.ascontiguousarray(np.moveaxis(inv, -1, 0))
+    return np.matmul(inv, W), inv, replaced
+
+
 def _cholesky_qr(W):
     """
-    Return Q (B, 6, N), T^-1 (B, 6, 6) with W = T Q, Q orthonormal rows, by Cholesky QR twice.
+    Return Q (B, 6, N) and T^-1 (B, 6, 6) with W = T Q and Q's rows orthonormal (Cholesky QR).
 
     A third output (B,) bool flags where a Gram matrix was numerically singular (a Cholesky
     pivot replaced): there Q and T^-1 mean nothing.
 
-    Each pass factors the Gram matrix G = W W^T = L L^T and replaces W by L^-1 W; the second pass
-    restores orthonormality to rounding whenever the condition number of W is below about
-    1e8 (Yamamoto et al., 2015), which ``_surely_full_rank`` makes sure of (it accepts at most
-    1 / (``RANK_CERTAINTY`` ``rank_relative``)). Hand-written because it takes a few passes over
-    the batch, where a stacked SVD or QR calls LAPACK once per 6 x N matrix.
+    A pass factors G = W W^T = L L^T and replaces W by L^-1 W; its rows are orthonormal up to
+    about eps kappa(W)^2. Where the bound kappa <= ||W||_F ||L^-1||_F exceeds
+    ``CHOLESKY_QR_ONE_PASS``, a second pass restores orthonormality to rounding (true whenever
+    kappa is below about 1e8, Yamamoto et al., 2015; ``_surely_full_rank`` accepts at most
+    1 / (``RANK_CERTAINTY`` ``rank_relative``)). Hand-written because each pass is a few passes
+    over the batch, where a stacked SVD or QR calls LAPACK once per 6 x N matrix.
     """
-    inv_t, rows = None, W
-    singular = np.zeros(W.shape[0], dtype=bool)
-    for _ in range(2):
-        inv, replaced = _inverse_cholesky(np.matmul(rows, np.swapaxes(rows, 1, 2)))
-        inv = np.moveaxis(inv, -1, 0)
-        rows = np.matmul(inv, rows)
-        inv_t = inv if inv_t is None else np.matmul(inv, inv_t)
-        singular |= replaced
+    rows, inv_t, singular = _cholesky_qr_pass(W)
+    bound = np.sqrt(np.sum(W * W, axis=(1, 2)) * np.sum(inv_t * inv_t, axis=(1, 2)))
+    again = np.flatnonzero(~(bound <= CHOLESKY_QR_ONE_PASS))
+    if again.size:
+        rows_2, inv_2, replaced = _cholesky_qr_pass(rows[again])
+        rows[again], inv_t[again] = rows_2, np.matmul(inv_2, inv_t[again])
+        singular[again] |= replaced
     return rows, inv_t, singular
 
 

@@ -296,11 +296,15 @@ def test_batched_column_permutation_and_rotation_keep_margin(seed):
     assert np.array_equal(before.form_closure[clear], after.form_closure[clear])
 
 
-@pytest.mark.parametrize('contacts, m, mu', [(4, 8, (0.0, 1.0)), (2, 8, (0.2, 1.0)),
-                                             (5, 3, (0.0, 0.0)), (3, 4, (0.0, 0.0))])
-def test_row_space_fast_path_matches_svd_including_rank_deficient(contacts, m, mu):
+@pytest.mark.parametrize('contacts, m, mu, squeeze', [
+    (4, 8, (0.0, 1.0), 1.0), (2, 8, (0.2, 1.0), 1.0),      # rank 6; rank 5 (line contact)
+    (5, 3, (0.0, 0.0), 1.0), (3, 4, (0.0, 0.0), 1.0),      # frictionless: duplicate columns
+    (4, 8, (0.2, 1.0), 1e-4), (4, 8, (0.2, 1.0), 1e-8),    # ill-conditioned: 2 passes; SVD
+])
+def test_row_space_fast_path_matches_svd_including_rank_deficient(contacts, m, mu, squeeze):
     rng = np.random.default_rng(14)
     W = random_grasps(rng, box_vertices(), 50, contacts, m, mu)
+    W[:, 5] *= squeeze
     rank, rows, _ = closure_batched._row_space(W, TOL)
     rank_svd, rows_svd, _ = closure_batched._row_space_svd(W, TOL)
     assert np.array_equal(rank, rank_svd)

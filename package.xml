@@ -8,13 +8,17 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-jsonschema</exec_depend>
-  <exec_depend>trimesh</exec_depend>
+  <exec_depend>python3-trimesh</exec_depend>
+  <exec_depend>python3-networkx</exec_depend>
+  <!-- manifold3d (trimesh's boolean engine, for uniting overlapping pieces) has no rosdep key:
+       pip install manifold3d (setup.py's install_requires lists it). -->
 
   <test_depend>python3-pytest</test_depend>
 

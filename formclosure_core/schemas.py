@@ -91,3 +91,7 @@ def parse_json(text):
         return json.loads(text, parse_constant=_reject)
     except json.JSONDecodeError as exc:
         raise InvalidDocument(f'not JSON: {exc}') from None
+    except RecursionError:
+        raise InvalidDocument('not JSON: nested too deeply') from None
+    except UnicodeDecodeError as exc:
+        raise InvalidDocument(f'not JSON: not UTF-8 text ({exc.reason})') from None

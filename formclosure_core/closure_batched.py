@@ -54,10 +54,10 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 LOGGER = logging.getLogger(__name__)
 
 # The batch is decided in chunks of this many elements. Larger chunks gain nothing per element
-# (the work is already vectorized) but make the working set of temporaries large enough that
-# glibc's allocator returns it to the system after every call and page-faults it back in on the
-# next (measured on 4 x 8 grasps, B = 2,000, one chunk: about 6,700 page faults and 25% more
-# time per call; chunks of 1024: none).
+# (the work is already vectorized) but need a larger working set of temporaries, which glibc's
+# allocator tends to return to the system after each call and page-fault back in on the next
+# (measured on 4 x 8 grasps, B = 2,000: one chunk, about 6,700 page faults and 25% more time
+# per call; chunks of 1024, from none to about 1,400 per call depending on the heap's history).
 BATCH_CHUNK = 1024
 
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank

@@ -431,12 +431,16 @@ def reduction_of(ctx):
     """
     Return the paper's Algorithm 1 on the problem's (constant) forces, computed once per context.
 
-    Columns of one contact with equal forces are merged (``groups`` = contact index), which
-    changes no hull (``reduction.reduce_forces``).
+    Columns of one contact with equal forces are merged (``groups`` = contact index) and the
+    points are pruned by contact faces (``edges_per_contact`` = m: the columns are pyramid edges
+    in ``wrench``'s order); neither changes the cone the points span for any lam
+    (``reduction.reduce_forces``).
     """
     if 'reduction' not in ctx.cache:
-        groups = np.repeat(np.arange(ctx.problem.n_contacts), ctx.problem.m)
-        ctx.cache['reduction'] = reduce_forces(ctx.wrenches.forces, ctx.tol, groups=groups)
+        m = ctx.problem.m
+        groups = np.repeat(np.arange(ctx.problem.n_contacts), m)
+        ctx.cache['reduction'] = reduce_forces(ctx.wrenches.forces, ctx.tol, groups=groups,
+                                               edges_per_contact=m)
     return ctx.cache['reduction']
 
 

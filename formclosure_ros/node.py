@@ -230,10 +230,6 @@ class GraspPlannerNode(Node):
         except FormClosureError as exc:
             self._answer(error_result('', exc.code, exc.message), received)
             return
-        except RecursionError:  # json's decoder on e.g. '[' * 100000
-            self._answer(error_result('', 'invalid_request', 'not JSON: nested too deeply'),
-                         received)
-            return
         if not self._worker.submit(_Request(document, received)):
             frame = document.get('frame_id') if isinstance(document, dict) else None
             message = (f'busy: {self._worker.max_queue} requests are already waiting '

@@ -14,7 +14,7 @@ not a dependency, and the meshes here are small. ``closest_point_reference`` use
 routine (one point at a time) and is the reference the fast path is tested against.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import numbers
 
@@ -109,6 +109,28 @@ class ObjectModel:
         """
         result = self.triangle_face[np.asarray(tri_index, dtype=np.int64)]
         return int(result) if np.ndim(result) == 0 else result
+
+    def with_center_of_mass(self, center):
+        """
+        Return this model with another centre of mass (object frame, mesh units).
+
+        L follows the same rule (the largest vertex distance from the centre of mass), and the
+        warning that the centre is only the surface centroid is dropped; the faces are kept.
+
+        Raises
+        ------
+        InvalidParameter
+            When ``center`` is not a finite 3-vector, or every vertex is at it.
+
+        """
+        com = _as_points(center)[0]
+        length = float(np.linalg.norm(np.asarray(self.mesh.vertices) - com, axis=1).max())
+        if not length > 0.0:
+            raise InvalidParameter('center_of_mass: every vertex is at the centre of mass')
+        com.setflags(write=False)
+        warnings = tuple(w for w in self.warnings if w != SURFACE_COM_WARNING)
+        return replace(self, center_of_mass=com, characteristic_length=length,
+                       warnings=warnings)
 
     def closest_point(self, points):
         """

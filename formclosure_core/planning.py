@@ -19,7 +19,7 @@ import numpy as np
 from formclosure_core import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.errors import UnknownFace
-from formclosure_core.object_model import load_object, SURFACE_COM_WARNING
+from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
 from formclosure_core.problem import Problem, unit_vector
 from formclosure_core.synthesis import solve
@@ -172,27 +172,9 @@ def _load(request, mesh_loader, tol, timings):
             return load_object(path, scale, tol=tol)
     obj = mesh_loader(request['mesh_path'], scale)
     if 'center_of_mass' in request:
-        obj = with_center_of_mass(obj, request['center_of_mass'])
+        obj = obj.with_center_of_mass(request['center_of_mass'])
     timings['load_s'] = time.perf_counter() - start
     return obj
-
-
-def with_center_of_mass(obj, center):
-    """
-    Return the object with another centre of mass (object frame, mesh units).
-
-    The mesh loader (a cache) knows nothing of the override, so it is applied here: the
-    characteristic length follows ``object_model``'s rule (the largest vertex distance from the
-    centre of mass) and the warning that the centre is only the surface centroid is dropped.
-    """
-    com = frozen_array(center, (3,), 'center_of_mass')
-    vertices = np.asarray(obj.mesh.vertices, dtype=float)
-    length = float(np.max(np.linalg.norm(vertices - com, axis=1)))
-    if not length > 0.0:
-        raise InvalidParameter('center_of_mass: every vertex is at the centre of mass')
-    warnings = tuple(w for w in obj.warnings if w != SURFACE_COM_WARNING)
-    return dataclasses.replace(obj, center_of_mass=com, characteristic_length=length,
-                               warnings=warnings)
 
 
 def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):

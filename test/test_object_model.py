@@ -212,3 +212,16 @@ def test_load_object_scale_scales_length_and_faces():
     np.testing.assert_allclose([f.area for f in model.faces],
                                [1e-6 * f.area for f in ref.faces], rtol=1e-12)
     assert TOL.coplanar_distance > 0  # the same relative tolerances apply at every scale
+
+
+def test_object_with_center_of_mass_override_recomputes_length_and_warnings():
+    obj = load_object(str(EXAMPLES / 'prism_open.stl'))
+    assert any('surface' in w for w in obj.warnings)
+    moved = obj.with_center_of_mass([0.0, 0.0, 0.5])
+    np.testing.assert_allclose(moved.center_of_mass, [0.0, 0.0, 0.5])
+    expected = np.linalg.norm(np.asarray(obj.mesh.vertices) - [0.0, 0.0, 0.5], axis=1).max()
+    assert moved.characteristic_length == pytest.approx(expected)
+    assert not any('centroid' in w for w in moved.warnings)
+    assert moved.faces is obj.faces
+    with pytest.raises(InvalidParameter):
+        obj.with_center_of_mass([np.nan, 0.0, 0.0])

@@ -87,14 +87,6 @@ CHOLESKY_PIVOT_FLOOR = 1e-14
 # ... and replaced by this, so the corresponding solution component becomes negligible.
 CHOLESKY_HUGE_PIVOT = 1e128
 
-# The certificate conditions of ``closure_lp.verify_certificate``, with the same constants (that
-# module keeps them inline): alpha may undershoot the margin by this many ``tol.zero`` ...
-CERT_ALPHA_SLACK_ZEROS = 1e3
-# ... sum(alpha) may miss 1 by this ...
-CERT_SUM_SLACK = 1e-6
-# ... and max|W alpha| / max(1, max|W|) may be at most this times the margin.
-CERT_RESIDUAL_PER_MARGIN = 1e-6
-
 
 @dataclass(frozen=True)
 class _IpmOutput:
@@ -539,12 +531,16 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
     alpha : (B, N) float
         Weights claimed to satisfy W alpha = 0, sum(alpha) = 1, alpha >= margin.
     margin : (B,) float
+    tol : Tolerances
+        ``closure_margin``, ``certificate_alpha_slack``, ``certificate_sum`` and
+        ``certificate_residual``: the fields ``closure_lp.verify_certificate`` reads.
 
     Returns
     -------
     (B,) bool
-        True where margin > ``tol.closure_margin``, min(alpha) >= margin - 1e3 ``tol.zero``,
-        |sum(alpha) - 1| <= 1e-6 and max|W alpha| / max(1, max|W|) <= 1e-6 margin.
+        True where margin > ``closure_margin``, min(alpha) >= margin -
+        ``certificate_alpha_slack``, |sum(alpha) - 1| <= ``certificate_sum`` and
+        max|W alpha| / max(1, max|W|) <= ``certificate_residual`` * margin.
 
     """
     if W.shape[0] == 0:
@@ -553,9 +549,9 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
     with np.errstate(invalid='ignore'):
         residual = np.max(np.abs(np.einsum('bdn,bn->bd', W, alpha)), axis=1) / scale
         return ((margin > tol.closure_margin)
-                & (np.min(alpha, axis=1) >= margin - CERT_ALPHA_SLACK_ZEROS * tol.zero)
-                & (np.abs(np.sum(alpha, axis=1) - 1.0) <= CERT_SUM_SLACK)
-                & (residual <= CERT_RESIDUAL_PER_MARGIN * margin))
+                & (np.min(alpha, axis=1) >= margin - tol.certificate_alpha_slack)
+                & (np.abs(np.sum(alpha, axis=1) - 1.0) <= tol.certificate_sum)
+                & (residual <= tol.certificate_residual * margin))
 
 
 def _take(mask, *arrays):

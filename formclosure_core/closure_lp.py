@@ -99,19 +99,33 @@ def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):
     """
     Re-check a closure certificate: alpha >= margin > 0, sum(alpha) = 1, W alpha = 0.
 
+    Parameters
+    ----------
+    W : (6, N) float
+        Wrench matrix (torque divided by L).
+    alpha : (N,) float
+        Weights claimed to satisfy the conditions (dimensionless).
+    margin : float
+        The LP margin t claimed for alpha.
+    tol : Tolerances
+        ``closure_margin``, ``certificate_alpha_slack``, ``certificate_sum`` and
+        ``certificate_residual`` (the same fields as ``closure_batched.verify_certificates``).
+
     Returns
     -------
     bool
-        True when every condition holds within ``tol`` (residual relative to the largest column).
+        True when margin > ``closure_margin``, min(alpha) >= margin - ``certificate_alpha_slack``,
+        |sum(alpha) - 1| <= ``certificate_sum`` and max|W alpha| / max(1, max|W|) <=
+        ``certificate_residual`` * margin.
 
     """
     W = np.asarray(W, dtype=float)
     scale = max(1.0, float(np.max(np.abs(W))))
     residual = np.max(np.abs(W @ alpha)) / scale
     return bool(margin > tol.closure_margin
-                and np.min(alpha) >= margin - 1e3 * tol.zero
-                and abs(np.sum(alpha) - 1.0) <= 1e-6
-                and residual <= 1e-6 * margin)
+                and np.min(alpha) >= margin - tol.certificate_alpha_slack
+                and abs(np.sum(alpha) - 1.0) <= tol.certificate_sum
+                and residual <= tol.certificate_residual * margin)
 
 
 def reference_closure(W, tol=DEFAULT_TOLERANCES):

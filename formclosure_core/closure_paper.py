@@ -9,7 +9,7 @@ Data forms: ``W`` (6, N) float wrench matrix (columns w = (f, (p - c) x f / L), 
    group E+ or E- that is empty means the forces do not positively span R^3.
 3. Q = M @ W[3:6].T and the test of ``inequality_systems.proposition3``: (14) and (15) in their
    non-strict form must both be inconsistent and the 2-D projection must positively span R^2,
-   with the documented margin ``tol.closure_margin`` relative to the point scale max|q_i|, so that
+   with the documented margin ``tol.paper_margin`` relative to the point scale max|q_i|, so that
    a grasp on the boundary of closure is never called form-closure.
 
 ``PaperVerdict.reason`` starts with a stable code word (``'ok'``, ``'rank_deficient'``,
@@ -70,7 +70,7 @@ def paper_closure_reduced(Q, tol=DEFAULT_TOLERANCES):
     Q : (K, 3) float
         Reduced points of a reduction with status ``'ok'``.
     tol : Tolerances
-        ``closure_margin`` and ``zero``.
+        ``paper_margin`` and ``zero``.
 
     Returns
     -------
@@ -91,7 +91,7 @@ def paper_closure(W, tol=DEFAULT_TOLERANCES, edges_per_contact=None):
     W : (6, N) float
         Wrench matrix, torque divided by L.
     tol : Tolerances
-        ``rank_relative``, ``zero``, ``closure_margin``.
+        ``rank_relative``, ``zero``, ``paper_margin``.
     edges_per_contact : int, optional
         m, when W comes from ``wrench.wrench_matrix`` (column i*m + j is edge j of contact i):
         enables the exact contact-face pruning of ``reduction.reduce_forces`` (fewer points for

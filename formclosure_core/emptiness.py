@@ -38,9 +38,10 @@ Certificates (the paper's Theorem 2)
 Theorem 2 is a Motzkin transposition theorem: {A z < b} is empty iff some y >= 0, y != 0 has
 y^T A = 0 and y^T b <= 0; {A z <= b} is empty iff some y >= 0 has y^T A = 0 and y^T b < 0. (The
 paper writes "alpha > 0"; the theorem needs only alpha >= 0, alpha != 0.) At the maximizer x* of
-f an empty system has such a y supported on at most three rows: active upper and lower lines whose slopes average to the same value (0 is a
-subgradient of f), or, at an end of [lo, hi], an upper and a lower line and the P0 row that makes
-that end. ``EmptinessResult.certificate`` returns it (sum 1); a nonempty result returns a witness z.
+f an empty system has such a y supported on at most three rows: active upper and lower lines
+whose slopes average to the same value (0 is a subgradient of f), or, at an end of [lo, hi], an
+upper and a lower line and the P0 row that makes that end. ``EmptinessResult.certificate``
+returns it (sum 1); a nonempty result returns a witness z.
 
 Tolerances
 ----------
@@ -48,7 +49,8 @@ Nonzero rows are scaled to unit norm first; rows with norm <= ``tol.zero`` times
 zero rows (0 < b_i or 0 <= b_i, checked by sign). ``|v . a_i| <= tol.zero`` puts a row in P0.
 A gap within ``eps = tol.zero * max|b_i|`` (unit rows) of zero counts as touching: a touching
 system is empty when strict and not empty when non-strict. Callers that need a margin (the closure
-test does) shift b themselves.
+test does) shift b themselves. ``certificate_holds`` accepts a certificate within
+``tol.emptiness_certificate`` times the size of the rows it uses.
 """
 
 from dataclasses import dataclass
@@ -62,9 +64,6 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 SMALL_SET = 4
 # Crossings probed per prune-and-search round (see ``_search_step``).
 PROBES = 16
-# Rounding in the certificate construction (divisions by |v . a_i| near tol.zero, sums of up to
-# three rows) can exceed tol.zero itself; certificates are accepted within this many tol.zero.
-CERTIFICATE_SLACK = 1e3
 
 
 @dataclass(frozen=True)
@@ -559,8 +558,17 @@ def certificate_holds(A, b, y, strict, tol=DEFAULT_TOLERANCES):
     """
     Check a Theorem 2 certificate: y >= 0, y != 0, y^T A = 0 and y^T b <= 0 (< 0 non-strict).
 
-    Residuals are judged relative to the size of the rows used, within ``CERTIFICATE_SLACK``
-    times ``tol.zero`` (rounding in the construction).
+    Parameters
+    ----------
+    A : (n, 2) float
+    b : (n,) float
+    y : (n,) float
+        The claimed certificate.
+    strict : bool
+        True for {A z < b}, False for {A z <= b}.
+    tol : Tolerances
+        ``emptiness_certificate``: residuals are judged relative to the size of the rows used,
+        sum_i y_i (|a_i| + |b_i|), within this factor (rounding in the construction).
 
     Returns
     -------
@@ -572,7 +580,7 @@ def certificate_holds(A, b, y, strict, tol=DEFAULT_TOLERANCES):
     if y.shape != b.shape or np.any(y < 0) or y.sum() <= 0:
         return False
     size = float(np.abs(y) @ (np.linalg.norm(A, axis=1) + np.abs(b)))
-    slack = CERTIFICATE_SLACK * tol.zero * max(size, np.finfo(float).tiny)
+    slack = tol.emptiness_certificate * max(size, np.finfo(float).tiny)
     if np.abs(y @ A).max() > slack:
         return False
     return bool(y @ b <= slack) if strict else bool(y @ b < 0.0)

@@ -38,11 +38,11 @@ The conservative margin
 -----------------------
 On the boundary of closure (origin on a facet of conv(Q)) a system is consistent with equality,
 and rounding can tip it either way. So the test is run with every inequality relaxed by
-``delta = tol.closure_margin * s``, where s = max_i |q_i| is the point scale: {A z <= d + delta}
+``delta = tol.paper_margin * s``, where s = max_i |q_i| is the point scale: {A z <= d + delta}
 and {A z <= -d + delta} must be empty and, for every z with max(|z1|, |z2|) = 1, some a_i . z
 must exceed delta. A c that almost separates (max_i c . q_i <= delta with c normalized so that
 max(|c1|, |c2|, |c3|) >= 1) is thus enough to deny closure: the verdict is "closure" only when
-the origin is inside conv(Q) with a depth of at least about ``tol.closure_margin`` times the
+the origin is inside conv(Q) with a depth of at least about ``tol.paper_margin`` times the
 point scale. A grasp that is not form-closure is never called form-closure.
 
 The lifted form for Method 2 (the paper's y and C y <= k)
@@ -68,10 +68,6 @@ import numpy as np
 from formclosure_core.emptiness import is_empty
 from formclosure_core.reduction import FORCE_DIM
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-
-# A reduced point's force residual |F alpha| is rounding only (about 1e-16 per column); a larger
-# residual means the reduction was made for other forces than those of W0.
-FORCE_RESIDUAL = 1e-9
 
 REASON_OK = 'ok'
 REASON_DEGENERATE = 'degenerate_points'
@@ -174,7 +170,7 @@ def proposition3(Q, tol=DEFAULT_TOLERANCES):
     Q : (K, 3) float
         Reduced points.
     tol : Tolerances
-        ``closure_margin`` (relative margin, see the module docstring) and ``zero``.
+        ``paper_margin`` (relative margin, see the module docstring) and ``zero``.
 
     Returns
     -------
@@ -191,7 +187,7 @@ def proposition3(Q, tol=DEFAULT_TOLERANCES):
     scale = point_scale(Q)
     if scale <= tol.zero:
         return Proposition3(False, REASON_DEGENERATE)
-    delta = tol.closure_margin * scale
+    delta = tol.paper_margin * scale
     if not projection_spans(A, delta):
         return Proposition3(False, REASON_PROJECTION)
     if not is_empty(A, d + delta, strict=False, tol=tol):
@@ -222,7 +218,7 @@ def lifted_state(lam, z):
     return np.concatenate([lam, z, lam * z[0], lam * z[1]])
 
 
-def lifted_systems(reduction, W0, dW):
+def lifted_systems(reduction, W0, dW, tol=DEFAULT_TOLERANCES):
     """
     Return the constant matrices of the lifted systems C y <= k (the paper's Method 2 form).
 
@@ -235,6 +231,8 @@ def lifted_systems(reduction, W0, dW):
     dW : (P, 6, N) float
         dW[k] = dW / dlambda_k (per mesh unit of lambda_k); only the torque rows may be nonzero
         (forces do not depend on lambda). With the paper's lambda, P = 2n.
+    tol : Tolerances
+        ``force_residual``: how far the reduced points' forces M F^T may be from zero.
 
     Returns
     -------
@@ -259,7 +257,7 @@ def lifted_systems(reduction, W0, dW):
     if np.any(dW[:, :FORCE_DIM] != 0.0):
         raise ValueError('dW must have zero force rows: forces do not depend on lambda')
     M = reduction.combination
-    if M.shape[0] and np.abs(M @ W0[:FORCE_DIM].T).max() > FORCE_RESIDUAL:
+    if M.shape[0] and np.abs(M @ W0[:FORCE_DIM].T).max() > tol.force_residual:
         raise ValueError('the reduction does not belong to the forces of W0')
     q0 = M @ W0[FORCE_DIM:].T                                   # (K, 3)
     qk = np.einsum('kn,pcn->pkc', M, dW[:, FORCE_DIM:])         # (P, K, 3)

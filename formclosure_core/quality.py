@@ -53,7 +53,7 @@ def _facet_distances(W):
     return -hull.equations[:, -1]
 
 
-def epsilon_quality(W, tol=DEFAULT_TOLERANCES):
+def epsilon_quality(W, tol=None):
     """
     Return the Ferrari-Canny L1 epsilon quality of a grasp.
 
@@ -66,9 +66,9 @@ def epsilon_quality(W, tol=DEFAULT_TOLERANCES):
     ----------
     W : (6, N) float
         Wrench matrix (dimensionless).
-    tol : Tolerances
-        Unused by the computation (Qhull applies its own precision); accepted so that every
-        quality function has the same signature.
+    tol : Tolerances, optional
+        Deprecated and ignored: the computation has no tolerance of its own (Qhull applies its
+        own precision). Accepted only so that existing callers keep working; call with W alone.
 
     Returns
     -------
@@ -89,6 +89,7 @@ def epsilon_quality(W, tol=DEFAULT_TOLERANCES):
     1.0
 
     """
+    del tol  # Deprecated, ignored; to be removed once no caller passes it.
     distances = _facet_distances(_check_wrenches(W))
     if distances is None:
         return 0.0
@@ -100,7 +101,7 @@ def hull_closure(W, tol=DEFAULT_TOLERANCES):
     Decide form-closure by the convex hull of the primitive wrenches.
 
     Form-closure iff the origin is strictly inside the hull: every facet plane lies farther than
-    ``tol.closure_margin`` from the origin on its outer side (every Qhull offset < -margin). The
+    ``tol.hull_margin`` from the origin on its outer side (every Qhull offset < -margin). The
     per-grasp baseline for the batched and LP tests.
 
     Parameters
@@ -108,7 +109,7 @@ def hull_closure(W, tol=DEFAULT_TOLERANCES):
     W : (6, N) float
         Wrench matrix (dimensionless).
     tol : Tolerances
-        ``closure_margin``, used here as a distance in wrench space.
+        ``hull_margin``, a distance in wrench space.
 
     Returns
     -------
@@ -123,7 +124,7 @@ def hull_closure(W, tol=DEFAULT_TOLERANCES):
 
     """
     distances = _facet_distances(_check_wrenches(W))
-    return bool(distances is not None and np.all(distances > tol.closure_margin))
+    return bool(distances is not None and np.all(distances > tol.hull_margin))
 
 
 def centroid_index(positions, center):

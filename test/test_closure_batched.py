@@ -1,5 +1,6 @@
 """Specification of the batched form-closure test: same verdict and margin as the reference LP."""
 
+import dataclasses
 import doctest
 
 from hypothesis import given, settings, strategies as st
@@ -354,11 +355,16 @@ def test_verify_certificates_matches_plain_check():
     alpha = np.stack([verdicts[i].alpha for i in closure])
     margin = np.array([verdicts[i].margin for i in closure])
     cases = [(alpha, margin), (alpha + 1e-3, margin), (alpha, np.full_like(margin, 1e-9)),
-             (alpha[::-1], margin)]
-    for a, t in cases:
-        fast = verify_certificates(W[closure], a, t, TOL)
-        plain = [verify_certificate(w, ai, ti, TOL) for w, ai, ti in zip(W[closure], a, t)]
-        assert fast.tolist() == plain
+             (alpha[::-1], margin), (alpha * (1.0 + 5e-7), margin), (alpha, margin + 5e-10)]
+    # Both checks read the same Tolerances fields: tightening any one changes both alike.
+    variants = [TOL] + [dataclasses.replace(TOL, **{field: value}) for field, value in (
+        ('certificate_alpha_slack', 1e-10), ('certificate_sum', 1e-7),
+        ('certificate_residual', 1e-16), ('closure_margin', 0.02))]
+    for tol in variants:
+        for a, t in cases:
+            fast = verify_certificates(W[closure], a, t, tol)
+            plain = [verify_certificate(w, ai, ti, tol) for w, ai, ti in zip(W[closure], a, t)]
+            assert fast.tolist() == plain
     assert verify_certificates(W[closure], alpha, margin, TOL).all()
 
 

@@ -1,8 +1,10 @@
 """Specification of the reference form-closure test (HiGHS LP margin, rank 6, certificate)."""
 
+import dataclasses
+
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
@@ -56,7 +58,8 @@ def test_reference_three_frictional_contacts_on_cube_closure():
 
 
 def test_reference_four_frictional_contacts_on_cube_closure():
-    # the paper's Example 1, Case I, read with the cube [0, 4]^3 moved to [-1, 1]^3 (see test_synthesis)
+    # the paper's Example 1, Case I, read with the cube [0, 4]^3 moved to [-1, 1]^3
+    # (see test_synthesis)
     W = cube_grasp([[0.0, 0.2, 1.0], [0.3, 1.0, 0.0], [0.0, -0.3, -1.0], [0.0, -1.0, 0.0]],
                    [4, 2, 5, 3], 0.3, 8)
     verdict = reference_closure(W)
@@ -109,6 +112,21 @@ def test_reference_closure_certificate_verified():
     assert wrench_rank(W) == 6
     assert verify_certificate(W, alpha, verdict.margin)
     assert not verify_certificate(W, alpha + 0.1, verdict.margin)  # W alpha != 0 now
+
+
+@pytest.mark.parametrize('field, value, change', [
+    # W = [I, -1]: alpha = 1/7 each is the exact certificate of margin 1/7 (analytic).
+    ('certificate_alpha_slack', 1e-10, lambda a, t: (a, t + 5e-10)),   # margin over-claimed
+    ('certificate_sum', 1e-7, lambda a, t: (a * (1.0 + 5e-7), t)),      # sum(alpha) = 1 + 5e-7
+    ('certificate_residual', 1e-8, lambda a, t: (a + 1e-8 * np.eye(7)[0], t)),  # |W a| = 1e-8
+])
+def test_verify_certificate_each_condition_reads_its_tolerance_field(field, value, change):
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])
+    alpha, margin = change(np.full(7, 1.0 / 7.0), 1.0 / 7.0)
+    assert verify_certificate(W, alpha, margin, TOL)
+    assert not verify_certificate(W, alpha, margin, dataclasses.replace(TOL, **{field: value}))
+    assert verify_certificate(W, alpha, margin, dataclasses.replace(TOL, closure_margin=0.1))
+    assert not verify_certificate(W, alpha, margin, dataclasses.replace(TOL, closure_margin=0.2))
 
 
 def test_reference_not_closure_has_separating_direction():

@@ -1,5 +1,6 @@
 """Tests of the paper's closure test: systems (14)/(15), Proposition 3, agreement with the LP."""
 
+import dataclasses
 import doctest
 
 from hypothesis import given, settings, strategies as st
@@ -198,11 +199,19 @@ def test_proposition3_strict_systems_miss_the_boundary():
                                            (0.0, False), (-1e-6, False)])
 def test_proposition3_margin_near_boundary(gap, expected):
     # Octahedron shifted up by 1 - gap: the origin is at depth gap / sqrt(3) below its lowest
-    # vertex region; within tol.closure_margin of the point scale it is not called closure.
+    # vertex region; within tol.paper_margin of the point scale it is not called closure.
     shifted = OCTAHEDRON + [0.0, 0.0, 1.0 - gap]
     assert proposition3(shifted).closure == expected
     assert proposition3(1e-6 * shifted).closure == expected        # scale invariant
     assert proposition3(1e6 * shifted).closure == expected
+
+
+def test_proposition3_margin_is_paper_margin_not_closure_margin():
+    # Depth about 1e-5 / sqrt(3) at point scale about 2: clear of 1e-7, inside 1e-4.
+    shifted = OCTAHEDRON + [0.0, 0.0, 1.0 - 1e-5]
+    assert proposition3(shifted, TOL).closure
+    assert not proposition3(shifted, dataclasses.replace(TOL, paper_margin=1e-4)).closure
+    assert proposition3(shifted, dataclasses.replace(TOL, closure_margin=1e-4)).closure
 
 
 def test_proposition3_matches_hull_facets_on_random_points():
@@ -294,6 +303,8 @@ def test_lifted_systems_reject_force_slopes_and_foreign_reduction():
     other[:3] = np.roll(other[:3], 1, axis=1)
     with pytest.raises(ValueError, match='reduction'):
         lifted_systems(red, other, np.zeros((2, 6, 7)))
+    loose = dataclasses.replace(TOL, force_residual=10.0)     # |M F^T| of unit forces is <= ~2
+    assert len(lifted_systems(red, other, np.zeros((2, 6, 7)), loose)) == 4
     with pytest.raises(ValueError, match='W0 must be'):
         lifted_systems(red, W0[:, :5], np.zeros((2, 6, 5)))
 

@@ -1,5 +1,7 @@
 """Tests of the 2-D emptiness check (paper section 3.4.2) and its Theorem 2 certificates."""
 
+import dataclasses
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -10,6 +12,9 @@ from formclosure_core.emptiness import (certificate_holds, check_emptiness,
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 TOL = DEFAULT_TOLERANCES
+# A witness of a non-strict system may miss a row by rounding: this many TOL.zero per unit of
+# the system's scale (the touching tolerance of ``emptiness`` with room for the arithmetic).
+WITNESS_SLACK = 1e3
 # HiGHS decides feasibility to about 1e-7; systems whose best slack is closer to zero than this
 # are left to the exact (integer) tests below.
 LP_CLEAR = 1e-6
@@ -34,7 +39,7 @@ def assert_consistent(A, b, strict, result):
         z = result.witness
         scale = 1.0 + np.abs(b).max(initial=0.0) + np.abs(z).max() * np.abs(A).max(initial=0.0)
         residual = (A @ z - b).max(initial=-1.0)
-        assert residual <= (0.0 if strict else 1e3 * TOL.zero * scale), residual
+        assert residual <= (0.0 if strict else WITNESS_SLACK * TOL.zero * scale), residual
 
 
 def random_system(rng, kind, n):
@@ -219,6 +224,15 @@ def test_certificate_holds_rejects_bad_certificates():
     y = check_emptiness(A, touching, strict=True).certificate
     assert certificate_holds(A, touching, y, strict=True)
     assert not certificate_holds(A, touching, y, strict=False)
+
+
+def test_certificate_holds_residual_judged_by_emptiness_certificate():
+    A = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    b = np.array([1.0, -2.0])                 # x <= 1 and x >= 2: empty, y = (1, 1) / 2
+    y = np.array([0.5 + 1e-11, 0.5])          # y^T A = (1e-11, 0); rows' size 2.5
+    assert certificate_holds(A, b, y, strict=True, tol=DEFAULT_TOLERANCES)
+    tight = dataclasses.replace(DEFAULT_TOLERANCES, emptiness_certificate=1e-12)
+    assert not certificate_holds(A, b, y, strict=True, tol=tight)
 
 
 def test_max_gap_plain_tent_and_unbounded():

@@ -1,5 +1,6 @@
 """Specification of the quality measures: Ferrari-Canny epsilon, hull closure, the paper's u."""
 
+import dataclasses
 import doctest
 
 from hypothesis import given, settings, strategies as st
@@ -44,7 +45,7 @@ def box_grasps(rng, count, contacts, m, mu_range):
 def test_epsilon_cross_polytope_is_one_over_sqrt6():
     # conv{+-e_i} in R^6: facets sum_i s_i x_i = 1 (s in {-1, 1}^6), at distance 1 / |s| = 1/sqrt6.
     W = np.hstack([np.eye(6), -np.eye(6)])
-    assert epsilon_quality(W, TOL) == pytest.approx(1.0 / np.sqrt(6.0), abs=ANALYTIC)
+    assert epsilon_quality(W) == pytest.approx(1.0 / np.sqrt(6.0), abs=ANALYTIC)
 
 
 def test_epsilon_simplex_is_one_over_sqrt41():
@@ -52,12 +53,12 @@ def test_epsilon_simplex_is_one_over_sqrt41():
     # and a_j = -6 (from a.(-1) = 1), at distance 1/sqrt(5 + 36); the facet opposite -1,
     # sum x = 1, is farther (1/sqrt6).
     W = np.hstack([np.eye(6), -np.ones((6, 1))])
-    assert epsilon_quality(W, TOL) == pytest.approx(1.0 / np.sqrt(41.0), abs=ANALYTIC)
+    assert epsilon_quality(W) == pytest.approx(1.0 / np.sqrt(41.0), abs=ANALYTIC)
 
 
 def test_epsilon_positive_scaling_scales_epsilon():
     W = np.hstack([np.eye(6), -np.eye(6)])
-    assert epsilon_quality(2.5 * W, TOL) == pytest.approx(2.5 / np.sqrt(6.0), abs=ANALYTIC)
+    assert epsilon_quality(2.5 * W) == pytest.approx(2.5 / np.sqrt(6.0), abs=ANALYTIC)
 
 
 @settings(max_examples=20, deadline=None)
@@ -67,9 +68,23 @@ def test_epsilon_column_permutation_and_rotation_invariant(seed):
     W = box_grasps(rng, 1, 4, 4, (0.3, 1.0))[0]
     spin = np.kron(np.eye(2), Rotation.random(random_state=rng).as_matrix())
     moved = (spin @ W)[:, rng.permutation(W.shape[1])]
-    assert epsilon_quality(moved, TOL) == pytest.approx(epsilon_quality(W, TOL), abs=INVARIANCE)
-    assert epsilon_quality(W[:, ::-1], TOL) == pytest.approx(epsilon_quality(W, TOL),
-                                                              abs=INVARIANCE)
+    assert epsilon_quality(moved) == pytest.approx(epsilon_quality(W), abs=INVARIANCE)
+    assert epsilon_quality(W[:, ::-1]) == pytest.approx(epsilon_quality(W), abs=INVARIANCE)
+
+
+def test_epsilon_deprecated_tol_argument_accepted_and_ignored():
+    W = np.hstack([np.eye(6), -np.eye(6)])
+    strict = dataclasses.replace(TOL, zero=0.5, hull_margin=0.5, closure_margin=0.5)
+    assert epsilon_quality(W, TOL) == epsilon_quality(W)
+    assert epsilon_quality(W, strict) == epsilon_quality(W)
+
+
+def test_hull_closure_margin_is_hull_margin_not_closure_margin():
+    # The cross-polytope's facets are at 1/sqrt6 ~ 0.408 from the origin (analytic, see above).
+    W = np.hstack([np.eye(6), -np.eye(6)])
+    assert hull_closure(W, dataclasses.replace(TOL, hull_margin=0.4))
+    assert not hull_closure(W, dataclasses.replace(TOL, hull_margin=0.41))
+    assert hull_closure(W, dataclasses.replace(TOL, closure_margin=0.41))
 
 
 def test_epsilon_and_hull_closure_agree_with_reference_outside_band():
@@ -82,7 +97,7 @@ def test_epsilon_and_hull_closure_agree_with_reference_outside_band():
         if abs(verdict.margin) <= TOL.agreement_band:
             continue
         counts['closure' if verdict.form_closure else 'not'] += 1
-        assert (epsilon_quality(w, TOL) > 0.0) == verdict.form_closure
+        assert (epsilon_quality(w) > 0.0) == verdict.form_closure
         assert hull_closure(w, TOL) == verdict.form_closure
     assert min(counts.values()) >= 50
 
@@ -96,27 +111,27 @@ def test_epsilon_and_hull_closure_agree_with_reference_outside_band():
     np.hstack([np.eye(6), np.eye(6)]),                      # origin outside (all coords >= 0)
 ])
 def test_epsilon_degenerate_or_open_grasps_zero_without_raising(W):
-    assert epsilon_quality(W, TOL) == 0.0
+    assert epsilon_quality(W) == 0.0
     assert hull_closure(W, TOL) is False
 
 
 def test_epsilon_frictionless_few_contacts_zero():
     rng = np.random.default_rng(8)
     for W in box_grasps(rng, 20, 6, 4, (0.0, 0.0)):   # mu = 0: 4 equal edges per contact
-        assert epsilon_quality(W, TOL) == 0.0
+        assert epsilon_quality(W) == 0.0
         assert not hull_closure(W, TOL)
 
 
 def test_epsilon_origin_on_a_facet_zero_and_hull_not_closure():
     W = np.hstack([np.eye(6)[:, :5], -np.eye(6)[:, :5], np.eye(6)[:, 5:]])
-    assert epsilon_quality(W, TOL) == pytest.approx(0.0, abs=ANALYTIC)
+    assert epsilon_quality(W) == pytest.approx(0.0, abs=ANALYTIC)
     assert not hull_closure(W, TOL)
 
 
 @pytest.mark.parametrize('bad', [np.zeros((3, 8)), np.zeros((6,)), np.full((6, 8), np.nan)])
 def test_epsilon_malformed_input_raises_value_error(bad):
     with pytest.raises(ValueError, match='finite'):
-        epsilon_quality(bad, TOL)
+        epsilon_quality(bad)
     with pytest.raises(ValueError, match='finite'):
         hull_closure(bad, TOL)
 
@@ -125,7 +140,7 @@ def test_epsilon_input_not_modified():
     W = np.hstack([np.eye(6), -np.eye(6)])
     copy = W.copy()
     W.setflags(write=False)
-    epsilon_quality(W, TOL)
+    epsilon_quality(W)
     hull_closure(W, TOL)
     assert np.array_equal(W, copy)
 

@@ -127,10 +127,15 @@ def merged_request(document, defaults=None):
         When ``defaults`` names a field outside ``DEFAULT_FIELDS``.
 
     """
-    schemas.validate(document, 'grasp_request')
     extra = sorted(set(defaults or {}) - set(DEFAULT_FIELDS))
+    if extra or not isinstance(document, dict):
+        schemas.validate(document, 'grasp_request')  # a bad document is reported first
     if extra:
         raise InvalidParameter(f'defaults may only set {DEFAULT_FIELDS}, got {extra}')
+    # One validation of the merged request covers the document too: the schema checks each
+    # top-level property on its own, and the merge only adds properties the document lacks, none
+    # of them required (test_planning checks both), so the merged request is valid iff the
+    # document and the defaults it takes are.
     request = {**BUILTIN_DEFAULTS, **(defaults or {}), **document}
     schemas.validate(request, 'grasp_request')
     check_parameters(request)
@@ -193,8 +198,10 @@ def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
 
     """
     check_parameters(request)
-    fixed = tuple(fixed_contact(obj, entry, i, tol)
-                  for i, entry in enumerate(request.get('fixed_contacts', [])))
+    entries = request.get('fixed_contacts', [])
+    nearest = _nearest_faces(obj, entries)
+    fixed = tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
+                  for i, entry in enumerate(entries))
     return Problem(obj=obj, fixed_contacts=fixed, free_faces=free_faces(obj, request, tol),
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
@@ -221,13 +228,36 @@ def _check_index(obj, index, what):
                           f'{len(obj.faces)} planar faces, 0..{len(obj.faces) - 1})')
 
 
-def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES):
+def _nearest_faces(obj, entries):
+    """
+    Return ``{i: (face index, distance)}`` of the entries without a face, in one query.
+
+    One ``ObjectModel.closest_point`` call for every such entry whose position is a finite
+    3-vector (the others are left to ``fixed_contact``, which reports them in request order).
+    """
+    wanted, points = [], []
+    for i, entry in enumerate(entries):
+        try:
+            position = np.asarray(entry['position'], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            continue
+        if 'face' not in entry and position.shape == (3,) and np.all(np.isfinite(position)):
+            wanted.append(i)
+            points.append(position)
+    if not wanted:
+        return {}
+    _, distances, indices = obj.closest_point(np.array(points))
+    return {i: (int(f), float(d)) for i, f, d in zip(wanted, indices, distances)}
+
+
+def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
     """
     Return the ``Contact`` of a ``fixed_contacts`` entry.
 
     The face is the given one, or the one nearest to the position; the position must lie within
     ``tol.on_surface_distance * L`` of that face. The normal is the given outward one (checked
-    unit) or the face's; the first tangent is the face's lambda1 axis.
+    unit) or the face's; the first tangent is the face's lambda1 axis. ``nearest`` is the
+    (face index, distance) of the position when already known (``_nearest_faces``).
     """
     position = frozen_array(entry['position'], (3,), f'fixed_contacts[{i}] position')
     limit = tol.on_surface_distance * obj.characteristic_length
@@ -236,8 +266,10 @@ def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES):
         face = obj.faces[int(entry['face'])]
         distance = float(np.linalg.norm(face.point(face.clip(face.lam(position))) - position))
     else:
-        _, distances, indices = obj.closest_point(position[None, :])
-        face, distance = obj.faces[int(indices[0])], float(distances[0])
+        if nearest is None:
+            _, distances, indices = obj.closest_point(position[None, :])
+            nearest = int(indices[0]), float(distances[0])
+        face, distance = obj.faces[nearest[0]], nearest[1]
     if distance > limit:
         raise ContactOffSurface(
             f'fixed_contacts[{i}] at {position.tolist()} is {distance:.6g} from '

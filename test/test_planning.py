@@ -8,9 +8,12 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from formclosure_core.errors import MeshTooLarge, PathNotAllowed
+from formclosure_core import schemas
+from formclosure_core.errors import InvalidDocument, MeshTooLarge, PathNotAllowed
 from formclosure_core.object_model import load_object
-from formclosure_core.planning import error_result, plan, plan_text
+from formclosure_core.planning import BUILTIN_DEFAULTS, DEFAULT_FIELDS, error_result
+from formclosure_core.planning import fixed_contact, merged_request, plan, plan_text
+from formclosure_core.planning import problem_from_request
 from formclosure_core.schemas import load_schema, validate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,6 +104,65 @@ def test_plan_uses_given_mesh_loader_and_center_override():
     result = plan(cube_request(center_of_mass=[0.1, 0.0, 0.0]), mesh_loader=loader)
     assert calls == [('examples/cube.obj', 2.0)]
     assert result['center_of_mass'] == [0.1, 0.0, 0.0]
+
+
+def test_merged_request_schema_shape_makes_one_validation_enough():
+    # merged_request validates only the merged request; that covers the document because the
+    # schema checks each top-level property on its own and no default field is required
+    schema = load_schema('grasp_request')
+    assert not set(DEFAULT_FIELDS) & set(schema['required'])
+    assert set(BUILTIN_DEFAULTS) == set(DEFAULT_FIELDS) <= set(schema['properties'])
+    combining = {'if', 'then', 'else', 'allOf', 'anyOf', 'oneOf', 'not', 'dependentRequired',
+                 'dependentSchemas', 'dependencies', 'patternProperties', 'propertyNames',
+                 'minProperties', 'maxProperties', 'unevaluatedProperties'}
+    assert not combining & set(schema)
+
+
+def test_merged_request_valid_document_validated_once(monkeypatch):
+    calls = []
+    original = schemas.validate
+
+    def counting(document, name):
+        calls.append(name)
+        return original(document, name)
+    monkeypatch.setattr(schemas, 'validate', counting)
+    request = merged_request(cube_request(), {'method': 'search'})
+    assert calls == ['grasp_request']
+    assert request['method'] == 'default' and request['objective'] == 'com_projection'
+
+
+@pytest.mark.parametrize('document, defaults, error', [
+    (cube_request(cone_edges='eight'), None, InvalidDocument),
+    (cube_request(cone_edges='eight'), {'mesh_path': 'x'}, InvalidDocument),
+    ([1, 2], None, InvalidDocument),
+    ({k: v for k, v in cube_request().items() if k != 'friction_coefficient'},
+     {'friction_coefficient': 'high'}, InvalidDocument),
+    (cube_request(), {'mesh_path': 'x'}, ValueError),
+])
+def test_merged_request_bad_document_reported_before_bad_defaults(document, defaults, error):
+    with pytest.raises(error) as caught:
+        merged_request(document, defaults)
+    if error is InvalidDocument:
+        assert 'grasp_request' in str(caught.value)
+    else:
+        assert 'defaults may only set' in str(caught.value)
+
+
+def test_problem_fixed_contacts_one_nearest_query_same_as_one_by_one():
+    obj = load_object(ROOT / 'examples' / 'cube.obj', 2.0)
+    top = obj.select_face({'normal': [0.0, 1.0, 0.0], 'point': [0.0, 2.0, 0.0]}).index
+    request = merged_request(cube_request(fixed_contacts=[
+        {'position': [2.0, 1.5, 1.5]}, {'position': [0.2, 2.0, -1.5], 'face': top},
+        {'position': [-0.5, -0.5, 2.0], 'normal': [0.0, 0.0, 1.0]},
+        {'position': [2.0, 2.0, 2.0]}]))
+    problem = problem_from_request(request, obj)
+    for i, (entry, contact) in enumerate(zip(request['fixed_contacts'], problem.fixed_contacts)):
+        alone = fixed_contact(obj, entry, i)
+        assert contact.face == alone.face
+        for a, b in ((contact.position, alone.position), (contact.lam, alone.lam),
+                     (contact.inward_normal, alone.inward_normal),
+                     (contact.first_tangent, alone.first_tangent)):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_plan_error_document_is_a_valid_result():

@@ -321,7 +321,10 @@ class SearchContext:
     rng : numpy.random.Generator
         Seeded by ``options['seed']`` (default 0).
     cache : dict
-        Reference verdicts by lam (filled by ``reference``), and the infeasibility proof.
+        Reference verdicts and the wrench matrices they were decided on, by lam (filled by
+        ``reference``), the reduction and the infeasibility proof.
+    clock : dict
+        Seconds spent so far in reference tests (``'reference_s'``), for ``Result.timings``.
 
     """
 
@@ -334,6 +337,7 @@ class SearchContext:
     deadline: float
     rng: np.random.Generator
     cache: dict = field(default_factory=dict)
+    clock: dict = field(default_factory=lambda: {'reference_s': 0.0})
 
     def expired(self):
         """Return whether the time budget is spent."""
@@ -353,8 +357,24 @@ class SearchContext:
         lam = np.asarray(lam, dtype=float)
         key = ('reference', lam.tobytes())
         if key not in self.cache:
-            W = grasp_wrenches(self.problem, self.fingers, lam)
+            start = time.perf_counter()
+            W = self.rebuilt_wrenches(lam)
             self.cache[key] = reference_closure(W, self.tol)
+            self.clock['reference_s'] += time.perf_counter() - start
+        return self.cache[key]
+
+    def rebuilt_wrenches(self, lam):
+        """
+        Return W at ``lam (2k,)`` rebuilt from scratch (``grasp_wrenches``), once per lam.
+
+        The reference test and the quality of a confirmed answer then see the same matrix.
+        """
+        lam = np.asarray(lam, dtype=float)
+        key = ('wrenches', lam.tobytes())
+        if key not in self.cache:
+            W = grasp_wrenches(self.problem, self.fingers, lam)
+            W.setflags(write=False)
+            self.cache[key] = W
         return self.cache[key]
 
     @property
@@ -522,9 +542,14 @@ def free_contacts(fingers, lam):
 
 
 def quality_of(ctx, lam, verdict):
-    """Return the ``Quality`` of a confirmed placement."""
+    """
+    Return the ``Quality`` of a confirmed placement.
+
+    Epsilon (Qhull) is computed here and nowhere else, once per answer, on the W the reference
+    test confirmed (``SearchContext.rebuilt_wrenches``).
+    """
     problem = ctx.problem
-    W = grasp_wrenches(problem, ctx.fingers, lam)
+    W = ctx.rebuilt_wrenches(lam)
     positions, _, _ = fixed_arrays(problem)
     everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
@@ -548,7 +573,9 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         ``ok`` only when the reference LP test confirms the placement; ``infeasible`` only with a
         proof (see ``infeasibility``); otherwise ``no_solution`` with what was searched.
         ``timings``: ``solve_s`` (the method), ``verify_s`` (the reference confirmation),
-        ``quality_s`` (epsilon and u, with ``ok``), ``total_s``.
+        ``quality_s`` (epsilon and u, with ``ok``), ``total_s``, and ``reference_s``: the part
+        of ``solve_s + verify_s`` spent in reference LP tests (a method may run them itself,
+        e.g. on the u-optimal start).
 
     """
     run = method_function(problem.method)  # before the clock starts: a first import is slow
@@ -560,7 +587,8 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     verified = time.perf_counter()
     stats = SearchStats(problem.method, outcome.iterations, outcome.evaluations,
                         outcome.searched)
-    timings = {'solve_s': solved - start, 'verify_s': verified - solved}
+    timings = {'solve_s': solved - start, 'verify_s': verified - solved,
+               'reference_s': ctx.clock['reference_s']}
     if lam is not None:
         quality = quality_of(ctx, lam, verdict)
         timings['quality_s'] = time.perf_counter() - verified

@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from formclosure_core import quality, synthesis
 from formclosure_core.closure_lp import ClosureVerdict, reference_closure
 from formclosure_core.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Contact, Problem, Status
@@ -381,3 +382,58 @@ def test_ok_warnings_for_small_margin_and_edge_contact(cube4):
     assert on_edge == any('on an edge' in w for w in result.warnings)
     small = result.quality.lp_margin <= TOL.agreement_band
     assert small == any('closure boundary' in w for w in result.warnings)
+
+
+# ---------------------------------------------------------------------------------------------
+# work done once per answer
+
+
+@pytest.mark.parametrize('method', METHODS)
+@pytest.mark.parametrize('case', [1, 2])
+def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatch, method, case):
+    seen = []
+
+    def counting(W, tol=TOL):
+        seen.append(np.array(W))
+        return quality.epsilon_quality(W, tol)
+    monkeypatch.setattr(synthesis, 'epsilon_quality', counting)
+    problem = example1(cube4, case, method)
+    result = solve(problem)
+    recheck(problem, result)
+    assert len(seen) == 1
+    contacts = result.contacts
+    W = wrench_matrix([c.position for c in contacts], [c.inward_normal for c in contacts],
+                      problem.mu, problem.m, cube4.center_of_mass, cube4.characteristic_length,
+                      [c.first_tangent for c in contacts])
+    np.testing.assert_allclose(seen[0], W, atol=1e-14)
+    assert result.quality.epsilon == pytest.approx(quality.epsilon_quality(W), abs=1e-15)
+
+
+def test_solve_no_epsilon_without_an_answer(cube4, monkeypatch):
+    def forbidden(W, tol=TOL):
+        raise AssertionError('epsilon computed for a result that is not ok')
+    monkeypatch.setattr(synthesis, 'epsilon_quality', forbidden)
+    for method in METHODS:
+        result = solve(parallel_faces_problem(cube4, method, 0.0))
+        assert result.status is Status.INFEASIBLE
+
+
+def test_rebuilt_wrenches_built_once_read_only_equal_to_grasp_wrenches(cube4):
+    problem = example1(cube4, 2)
+    ctx = prepare(problem)
+    lam = np.array([1.0, 2.5])
+    first = ctx.rebuilt_wrenches(lam)
+    assert ctx.rebuilt_wrenches(lam.copy()) is first and not first.flags.writeable
+    np.testing.assert_array_equal(first, grasp_wrenches(problem, ctx.fingers, lam))
+    verdict = ctx.reference(lam)
+    assert ctx.rebuilt_wrenches(lam) is first
+    fresh = reference_closure(grasp_wrenches(problem, ctx.fingers, lam))
+    assert (verdict.form_closure, verdict.margin) == (fresh.form_closure, fresh.margin)
+
+
+@pytest.mark.parametrize('case', [1, 2])
+def test_solve_reference_time_is_part_of_search_and_confirmation(cube4, case):
+    result = solve(example1(cube4, case))
+    timings = result.timings
+    assert 0.0 < timings['reference_s'] <= timings['solve_s'] + timings['verify_s']
+    assert timings['quality_s'] > 0.0 and timings['total_s'] >= timings['quality_s']

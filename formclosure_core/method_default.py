@@ -11,8 +11,8 @@ about as much for 32 candidates as the reference LP for one. Stages:
 2. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
    edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
-   chunks of growing size, smallest u first. The first closure placement found has the smallest
-   u of the whole sample.
+   chunks (a small first one, then the rest), smallest u first. The first closure placement
+   found has the smallest u of the whole sample.
 3. When the sample holds none: ``synthesis.infeasibility`` looks for a proof; failing that, a
    margin-guided local search (the candidates with the largest LP margin, negative but
    informative, are perturbed at shrinking radii) runs until a closure placement turns up or the
@@ -33,8 +33,13 @@ DEFAULT_ROUNDS = 1
 # Candidate points keep this fraction of sqrt(face area) away from the face's edges, so that a
 # fingertip is not placed on an edge (where the face normal is undefined).
 INSET_FRACTION = 0.02
-# Chunk sizes of stage 2 (then doubling): a first small chunk keeps easy problems fast.
-FIRST_CHUNK = 128
+# Chunk sizes of stage 2. A batched call costs about 1.7 ms plus 0.023 ms per candidate (measured
+# with 4 contacts, 8 edges each), so the number of calls matters more than their size: a first
+# chunk of FIRST_CHUNK holds the first closure placement of about two thirds of the generated
+# problems whose start is not closure (benchmarks/synthesis_bench.py), and the rest of the sample
+# follows in chunks of LATER_CHUNK (one call for the default 256 samples).
+FIRST_CHUNK = 32
+LATER_CHUNK = 512
 # Points on the segment from the best placement to the start, per refinement round.
 SEGMENT_POINTS = 24
 # Gaussian perturbations per refinement round, and their first radius as a fraction of the
@@ -178,7 +183,9 @@ class _Tally:
 
 def first_closure(tally, pool):
     """
-    Test ``pool`` (sorted by u) in chunks of growing size; return the index of the first closure.
+    Test ``pool`` (sorted by u) in chunks; return the index of the first closure.
+
+    Chunks of ``FIRST_CHUNK``, then ``LATER_CHUNK`` candidates, the budget checked between them.
 
     The first chunk is tested whatever the budget says, so that a tight budget still searches.
 
@@ -198,7 +205,7 @@ def first_closure(tally, pool):
         hits = np.flatnonzero(verdict.form_closure)
         if hits.size:
             return begin + int(hits[0]), margins
-        begin, size = begin + size, 2 * size
+        begin, size = begin + size, LATER_CHUNK
     return None, margins
 
 

@@ -11,21 +11,29 @@ reference-LP confirmation and quality), by ``time.perf_counter``, after a warm-u
 
 Prints, for each method, the success rate, the median and 95th-percentile time, the median u,
 then the paper-like cases (its Example 1 Cases I and II, Example 2; see test/test_synthesis.py for
-how they were read), and last one machine-readable line:
-``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>``.
+how they were read) with their time split into search (the method without its reference tests),
+confirm (every reference LP test, ``timings['reference_s']``) and quality (epsilon and u), then
+the whole document path on ``examples/plan_cube.json`` (``planning.plan`` with a warm
+``MeshCache``: validation, problem, solve, result document), and last one machine-readable line:
+``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>
+paper_max_ms=<ms> plan_cube_ms=<ms>``.
 
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
-                                         [--methods default,search,potential]
+                                         [--methods default,search,potential] [--repeats 20]
 """
 
 import argparse
+import json
+import os
 from pathlib import Path
 import time
 
 import numpy as np
 
 from formclosure_core.closure_lp import reference_closure
+from formclosure_core.mesh_cache import MeshCache
 from formclosure_core.object_model import load_object
+from formclosure_core.planning import plan
 from formclosure_core.problem import Contact, Problem, Status
 from formclosure_core.synthesis import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -152,6 +160,44 @@ def _fixed(obj, position):
                    face.lam(position), face.axes[0])
 
 
+def time_paper_case(problem, repeats):
+    """
+    Return (result, median total ms, median [search, confirm, quality] ms) of ``solve``.
+
+    Search is the method and the confirmation without their reference LP tests, confirm is the
+    reference tests (``timings['reference_s']``, the start's test included), quality is
+    ``timings['quality_s']``.
+    """
+    solve(problem)
+    times, parts = [], []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = solve(problem)
+        times.append(time.perf_counter() - start)
+        t = result.timings
+        parts.append([t['solve_s'] + t['verify_s'] - t['reference_s'], t['reference_s'],
+                      t.get('quality_s', 0.0)])
+    return result, 1e3 * np.median(times), 1e3 * np.median(parts, axis=0)
+
+
+def time_plan_cube(repeats):
+    """Return (status, median ms) of ``planning.plan`` on ``examples/plan_cube.json``."""
+    document = json.loads((ROOT / 'examples' / 'plan_cube.json').read_text())
+    cache = MeshCache()
+    here = os.getcwd()
+    os.chdir(ROOT)  # the example's mesh path is relative to the repository root
+    try:
+        plan(document, mesh_loader=cache.load)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            answer = plan(document, mesh_loader=cache.load)
+            times.append(time.perf_counter() - start)
+    finally:
+        os.chdir(here)
+    return answer['status'], 1e3 * np.median(times)
+
+
 def _row(name, ok, times, u):
     median_u = f'{np.median(u):10.4f}' if len(u) else f'{"-":>10}'
     return (f'{name:<12} {ok.mean():8.3f} {1e3 * np.median(times):11.2f} '
@@ -165,6 +211,8 @@ def main(argv=None):
     parser.add_argument('--seed', type=int, default=7)
     parser.add_argument('--budget', type=float, default=1.0, help='time_budget_s per problem')
     parser.add_argument('--methods', default='default,search,potential')
+    parser.add_argument('--repeats', type=int, default=20,
+                        help='timed solves per paper-like case and plans of plan_cube.json')
     args = parser.parse_args(argv)
     problems = generate(args.problems, args.seed, args.budget)
     print(f'{len(problems)} problems with a witness over {len(MESHES)} meshes, seed {args.seed}, '
@@ -174,24 +222,23 @@ def main(argv=None):
     for method in args.methods.split(','):
         results[method] = run(problems, method)
         print(_row(method, *results[method]), flush=True)
-    print('paper-like cases (default method; ms per case, median of 20; search = method + '
-          'reference confirmation, quality = epsilon (Qhull) and u):')
+    print(f'paper-like cases (default method; ms per case, median of {args.repeats}; search = '
+          'method without reference tests, confirm = reference LP tests, quality = epsilon '
+          '(Qhull) and u):')
+    paper_ms = []
     for name, problem in paper_cases():
-        solve(problem)
-        times, parts = [], []
-        for _ in range(20):
-            start = time.perf_counter()
-            result = solve(problem)
-            times.append(time.perf_counter() - start)
-            parts.append([result.timings['solve_s'] + result.timings['verify_s'],
-                          result.timings.get('quality_s', 0.0)])
-        search, quality = 1e3 * np.median(parts, axis=0)
-        print(f'  {name:<16} {result.status.value:<12} {1e3 * np.median(times):8.2f} ms '
-              f'(search {search:.2f} ms, quality {quality:.2f} ms, '
+        result, total, (search, confirm, quality) = time_paper_case(problem, args.repeats)
+        paper_ms.append(total)
+        print(f'  {name:<16} {result.status.value:<12} {total:8.2f} ms '
+              f'(search {search:.2f}, confirm {confirm:.2f}, quality {quality:.2f} ms; '
               f'{result.search.closure_evaluations} placements tested)')
+    status, plan_ms = time_plan_cube(args.repeats)
+    print(f'plan() on examples/plan_cube.json (warm mesh cache, median of {args.repeats}): '
+          f'{status}, {plan_ms:.2f} ms = {1e3 / plan_ms:.0f} requests/s in-process')
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
-          f'default_p95_ms={1e3 * np.percentile(times, 95):.2f}')
+          f'default_p95_ms={1e3 * np.percentile(times, 95):.2f} '
+          f'paper_max_ms={max(paper_ms):.2f} plan_cube_ms={plan_ms:.2f}')
 
 
 if __name__ == '__main__':

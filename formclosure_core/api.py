@@ -173,8 +173,7 @@ def _contacts_on_mesh(document, positions, given, tol):
                 f'contact {i} at {positions[i].tolist()} is {dist:.6g} from the surface '
                 f'(tolerance {tol.on_surface_distance * length:.6g} mesh units)')
         face = obj.faces[int(face_i)]
-        normal = face.normal if normal is None else _unit(
-            _finite(normal, f'contact {i} normal'), f'contact {i} normal', tol)
+        normal = obj.contact_normal(positions[i], face_i, normal, f'contact {i}')
         contacts.append({'normal': np.asarray(normal, dtype=float), 'face': int(face_i),
                          'distance': float(dist), 'tangent': face.axes[0]})
     return contacts, np.asarray(obj.center_of_mass, dtype=float), length, list(obj.warnings)

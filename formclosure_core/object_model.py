@@ -19,6 +19,7 @@ import math
 import numbers
 
 import numpy as np
+from scipy.optimize import nnls
 import trimesh
 
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
@@ -131,6 +132,37 @@ class ObjectModel:
         warnings = tuple(w for w in self.warnings if w != SURFACE_COM_WARNING)
         return replace(self, center_of_mass=com, characteristic_length=length,
                        warnings=warnings)
+
+    def contact_normal(self, position, face_index, given=None, what='contact'):
+        """
+        Return the outward unit normal of a contact at ``position`` on face ``face_index``.
+
+        Without ``given`` it is the face's normal. A given normal (outward, unit within
+        ``tol.unit_normal``) must lie in the surface's outward normal cone at the position: a
+        nonnegative combination of the normals of the faces within ``tol.on_surface_distance * L``
+        (one face inside it, several on an edge or a vertex), within ``tol.face_selector_angle``.
+        A flipped or tangential normal would make the fingertip pull or slide, not push.
+
+        Raises
+        ------
+        InvalidParameter
+            When the given normal is not unit, or not an outward normal of the surface there.
+
+        """
+        face = self.faces[int(face_index)]
+        if given is None:
+            return face.normal
+        normal = _unit_vector(given, self.tol)
+        point = _as_points(position)[0]
+        limit = self.tol.on_surface_distance * self.characteristic_length
+        near = [f.normal for f in self.faces if face_distance(f, point) <= limit] or [face.normal]
+        _, residual = nnls(np.array(near).T, normal)
+        if residual > math.sin(self.tol.face_selector_angle):
+            raise InvalidParameter(
+                f'{what} normal {np.round(normal, 6).tolist()} is not an outward normal of the '
+                f'surface at {point.tolist()} (face {face.index} has outward normal '
+                f'{np.round(face.normal, 6).tolist()})')
+        return normal
 
     def closest_point(self, points):
         """

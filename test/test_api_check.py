@@ -97,3 +97,20 @@ def test_faces_cube_document_valid():
 
 def test_faces_missing_mesh_error():
     assert _error_code(formclosure_core.list_faces('missing.obj')) == 'mesh_not_found'
+
+
+@pytest.mark.parametrize('normal', [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+def test_check_normal_not_outward_at_contact_invalid_parameter(normal):
+    # contact inside face x = +1: only (1, 0, 0) is an outward normal there
+    document = _doc(contacts=[{'position': [1.0, 0.2, 0.3], 'normal': normal}])
+    result = formclosure_core.check(document)
+    assert _error_code(result) == 'invalid_parameter'
+    assert 'not an outward normal' in result['error']['message']
+
+
+def test_check_normal_on_edge_may_lie_between_faces():
+    s = np.sqrt(0.5)
+    document = _doc(contacts=[{'position': [1.0, 1.0, 0.3], 'normal': [s, s, 0.0]}])
+    result = formclosure_core.check(document)
+    schemas.validate(result, 'check_result')
+    np.testing.assert_allclose(result['contacts'][0]['inward_normal'], [-s, -s, 0.0])

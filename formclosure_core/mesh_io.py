@@ -115,11 +115,22 @@ def read_mesh(path, scale=1.0, max_faces=None):
                         f'{exc.name!r} for this file (is it a valid {suffix} file?)') from exc
     except Exception as exc:  # trimesh's parsers raise many types on bad bytes
         raise MeshError(f'cannot read mesh file {path!r}: {type(exc).__name__}: {exc}') from exc
-    vertices, faces = _scene_arrays(scene, path)
-    if max_faces is not None and len(faces) > max_faces:
-        raise MeshTooLarge(f'mesh {path!r} has {len(faces)} triangles, more than the '
+    triangles = _scene_triangle_count(scene)
+    if max_faces is not None and triangles > max_faces:  # before instances are multiplied out
+        raise MeshTooLarge(f'mesh {path!r} has {triangles} triangles, more than the '
                            f'allowed {max_faces}')
+    vertices, faces = _scene_arrays(scene, path)
     return vertices * scale, faces
+
+
+def _scene_triangle_count(scene):
+    """Return the number of triangles a scene expands to (every instance of every mesh)."""
+    count = 0
+    for node in scene.graph.nodes_geometry:
+        geometry = scene.geometry[scene.graph[node][1]]
+        if isinstance(geometry, trimesh.Trimesh):
+            count += len(geometry.faces)
+    return count
 
 
 def _check_scale(scale):

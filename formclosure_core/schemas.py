@@ -9,6 +9,7 @@ install mode: a source checkout or ``pip install -e`` (``msg_schemas/`` beside t
 
 import functools
 import json
+import math
 import os
 from pathlib import Path
 import sys
@@ -87,8 +88,13 @@ def parse_json(text):
     """
     def _reject(constant):
         raise InvalidDocument(f'not JSON: {constant} is not allowed')
+    def _finite_float(literal):
+        value = float(literal)
+        if not math.isfinite(value):
+            raise InvalidDocument(f'not JSON for formclosure: {literal} overflows a double')
+        return value
     try:
-        return json.loads(text, parse_constant=_reject)
+        return json.loads(text, parse_constant=_reject, parse_float=_finite_float)
     except json.JSONDecodeError as exc:
         raise InvalidDocument(f'not JSON: {exc}') from None
     except RecursionError:

@@ -10,7 +10,7 @@ import trimesh
 
 from formclosure_core import mesh_io
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
-from formclosure_core.mesh_io import load_mesh, merge_vertices, prepare_mesh
+from formclosure_core.mesh_io import load_mesh, merge_vertices, prepare_mesh, read_mesh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 
@@ -263,3 +263,19 @@ def test_merge_vertices_duplicated_shuffled_input_same_triangles(seed):
 def test_mesh_io_docstring_examples_pass():
     result = doctest.testmod(mesh_io)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_read_mesh_instanced_scene_counts_faces_before_expanding(tmp_path):
+    # one 12-triangle box used by 50 nodes: 600 triangles once multiplied out
+    scene = trimesh.Scene()
+    scene.add_geometry(trimesh.creation.box(), geom_name='box', node_name='n0')
+    for i in range(1, 50):
+        scene.graph.update(frame_to=f'n{i}', frame_from=scene.graph.base_frame, geometry='box',
+                           matrix=trimesh.transformations.translation_matrix([3.0 * i, 0, 0]))
+    assert len(scene.geometry) == 1 and len(scene.graph.nodes_geometry) == 50
+    path = tmp_path / 'instanced.glb'
+    scene.export(str(path))
+    with pytest.raises(MeshTooLarge, match='600 triangles'):
+        read_mesh(path, max_faces=599)
+    _, faces = read_mesh(path, max_faces=600)
+    assert len(faces) == 600

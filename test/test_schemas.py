@@ -26,6 +26,11 @@ def test_parse_json_rejects_non_json_with_invalid_document(text):
         schemas.parse_json(text)
 
 
+def test_parse_json_rejects_overflowing_number():
+    with pytest.raises(InvalidDocument, match='overflows'):
+        schemas.parse_json('{"options": {"radius_step": 1e400}}')
+
+
 def test_parse_json_plain_document_roundtrip():
     assert schemas.parse_json(json.dumps({'a': [1, 2.5]})) == {'a': [1, 2.5]}
 

@@ -29,13 +29,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import String
 
-# Same policies as the node's request subscription / result publisher (node.py).
+# Reliable, like the node's request subscription (which keeps all); one request at a time here.
 REQUEST_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE,
                          history=HistoryPolicy.KEEP_LAST, depth=10)
-# transient_local: a result published before our subscription matched still reaches us.
+# Volatile on purpose: the node's result publisher is transient_local, and its history could hold
+# an older result with the same request_id (a reused id). We send only after our subscription has
+# matched the publisher, so our own result is delivered live.
 RESULT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        durability=DurabilityPolicy.VOLATILE,
                         history=HistoryPolicy.KEEP_LAST, depth=1000)
 POLL_S = 0.05  # executor spin step while waiting
 
@@ -70,7 +72,7 @@ class GraspClient(Node):
     def matched(self):
         """Return True when the planner's subscription and result publisher are both seen."""
         return (self.request_pub.get_subscription_count() > 0
-                and self.count_publishers(self.result_sub.topic_name) > 0)
+                and self.result_sub.get_publisher_count() > 0)
 
     def send(self, document):
         """Publish a request document (dict)."""

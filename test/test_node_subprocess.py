@@ -64,6 +64,19 @@ def test_subprocess_client_gets_result_then_sigint_exits_zero(planners, ros_name
     assert planner.stop(signal.SIGINT) == (0, signal.SIGINT), planner.log()
 
 
+def test_subprocess_client_reused_request_id_gets_fresh_result(planners, ros_namespace,
+                                                                 tmp_path):
+    planner = planners(ros_namespace, params={'allowed_mesh_dirs': dirs_param(EXAMPLES)})
+    first = run_client(write_request(tmp_path / 'a.json', 'same-id', friction_coefficient=0.0,
+                                     free_faces=[0]), ros_namespace)
+    second = run_client(write_request(tmp_path / 'b.json', 'same-id', time_budget_s=4.0),
+                        ros_namespace)
+    assert first.returncode == 0 and second.returncode == 0, second.stderr + planner.log()
+    old, new = json.loads(first.stdout), json.loads(second.stdout)
+    assert old['request_id'] == new['request_id'] == 'same-id'
+    assert old['status'] != 'ok' and new['status'] == 'ok'  # not the first answer replayed
+
+
 def test_subprocess_module_entry_sigterm_exits_zero(planners, ros_namespace, tmp_path):
     planner = planners(ros_namespace, argv=[sys.executable, '-m', 'formclosure_ros'],
                        params={'allowed_mesh_dirs': dirs_param(tmp_path)})

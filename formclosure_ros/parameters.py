@@ -81,20 +81,19 @@ SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 
 def default_allowed_dirs():
     """
-    Return the default ``allowed_mesh_dirs``: ``'.'`` and the bundled examples folder if found.
+    Return the default ``allowed_mesh_dirs``: the bundled examples folder only.
 
-    The examples folder sits beside ``msg_schemas`` in every install mode (source tree,
-    ``share/formclosure_ros`` of a pip or colcon install).
+    Not the working directory: ``ros2 run`` is often started from ``$HOME`` or ``/``, which would
+    open the whole tree to reading. The examples folder sits beside ``msg_schemas`` in every
+    install mode (source tree, ``share/formclosure_ros`` of a pip or colcon install). Only a broken
+    install without it falls back to ``'.'`` (the parameter must name a folder).
     """
     from formclosure_core import schemas  # the core finds the share folder in every mode
-    dirs = ['.']
     try:
         examples = schemas.schema_dir().parent / 'examples'
-    except FileNotFoundError:  # a broken install: the working directory only
-        return dirs
-    if examples.is_dir():
-        dirs.append(str(examples))
-    return dirs
+    except FileNotFoundError:
+        return ['.']
+    return [str(examples)] if examples.is_dir() else ['.']
 
 
 def _check_kind(spec, value):

@@ -1,6 +1,7 @@
 """Tests of the node's parameter specifications and validators (no node, no rclpy.init)."""
 
 import math
+from pathlib import Path
 
 from formclosure_ros import parameters
 from formclosure_ros.parameters import (check_parameter, check_parameters, PlannerSettings,
@@ -31,9 +32,10 @@ def test_specs_defaults_valid():
             assert check_parameter(spec.name, spec.default) is None, spec.name
 
 
-def test_default_allowed_dirs_valid_and_include_cwd():
+def test_default_allowed_dirs_only_bundled_examples():
     dirs = parameters.default_allowed_dirs()
-    assert dirs[0] == '.'
+    assert len(dirs) == 1 and Path(dirs[0]).name == 'examples'
+    assert (Path(dirs[0]) / 'cube.obj').is_file()
     assert check_parameter('allowed_mesh_dirs', dirs) is None
 
 

@@ -58,6 +58,11 @@ SAMPLE_ROUNDS = 8
 OVERSAMPLE = 1.5
 MAX_BOX_RATIO = 1e4
 MIN_DRAW = 8
+# Unshifted Halton blocks kept between requests (a memory bound, not a tolerance): at most
+# HALTON_CACHE_BLOCKS blocks of at most HALTON_CACHE_POINTS points each (16 bytes a point).
+HALTON_CACHE_POINTS = 1 << 14
+HALTON_CACHE_BLOCKS = 256
+_HALTON_CACHE = {}
 
 
 def halton(count, rng, start=1):
@@ -82,6 +87,20 @@ def halton(count, rng, start=1):
     [[0.5, 0.3333333333333333], [0.25, 0.6666666666666666], [0.75, 0.1111111111111111]]
 
     """
+    return np.mod(_radical_inverse(count, start) + rng.random(2), 1.0)
+
+
+def _radical_inverse(count, start):
+    """
+    Return points ``start .. start + count - 1`` of the unshifted Halton sequence, (count, 2).
+
+    Blocks of at most ``HALTON_CACHE_POINTS`` points are kept (read-only) in ``_HALTON_CACHE``:
+    they depend on nothing but (count, start), and every request draws the same few.
+    """
+    key = (int(count), int(start))
+    points = _HALTON_CACHE.get(key)
+    if points is not None:
+        return points
     index = np.arange(start, start + count)
     points = np.zeros((count, 2))
     for axis, base in enumerate((2, 3)):
@@ -90,7 +109,10 @@ def halton(count, rng, start=1):
             scale /= base
             points[:, axis] += scale * (n % base)
             n //= base
-    return np.mod(points + rng.random(2), 1.0)
+    points.setflags(write=False)
+    if count <= HALTON_CACHE_POINTS and len(_HALTON_CACHE) < HALTON_CACHE_BLOCKS:
+        _HALTON_CACHE[key] = points
+    return points
 
 
 def face_samples(face, count, rng, inset_fraction=INSET_FRACTION):

@@ -271,7 +271,7 @@ def objective_reference(problem, fingers, lam):
     return float(com_projection_index(free, com_projections(center, fingers)))
 
 
-def start_point(objective, fingers, iterations=START_ITERATIONS):
+def start_point(objective, fingers, iterations=START_ITERATIONS, resolution=0.0):
     """
     Return the lam minimizing u with every finger in its face (the paper's Algorithm 2 step 1).
 
@@ -279,7 +279,18 @@ def start_point(objective, fingers, iterations=START_ITERATIONS):
     faces, then projected-gradient steps (step 1 / (2 |J|^2), clipping after each) where clipping
     broke optimality; the best iterate is returned. Exact for ``com_projection`` on convex faces
     (u separates into per-finger squared distances in the plane), where no step is taken; the
-    steps stop at the first one that does not lower u.
+    steps stop at the first one that lowers u by ``resolution`` or less.
+
+    Parameters
+    ----------
+    objective : Objective
+    fingers : FreeFingers
+    iterations : int
+        At most this many projected-gradient steps.
+    resolution : float
+        Mesh units squared, >= 0. ``prepare`` passes ``(tol.coplanar_distance * L)^2``: where u
+        tends to 0 the steps would otherwise go on lowering it geometrically below any geometric
+        meaning until ``iterations`` run out.
 
     Returns
     -------
@@ -298,7 +309,9 @@ def start_point(objective, fingers, iterations=START_ITERATIONS):
         value = float(objective.value(lam))
         if not value < best_u:
             break
-        best, best_u = lam, value
+        best, best_u, gain = lam, value, best_u - value
+        if gain <= resolution:
+            break
     return best
 
 
@@ -410,14 +423,19 @@ class MethodOutcome:
 
 
 def prepare(problem, tol=DEFAULT_TOLERANCES, start_time=None):
-    """Return the ``SearchContext`` of a problem (deadline from ``start_time`` + budget)."""
+    """
+    Return the ``SearchContext`` of a problem (deadline from ``start_time`` + budget).
+
+    The start is ``start_point`` with the resolution ``(tol.coplanar_distance * L)^2``.
+    """
     start_time = time.perf_counter() if start_time is None else start_time
     fingers = FreeFingers.from_faces(problem.free_faces)
     objective = objective_of(problem, fingers)
     seed = int(problem.options.get('seed', 0))
+    resolution = (tol.coplanar_distance * float(problem.obj.characteristic_length)) ** 2
     return SearchContext(problem, tol, fingers, affine_wrenches(problem, fingers), objective,
-                         start_point(objective, fingers), start_time + problem.time_budget_s,
-                         np.random.default_rng(seed))
+                         start_point(objective, fingers, resolution=resolution),
+                         start_time + problem.time_budget_s, np.random.default_rng(seed))
 
 
 def relaxed_wrenches(problem, fingers):

@@ -31,7 +31,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from formclosure_core import quality, synthesis
+from formclosure_core import method_default, quality, synthesis
 from formclosure_core.closure_lp import ClosureVerdict, reference_closure
 from formclosure_core.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Contact, Problem, Status
@@ -226,6 +226,24 @@ def test_start_point_centroid_objective_not_beaten_by_samples(objects):
         samples = np.array([np.concatenate([point_in_face(f, rng, 0.0) for f in fingers.faces])
                             for _ in range(300)])
         assert u.value(start) <= u.value(samples).min() + 1e-9
+
+
+def test_start_point_resolution_stops_at_first_small_gain(objects):
+    rng = np.random.default_rng(5)
+    steps = 0
+    for trial in range(12):
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 2 + trial % 2)
+        problem = Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
+                          problem.m, objective='centroid')
+        fingers = FreeFingers.from_faces(problem.free_faces)
+        u = objective_of(problem, fingers)
+        none = start_point(u, fingers, iterations=0)
+        one = start_point(u, fingers, iterations=1)
+        np.testing.assert_array_equal(start_point(u, fingers, resolution=np.inf), one)
+        fine = start_point(u, fingers, resolution=1e-10 * problem.obj.characteristic_length ** 2)
+        assert u.value(start_point(u, fingers)) <= u.value(fine) <= u.value(one) <= u.value(none)
+        steps += not np.array_equal(one, none)
+    assert steps > 0  # some starts took a projected-gradient step
 
 
 # ---------------------------------------------------------------------------------------------
@@ -437,3 +455,35 @@ def test_solve_reference_time_is_part_of_search_and_confirmation(cube4, case):
     timings = result.timings
     assert 0.0 < timings['reference_s'] <= timings['solve_s'] + timings['verify_s']
     assert timings['quality_s'] > 0.0 and timings['total_s'] >= timings['quality_s']
+
+
+def _radical_inverse_scalar(n, base):
+    """Van der Corput radical inverse of one integer (the textbook digit loop)."""
+    value, scale = 0.0, 1.0 / base
+    while n:
+        n, digit = divmod(n, base)
+        value += digit * scale
+        scale /= base
+    return value
+
+
+class _NoShift:
+    def random(self, n):
+        return np.zeros(n)
+
+
+@pytest.mark.parametrize('count, start', [(7, 1), (300, 1), (300, 301), (20000, 5)])
+def test_halton_cached_blocks_match_digit_loop(count, start):
+    expected = [[_radical_inverse_scalar(i, 2), _radical_inverse_scalar(i, 3)]
+                for i in range(start, start + count)]
+    first = method_default.halton(count, _NoShift(), start)
+    np.testing.assert_array_equal(first, expected)
+    again = method_default.halton(count, _NoShift(), start)  # from the cache when small
+    np.testing.assert_array_equal(again, expected)
+    cached = (count, start) in method_default._HALTON_CACHE
+    assert cached == (count <= method_default.HALTON_CACHE_POINTS)
+    if cached:
+        assert not method_default._HALTON_CACHE[(count, start)].flags.writeable
+    shifted = method_default.halton(count, np.random.default_rng(4), start)
+    shift = np.random.default_rng(4).random(2)
+    np.testing.assert_allclose(shifted, np.mod(np.array(expected) + shift, 1.0), atol=1e-15)

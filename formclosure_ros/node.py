@@ -249,12 +249,14 @@ class GraspPlannerNode(Node):
                                   f'planner raised: {exc!r}')
         if not result.get('request_id'):
             result['request_id'] = request_id_of(request.document)
-        self._answer(result, request.received, request.document, settings, cache)
+        if self._worker.claim(request):  # else shutdown has already answered it
+            self._answer(result, request.received, request.document, settings, cache)
 
     def _solver_failed(self, request, exc):
         self.get_logger().error(f'solver thread: {exc!r}')
         doc = error_result(request_id_of(request.document), 'internal_error', repr(exc))
-        self._answer(doc, request.received, request.document)
+        if self._worker.claim(request):
+            self._answer(doc, request.received, request.document)
 
     # -- results ---------------------------------------------------------------------------
     def _messages(self, result, document, settings, cache):
@@ -319,7 +321,12 @@ class GraspPlannerNode(Node):
                                 f'timings={result.get("timings")}')
 
     def destroy_node(self):
-        """Stop the solver (waiting requests are answered busy), then destroy the node."""
+        """
+        Stop the solver, answer what is left ``busy``, then destroy the node.
+
+        Left are the waiting requests and, when it outlasts ``stop_timeout_s``, the request being
+        solved (its late answer is then dropped: every request is answered exactly once).
+        """
         worker = getattr(self, '_worker', None)
         if worker is not None:
             left = worker.stop(self._stop_timeout_s)

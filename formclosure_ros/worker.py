@@ -36,6 +36,7 @@ class RequestWorker:
         self._on_error = on_error or (lambda item, exc: None)
         self._max_queue = int(max_queue)
         self._items = collections.deque()
+        self._current = None  # the item being handled and not yet claimed for answering
         self._cond = threading.Condition()
         self._stopping = False
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -79,7 +80,7 @@ class RequestWorker:
 
     def stop(self, timeout=5.0):
         """
-        Stop taking requests, let the current one finish, and join the thread.
+        Stop taking requests, give the current one ``timeout`` to finish, and join the thread.
 
         Parameters
         ----------
@@ -89,7 +90,8 @@ class RequestWorker:
         Returns
         -------
         list
-            Requests that were still waiting (never handled), in arrival order.
+            Requests the caller must answer, in arrival order: the one being solved when it
+            outlasted ``timeout`` (its handler's later ``claim`` fails), then those waiting.
 
         """
         with self._cond:
@@ -99,13 +101,35 @@ class RequestWorker:
             self._cond.notify_all()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
+        with self._cond:
+            if self._current is not None:  # still being solved: the caller answers it now
+                left.insert(0, self._current)
+                self._current = None  # so that the handler's later ``claim`` fails
         return left
+
+    def claim(self, item):
+        """
+        Claim the right to answer ``item`` (call from ``handle`` before publishing its answer).
+
+        Returns
+        -------
+        bool
+            False when ``stop`` gave the item back to its caller (which answers it): the handler
+            must then drop its answer, so that every request is answered exactly once.
+
+        """
+        with self._cond:
+            if self._current is item:
+                self._current = None
+                return True
+            return False
 
     def _next(self):
         with self._cond:
             while not self._items and not self._stopping:
                 self._cond.wait()
-            return self._items.popleft() if self._items else None
+            self._current = self._items.popleft() if self._items else None
+            return self._current
 
     def _run(self):
         while True:
@@ -119,3 +143,4 @@ class RequestWorker:
                     self._on_error(item, exc)
                 except Exception:  # noqa: B902 - nor may a failing error handler stop it
                     pass
+            self.claim(item)  # a handler that answered nothing releases the item here

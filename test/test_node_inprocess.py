@@ -416,7 +416,7 @@ def test_node_planner_raising_internal_error_node_survives(harness_factory):
     assert result['status'] == 'no_solution'
 
 
-def test_node_destroyed_with_waiting_requests_answers_them_busy(harness_factory):
+def test_node_destroyed_with_waiting_and_running_requests_answers_each_once_busy(harness_factory):
     started, gate = threading.Event(), threading.Event()
 
     def blocking(document, *, mesh_loader, defaults):
@@ -432,11 +432,13 @@ def test_node_destroyed_with_waiting_requests_answers_them_busy(harness_factory)
     assert started.wait(TIMEOUT_S)
     assert harness.wait(lambda: harness.node._worker.pending() == 2)
     harness.executor.remove_node(harness.node)
-    harness.node.destroy_node()
+    harness.node.destroy_node()  # wait-0 outlasts stop_timeout_s: answered busy too
     gate.set()
-    assert harness.wait(lambda: len(harness.got['grasp_result']) >= 2)
-    busy = {r['request_id']: r['error']['code'] for r in harness.got['grasp_result']}
-    assert busy == {'wait-1': 'busy', 'wait-2': 'busy'}
+    harness.node._worker._thread.join(TIMEOUT_S)  # its late answer is dropped, not published
+    assert not harness.node._worker._thread.is_alive()
+    assert harness.wait(lambda: len(harness.got['grasp_result']) >= 3)
+    codes = [(r['request_id'], r['error']['code']) for r in harness.got['grasp_result']]
+    assert sorted(codes) == [('wait-0', 'busy'), ('wait-1', 'busy'), ('wait-2', 'busy')]
 
 
 def test_node_publish_in_executor_same_answers(harness_factory):
@@ -483,7 +485,8 @@ def test_worker_full_queue_refuses_and_keeps_fifo_order():
     worker.set_max_queue(3)
     assert worker.submit('e') and not worker.submit('f')
     assert worker.pending() == 3
-    assert worker.stop(timeout=0.01) == ['b', 'c', 'e']  # waiting, in arrival order
+    # 'a' outlasts the timeout: handed back first, then the waiting ones in arrival order
+    assert worker.stop(timeout=0.01) == ['a', 'b', 'c', 'e']
     gate.set()
     worker._thread.join(TIMEOUT_S)
     assert handled == ['a']
@@ -526,8 +529,24 @@ def test_worker_stop_returns_waiting_items_and_refuses_more():
     worker = RequestWorker(handle, max_queue=8).start()
     assert worker.submit(0) and started.wait(TIMEOUT_S)
     assert all(worker.submit(i) for i in (1, 2, 3))
-    assert worker.stop(timeout=0.01) == [1, 2, 3]  # 0 is still being solved
+    assert worker.stop(timeout=0.01) == [0, 1, 2, 3]  # 0 is still being solved: handed back
     assert not worker.submit(9)
     gate.set()
     worker._thread.join(TIMEOUT_S)
     assert handled == [0] and not worker._thread.is_alive()
+    assert not worker.claim(0)  # its handler may not answer it any more
+
+
+def test_worker_stop_after_handler_claimed_does_not_hand_back():
+    claimed, gate = threading.Event(), threading.Event()
+    worker = None
+
+    def handle(item):
+        assert worker.claim(item)
+        claimed.set()
+        gate.wait(TIMEOUT_S)  # still publishing when stop times out
+    worker = RequestWorker(handle, max_queue=4).start()
+    assert worker.submit('x') and claimed.wait(TIMEOUT_S)
+    assert worker.stop(timeout=0.01) == []  # answered by its handler, not twice
+    gate.set()
+    worker._thread.join(TIMEOUT_S)

@@ -17,7 +17,7 @@ from formclosure_core import schemas
 from formclosure_core.closure_lp import reference_closure
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import wrench_matrix
+from formclosure_core.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
 
 LOGGER = logging.getLogger(__name__)
 
@@ -126,6 +126,9 @@ def _check(document, tol):
     mu = float(_finite(document.get('friction_coefficient', 0.5), 'friction_coefficient'))
     m = int(document.get('cone_edges', 8))
     positions = _finite([c['position'] for c in document['contacts']], 'contact positions')
+    if len(positions) * m > MAX_WRENCH_COLUMNS:
+        raise InvalidParameter(f'{len(positions)} contacts x {m} cone edges exceed '
+                               f'{MAX_WRENCH_COLUMNS} primitive wrenches')
     given = [c.get('normal') for c in document['contacts']]
     if 'mesh_path' in document:
         contacts, com, length, warnings = _contacts_on_mesh(document, positions, given, tol)

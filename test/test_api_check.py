@@ -70,6 +70,7 @@ def test_check_without_mesh_uses_given_normals():
     ({'unknown_field': 1}, 'invalid_request'),
     ({'contacts': [{'position': [0.0, 0.6, 1.0], 'normal': [0, 0, 2.0]}]}, 'invalid_parameter'),
     ({'friction_coefficient': float('nan')}, 'invalid_parameter'),
+    ({'cone_edges': 64, 'contacts': CLOSURE_DOC['contacts'] * 2}, 'invalid_parameter'),
 ])
 def test_check_bad_input_error_document(changes, code):
     result = formclosure_core.check(_doc(**changes))

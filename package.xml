@@ -21,6 +21,7 @@
        pip install manifold3d (setup.py's install_requires lists it). -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

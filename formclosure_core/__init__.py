@@ -3,7 +3,8 @@ formclosure_core: 3-D frictional form-closure grasps of polyhedral objects.
 
 Pure Python (numpy, scipy, trimesh, jsonschema); no ROS import anywhere below this package.
 The document API: ``check(document) -> dict`` (is this grasp form-closure?) and
-``plan(document) -> dict`` (find contacts on the free faces); see ``msg_schemas/`` for the documents.
+``plan(document) -> dict`` (find contacts on the free faces); the documents are in
+``msg_schemas/``.
 """
 
 from formclosure_core.api import check, list_faces

@@ -1,5 +1,6 @@
 """
-The public document API: ``check`` (is this grasp form-closure?) and ``list_faces`` (list a mesh's faces).
+The public document API: ``check`` (is this grasp form-closure?) and ``list_faces`` (a mesh's
+planar faces).
 
 Both take and return plain dicts, the same documents the command line prints and the ROS node
 carries (``msg_schemas/``). Bad input is answered with an error document
@@ -23,7 +24,7 @@ LOGGER = logging.getLogger(__name__)
 
 
 def error_document(exc, request_id=None):
-    """Return the error document for an exception (``internal_error`` unless a FormClosureError)."""
+    """Return the error document of an exception (``internal_error`` unless FormClosureError)."""
     if isinstance(exc, FormClosureError):
         code, message = exc.code, exc.message
     else:

@@ -1,9 +1,9 @@
 """
 The ``formclosure`` command line: the same documents as the Python API and the ROS node, offline.
 
-    formclosure faces MESH [--scale S] [--json]   planar faces (a table, or the faces_result document)
-    formclosure check DOC.json                    is this grasp form-closure? (check_result document)
-    formclosure plan REQUEST.json                 find contacts on the free faces (grasp_result document)
+    formclosure faces MESH [--scale S] [--json]   planar faces (a table, or faces_result)
+    formclosure check DOC.json                    is this grasp form-closure? (check_result)
+    formclosure plan REQUEST.json                 contacts on the free faces (grasp_result)
 
 Documents go to stdout as JSON. Bad input prints an error document and exits with status 2; a
 plan whose status is not ``ok`` exits with status 1; never a traceback. ``-`` reads standard input.

@@ -1,7 +1,7 @@
 """
 A bounded, thread-safe cache of object models, with path and size checks for untrusted requests.
 
-Used by the ROS node and the CLI, where mesh paths come from request documents. A path is resolved
+Used by the ROS node, where mesh paths come from untrusted request documents. A path is resolved
 (``os.path.realpath``: symlinks too) and must lie inside one of the allowed folders (also
 resolved), so a symlink cannot escape them. File size is checked before reading, the triangle count
 before the heavy work (union, faces). Entries are keyed by (real path, size, mtime_ns, scale):

@@ -241,9 +241,9 @@ def merge_vertices(vertices, faces, tol=DEFAULT_TOLERANCES):
     """
     Merge vertices at the same position (texture coordinates and normals play no part).
 
-    Positions are rounded to ``tol.merge_distance`` times the bounding-box diagonal. The merged vertex
-    keeps the position of its first occurrence, merged vertices keep the order of their first
-    occurrence, and unreferenced vertices are dropped.
+    Positions are rounded to ``tol.merge_distance`` times the bounding-box diagonal. The merged
+    vertex keeps the position of its first occurrence, merged vertices keep the order of their
+    first occurrence, and unreferenced vertices are dropped.
 
     Returns
     -------

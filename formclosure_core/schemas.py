@@ -1,10 +1,10 @@
 """
 The JSON Schemas of every document, loaded from ``msg_schemas/`` and used with jsonschema.
 
-The schemas are the one source for the CLI, the Python API and the ROS node. They are found in every
-install mode: a source checkout or ``pip install -e`` (``msg_schemas/`` beside the packages), a
-``pip install .`` (``<prefix>/share/formclosure_ros/msg_schemas``), and a colcon install (the same
-``share`` folder of the package's ament prefix).
+The schemas are the one source for the CLI, the Python API and the ROS node. They are found in
+every install mode: a source checkout or ``pip install -e`` (``msg_schemas/`` beside the
+packages), a ``pip install .`` (``<prefix>/share/formclosure_ros/msg_schemas``), and a colcon
+install (the same ``share`` folder of the package's ament prefix).
 """
 
 import functools

@@ -12,9 +12,9 @@ import numpy as np
 
 from formclosure_core.friction import pyramid_edges
 
-# Most primitive wrenches (contacts x cone edges) a request may ask for. The epsilon quality's Qhull
-# hull in 6-D grows fast with the columns (measured here: 32 -> 9 ms, 128 -> 60-200 ms, 768 -> 25 s)
-# and the solver thread must not be held for minutes by one request.
+# Most primitive wrenches (contacts x cone edges) a request may ask for. The epsilon quality's
+# Qhull hull in 6-D grows fast with the columns (measured here: 32 -> 9 ms, 128 -> 60-200 ms,
+# 768 -> 25 s) and the solver thread must not be held for minutes by one request.
 MAX_WRENCH_COLUMNS = 256
 
 

@@ -1,4 +1,4 @@
-"""Specification of the ``formclosure`` command line (documents on stdout, exit codes, no tracebacks)."""
+"""Specification of the ``formclosure`` CLI: documents on stdout, exit codes, no tracebacks."""
 
 import json
 from pathlib import Path

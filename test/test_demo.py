@@ -1,4 +1,4 @@
-"""The README's quick-start demo (examples/demo.sh) runs the node and prints a form-closure grasp."""
+"""The README's quick-start demo (examples/demo.sh) runs the node, prints a form-closure grasp."""
 
 import os
 from pathlib import Path

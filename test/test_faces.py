@@ -361,7 +361,8 @@ def test_planar_faces_noise_below_tolerance_same_faces(seed):
     mesh = load_mesh(EXAMPLES / 'l_block.obj').subdivide().subdivide()
     length = _length(mesh)
     noise = 0.1 * TOL.coplanar_distance * length
-    noisy = trimesh.Trimesh(np.asarray(mesh.vertices) + rng.uniform(-noise, noise, (len(mesh.vertices), 3)),
+    jitter = rng.uniform(-noise, noise, (len(mesh.vertices), 3))
+    noisy = trimesh.Trimesh(np.asarray(mesh.vertices) + jitter,
                             mesh.faces, process=False)
     faces = planar_faces(noisy, TOL, length)
     assert len(faces) == 8

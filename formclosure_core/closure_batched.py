@@ -11,11 +11,14 @@ and it is form-closure iff rank(W) = 6 and t* > ``tol.closure_margin``. Outside
 ``tol.agreement_band`` (|t*| > band) the verdicts are equal (tested on thousands of random
 grasps); inside it they may differ by rounding, and this test is conservative there.
 
-Why a hand-written interior-point method: scipy's HiGHS solves one LP per call, and its per-call
-overhead (milliseconds) dominates an LP with 7 equality rows. A primal-dual interior-point method
-(Mehrotra predictor-corrector) takes the same short sequence of steps for every element, so numpy
-runs it over the whole batch at once: each iteration is one stacked 6 x 6 Cholesky factorization,
-two solves and a few (B, 6, N) products. numba is not a dependency; this is pure numpy.
+Why hand-written LP solvers: scipy's HiGHS solves one LP per call, and its per-call overhead
+(milliseconds) dominates an LP with 7 equality rows. Two methods that take nearly the same short
+sequence of steps for every element run here over the whole batch at once, in numpy (numba is
+not a dependency): a dual simplex (a crash of 6 steps to a vertex, then about one pivot on
+average, each step a few operations on (N, B) arrays) decides almost every element, and a
+primal-dual interior-point method (Mehrotra predictor-corrector: per iteration one stacked 6 x 6
+Cholesky factorization, two solves and a few (B, 6, N) products) takes the rest. On random
+4 x 8 grasps the simplex path is about 2.5 times faster than the interior-point method alone.
 
 Steps (exact reformulations, no approximation):
 
@@ -32,9 +35,14 @@ Steps (exact reformulations, no approximation):
    t* = (1 - 1^T s*) / N. The rows are then re-orthonormalized by a rank-one update, which keeps
    the normal equations well conditioned even when the LP is nearly infeasible. The LP is bounded
    (t* <= 1/N) and has an exactly feasible interior start (``_starting_point``).
-4. Interior point (``solve_standard_lps``): per element stop when the relative residuals and
-   duality gap are below ``IPM_STOP``; non-converged elements are reported.
-5. Trust, then verify: alpha is projected onto {R alpha = 0, 1^T alpha = 1}, margin = min(alpha),
+4. Vertex path (``solve_vertex_lps``, elements of rank 6): the dual ``max b^T y, A^T y <= 1``
+   is a polytope with y = 0 inside; a crash walks from there to a vertex and dual simplex pivots
+   reach the optimal basis (x_B >= 0). Its vertex is accepted only when the interior-point
+   method's own stopping measure (below) holds for it, computed afresh.
+5. Interior point (``solve_standard_lps``) for every element the vertex path did not accept:
+   per element stop when the relative residuals and duality gap are below ``IPM_STOP``;
+   non-converged elements are reported.
+6. Trust, then verify: alpha is projected onto {R alpha = 0, 1^T alpha = 1}, margin = min(alpha),
    and a closure claim is re-checked against the original W by the conditions of
    ``closure_lp.verify_certificate`` (vectorized, ``verify_certificates``). An element whose
    iteration does not converge, or whose certificate fails, is reported with ``converged`` False
@@ -508,6 +516,275 @@ def solve_standard_lps(A, b, removed):
     return out.x, out.converged, out.iterations
 
 
+# ----------------------------------------------------------------------------------------------
+# Vertex path: a vectorized dual simplex on the same standard-form LPs.
+#
+# The dual of ``min 1^T x  s.t.  A x = b,  x >= 0`` is ``max b^T y  s.t.  A^T y <= 1``: a
+# polytope in R^k (bounded, since A 1 = 0 and A has full row rank), with y = 0 strictly inside.
+# A crash walks from y = 0 along the objective (projected onto the null space of the rows met so
+# far) to a vertex in k steps; dual simplex pivots then move along edges to the optimal vertex,
+# where x_B = A_B^-1 b >= 0. On random 4 x 8 grasps the crash's vertex needs about 1.2 pivots on
+# average (at most about 10), and each step is a handful of operations on (N, B) arrays: no
+# normal matrix, no factorization per step. Hand-written for the same reason as the IPM: the
+# LPs are tiny, and one vectorized pivot serves the whole batch.
+
+# A step is bounded only by rows whose rate a_j^T p exceeds this times |p| (rows of A have norm
+# at most 1, so smaller rates are rounding of zero).
+SIMPLEX_PIVOT = 1e-12
+# At a degenerate vertex a basic x_j that is zero can come out as -1e-17: x_B counts as
+# nonnegative down to -this times max(1, max|x_B|); the verification measures what that costs.
+SIMPLEX_FEASIBLE = 1e-12
+# Elements that need more pivots than this after the crash are left to the IPM.
+SIMPLEX_MAX_PIVOTS = 30
+
+
+@dataclass(frozen=True)
+class _Vertex:
+    """
+    Working state of the dual simplex, batch axis last; the arrays are updated in place.
+
+    Attributes
+    ----------
+    y : (k, B) float
+        The dual point.
+    slack : (N, B) float
+        1 - A^T y, kept >= 0 (rounding clipped); exactly zero on the basis.
+    basis : (k, B) int
+        The basis's columns, in the order of the rows of ``inverse``.
+    inverse : (k, k, B) float
+        A_B^-1 (row i belongs to basis[i]).
+
+    """
+
+    y: np.ndarray
+    slack: np.ndarray
+    basis: np.ndarray
+    inverse: np.ndarray
+
+    def take(self, keep):
+        """Return the state of the columns where ``keep`` (B,) bool is True."""
+        return _Vertex(*(np.compress(keep, v, axis=-1) for v in
+                         (self.y, self.slack, self.basis, self.inverse)))
+
+
+def _columns_at(A, q):
+    """Return column q[b] of A[..., b] for each b: A (k, N, B), q (B,) int -> (k, B)."""
+    return A[:, q, np.arange(q.size)]
+
+
+def _first_minimum(v):
+    """
+    Return (index, value) of the first minimum of each column of v (n, B), ignoring nan.
+
+    ``np.argmin`` along a leading axis is several times slower than a minimum, a comparison
+    and ``np.argmax`` of the booleans (measured: 108 us against 35 us on (32, 1024)).
+    """
+    low = np.fmin.reduce(v, axis=0)
+    return np.argmax(v == low, axis=0), low
+
+
+def _ratio_test(slack, rate, scale):
+    """
+    Return (q, theta): the first row met along a direction, and the step to it.
+
+    ``rate`` (N, B) is a_j^T p and ``slack`` (N, B) >= 0 is 1 - a_j^T y. Only rows with rate >
+    ``SIMPLEX_PIVOT`` ``scale`` (|p|) bound the step theta = min slack_j / rate_j; theta is inf
+    where no row does. Rows in the basis have slack 0 and rate 0 up to rounding (far below the
+    threshold), so 0 / 0 = nan leaves them out; other rows below it get slack / 0 = inf.
+    """
+    return _first_minimum(slack / np.where(rate > SIMPLEX_PIVOT * scale, rate, 0.0))
+
+
+def _outside_span(Q, v):
+    """Return v minus its projection on the orthonormal columns Q (k, j, B), twice (stable)."""
+    for _ in range(2):
+        v = v - np.einsum('kib,ib->kb', Q, np.einsum('kib,kb->ib', Q, v))
+    return v
+
+
+def _crash_direction(Q, b):
+    """
+    Return the objective b projected off the active rows' span Q (k, j, B), and its norm.
+
+    Where that projection vanishes (b in the span: the objective is constant on the face), a
+    fixed generic vector projected the same way is used instead, which keeps the objective.
+    """
+    p = _outside_span(Q, b)
+    norm = np.sqrt(np.einsum('kb,kb->b', p, p))
+    flat = norm <= SIMPLEX_PIVOT * np.sqrt(np.einsum('kb,kb->b', b, b))
+    if np.any(flat):
+        generic = np.broadcast_to(np.linspace(1.0, 2.0, b.shape[0])[:, None], b.shape)
+        p = np.where(flat, _outside_span(Q, generic), p)
+        norm = np.sqrt(np.einsum('kb,kb->b', p, p))
+    return p, norm
+
+
+def _upper_inverse(R):
+    """Return the inverses of stacked upper-triangular matrices R (k, k, B) (back substitution)."""
+    k = R.shape[0]
+    inv = np.zeros_like(R)
+    for i in range(k - 1, -1, -1):
+        inv[i, i] = 1.0 / R[i, i]
+        inv[i, i + 1:] = -np.einsum('pb,pjb->jb', R[i, i + 1:], inv[i + 1:, i + 1:]) * inv[i, i]
+    return inv
+
+
+def _crash(A, b):
+    """
+    Walk from y = 0 to a vertex of {A^T y <= 1} in k steps; return (_Vertex, failed (B,) bool).
+
+    Step j moves along the objective projected off the j rows met so far (Gram-Schmidt basis
+    Q, with A_B = Q R) to the first row met, which joins the basis. A_B^-1 = R^-1 Q^T at the
+    end. ``failed`` marks elements where no row bounded a step (rounding only).
+    """
+    k, n, batch = A.shape
+    y, slack = np.zeros((k, batch)), np.ones((n, batch))
+    basis = np.zeros((k, batch), dtype=int)
+    Q, R = np.zeros((k, k, batch)), np.zeros((k, k, batch))
+    failed = np.zeros(batch, dtype=bool)
+    for j in range(k):
+        p, norm = _crash_direction(Q[:, :j], b)
+        rate = np.einsum('knb,kb->nb', A, p)
+        q, theta = _ratio_test(slack, rate, norm)
+        failed |= ~np.isfinite(theta)
+        theta = np.where(np.isfinite(theta), theta, 0.0)
+        y += theta * p
+        np.maximum(slack - theta * rate, 0.0, out=slack)
+        np.put_along_axis(slack, q[None], 0.0, axis=0)
+        basis[j] = q
+        column = _columns_at(A, q)
+        v = _outside_span(Q[:, :j], column)
+        R[:j, j] = np.einsum('kib,kb->ib', Q[:, :j], column - v)
+        R[j, j] = np.sqrt(np.einsum('kb,kb->b', v, v))
+        Q[:, j] = v / R[j, j]
+    inverse = np.einsum('ijb,kjb->ikb', _upper_inverse(R), Q)
+    return _Vertex(y, slack, basis, inverse), failed
+
+
+def _leaving(b, vertex):
+    """Return (r, optimal): the basis row with the most negative x_B, and whether x_B >= 0."""
+    x_basic = np.einsum('ijb,jb->ib', vertex.inverse, b)
+    r, lowest = _first_minimum(x_basic)
+    top = np.maximum(1.0, np.max(np.abs(x_basic), axis=0))
+    return r, lowest >= -SIMPLEX_FEASIBLE * top
+
+
+def _pivot(A, vertex, r):
+    """
+    Take one dual simplex pivot in place: basis row r (B,) leaves, the first row met enters.
+
+    The direction p = -(row r of A_B^-1) keeps the other basic rows active and frees row r,
+    raising b^T y by -x_B[r] per unit step. Returns where no row bounded the step.
+    """
+    rho = np.take_along_axis(vertex.inverse, r[None, None, :], axis=0)[0]
+    rate = -np.einsum('knb,kb->nb', A, rho)
+    q, theta = _ratio_test(vertex.slack, rate, np.sqrt(np.einsum('kb,kb->b', rho, rho)))
+    unbounded = ~np.isfinite(theta)
+    theta = np.where(unbounded, 0.0, theta)
+    vertex.y[...] -= theta * rho
+    np.maximum(vertex.slack - theta * rate, 0.0, out=vertex.slack)
+    np.put_along_axis(vertex.slack, q[None], 0.0, axis=0)
+    np.put_along_axis(vertex.basis, r[None], q[None], axis=0)
+    w = np.einsum('ijb,jb->ib', vertex.inverse, _columns_at(A, q))
+    row = rho / np.take_along_axis(w, r[None], axis=0)
+    vertex.inverse[...] -= w[:, None, :] * row[None]
+    np.put_along_axis(vertex.inverse, r[None, None, :], row[None], axis=0)
+    return unbounded
+
+
+def _dual_simplex(A, b, vertex):
+    """
+    Pivot every element to an optimal basis; return (basis (k, B), inverse (k, k, B), optimal).
+
+    Elements stop when x_B >= 0 (optimal), when no row bounds a step, or after
+    ``SIMPLEX_MAX_PIVOTS`` pivots (``optimal`` False for the last two).
+    """
+    batch = b.shape[1]
+    basis, inverse = vertex.basis.copy(), vertex.inverse.copy()
+    optimal = np.zeros(batch, dtype=bool)
+    index = np.arange(batch)
+    for pivots in range(SIMPLEX_MAX_PIVOTS + 1):
+        r, done = _leaving(b, vertex)
+        stop = done | (pivots == SIMPLEX_MAX_PIVOTS)
+        if np.any(stop):
+            where = index[stop]
+            basis[:, where], inverse[..., where] = vertex.basis[:, stop], vertex.inverse[..., stop]
+            optimal[where] = done[stop]
+            if np.all(stop):
+                break
+            go = ~stop
+            A, b, vertex, r, index = (np.compress(go, A, axis=-1), b[:, go], vertex.take(go),
+                                      r[go], index[go])
+        stuck = _pivot(A, vertex, r)
+        if np.any(stuck):
+            index, vertex, A, b = index[~stuck], vertex.take(~stuck), A[..., ~stuck], b[:, ~stuck]
+    return basis, inverse, optimal
+
+
+def _vertex_solution(A, b, basis, inverse):
+    """
+    Return (x (B, N), y (B, k), z (B, N), A^T y (B, N)) of final bases; A is batch-first.
+
+    x_B = A_B^-1 b clipped at 0, y = A_B^-T 1 and z = max(1 - A^T y, 0), with A^T y computed
+    afresh, so that ``_measure`` judges the vertex by the IPM's own stopping test.
+    """
+    x_basic = np.maximum(np.einsum('ijb,jb->bi', inverse, b.T), 0.0)
+    x = np.zeros((A.shape[0], A.shape[2]))
+    np.put_along_axis(x, basis.T, x_basic, axis=1)
+    y = np.einsum('ijb->bj', inverse)
+    aty = np.einsum('bkn,bk->bn', A, y)
+    return x, y, np.maximum(1.0 - aty, 0.0), aty
+
+
+def solve_vertex_lps(A, b):
+    """
+    Solve ``min 1^T x  s.t.  A x = b,  x >= 0`` for full-rank LPs by a vectorized dual simplex.
+
+    The crash and pivots of the section above, then the IPM's stopping measure on the vertex
+    found (exact products): an element is ``accepted`` only when that measure is at most
+    ``IPM_STOP``, as an IPM iterate would be. The others are for ``solve_standard_lps``.
+
+    Parameters
+    ----------
+    A : (B, k, N) float
+        Orthonormal rows with A 1 = 0 (``_standard_form``, no removed rows).
+    b : (B, k) float
+
+    Returns
+    -------
+    x : (B, N) float
+        Vertex solutions (meaningful where accepted).
+    accepted : (B,) bool
+
+    """
+    A_last = np.ascontiguousarray(np.moveaxis(A, 0, -1))
+    b_last = np.ascontiguousarray(b.T)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        vertex, failed = _crash(A_last, b_last)
+        basis, inverse, optimal = _dual_simplex(A_last, b_last, vertex)
+        state = _vertex_solution(A, b, basis, inverse)
+        _, _, measure = _measure(A, b, state)
+    return state[0], optimal & ~failed & (measure <= IPM_STOP)
+
+
+def _solve_lps(A, b, removed):
+    """
+    Return (x (B, N), converged (B,)) of the standard-form LPs: vertex path, then the IPM.
+
+    Elements with all k rows (rank 6) go to ``solve_vertex_lps``; those it does not accept, and
+    those with removed rows, are solved by ``solve_standard_lps``.
+    """
+    full = ~np.any(removed, axis=1)
+    x = np.full((A.shape[0], A.shape[2]), np.nan)
+    converged = np.zeros(A.shape[0], dtype=bool)
+    if np.any(full):
+        x[full], converged[full] = solve_vertex_lps(A[full], b[full])
+    rest = ~converged
+    if np.any(rest):
+        x[rest], converged[rest], _ = solve_standard_lps(A[rest], b[rest], removed[rest])
+    return x, converged
+
+
 def _certificate(rows, ones_out, s):
     """
     Return alpha = t 1 + s projected onto {R alpha = 0, 1^T alpha = 1}, (B, N) float.
@@ -578,7 +855,7 @@ def _solve_margins(W, rows, removed, rank, tol):
         return margin, converged, closure, np.zeros(batch, dtype=bool)
     W_f, rows_f, removed_f, rank_f, r, ones_out = _take(feasible, W, rows, removed, rank, r,
                                                           ones_out)
-    s, ok, _ = solve_standard_lps(*_standard_form(rows_f, r, ones_out), removed_f)
+    s, ok = _solve_lps(*_standard_form(rows_f, r, ones_out), removed_f)
     with np.errstate(invalid='ignore', divide='ignore'):
         alpha = _certificate(rows_f, ones_out, s)
     t = np.where(ok, np.min(alpha, axis=1), np.nan)

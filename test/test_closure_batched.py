@@ -27,6 +27,9 @@ ANALYTIC_MARGIN = 1e-8
 MIN_CLASS_COUNT = 300
 # A small share of the random grasps may fail to converge (they are then not closure).
 MAX_UNCONVERGED_SHARE = 0.005
+# A vertex x_B = A_B^-1 b of an orthonormal-row A satisfies A x = b to rounding (times the
+# basis's condition number, moderate on random grasps).
+VERTEX_RESIDUAL = 1e-10
 
 CUBE_OUTWARD = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
                         dtype=float)
@@ -273,7 +276,13 @@ def test_batched_malformed_input_raises_value_error(bad):
         batched_closure(bad, TOL)
 
 
+def decline_all(A, b):
+    """Stand in for ``solve_vertex_lps``: accept nothing, so that every LP goes to the IPM."""
+    return np.full((A.shape[0], A.shape[2]), np.nan), np.zeros(A.shape[0], dtype=bool)
+
+
 def test_batched_iteration_limit_reached_not_closure_and_counted(monkeypatch):
+    monkeypatch.setattr(closure_batched, 'solve_vertex_lps', decline_all)
     monkeypatch.setattr(closure_batched, 'IPM_MAX_ITERATIONS', 1)
     W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]), seven_contact_cube()[0]])
     verdict = batched_closure(W, TOL)
@@ -344,6 +353,55 @@ def test_solve_standard_lps_matches_highs_objective():
         assert res.status == 0
         assert xi.sum() == pytest.approx(res.fun, rel=MARGIN_AGREEMENT, abs=MARGIN_AGREEMENT)
         assert np.all(xi >= 0.0)
+
+
+def test_solve_vertex_lps_matches_highs_objective_and_vertex_form():
+    rng = np.random.default_rng(18)
+    W = np.concatenate([random_grasps(rng, box_vertices(), 30, 4, 6, (0.2, 1.0)),
+                        random_grasps(rng, random_polyhedron_vertices(rng), 30, 6, 4)])
+    _, rows, removed = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    feasible = closure_batched._feasible(ones_out, TOL) & ~removed.any(axis=1)
+    A, b = closure_batched._standard_form(rows[feasible], r[feasible], ones_out[feasible])
+    x, accepted = closure_batched.solve_vertex_lps(A, b)
+    assert feasible.sum() >= 50 and accepted.all()
+    for Ai, bi, xi in zip(A, b, x):
+        res = linprog(np.ones(Ai.shape[1]), A_eq=Ai, b_eq=bi, bounds=(0, None), method='highs')
+        assert res.status == 0
+        assert xi.sum() == pytest.approx(res.fun, rel=MARGIN_AGREEMENT, abs=MARGIN_AGREEMENT)
+        assert np.all(xi >= 0.0) and np.count_nonzero(xi) <= Ai.shape[0]   # a vertex
+        assert np.abs(Ai @ xi - bi).max() <= VERTEX_RESIDUAL
+
+
+def test_solve_vertex_lps_agrees_with_interior_point():
+    rng = np.random.default_rng(19)
+    W = random_grasps(rng, random_polyhedron_vertices(rng), 200, 4, 8)
+    _, rows, removed = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    keep = closure_batched._feasible(ones_out, TOL) & ~removed.any(axis=1)
+    A, b = closure_batched._standard_form(rows[keep], r[keep], ones_out[keep])
+    x, accepted = closure_batched.solve_vertex_lps(A, b)
+    x_ipm, converged, _ = closure_batched.solve_standard_lps(A, b, removed[keep])
+    both = accepted & converged
+    assert both.sum() >= 0.99 * keep.sum()
+    # The IPM stops at a relative gap of IPM_STOP; the vertex is exact up to rounding.
+    gap = np.abs(x[both].sum(axis=1) - x_ipm[both].sum(axis=1))
+    assert np.all(gap <= 10.0 * closure_batched.IPM_STOP * (1.0 + x_ipm[both].sum(axis=1)))
+
+
+def test_batched_pivot_limit_hands_elements_to_ipm_with_same_verdicts(monkeypatch):
+    rng = np.random.default_rng(20)
+    W = random_grasps(rng, box_vertices(), 150, 4, 8)
+    before = batched_closure(W, TOL)
+    monkeypatch.setattr(closure_batched, 'SIMPLEX_MAX_PIVOTS', 0)   # crash vertex or IPM
+    calls = []
+    ipm = closure_batched.solve_standard_lps
+    monkeypatch.setattr(closure_batched, 'solve_standard_lps',
+                        lambda A, b, removed: calls.append(len(A)) or ipm(A, b, removed))
+    after = batched_closure(W, TOL)
+    assert sum(calls) >= 30    # elements that needed pivots went to the IPM
+    assert np.array_equal(before.form_closure, after.form_closure)
+    assert np.allclose(before.margin, after.margin, atol=MARGIN_AGREEMENT, rtol=0.0)
 
 
 def test_verify_certificates_matches_plain_check():

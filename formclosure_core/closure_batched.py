@@ -42,7 +42,8 @@ Steps (exact reformulations, no approximation):
 5. Interior point (``solve_standard_lps``) for every element the vertex path did not accept:
    per element stop when the relative residuals and duality gap are below ``IPM_STOP``;
    non-converged elements are reported.
-6. Trust, then verify: alpha is projected onto {R alpha = 0, 1^T alpha = 1}, margin = min(alpha),
+6. Trust, then verify: s is projected onto {A s = b}, which gives alpha with R alpha = 0 and
+   1^T alpha = 1 (``_certificate``), margin = min(alpha),
    and a closure claim is re-checked against the original W by the conditions of
    ``closure_lp.verify_certificate`` (vectorized, ``verify_certificates``). An element whose
    iteration does not converge, or whose certificate fails, is reported with ``converged`` False
@@ -263,7 +264,7 @@ def _feasible(ones_out, tol):
     return np.sqrt(np.sum(ones_out * ones_out, axis=1) / n) > tol.rank_relative
 
 
-def _standard_form(rows, r, ones_out):
+def _standard_form(rows, r, ones_out, keep):
     """
     Return (A, b) of ``min 1^T s  s.t.  A s = b,  s >= 0`` equivalent to the margin LP.
 
@@ -277,24 +278,34 @@ def _standard_form(rows, r, ones_out):
     Parameters
     ----------
     rows : (B, k, N) float
-        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0; 1 not in their span.
+        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0.
     r, ones_out : (B, k), (B, N) float
         From ``_ones_outside``.
+    keep : (B,) bool
+        The elements to return (those with 1 outside the span of R: ``_feasible``).
 
     Returns
     -------
-    A : (B, k, N) float
-        S (R - r 1^T / N): orthonormal (or zero) rows.
-    b : (B, k) float
+    A : (k, N, F) float
+        S (R - r 1^T / N) of the F kept elements, BATCH AXIS LAST (the layout of the LP
+        solvers): orthonormal (or zero) rows.
+    b : (k, F) float
         -S r / N = -r / (N sigma).
 
     """
     n = rows.shape[-1]
+    if not np.all(keep):
+        rows, r, ones_out = (np.compress(keep, v, axis=0) for v in (rows, r, ones_out))
     sigma = np.sqrt(np.sum(ones_out * ones_out, axis=1, keepdims=True) / n)
     r2 = np.sum(r * r, axis=1, keepdims=True)
     v = np.divide((1.0 / sigma - 1.0) * r, r2, out=np.zeros_like(r), where=r2 > 0.0)
-    u = v - r / (n * sigma)
-    return rows + u[..., None] - v[..., None] * ones_out[:, None, :], -r / (n * sigma)
+    u, v, q = (v - r / (n * sigma)).T, v.T, np.ascontiguousarray(ones_out.T)
+    A = np.ascontiguousarray(np.moveaxis(rows, 0, -1))
+    # Row by row: a (k, N, B) temporary for v q^T costs more in page faults than its arithmetic.
+    for i in range(A.shape[0]):
+        A[i] += u[i]
+        A[i] -= v[i] * q
+    return A, np.ascontiguousarray((-r / (n * sigma)).T)
 
 
 def _inverse_cholesky(M):
@@ -391,6 +402,20 @@ def _max_step(v, dv):
     return np.where(steepest < -1.0, -1.0 / steepest, 1.0)
 
 
+def _stopping_measure(primal_sq, b_sq, dual_sq, n, cx, by):
+    """
+    Return the stopping measure of both LP paths, (B,): the largest of three relative errors.
+
+    From per-element |b - A x|^2, |b|^2, |1 - A^T y - z|^2, N, 1^T x and b^T y: the relative
+    primal residual |rp| / sqrt(1 + |b|^2), the relative dual residual |rd| / sqrt(1 + N) and
+    the relative duality gap |1^T x - b^T y| / (1 + |1^T x|).
+    """
+    gap = np.abs(cx - by) / (1.0 + np.abs(cx))
+    primal = np.sqrt(primal_sq / (1.0 + b_sq))
+    dual = np.sqrt(dual_sq / (1.0 + n))
+    return np.maximum(np.maximum(primal, dual), gap)
+
+
 def _measure(A, b, state):
     """
     Return the residuals and the stopping measure of an iterate (x, y, z, A^T y).
@@ -402,16 +427,14 @@ def _measure(A, b, state):
     rd : (B, N) float
         1 - A^T y - z.
     measure : (B,) float
-        Largest of the relative primal residual, dual residual and duality gap.
+        ``_stopping_measure``.
 
     """
     x, y, z, aty = state
     rp, rd = b - np.einsum('bkn,bn->bk', A, x), 1.0 - aty - z
-    cx = np.einsum('bn->b', x)
-    gap = np.abs(cx - np.sum(b * y, axis=1)) / (1.0 + np.abs(cx))
-    primal = np.sqrt(np.sum(rp * rp, axis=1) / (1.0 + np.sum(b * b, axis=1)))
-    dual = np.sqrt(_row_dot(rd, rd) / (1.0 + x.shape[1]))
-    return rp, rd, np.maximum(np.maximum(primal, dual), gap)
+    return rp, rd, _stopping_measure(np.sum(rp * rp, axis=1), np.sum(b * b, axis=1),
+                                     _row_dot(rd, rd), x.shape[1], np.einsum('bn->b', x),
+                                     np.sum(b * y, axis=1))
 
 
 def _mehrotra_step(A, removed, state, rp, rd):
@@ -723,17 +746,34 @@ def _dual_simplex(A, b, vertex):
 
 def _vertex_solution(A, b, basis, inverse):
     """
-    Return (x (B, N), y (B, k), z (B, N), A^T y (B, N)) of final bases; A is batch-first.
+    Return (x (N, B), measure (B,)) of final bases, batch axis last.
 
-    x_B = A_B^-1 b clipped at 0, y = A_B^-T 1 and z = max(1 - A^T y, 0), with A^T y computed
-    afresh, so that ``_measure`` judges the vertex by the IPM's own stopping test.
+    x_B = A_B^-1 b clipped at 0, y = A_B^-T 1 and z = max(1 - A^T y, 0), with A x and A^T y
+    computed afresh: ``measure`` is the IPM's own ``_stopping_measure`` of that point.
     """
-    x_basic = np.maximum(np.einsum('ijb,jb->bi', inverse, b.T), 0.0)
-    x = np.zeros((A.shape[0], A.shape[2]))
-    np.put_along_axis(x, basis.T, x_basic, axis=1)
-    y = np.einsum('ijb->bj', inverse)
-    aty = np.einsum('bkn,bk->bn', A, y)
-    return x, y, np.maximum(1.0 - aty, 0.0), aty
+    x = np.zeros(A.shape[1:])
+    np.put_along_axis(x, basis, np.maximum(np.einsum('ijb,jb->ib', inverse, b), 0.0), axis=0)
+    y = np.einsum('ijb->jb', inverse)
+    rp = b - np.einsum('knb,nb->kb', A, x)
+    rd = np.minimum(1.0 - np.einsum('knb,kb->nb', A, y), 0.0)    # 1 - A^T y - z
+    measure = _stopping_measure(np.einsum('kb,kb->b', rp, rp), np.einsum('kb,kb->b', b, b),
+                                np.einsum('nb,nb->b', rd, rd), x.shape[0], x.sum(axis=0),
+                                np.einsum('kb,kb->b', b, y))
+    return x, measure
+
+
+def _vertex_lps(A, b):
+    """
+    Return (x (N, B), accepted (B,)) by the vertex path; A (k, N, B) and b (k, B), batch last.
+
+    An element is accepted only when the crash and pivots succeeded and the vertex meets the
+    stopping measure at ``IPM_STOP``, as an IPM iterate would.
+    """
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        vertex, failed = _crash(A, b)
+        basis, inverse, optimal = _dual_simplex(A, b, vertex)
+        x, measure = _vertex_solution(A, b, basis, inverse)
+    return x, optimal & ~failed & (measure <= IPM_STOP)
 
 
 def solve_vertex_lps(A, b):
@@ -747,7 +787,7 @@ def solve_vertex_lps(A, b):
     Parameters
     ----------
     A : (B, k, N) float
-        Orthonormal rows with A 1 = 0 (``_standard_form``, no removed rows).
+        Orthonormal rows with A 1 = 0 (``_standard_form``, no removed rows); batch axis first.
     b : (B, k) float
 
     Returns
@@ -757,45 +797,44 @@ def solve_vertex_lps(A, b):
     accepted : (B,) bool
 
     """
-    A_last = np.ascontiguousarray(np.moveaxis(A, 0, -1))
-    b_last = np.ascontiguousarray(b.T)
-    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        vertex, failed = _crash(A_last, b_last)
-        basis, inverse, optimal = _dual_simplex(A_last, b_last, vertex)
-        state = _vertex_solution(A, b, basis, inverse)
-        _, _, measure = _measure(A, b, state)
-    return state[0], optimal & ~failed & (measure <= IPM_STOP)
+    x, accepted = _vertex_lps(np.ascontiguousarray(np.moveaxis(A, 0, -1)),
+                              np.ascontiguousarray(b.T))
+    return x.T, accepted
 
 
 def _solve_lps(A, b, removed):
     """
-    Return (x (B, N), converged (B,)) of the standard-form LPs: vertex path, then the IPM.
+    Return (x (N, F), converged (F,)) of the standard-form LPs: vertex path, then the IPM.
 
-    Elements with all k rows (rank 6) go to ``solve_vertex_lps``; those it does not accept, and
+    A (k, N, F) and b (k, F) have the batch axis last (``_standard_form``). Elements with all
+    k rows (rank 6) go to the vertex path (``solve_vertex_lps``); those it does not accept, and
     those with removed rows, are solved by ``solve_standard_lps``.
     """
     full = ~np.any(removed, axis=1)
-    x = np.full((A.shape[0], A.shape[2]), np.nan)
-    converged = np.zeros(A.shape[0], dtype=bool)
-    if np.any(full):
-        x[full], converged[full] = solve_vertex_lps(A[full], b[full])
+    x = np.full(A.shape[1:], np.nan)
+    converged = np.zeros(A.shape[-1], dtype=bool)
+    if np.all(full):
+        x, converged = _vertex_lps(A, b)
+    elif np.any(full):
+        x[:, full], converged[full] = _vertex_lps(np.compress(full, A, axis=-1), b[:, full])
     rest = ~converged
     if np.any(rest):
-        x[rest], converged[rest], _ = solve_standard_lps(A[rest], b[rest], removed[rest])
+        x_rest, converged[rest], _ = solve_standard_lps(
+            np.moveaxis(np.compress(rest, A, axis=-1), -1, 0), b[:, rest].T, removed[rest])
+        x[:, rest] = x_rest.T
     return x, converged
 
 
-def _certificate(rows, ones_out, s):
+def _certificate(A, b, s):
     """
-    Return alpha = t 1 + s projected onto {R alpha = 0, 1^T alpha = 1}, (B, N) float.
+    Return alpha (N, F) with R alpha = 0 and 1^T alpha = 1 from a solution s of the standard form.
 
-    ``ones_out`` is the component of 1 orthogonal to the row space of R.
+    s is first projected onto {A s = b} (A has orthonormal rows; batch axis last), then
+    alpha = s + (1 - 1^T s) / N 1. A s = b is (R - r 1^T / N) s = -r / N up to the invertible
+    S of ``_standard_form``, i.e. R alpha = 0, and 1^T alpha = 1 holds by construction.
     """
-    n = s.shape[1]
-    alpha = s + ((1.0 - s.sum(axis=1)) / n)[:, None]
-    alpha = alpha - np.einsum('bk,bkn->bn', np.einsum('bkn,bn->bk', rows, alpha), rows)
-    fix = (1.0 - alpha.sum(axis=1)) / np.sum(ones_out, axis=1)
-    return alpha + fix[:, None] * ones_out
+    s = s + np.einsum('knb,kb->nb', A, b - np.einsum('knb,nb->kb', A, s))
+    return s + (1.0 - s.sum(axis=0)) / s.shape[0]
 
 
 def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
@@ -831,13 +870,6 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
                 & (residual <= tol.certificate_residual * margin))
 
 
-def _take(mask, *arrays):
-    """Return the arrays restricted to ``mask`` along the batch axis (no copy if all True)."""
-    if np.all(mask):
-        return arrays
-    return tuple(a[mask] for a in arrays)
-
-
 def _solve_margins(W, rows, removed, rank, tol):
     """
     Return margin, converged, form_closure and failed (certificate), all (B,).
@@ -853,15 +885,15 @@ def _solve_margins(W, rows, removed, rank, tol):
     feasible = _feasible(ones_out, tol)
     if not np.any(feasible):
         return margin, converged, closure, np.zeros(batch, dtype=bool)
-    W_f, rows_f, removed_f, rank_f, r, ones_out = _take(feasible, W, rows, removed, rank, r,
-                                                          ones_out)
-    s, ok = _solve_lps(*_standard_form(rows_f, r, ones_out), removed_f)
-    with np.errstate(invalid='ignore', divide='ignore'):
-        alpha = _certificate(rows_f, ones_out, s)
-    t = np.where(ok, np.min(alpha, axis=1), np.nan)
-    claim = (rank_f == 6) & ok & (t > tol.closure_margin)
+    index = np.flatnonzero(feasible)
+    A, b = _standard_form(rows, r, ones_out, feasible)
+    s, ok = _solve_lps(A, b, removed[index])
+    with np.errstate(invalid='ignore'):
+        alpha = _certificate(A, b, s)
+        t = np.where(ok, np.min(alpha, axis=0), np.nan)
+    claim = (rank[index] == 6) & ok & (t > tol.closure_margin)
     verified = np.zeros_like(claim)
-    verified[claim] = verify_certificates(W_f[claim], alpha[claim], t[claim], tol)
+    verified[claim] = verify_certificates(W[index[claim]], alpha[:, claim].T, t[claim], tol)
     failed = np.zeros(batch, dtype=bool)
     failed[feasible] = claim & ~verified
     margin[feasible], converged[feasible] = np.where(failed[feasible], np.nan, t), ok

@@ -277,12 +277,23 @@ def test_batched_malformed_input_raises_value_error(bad):
 
 
 def decline_all(A, b):
-    """Stand in for ``solve_vertex_lps``: accept nothing, so that every LP goes to the IPM."""
-    return np.full((A.shape[0], A.shape[2]), np.nan), np.zeros(A.shape[0], dtype=bool)
+    """Stand in for the vertex path (batch axis last): accept nothing, so the IPM takes all."""
+    return np.full(A.shape[1:], np.nan), np.zeros(A.shape[-1], dtype=bool)
+
+
+def standard_form(W, full_rank_only=False):
+    """Return (A (F, k, N), b (F, k), removed (F, k)) of W's feasible LPs, batch axis first."""
+    _, rows, removed = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    keep = closure_batched._feasible(ones_out, TOL)
+    if full_rank_only:
+        keep &= ~removed.any(axis=1)
+    A, b = closure_batched._standard_form(rows, r, ones_out, keep)
+    return np.moveaxis(A, -1, 0), b.T, removed[keep]
 
 
 def test_batched_iteration_limit_reached_not_closure_and_counted(monkeypatch):
-    monkeypatch.setattr(closure_batched, 'solve_vertex_lps', decline_all)
+    monkeypatch.setattr(closure_batched, '_vertex_lps', decline_all)
     monkeypatch.setattr(closure_batched, 'IPM_MAX_ITERATIONS', 1)
     W = np.stack([np.hstack([np.eye(6), -np.ones((6, 1))]), seven_contact_cube()[0]])
     verdict = batched_closure(W, TOL)
@@ -328,7 +339,8 @@ def test_standard_form_orthonormal_rows_and_same_constraints():
     W = random_grasps(rng, random_polyhedron_vertices(rng), 40, 4, 8)
     _, rows, removed = closure_batched._row_space(W, TOL)
     r, ones_out = closure_batched._ones_outside(rows)
-    A, b = closure_batched._standard_form(rows, r, ones_out)
+    A, b = closure_batched._standard_form(rows, r, ones_out, np.ones(len(W), dtype=bool))
+    A, b = np.moveaxis(A, -1, 0), b.T       # batch axis first, as W
     gram = np.einsum('bin,bjn->bij', A, A)
     assert np.allclose(gram, np.eye(6)[None] * ~removed[:, None, :], atol=1e-10)
     # Same solution set as (R - r 1^T / N) s = -r / N: the same row space, and a common point,
@@ -343,9 +355,7 @@ def test_standard_form_orthonormal_rows_and_same_constraints():
 def test_solve_standard_lps_matches_highs_objective():
     rng = np.random.default_rng(17)
     W = random_grasps(rng, box_vertices(), 30, 4, 6, (0.2, 1.0))
-    _, rows, removed = closure_batched._row_space(W, TOL)
-    r, ones_out = closure_batched._ones_outside(rows)
-    A, b = closure_batched._standard_form(rows, r, ones_out)
+    A, b, removed = standard_form(W)
     x, converged, iterations = closure_batched.solve_standard_lps(A, b, removed)
     assert converged.all() and iterations.max() <= closure_batched.IPM_MAX_ITERATIONS
     for Ai, bi, xi in zip(A, b, x):
@@ -359,12 +369,9 @@ def test_solve_vertex_lps_matches_highs_objective_and_vertex_form():
     rng = np.random.default_rng(18)
     W = np.concatenate([random_grasps(rng, box_vertices(), 30, 4, 6, (0.2, 1.0)),
                         random_grasps(rng, random_polyhedron_vertices(rng), 30, 6, 4)])
-    _, rows, removed = closure_batched._row_space(W, TOL)
-    r, ones_out = closure_batched._ones_outside(rows)
-    feasible = closure_batched._feasible(ones_out, TOL) & ~removed.any(axis=1)
-    A, b = closure_batched._standard_form(rows[feasible], r[feasible], ones_out[feasible])
+    A, b, _ = standard_form(W, full_rank_only=True)
     x, accepted = closure_batched.solve_vertex_lps(A, b)
-    assert feasible.sum() >= 50 and accepted.all()
+    assert len(A) >= 50 and accepted.all()
     for Ai, bi, xi in zip(A, b, x):
         res = linprog(np.ones(Ai.shape[1]), A_eq=Ai, b_eq=bi, bounds=(0, None), method='highs')
         assert res.status == 0
@@ -376,14 +383,11 @@ def test_solve_vertex_lps_matches_highs_objective_and_vertex_form():
 def test_solve_vertex_lps_agrees_with_interior_point():
     rng = np.random.default_rng(19)
     W = random_grasps(rng, random_polyhedron_vertices(rng), 200, 4, 8)
-    _, rows, removed = closure_batched._row_space(W, TOL)
-    r, ones_out = closure_batched._ones_outside(rows)
-    keep = closure_batched._feasible(ones_out, TOL) & ~removed.any(axis=1)
-    A, b = closure_batched._standard_form(rows[keep], r[keep], ones_out[keep])
+    A, b, removed = standard_form(W, full_rank_only=True)
     x, accepted = closure_batched.solve_vertex_lps(A, b)
-    x_ipm, converged, _ = closure_batched.solve_standard_lps(A, b, removed[keep])
+    x_ipm, converged, _ = closure_batched.solve_standard_lps(A, b, removed)
     both = accepted & converged
-    assert both.sum() >= 0.99 * keep.sum()
+    assert both.sum() >= 0.99 * len(A)
     # The IPM stops at a relative gap of IPM_STOP; the vertex is exact up to rounding.
     gap = np.abs(x[both].sum(axis=1) - x_ipm[both].sum(axis=1))
     assert np.all(gap <= 10.0 * closure_batched.IPM_STOP * (1.0 + x_ipm[both].sum(axis=1)))

@@ -15,7 +15,9 @@ Each method runs once on a few grasps (warm-up), then ``--repeats`` times on all
 batched test, which takes well under a second, ``BATCHED_REPEAT_FACTOR`` times as often, so
 that one burst of load from other processes cannot decide its median); the median wall time
 (``time.perf_counter``) gives tests per second. Prints the rates, their ratios
-to the LP, the agreement counts against the LP, and last a machine-readable line
+to the LP, the agreement counts against the LP, the largest difference between the batched and
+the LP margins, the load averages (``os.getloadavg``) before and after (the ratios depend on
+what else the machine runs), and last a machine-readable line
 ``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>``.
 
 Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--seed S]``.
@@ -23,6 +25,7 @@ Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--
 
 import argparse
 import importlib
+import os
 import time
 
 import numpy as np
@@ -145,6 +148,21 @@ def report_agreement(outputs, tol):
         if name != 'lp':
             print(agreement_line(name, verdict, verdicts['lp'], ref_margin, tol.agreement_band))
     print(f'batched not converged: {outputs["batched"].n_unconverged}')
+    batched_margin = outputs['batched'].margin
+    both = np.isfinite(ref_margin) & np.isfinite(batched_margin)
+    if np.any(both):
+        print(f'batched margin vs lp: max |difference| '
+              f'{np.max(np.abs(batched_margin[both] - ref_margin[both])):.2e} '
+              f'over {np.count_nonzero(both)} finite margins')
+
+
+def load_line(when):
+    """Return the 1, 5 and 15 minute load averages as a line (or a note where unavailable)."""
+    try:
+        return f'load average {when}: ' + ' '.join(f'{v:.2f}' for v in os.getloadavg())
+    except OSError:
+        return f'load average {when}: unavailable'
+
 
 
 def main(argv=None):
@@ -154,6 +172,7 @@ def main(argv=None):
     W = sample_grasps(args.grasps, args.seed)
     print(f'grasps: {len(W)} ({CONTACTS} contacts x {EDGES} edges, N = {W.shape[2]}), '
           f'seed {args.seed}, repeats {args.repeats} (batched x{BATCHED_REPEAT_FACTOR})')
+    print(load_line('before'))
     methods = {'batched': lambda w: batched_closure(w, tol),
                'lp': per_grasp(reference_closure, tol),
                'hull': per_grasp(hull_closure, tol)}
@@ -170,6 +189,7 @@ def main(argv=None):
     ratio = {name: seconds['lp'] / seconds[name] for name in seconds}
     print('ratios to lp (tests/s): ' + ', '.join(f'{n} {r:.2f}' for n, r in ratio.items()))
     report_agreement(outputs, tol)
+    print(load_line('after'))
     print(f'RESULT batched_vs_lp={ratio["batched"]:.2f} '
           f'paper_vs_lp={ratio.get("paper", np.nan):.2f}')
 

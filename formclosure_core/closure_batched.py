@@ -18,7 +18,8 @@ not a dependency): a dual simplex (a crash of 6 steps to a vertex, then about on
 average, each step a few operations on (N, B) arrays) decides almost every element, and a
 primal-dual interior-point method (Mehrotra predictor-corrector: per iteration one stacked 6 x 6
 Cholesky factorization, two solves and a few (B, 6, N) products) takes the rest. On random
-4 x 8 grasps the simplex path is about 2.5 times faster than the interior-point method alone.
+4 x 8 grasps the whole test takes about 10 us per grasp this way, against about 25 us with the
+interior-point method alone (same machine, interleaved runs).
 
 Steps (exact reformulations, no approximation):
 
@@ -62,12 +63,12 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)
 
-# The batch is decided in chunks of this many elements. Larger chunks gain nothing per element
-# (the work is already vectorized) but need a larger working set of temporaries, which glibc's
-# allocator tends to return to the system after each call and page-fault back in on the next
-# (measured on 4 x 8 grasps, B = 2,000: one chunk, about 6,700 page faults and 25% more time
-# per call; chunks of 1024, from none to about 1,400 per call depending on the heap's history).
-BATCH_CHUNK = 1024
+# The batch is decided in chunks of this many elements. Smaller chunks pay numpy's per-call
+# overhead more often; larger ones need a working set of temporaries beyond the caches, which
+# glibc's allocator also tends to return to the system after each call and page-fault back in
+# on the next. Measured on 4 x 8 grasps, B = 8,192 (us per grasp, interleaved runs): chunks of
+# 512: 10.1, 1024: 8.2, 2048: 7.5, 4096: 7.6, one chunk: 9.5.
+BATCH_CHUNK = 2048
 
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
 # cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of

@@ -408,6 +408,34 @@ def test_batched_pivot_limit_hands_elements_to_ipm_with_same_verdicts(monkeypatc
     assert np.allclose(before.margin, after.margin, atol=MARGIN_AGREEMENT, rtol=0.0)
 
 
+def test_batched_no_bounding_row_hands_elements_to_ipm(monkeypatch):
+    # With an absurd pivot threshold no row bounds a crash step or a pivot: every element is
+    # declined by the vertex path (crash failed, pivots stuck) and solved by the IPM instead.
+    rng = np.random.default_rng(21)
+    W = random_grasps(rng, box_vertices(), 60, 4, 6)
+    before = batched_closure(W, TOL)
+    monkeypatch.setattr(closure_batched, 'SIMPLEX_PIVOT', 1e3)
+    full = np.ones(len(W), dtype=bool)
+    _, rows, _ = closure_batched._row_space(W, TOL)
+    r, ones_out = closure_batched._ones_outside(rows)
+    A, b = closure_batched._standard_form(rows, r, ones_out, full)
+    assert not np.any(closure_batched._vertex_lps(A, b)[1])
+    after = batched_closure(W, TOL)
+    assert np.array_equal(before.form_closure, after.form_closure)
+    assert np.allclose(before.margin, after.margin, atol=MARGIN_AGREEMENT, rtol=0.0)
+
+
+def test_batched_chunks_give_the_same_verdicts(monkeypatch):
+    rng = np.random.default_rng(22)
+    W = random_grasps(rng, random_polyhedron_vertices(rng), 50, 4, 8)
+    whole = batched_closure(W, TOL)
+    monkeypatch.setattr(closure_batched, 'BATCH_CHUNK', 7)
+    chunked = batched_closure(W, TOL)
+    assert np.array_equal(whole.form_closure, chunked.form_closure)
+    assert np.array_equal(whole.rank, chunked.rank)
+    assert np.allclose(whole.margin, chunked.margin, atol=1e-12, rtol=0.0)
+
+
 def test_verify_certificates_matches_plain_check():
     rng = np.random.default_rng(15)
     W = random_grasps(rng, box_vertices(), 40, 5, 4, (0.5, 1.0))

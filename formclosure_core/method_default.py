@@ -33,11 +33,11 @@ DEFAULT_ROUNDS = 1
 # Candidate points keep this fraction of sqrt(face area) away from the face's edges, so that a
 # fingertip is not placed on an edge (where the face normal is undefined).
 INSET_FRACTION = 0.02
-# Chunk sizes of stage 2. A batched call costs about 1.7 ms plus 0.023 ms per candidate (measured
-# with 4 contacts, 8 edges each), so the number of calls matters more than their size: a first
-# chunk of FIRST_CHUNK holds the first closure placement of about two thirds of the generated
-# problems whose start is not closure (benchmarks/synthesis_bench.py), and the rest of the sample
-# follows in chunks of LATER_CHUNK (one call for the default 256 samples).
+# Chunk sizes of stage 2. A batched call's cost is mostly fixed (4 contacts of 8 edges: 1, 32 and
+# 258 candidates cost about 0.9, 1.7 and 3.8 ms), so the number of calls matters more than their
+# size: a first chunk of FIRST_CHUNK holds the first closure placement of about 70% of the
+# generated problems whose start is not closure (benchmarks/synthesis_bench.py), and the rest of
+# the sample follows in chunks of LATER_CHUNK (one call for the default 256 samples).
 FIRST_CHUNK = 32
 LATER_CHUNK = 512
 # Points on the segment from the best placement to the start, per refinement round.

@@ -6,7 +6,7 @@ import doctest
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
 from formclosure_core import quality
@@ -190,3 +190,18 @@ def test_com_projection_index_empty_is_zero_and_mismatch_raises():
 def test_quality_docstring_examples_run():
     result = doctest.testmod(quality)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_facet_distances_fast_path_equals_default_qhull():
+    rng = np.random.default_rng(17)
+    grasps = box_grasps(rng, 150, 4, 8, (0.0, 1.0))
+    for W in grasps:
+        fast = quality._facet_distances(W)
+        try:
+            plain = -ConvexHull(W.T).equations[:, -1]
+        except QhullError:  # no full-dimensional hull
+            plain = None
+        if plain is None:
+            assert fast is None
+        else:
+            assert fast is not None and fast.min() == pytest.approx(plain.min(), abs=1e-12)

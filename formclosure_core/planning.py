@@ -22,8 +22,10 @@ from formclosure_core.errors import UnknownFace
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
 from formclosure_core.problem import Problem, unit_vector
+from formclosure_core.reduction import MAX_REQUEST_COLUMNS
 from formclosure_core.synthesis import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import MAX_WRENCH_COLUMNS
 
 LOGGER = logging.getLogger(__name__)
 
@@ -149,8 +151,9 @@ def check_parameters(request):
     Raises
     ------
     InvalidParameter
-        mu < 0, cone_edges outside [3, 64], no or more than 4 free fingers, a time budget outside
-        (0, 600] s.
+        mu < 0, cone_edges outside [3, 64], no or more than 4 free fingers, more primitive
+        wrenches than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for
+        the paper's methods), a time budget outside (0, 600] s.
 
     """
     mu, m = float(request['friction_coefficient']), request['cone_edges']
@@ -162,6 +165,14 @@ def check_parameters(request):
     if not 1 <= count <= MAX_FREE_FINGERS:
         raise InvalidParameter(f'free_faces must list 1 to {MAX_FREE_FINGERS} free fingers, '
                                f'got {count}')
+    columns = (len(request.get('fixed_contacts', [])) + count) * m
+    if columns > MAX_WRENCH_COLUMNS:
+        raise InvalidParameter(f'{columns} primitive wrenches (contacts x cone_edges) exceed '
+                               f'{MAX_WRENCH_COLUMNS}')
+    if request.get('method') in ('search', 'potential') and columns > MAX_REQUEST_COLUMNS:
+        raise InvalidParameter(f"method {request['method']!r} (the paper's reduction) handles at "
+                               f'most {MAX_REQUEST_COLUMNS} primitive wrenches, got {columns}; '
+                               "use method 'default'")
     budget = float(request['time_budget_s'])
     if not 0.0 < budget <= MAX_TIME_BUDGET_S:
         raise InvalidParameter(f'time_budget_s must be in (0, {MAX_TIME_BUDGET_S:g}], '
@@ -275,9 +286,8 @@ def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
             f'fixed_contacts[{i}] at {position.tolist()} is {distance:.6g} from '
             f'{"face " + str(face.index) if "face" in entry else "the surface"} '
             f'(tolerance {limit:.6g} mesh units)')
-    normal = face.normal
-    if 'normal' in entry:
-        normal = unit_vector(entry['normal'], f'fixed_contacts[{i}] normal', tol)
+    normal = obj.contact_normal(position, face.index, entry.get('normal'),
+                                f'fixed_contacts[{i}]')
     return Contact(position=position, inward_normal=-np.asarray(normal), face=face.index,
                    lam=face.lam(position), first_tangent=face.axes[0])
 

@@ -76,6 +76,10 @@ import numpy as np
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 FORCE_DIM = 3
+# Most columns (contacts x cone edges) the reduction is run on for a request. Its point count grows
+# steeply with them (measured, mu = 0.5: 6 x 8 -> 12-21k points in ~20 ms, 8 x 8 -> 77k in 0.25 s,
+# 6 x 16 -> 177k in 0.8 s and 430 MB, 11 x 16 -> over 5 GB).
+MAX_REQUEST_COLUMNS = 64
 MAX_SUPPORT = FORCE_DIM + 1
 # Supports are encoded as integers in base (R + 1) with MAX_SUPPORT digits; this bound on the
 # number of distinct columns keeps the codes inside int64.

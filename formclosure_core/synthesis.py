@@ -32,7 +32,7 @@ from formclosure_core.closure_lp import reference_closure
 from formclosure_core.friction import pyramid_edges
 from formclosure_core.problem import Contact, Quality, Result, SearchStats, Status
 from formclosure_core.quality import centroid_index, com_projection_index, epsilon_quality
-from formclosure_core.reduction import reduce_forces
+from formclosure_core.reduction import MAX_REQUEST_COLUMNS, reduce_forces
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_core.wrench import wrench_matrix, wrenches_from_edges
 
@@ -488,14 +488,15 @@ def infeasibility(ctx):
 
     Two proofs, cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2 exit: the contact
     forces (constant in lam) leave E+ or E- empty at some force coordinate, so they cannot
-    positively span R^3; (2) the vertex relaxation (``relaxed_wrenches``) has rank below 6 or a
+    positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2) the vertex relaxation (``relaxed_wrenches``) has rank below 6 or a
     reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning).
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']
-    reduction = reduction_of(ctx)
     reason = None
-    if not reduction.feasible:
+    small = ctx.problem.n_contacts * ctx.problem.m <= MAX_REQUEST_COLUMNS
+    reduction = reduction_of(ctx) if small else None  # its size grows steeply with the columns
+    if reduction is not None and not reduction.feasible:
         reason = ('the contact forces cannot positively span R^3 wherever the free fingers go '
                   f'(the paper\'s Algorithm 1 step-2 exit; {reduction.reason})')
     else:

@@ -307,3 +307,34 @@ def test_plan_any_document_answers_with_a_valid_result(base, changes):
     result = assert_result(plan(document))
     assert result['status'] in ('ok', 'no_solution', 'infeasible', 'error')
     assert (result['status'] == 'ok') == result['form_closure']
+
+
+def _cube_request(**changes):
+    request = {'request_id': 'cap', 'mesh_path': str(ROOT / 'examples' / 'cube.obj'),
+               'fixed_contacts': [{'position': [1.0, 0.1, 0.2]},
+                                  {'position': [-1.0, -0.2, 0.1]},
+                                  {'position': [0.1, -1.0, -0.3]}],
+               'free_faces': [{'normal': [0.0, 1.0, 0.0], 'point': [0.0, 1.0, 0.0]}]}
+    request.update(changes)
+    return request
+
+
+@pytest.mark.parametrize('changes, fragment', [
+    ({'cone_edges': 64, 'free_faces': [0, 1, 2, 3], 'fixed_contacts': [
+        {'position': [1.0, 0.1 * k, 0.2]} for k in range(-1, 2)]}, 'exceed 256'),
+    ({'cone_edges': 32, 'method': 'search'}, "use method 'default'"),
+    ({'cone_edges': 32, 'method': 'potential'}, "use method 'default'"),
+])
+def test_plan_too_many_wrenches_invalid_parameter(changes, fragment):
+    result = plan(_cube_request(**changes))
+    assert result['status'] == 'error' and result['error']['code'] == 'invalid_parameter'
+    assert fragment in result['error']['message']
+
+
+@pytest.mark.parametrize('normal', [[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+def test_plan_fixed_contact_normal_not_outward_invalid_parameter(normal):
+    request = _cube_request()
+    request['fixed_contacts'][0]['normal'] = normal  # contact inside face x = +1
+    result = plan(request)
+    assert result['status'] == 'error' and result['error']['code'] == 'invalid_parameter'
+    assert 'not an outward normal' in result['error']['message']

@@ -34,7 +34,7 @@ from scipy.spatial.transform import Rotation
 from formclosure_core import method_default, quality, synthesis
 from formclosure_core.closure_lp import ClosureVerdict, reference_closure
 from formclosure_core.object_model import load_object, object_from_mesh
-from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.problem import Contact, Problem, Quality, Status
 from formclosure_core.quality import centroid_index, com_projection_index
 from formclosure_core.synthesis import affine_wrenches, com_projections, confirm, FreeFingers
 from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
@@ -386,20 +386,33 @@ def test_confirm_accepts_clipped_edge_points_rejects_outside(tetra):
     np.testing.assert_array_equal(confirm(ctx, [outward, on_edge])[0], on_edge)
 
 
-def test_ok_warnings_for_small_margin_and_edge_contact(cube4):
-    # the centroid optimum of Case II's free finger is beyond the edge z = -2 of face y = -2
+def test_answer_warnings_small_margin_and_edge_contact_named(cube4):
     fixed = tuple(fixed_contact(cube4, p) for p in ((2, 1.5, 1.5), (0.2, 2, -1.5),
                                                     (-0.5, -0.5, 2)))
     face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
     problem = Problem(cube4, fixed, (face,), 0.3, 8, 'default', 'centroid', 10.0)
     ctx = prepare(problem)
-    assert face.boundary_distance(ctx.start) < 1e-12  # clipped onto the edge
+    corner = np.asarray(face.loops_2d[0][0], dtype=float)  # a vertex: on two edges
+    inside = np.mean(np.asarray(face.loops_2d[0], dtype=float), axis=0)
+    weak = Quality(TOL.agreement_band / 2, 1e-6, 1.0, 'centroid', 1.0)
+    strong = Quality(10 * TOL.agreement_band, 1e-2, 1.0, 'centroid', 1.0)
+    warnings = synthesis.answer_warnings(ctx, corner, weak)
+    assert any('closure boundary' in w for w in warnings)
+    assert any(f'free finger 0 lies on an edge of face {face.index}' in w for w in warnings)
+    assert synthesis.answer_warnings(ctx, inside, strong) == ()
+
+
+def test_solve_warning_on_edge_matches_answer(cube4):
+    # the centroid optimum of Case II's free finger is beyond the edge z = -2 of face y = -2
+    fixed = tuple(fixed_contact(cube4, p) for p in ((2, 1.5, 1.5), (0.2, 2, -1.5),
+                                                    (-0.5, -0.5, 2)))
+    face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
+    problem = Problem(cube4, fixed, (face,), 0.3, 8, 'default', 'centroid', 10.0)
+    assert face.boundary_distance(prepare(problem).start) < 1e-12  # clipped onto the edge
     result = solve(problem)
     recheck(problem, result)
     on_edge = face.boundary_distance(result.contacts[-1].lam) < 1e-9
     assert on_edge == any('on an edge' in w for w in result.warnings)
-    small = result.quality.lp_margin <= TOL.agreement_band
-    assert small == any('closure boundary' in w for w in result.warnings)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -175,6 +175,16 @@ def _row_space_svd(W, tol):
     return rank, vh * keep[..., None], ~keep
 
 
+def _frobenius(M):
+    """
+    Return the Frobenius norms of stacked matrices M (B, i, j), (B,).
+
+    By einsum, without a temporary M * M: a (B, 6, N) temporary is page-faulted in afresh on
+    every call (measured: about 1,200 faults, 3.5 ms, on 1,500 grasps of 4 x 8 edges).
+    """
+    return np.sqrt(np.einsum('bij,bij->b', M, M))
+
+
 def _cholesky_qr_pass(W):
     """Return (L^-1 W, L^-1, replaced) for G = W W^T = L L^T; L^-1 is (B, 6, 6)."""
     inv, replaced = _inverse_cholesky(np.matmul(W, np.swapaxes(W, 1, 2)))
@@ -197,7 +207,7 @@ def _cholesky_qr(W):
     over the batch, where a stacked SVD or QR calls LAPACK once per 6 x N matrix.
     """
     rows, inv_t, singular = _cholesky_qr_pass(W)
-    bound = np.sqrt(np.sum(W * W, axis=(1, 2)) * np.sum(inv_t * inv_t, axis=(1, 2)))
+    bound = _frobenius(W) * _frobenius(inv_t)
     again = np.flatnonzero(~(bound <= CHOLESKY_QR_ONE_PASS))
     if again.size:
         rows_2, inv_2, replaced = _cholesky_qr_pass(rows[again])
@@ -215,9 +225,8 @@ def _surely_full_rank(W, inv_t, tol):
     ``tol.zero`` and the second exceeds ``RANK_CERTAINTY`` times ``tol.rank_relative``.
     """
     k = W.shape[1]
-    fro = np.sqrt(np.sum(W * W, axis=(1, 2)))
-    fro_inv = np.sqrt(np.sum(inv_t * inv_t, axis=(1, 2)))
-    bound = fro * fro_inv * RANK_CERTAINTY * tol.rank_relative
+    fro = _frobenius(W)
+    bound = fro * _frobenius(inv_t) * RANK_CERTAINTY * tol.rank_relative
     return (fro / np.sqrt(k) > tol.zero) & (bound < 1.0)
 
 
@@ -567,12 +576,14 @@ class _Vertex:
     """
     Working state of the dual simplex, batch axis last; the arrays are updated in place.
 
+    The dual point y itself is not kept: its slacks carry the walk, and the final y is
+    A_B^-T 1 from the final basis.
+
     Attributes
     ----------
-    y : (k, B) float
-        The dual point.
     slack : (N, B) float
-        1 - A^T y, kept >= 0 (rounding clipped); exactly zero on the basis.
+        1 - A^T y of the current dual point y, kept >= 0 (rounding clipped); exactly zero on
+        the basis.
     basis : (k, B) int
         The basis's columns, in the order of the rows of ``inverse``.
     inverse : (k, k, B) float
@@ -580,7 +591,6 @@ class _Vertex:
 
     """
 
-    y: np.ndarray
     slack: np.ndarray
     basis: np.ndarray
     inverse: np.ndarray
@@ -588,7 +598,7 @@ class _Vertex:
     def take(self, keep):
         """Return the state of the columns where ``keep`` (B,) bool is True."""
         return _Vertex(*(np.compress(keep, v, axis=-1) for v in
-                         (self.y, self.slack, self.basis, self.inverse)))
+                         (self.slack, self.basis, self.inverse)))
 
 
 def _columns_at(A, q):
@@ -662,8 +672,7 @@ def _crash(A, b):
     end. ``failed`` marks elements where no row bounded a step (rounding only).
     """
     k, n, batch = A.shape
-    y, slack = np.zeros((k, batch)), np.ones((n, batch))
-    basis = np.zeros((k, batch), dtype=int)
+    slack, basis = np.ones((n, batch)), np.zeros((k, batch), dtype=int)
     Q, R = np.zeros((k, k, batch)), np.zeros((k, k, batch))
     failed = np.zeros(batch, dtype=bool)
     for j in range(k):
@@ -672,7 +681,6 @@ def _crash(A, b):
         q, theta = _ratio_test(slack, rate, norm)
         failed |= ~np.isfinite(theta)
         theta = np.where(np.isfinite(theta), theta, 0.0)
-        y += theta * p
         np.maximum(slack - theta * rate, 0.0, out=slack)
         np.put_along_axis(slack, q[None], 0.0, axis=0)
         basis[j] = q
@@ -682,7 +690,7 @@ def _crash(A, b):
         R[j, j] = np.sqrt(np.einsum('kb,kb->b', v, v))
         Q[:, j] = v / R[j, j]
     inverse = np.einsum('ijb,kjb->ikb', _upper_inverse(R), Q)
-    return _Vertex(y, slack, basis, inverse), failed
+    return _Vertex(slack, basis, inverse), failed
 
 
 def _leaving(b, vertex):
@@ -705,7 +713,6 @@ def _pivot(A, vertex, r):
     q, theta = _ratio_test(vertex.slack, rate, np.sqrt(np.einsum('kb,kb->b', rho, rho)))
     unbounded = ~np.isfinite(theta)
     theta = np.where(unbounded, 0.0, theta)
-    vertex.y[...] -= theta * rho
     np.maximum(vertex.slack - theta * rate, 0.0, out=vertex.slack)
     np.put_along_axis(vertex.slack, q[None], 0.0, axis=0)
     np.put_along_axis(vertex.basis, r[None], q[None], axis=0)

@@ -2,7 +2,9 @@
 Batched form-closure test: thousands of wrench matrices decided in one call.
 
 Data form: ``W`` is (B, 6, N) float, the batch axis first; each ``W[b]`` is a wrench matrix as in
-``wrench`` (columns w = (f, (p - c) x f / L), dimensionless). Every batch element gets the SAME
+``wrench`` (columns w = (f, (p - c) x f / L), dimensionless). From the row space on, the working
+arrays have the batch axis LAST ((k, N, B), (N, B)): reductions over a matrix's N columns then
+run along a leading axis, several times faster in numpy. Every batch element gets the SAME
 quantities as ``closure_lp.reference_closure``: rank(W) and the LP margin
 
     t* = max t  s.t.  W alpha = 0,  sum(alpha) = 1,  alpha_i >= t,
@@ -29,7 +31,8 @@ Steps (exact reformulations, no approximation):
    values are zeroed. W alpha = 0 iff R alpha = 0, and R is far better conditioned than W.
 2. Feasibility (``_feasible``): the LP is feasible iff 1 is not in the row space of R (rank
    [W; 1^T] = rank W + 1). Otherwise all wrenches lie on an affine hyperplane off the origin (an
-   open half-space) and t* = -inf, decided up front.
+   open half-space) and t* = -inf, decided up front; such elements keep their places in the
+   arrays with a stand-in copy of a feasible element's LP, whose result is discarded.
 3. Standard form (``_standard_form``): with alpha = t 1 + s, s >= 0, the sum row gives
    t = (1 - 1^T s) / N, so the free variable t is eliminated (rather than kept in an augmented
    (8, 8) system): ``min 1^T s  s.t.  (R - r 1^T / N) s = -r / N,  s >= 0`` with r = R 1, and
@@ -44,11 +47,18 @@ Steps (exact reformulations, no approximation):
    per element stop when the relative residuals and duality gap are below ``IPM_STOP``;
    non-converged elements are reported.
 6. Trust, then verify: s is projected onto {A s = b}, which gives alpha with R alpha = 0 and
-   1^T alpha = 1 (``_certificate``), margin = min(alpha),
-   and a closure claim is re-checked against the original W by the conditions of
-   ``closure_lp.verify_certificate`` (vectorized, ``verify_certificates``). An element whose
-   iteration does not converge, or whose certificate fails, is reported with ``converged`` False
-   and is never called form-closure.
+   1^T alpha = 1 (``_certificate``), margin = min(alpha), and a closure claim is re-checked
+   against the original W by the conditions of ``closure_lp.verify_certificate`` (vectorized,
+   ``verify_certificates``). An element whose LP was not solved (neither path accepted it), or
+   whose certificate fails, is reported with ``converged`` False and is never called
+   form-closure.
+
+Page faults: every call maps its working set afresh (about 5 MB for 1,500 grasps of 4 x 8
+edges), because glibc returns freed memory to the system between calls; on the machine measured
+that cost about 3 ms per such call (about 1,300 faults). A process that calls this test often
+can keep its heap (e.g. ``MALLOC_TRIM_THRESHOLD_`` and ``MALLOC_MMAP_THRESHOLD_`` set to a few
+hundred MB in its environment; measured: 8 to 9 instead of 10 to 13 us per grasp, no faults);
+the library sets nothing process-wide.
 
 ``reference_batched_closure`` is the plain path (a loop over the reference LP) beside it.
 """
@@ -185,19 +195,24 @@ def _frobenius(M):
     return np.sqrt(np.einsum('bij,bij->b', M, M))
 
 
-def _cholesky_qr_pass(W):
-    """Return (L^-1 W, L^-1, replaced) for G = W W^T = L L^T; L^-1 is (B, 6, 6)."""
+def _cholesky_qr_pass(W, out=None):
+    """
+    Return (L^-1 W, L^-1, replaced) for G = W W^T = L L^T; L^-1 is (B, 6, 6).
+
+    L^-1 W (B, 6, N) is written to ``out`` when given (any strides: ``np.matmul`` writes a
+    transposed view without a temporary).
+    """
     inv, replaced = _inverse_cholesky(np.matmul(W, np.swapaxes(W, 1, 2)))
     inv = np.ascontiguousarray(np.moveaxis(inv, -1, 0))
-    return np.matmul(inv, W), inv, replaced
+    return np.matmul(inv, W, out=out), inv, replaced
 
 
-def _cholesky_qr(W):
+def _cholesky_qr(W, out):
     """
-    Return Q (B, 6, N) and T^-1 (B, 6, 6) with W = T Q and Q's rows orthonormal (Cholesky QR).
+    Write Q (B, 6, N) to ``out`` and return T^-1 (B, 6, 6): W = T Q, Q's rows orthonormal.
 
-    A third output (B,) bool flags where a Gram matrix was numerically singular (a Cholesky
-    pivot replaced): there Q and T^-1 mean nothing.
+    Cholesky QR. A second output (B,) bool flags where a Gram matrix was numerically singular
+    (a Cholesky pivot replaced): there Q and T^-1 mean nothing.
 
     A pass factors G = W W^T = L L^T and replaces W by L^-1 W; its rows are orthonormal up to
     about eps kappa(W)^2. Where the bound kappa <= ||W||_F ||L^-1||_F exceeds
@@ -206,14 +221,14 @@ def _cholesky_qr(W):
     1 / (``RANK_CERTAINTY`` ``rank_relative``)). Hand-written because each pass is a few passes
     over the batch, where a stacked SVD or QR calls LAPACK once per 6 x N matrix.
     """
-    rows, inv_t, singular = _cholesky_qr_pass(W)
+    rows, inv_t, singular = _cholesky_qr_pass(W, out)
     bound = _frobenius(W) * _frobenius(inv_t)
     again = np.flatnonzero(~(bound <= CHOLESKY_QR_ONE_PASS))
     if again.size:
         rows_2, inv_2, replaced = _cholesky_qr_pass(rows[again])
         rows[again], inv_t[again] = rows_2, np.matmul(inv_2, inv_t[again])
         singular[again] |= replaced
-    return rows, inv_t, singular
+    return inv_t, singular
 
 
 def _surely_full_rank(W, inv_t, tol):
@@ -236,86 +251,94 @@ def _row_space(W, tol):
 
     Fast path: Cholesky QR wherever it proves rank 6; the SVD decides the rest (rank-deficient
     or nearly so, or N < 6). Both give the same rank and the same row space.
+
+    Returns
+    -------
+    rank : (B,) int
+    rows : (k, N, B) float
+        BATCH AXIS LAST, the layout of the rest of the test (written so, without a batch-first
+        copy: one array of this size fewer to page-fault in per call).
+    removed : (B, k) bool
+
     """
     batch, k, n = W.shape
     if n < k:
-        return _row_space_svd(W, tol)
+        rank, rows, removed = _row_space_svd(W, tol)
+        return rank, np.ascontiguousarray(np.moveaxis(rows, 0, -1)), removed
+    rows = np.empty((k, n, batch))
     with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        rows, inv_t, singular = _cholesky_qr(W)
+        inv_t, singular = _cholesky_qr(W, np.moveaxis(rows, -1, 0))
         sure = _surely_full_rank(W, inv_t, tol) & ~singular
     rank = np.full(batch, k)
     removed = np.zeros((batch, k), dtype=bool)
     if not np.all(sure):
-        unsure = ~sure
-        rank[unsure], rows[unsure], removed[unsure] = _row_space_svd(W[unsure], tol)
+        unsure = np.flatnonzero(~sure)
+        rank[unsure], rows_svd, removed[unsure] = _row_space_svd(W[unsure], tol)
+        rows[..., unsure] = np.moveaxis(rows_svd, 0, -1)
     return rank, rows, removed
 
 
 def _ones_outside(rows):
     """
-    Return r = R 1 (B, k) and q = 1 - R^T R 1 (B, N), the part of 1 outside the row space of R.
+    Return r = R 1 (k, B) and q = 1 - R^T R 1 (N, B), the part of 1 outside the row space of R.
 
-    The LP is feasible iff q != 0 (``_feasible``); q also fixes sum(alpha) = 1 in
-    ``_certificate`` and enters ``_standard_form``.
+    ``rows`` is (k, N, B), batch axis last. The LP is feasible iff q != 0 (``_feasible``); q
+    also enters ``_standard_form``.
     """
-    r = rows.sum(axis=-1)
-    return r, 1.0 - np.einsum('bk,bkn->bn', r, rows)
+    r = rows.sum(axis=1)
+    return r, 1.0 - np.einsum('knb,kb->nb', rows, r)
 
 
 def _feasible(ones_out, tol):
     """
     Return whether sum(alpha) = 1, R alpha = 0 has a solution (1 not in the row space of R).
 
-    |q| / sqrt(N), with q = ``ones_out`` the component of 1 orthogonal to the row space, is
-    compared with ``tol.rank_relative``: it is (up to a factor sqrt(2)) the smallest singular
+    |q| / sqrt(N), with q = ``ones_out`` (N, B) the component of 1 orthogonal to the row space,
+    is compared with ``tol.rank_relative``: it is (up to a factor sqrt(2)) the smallest singular
     value of [R; 1^T / sqrt(N)], so this is the rank rule applied to rank([W; 1^T]).
     """
-    n = ones_out.shape[-1]
-    return np.sqrt(np.sum(ones_out * ones_out, axis=1) / n) > tol.rank_relative
+    n = ones_out.shape[0]
+    return np.sqrt(np.einsum('nb,nb->b', ones_out, ones_out) / n) > tol.rank_relative
 
 
-def _standard_form(rows, r, ones_out, keep):
+def _standard_form(rows, r, ones_out):
     """
-    Return (A, b) of ``min 1^T s  s.t.  A s = b,  s >= 0`` equivalent to the margin LP.
+    Turn ``rows`` into A, in place, and return (A, b) of ``min 1^T s, A s = b, s >= 0``.
 
-    The constraint (R - r 1^T / N) s = -r / N (r = R 1) has Gram matrix I - r r^T / N, whose
-    smallest eigenvalue sigma^2 = 1 - |r|^2 / N = |q|^2 / N is tiny when the LP is nearly
-    infeasible. Both sides are multiplied by its inverse square root, S = I + c r r^T / |r|^2
-    with c = 1 / sigma - 1 (the same feasible set), so that A has orthonormal rows and the
-    normal equations of the interior-point method are conditioned by its iterates alone. Since
-    r^T R = (1 - q)^T, this is A = R + u 1^T - v q^T with v = c r / |r|^2, u = v - r / (N sigma).
+    The LP is equivalent to the margin LP. The constraint (R - r 1^T / N) s = -r / N (r = R 1)
+    has Gram matrix I - r r^T / N, whose smallest eigenvalue sigma^2 = 1 - |r|^2 / N = |q|^2 / N
+    is tiny when the LP is nearly infeasible. Both sides are multiplied by its inverse square
+    root, S = I + c r r^T / |r|^2 with c = 1 / sigma - 1 (the same feasible set), so that A has
+    orthonormal rows and the normal equations of the interior-point method are conditioned by
+    its iterates alone. Since r^T R = (1 - q)^T, this is A = R + u 1^T - v q^T with
+    v = c r / |r|^2, u = v - r / (N sigma).
 
     Parameters
     ----------
-    rows : (B, k, N) float
-        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0.
-    r, ones_out : (B, k), (B, N) float
+    rows : (k, N, B) float
+        Orthonormal (or zero) rows R with W alpha = 0 iff R alpha = 0, batch axis last;
+        overwritten by A. Every element must be feasible (1 outside the span: ``_feasible``).
+    r, ones_out : (k, B), (N, B) float
         From ``_ones_outside``.
-    keep : (B,) bool
-        The elements to return (those with 1 outside the span of R: ``_feasible``).
 
     Returns
     -------
-    A : (k, N, F) float
-        S (R - r 1^T / N) of the F kept elements, BATCH AXIS LAST (the layout of the LP
-        solvers): orthonormal (or zero) rows.
-    b : (k, F) float
+    A : (k, N, B) float
+        S (R - r 1^T / N), the same array as ``rows``: orthonormal (or zero) rows.
+    b : (k, B) float
         -S r / N = -r / (N sigma).
 
     """
-    n = rows.shape[-1]
-    if not np.all(keep):
-        rows, r, ones_out = (np.compress(keep, v, axis=0) for v in (rows, r, ones_out))
-    sigma = np.sqrt(np.sum(ones_out * ones_out, axis=1, keepdims=True) / n)
-    r2 = np.sum(r * r, axis=1, keepdims=True)
+    n = rows.shape[1]
+    sigma = np.sqrt(np.einsum('nb,nb->b', ones_out, ones_out) / n)
+    r2 = np.einsum('kb,kb->b', r, r)
     v = np.divide((1.0 / sigma - 1.0) * r, r2, out=np.zeros_like(r), where=r2 > 0.0)
-    u, v, q = (v - r / (n * sigma)).T, v.T, np.ascontiguousarray(ones_out.T)
-    A = np.ascontiguousarray(np.moveaxis(rows, 0, -1))
+    u = v - r / (n * sigma)
     # Row by row: a (k, N, B) temporary for v q^T costs more in page faults than its arithmetic.
-    for i in range(A.shape[0]):
-        A[i] += u[i]
-        A[i] -= v[i] * q
-    return A, np.ascontiguousarray((-r / (n * sigma)).T)
+    for i in range(rows.shape[0]):
+        rows[i] += u[i]
+        rows[i] -= v[i] * ones_out
+    return rows, -r / (n * sigma)
 
 
 def _inverse_cholesky(M):
@@ -884,30 +907,46 @@ def _solve_margins(W, rows, removed, rank, tol):
 
     Infeasible elements get margin -inf (converged). A closure claim (rank 6, converged,
     margin > ``tol.closure_margin``) stands only if its certificate verifies against W; if it
-    does not, the element is reported as not converged with margin nan.
+    does not, the element is reported as not converged with margin nan. ``rows`` (k, N, B) is
+    overwritten.
     """
     batch = W.shape[0]
-    margin, converged = np.full(batch, -np.inf), np.ones(batch, dtype=bool)
-    closure = np.zeros(batch, dtype=bool)
     r, ones_out = _ones_outside(rows)
     feasible = _feasible(ones_out, tol)
     if not np.any(feasible):
-        return margin, converged, closure, np.zeros(batch, dtype=bool)
-    index = np.flatnonzero(feasible)
-    A, b = _standard_form(rows, r, ones_out, feasible)
-    s, ok = _solve_lps(A, b, removed[index])
+        return (np.full(batch, -np.inf), np.ones(batch, dtype=bool),
+                np.zeros(batch, dtype=bool), np.zeros(batch, dtype=bool))
+    removed = _stand_in_for_infeasible(feasible, rows, r, ones_out, removed)
+    A, b = _standard_form(rows, r, ones_out)
+    s, ok = _solve_lps(A, b, removed)
     with np.errstate(invalid='ignore'):
         alpha = _certificate(A, b, s)
         t = np.where(ok, np.min(alpha, axis=0), np.nan)
-    claim = (rank[index] == 6) & ok & (t > tol.closure_margin)
-    verified = np.zeros_like(claim)
-    verified[claim] = verify_certificates(W[index[claim]], alpha[:, claim].T, t[claim], tol)
-    failed = np.zeros(batch, dtype=bool)
-    failed[feasible] = claim & ~verified
-    margin[feasible], converged[feasible] = np.where(failed[feasible], np.nan, t), ok
-    converged &= ~failed
-    closure[feasible] = verified
-    return margin, converged, closure, failed
+    claim = feasible & (rank == 6) & ok & (t > tol.closure_margin)
+    closure = np.zeros(batch, dtype=bool)
+    closure[claim] = verify_certificates(W[claim], alpha[:, claim].T, t[claim], tol)
+    failed = claim & ~closure
+    margin = np.where(feasible, np.where(failed, np.nan, t), -np.inf)
+    return margin, ~feasible | (ok & ~failed), closure, failed
+
+
+def _stand_in_for_infeasible(feasible, rows, r, ones_out, removed):
+    """
+    Give every infeasible element a copy of a feasible element's data, in place.
+
+    Their verdict is already known (margin -inf); a stand-in LP keeps them in the arrays at the
+    cost of solving it, where dropping them would copy the largest array (and page-fault it
+    in). Returns ``removed`` with the stand-ins' rows.
+    """
+    stand_in = np.flatnonzero(~feasible)
+    if stand_in.size == 0:
+        return removed
+    donor = int(np.flatnonzero(feasible)[0])
+    for v in (rows, r, ones_out):
+        v[..., stand_in] = v[..., donor:donor + 1]
+    removed = removed.copy()
+    removed[stand_in] = removed[donor]
+    return removed
 
 
 def batched_closure(W, tol=DEFAULT_TOLERANCES):

@@ -177,6 +177,26 @@ def test_batched_simplex_and_cross_polytope_known_margins(W, margin):
     assert verdict.margin[0] == pytest.approx(margin, abs=ANALYTIC_MARGIN)
 
 
+def test_batched_infeasible_elements_among_feasible_ones_keep_exact_margins():
+    # When the row sum 1^T is a combination of W's rows, W alpha = 0 forces sum(alpha) = 0: the
+    # LP is infeasible (margin -inf), decided before it is solved. [I, e1] (null vector
+    # e1 - e7) and [I, I] are such; their places in the batch are taken by stand-ins, and the
+    # other elements' margins must come out exact.
+    simplex = np.hstack([np.eye(6), -np.ones((6, 1))])                    # t* = 1/7
+    cross = np.hstack([np.eye(6), -np.eye(6)])                            # t* = 1/12
+    repeated = np.hstack([np.eye(6), np.eye(6)[:, :1]])
+    W = np.stack([repeated, simplex, repeated, simplex])
+    verdict = batched_closure(W, TOL)
+    assert verdict.form_closure.tolist() == [False, True, False, True]
+    assert np.isneginf(verdict.margin[[0, 2]]).all()
+    assert verdict.margin[[1, 3]] == pytest.approx([1.0 / 7.0] * 2, abs=ANALYTIC_MARGIN)
+    mixed = np.stack([cross, np.hstack([np.eye(6), np.eye(6)]), cross])
+    verdict = batched_closure(mixed, TOL)
+    assert verdict.form_closure.tolist() == [True, False, True]
+    assert verdict.margin[[0, 2]] == pytest.approx([1.0 / 12.0] * 2, abs=ANALYTIC_MARGIN)
+    assert np.isneginf(verdict.margin[1]) and verdict.converged.all()
+
+
 def test_batched_two_antipodal_frictional_contacts_never_closure():
     W = np.stack([cube_wrenches([[1, y, z], [-1, y, z]], [0, 1], mu, 8)
                   for mu in (0.1, 0.5, 1.0, 3.0) for y, z in ((0, 0), (0.3, -0.2))])
@@ -288,7 +308,7 @@ def standard_form(W, full_rank_only=False):
     keep = closure_batched._feasible(ones_out, TOL)
     if full_rank_only:
         keep &= ~removed.any(axis=1)
-    A, b = closure_batched._standard_form(rows, r, ones_out, keep)
+    A, b = closure_batched._standard_form(rows[..., keep], r[:, keep], ones_out[:, keep])
     return np.moveaxis(A, -1, 0), b.T, removed[keep]
 
 
@@ -329,7 +349,7 @@ def test_row_space_fast_path_matches_svd_including_rank_deficient(contacts, m, m
     rank, rows, _ = closure_batched._row_space(W, TOL)
     rank_svd, rows_svd, _ = closure_batched._row_space_svd(W, TOL)
     assert np.array_equal(rank, rank_svd)
-    projector = np.einsum('bkn,bkm->bnm', rows, rows)
+    projector = np.einsum('knb,kmb->bnm', rows, rows)     # the fast path is batch-last
     projector_svd = np.einsum('bkn,bkm->bnm', rows_svd, rows_svd)
     assert np.allclose(projector, projector_svd, atol=1e-9)
 
@@ -339,8 +359,9 @@ def test_standard_form_orthonormal_rows_and_same_constraints():
     W = random_grasps(rng, random_polyhedron_vertices(rng), 40, 4, 8)
     _, rows, removed = closure_batched._row_space(W, TOL)
     r, ones_out = closure_batched._ones_outside(rows)
-    A, b = closure_batched._standard_form(rows, r, ones_out, np.ones(len(W), dtype=bool))
-    A, b = np.moveaxis(A, -1, 0), b.T       # batch axis first, as W
+    rows, r, ones_out = np.moveaxis(rows, -1, 0), r.T, ones_out.T    # batch axis first, as W
+    A, b = closure_batched._standard_form(np.moveaxis(rows.copy(), 0, -1), r.T, ones_out.T)
+    A, b = np.moveaxis(A, -1, 0), b.T
     gram = np.einsum('bin,bjn->bij', A, A)
     assert np.allclose(gram, np.eye(6)[None] * ~removed[:, None, :], atol=1e-10)
     # Same solution set as (R - r 1^T / N) s = -r / N: the same row space, and a common point,
@@ -415,10 +436,8 @@ def test_batched_no_bounding_row_hands_elements_to_ipm(monkeypatch):
     W = random_grasps(rng, box_vertices(), 60, 4, 6)
     before = batched_closure(W, TOL)
     monkeypatch.setattr(closure_batched, 'SIMPLEX_PIVOT', 1e3)
-    full = np.ones(len(W), dtype=bool)
-    _, rows, _ = closure_batched._row_space(W, TOL)
-    r, ones_out = closure_batched._ones_outside(rows)
-    A, b = closure_batched._standard_form(rows, r, ones_out, full)
+    A, b, _ = standard_form(W)
+    A, b = np.ascontiguousarray(np.moveaxis(A, 0, -1)), np.ascontiguousarray(b.T)
     assert not np.any(closure_batched._vertex_lps(A, b)[1])
     after = batched_closure(W, TOL)
     assert np.array_equal(before.form_closure, after.form_closure)

@@ -11,10 +11,15 @@ is form-closure. Methods, all on the same wrench matrices:
 - paper: ``closure_paper.paper_closure`` (the paper's reduction), one call per grasp, when that
   module exists.
 
-Each method runs once on a few grasps (warm-up), then ``--repeats`` times on all of them (the
-batched test, which takes well under a second, ``BATCHED_REPEAT_FACTOR`` times as often, so
-that one burst of load from other processes cannot decide its median); the median wall time
-(``time.perf_counter``) gives tests per second. Prints the rates, their ratios
+Each method runs once on a few grasps (warm-up), then in ``--repeats`` rounds on all of them,
+every round running each method in turn (the batched test, which takes well under a second,
+``BATCHED_REPEAT_FACTOR`` times per round). Interleaving spreads every method's runs over the
+whole benchmark, so that all of them meet the same load from other processes: timed in one
+block, the batched test's half second can fall into a single burst of load while the LP's
+seconds average over it (with one block per method, five consecutive runs on a quiet machine
+gave ratios from 90 to 160). The
+median wall time (``time.perf_counter``) of each method gives tests per second. Prints the
+rates, their ratios
 to the LP, the agreement counts against the LP, the largest difference between the batched and
 the LP margins, the load averages (``os.getloadavg``) before and after (the ratios depend on
 what else the machine runs), and last a machine-readable line
@@ -116,15 +121,25 @@ def per_grasp(test, tol):
     return run
 
 
-def timed(run, W, repeats):
-    """Return (median seconds over repeats, last output) after a warm-up on a few grasps."""
-    run(W[:WARMUP_GRASPS])
-    times, out = [], None
+def timed_rounds(methods, W, repeats):
+    """
+    Return ({name: median seconds}, {name: last output}) of interleaved timed runs.
+
+    After a warm-up on a few grasps, ``repeats`` rounds each run every method on all of ``W``
+    in turn (``'batched'`` ``BATCHED_REPEAT_FACTOR`` times), so that the methods' runs are
+    spread alike over the benchmark's duration.
+    """
+    for run in methods.values():
+        run(W[:WARMUP_GRASPS])
+    times = {name: [] for name in methods}
+    outputs = {}
     for _ in range(repeats):
-        start = time.perf_counter()
-        out = run(W)
-        times.append(time.perf_counter() - start)
-    return float(np.median(times)), out
+        for name, run in methods.items():
+            for _ in range(BATCHED_REPEAT_FACTOR if name == 'batched' else 1):
+                start = time.perf_counter()
+                outputs[name] = run(W)
+                times[name].append(time.perf_counter() - start)
+    return {name: float(np.median(t)) for name, t in times.items()}, outputs
 
 
 def agreement_line(name, verdict, ref_verdict, ref_margin, band):
@@ -179,10 +194,8 @@ def main(argv=None):
     paper = load_paper_test()
     if paper is not None:
         methods['paper'] = per_grasp(paper, tol)
-    seconds, outputs = {}, {}
-    for name, run in methods.items():
-        repeats = args.repeats * (BATCHED_REPEAT_FACTOR if name == 'batched' else 1)
-        seconds[name], outputs[name] = timed(run, W, repeats)
+    seconds, outputs = timed_rounds(methods, W, args.repeats)
+    for name in methods:
         print(f'{name:8s}: {len(W) / seconds[name]:12.1f} tests/s  (median {seconds[name]:.4f} s)')
     if paper is None:
         print('paper: not available')

@@ -20,8 +20,9 @@ from formclosure_core.wrench import wrench_matrix
 # Margins from HiGHS carry its default primal/dual feasibility tolerance (1e-7); the batched
 # margins are compared with them at this tolerance, relative to max(1, |t*|).
 MARGIN_AGREEMENT = 1e-6
-# Analytic margins are known exactly; the interior-point method stops at a relative gap of
-# ``closure_batched.IPM_STOP`` (1e-9), so they must match to well within this.
+# Analytic margins are known exactly; both LP paths stop at a relative gap of at most
+# ``closure_batched.IPM_STOP`` (1e-8; the vertex path is exact up to rounding), so they must
+# match to within this.
 ANALYTIC_MARGIN = 1e-8
 # The agreement suite must exercise both verdicts in quantity.
 MIN_CLASS_COUNT = 300

@@ -488,8 +488,8 @@ def infeasibility(ctx):
 
     Two proofs, cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2 exit: the contact
     forces (constant in lam) leave E+ or E- empty at some force coordinate, so they cannot
-    positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2) the vertex relaxation (``relaxed_wrenches``) has rank below 6 or a
-    reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning).
+    positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2) the vertex
+    relaxation (``relaxed_wrenches``) has rank below 6 or a reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning).
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']
@@ -632,11 +632,19 @@ def answer_warnings(ctx, lam, quality):
     """
     Return warnings about a confirmed placement a hand controller should know of.
 
-    A margin inside ``tol.agreement_band`` (the placement is at the edge of closure: a small
-    slip may break it) and a free finger on an edge of its face (within
+    An epsilon below ``tol.on_surface_distance`` (closure rests on lever arms shorter than the
+    contact position tolerance, e.g. a finger a hair's breadth from a fixed one), a margin inside
+    ``tol.agreement_band`` (the placement is at the edge of closure: a small slip may break it)
+    and a free finger on an edge of its face (within
     ``tol.coplanar_distance * L``: the clipped u-optimal start can be there).
     """
     warnings = []
+    if quality.epsilon < ctx.tol.on_surface_distance:
+        # epsilon ~ (weakest lever arm) / L: below the contact position tolerance (a fraction
+        # of L), a slip within that tolerance may break closure although the LP margin is large
+        warnings.append(f'epsilon {quality.epsilon:.3g} is below {ctx.tol.on_surface_distance:g}: '
+                        'closure rests on lever arms shorter than the contact position '
+                        'tolerance; a small slip may break it')
     if quality.lp_margin <= ctx.tol.agreement_band:
         warnings.append(f'LP margin {quality.lp_margin:.3g} is within {ctx.tol.agreement_band:g} '
                         'of the closure boundary: a small slip may break form-closure')

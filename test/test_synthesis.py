@@ -398,6 +398,7 @@ def test_answer_warnings_small_margin_and_edge_contact_named(cube4):
     strong = Quality(10 * TOL.agreement_band, 1e-2, 1.0, 'centroid', 1.0)
     warnings = synthesis.answer_warnings(ctx, corner, weak)
     assert any('closure boundary' in w for w in warnings)
+    assert any('lever arms shorter' in w for w in warnings)
     assert any(f'free finger 0 lies on an edge of face {face.index}' in w for w in warnings)
     assert synthesis.answer_warnings(ctx, inside, strong) == ()
 

@@ -489,7 +489,8 @@ def infeasibility(ctx):
     Two proofs, cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2 exit: the contact
     forces (constant in lam) leave E+ or E- empty at some force coordinate, so they cannot
     positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2) the vertex
-    relaxation (``relaxed_wrenches``) has rank below 6 or a reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning).
+    relaxation (``relaxed_wrenches``) has rank below 6 or a reference LP margin below
+    ``-tol.agreement_band`` (robustly not positively spanning).
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']

@@ -220,7 +220,7 @@ class _Walker:
         the margin of ``inequality_systems.proposition3``.
         """
         A, b, scale = self.pair[0].rows(lam)
-        delta = self.ctx.tol.closure_margin * float(scale.max(initial=0.0))
+        delta = self.ctx.tol.paper_margin * float(scale.max(initial=0.0))
         return projection_spans(A, delta)
 
     def potential(self, lam, depth, gradient):

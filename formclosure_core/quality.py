@@ -76,7 +76,7 @@ def _planes_support(points, equations):
     return bool(np.max(points @ equations[:, :-1].T + equations[:, -1]) <= slack)
 
 
-def epsilon_quality(W, tol=None):
+def epsilon_quality(W):
     """
     Return the Ferrari-Canny L1 epsilon quality of a grasp.
 
@@ -89,9 +89,6 @@ def epsilon_quality(W, tol=None):
     ----------
     W : (6, N) float
         Wrench matrix (dimensionless).
-    tol : Tolerances, optional
-        Deprecated and ignored: the computation has no tolerance of its own (Qhull applies its
-        own precision). Accepted only so that existing callers keep working; call with W alone.
 
     Returns
     -------
@@ -112,7 +109,6 @@ def epsilon_quality(W, tol=None):
     1.0
 
     """
-    del tol  # Deprecated, ignored; to be removed once no caller passes it.
     distances = _facet_distances(_check_wrenches(W))
     if distances is None:
         return 0.0

@@ -72,13 +72,6 @@ def test_epsilon_column_permutation_and_rotation_invariant(seed):
     assert epsilon_quality(W[:, ::-1]) == pytest.approx(epsilon_quality(W), abs=INVARIANCE)
 
 
-def test_epsilon_deprecated_tol_argument_accepted_and_ignored():
-    W = np.hstack([np.eye(6), -np.eye(6)])
-    strict = dataclasses.replace(TOL, zero=0.5, hull_margin=0.5, closure_margin=0.5)
-    assert epsilon_quality(W, TOL) == epsilon_quality(W)
-    assert epsilon_quality(W, strict) == epsilon_quality(W)
-
-
 def test_hull_closure_margin_is_hull_margin_not_closure_margin():
     # The cross-polytope's facets are at 1/sqrt6 ~ 0.408 from the origin (analytic, see above).
     W = np.hstack([np.eye(6), -np.eye(6)])

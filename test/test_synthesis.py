@@ -425,9 +425,9 @@ def test_solve_warning_on_edge_matches_answer(cube4):
 def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatch, method, case):
     seen = []
 
-    def counting(W, tol=TOL):
+    def counting(W):
         seen.append(np.array(W))
-        return quality.epsilon_quality(W, tol)
+        return quality.epsilon_quality(W)
     monkeypatch.setattr(synthesis, 'epsilon_quality', counting)
     problem = example1(cube4, case, method)
     result = solve(problem)

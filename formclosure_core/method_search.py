@@ -133,7 +133,7 @@ def search(ctx):
     step = np.broadcast_to(ctx.option('radius_step', default_radius_steps(ctx, layers)),
                            (ctx.k,)).astype(float)
     evaluations = 1
-    if systems_empty(points.at(ctx.start), ctx.tol):
+    if _accepted(ctx, points, ctx.start):
         return MethodOutcome((ctx.start,), 0, 1, 'search method: the u-optimal start is '
                              'form-closure by the emptiness check')
     for r in range(layers + 1):
@@ -141,11 +141,23 @@ def search(ctx):
             if ctx.expired():
                 return MethodOutcome((), r, evaluations, _searched(r, step, evaluations, True))
             evaluations += 1
-            if systems_empty(points.at(lam), ctx.tol):
+            if _accepted(ctx, points, lam):
                 return MethodOutcome((lam,), r + 1, evaluations,
                                      _searched(r, step, evaluations, False))
     return MethodOutcome((), layers + 1, evaluations,
                          _searched(layers, step, evaluations, False))
+
+
+def _accepted(ctx, points, lam):
+    """
+    Return whether ``lam`` is form-closure by the emptiness check and not vetoed by the LP.
+
+    The emptiness check of systems (14)/(15) decides, as in the paper. A placement it accepts is
+    also put to the reference LP (cached: the very test the final confirmation makes), which can
+    only veto a disagreement inside the tolerance band; the search then goes on rather than
+    ending with a placement that the confirmation would refuse.
+    """
+    return systems_empty(points.at(lam), ctx.tol) and ctx.reference(lam).form_closure
 
 
 def _searched(layer, step, evaluations, expired):

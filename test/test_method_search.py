@@ -86,3 +86,22 @@ def test_systems_empty_agrees_with_reference_lp_outside_band(cube4):
         assert systems_empty(points.at(lam), TOL) == verdict.form_closure
         decided += 1
     assert decided > 40
+
+
+def test_search_reference_veto_continues_to_next_candidate(cube4, monkeypatch):
+    ctx = prepare(case2(cube4))
+    genuine = type(ctx).reference
+    vetoed = []
+
+    def veto_first(self, lam):
+        verdict = genuine(self, lam)
+        if verdict.form_closure and not vetoed:
+            vetoed.append(np.array(lam))
+            return verdict.__class__(False, verdict.margin, verdict.rank, None, 'ok')
+        return verdict
+    monkeypatch.setattr(type(ctx), 'reference', veto_first)
+    from formclosure_core.method_search import search
+    outcome = search(ctx)
+    assert len(vetoed) == 1 and len(outcome.candidates) == 1
+    assert not np.allclose(outcome.candidates[0], vetoed[0])  # went on past the veto
+    assert genuine(ctx, outcome.candidates[0]).form_closure

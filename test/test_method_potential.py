@@ -9,10 +9,11 @@ from formclosure_core.closure_lp import reference_closure
 from formclosure_core.inequality_systems import lifted_state, lifted_systems
 from formclosure_core.method_potential import _depth_lp, obstacles
 from formclosure_core.object_model import load_object
-from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.problem import Status
 from formclosure_core.reduction import reduced_points
 from formclosure_core.synthesis import grasp_wrenches, prepare, reduction_of, solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+from paper_cases import example1_case2
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,15 +24,8 @@ def cube4():
 
 
 def case2(cube4, k=1, **options):
-    """The paper's Example 1, Case II (see test_synthesis), with k free fingers on y = -2."""
-    contacts = []
-    for p in ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2)):
-        _, _, index = cube4.closest_point(np.asarray(p, float)[None, :])
-        face = cube4.faces[int(index[0])]
-        contacts.append(Contact(p, face.inward_normal, face.index, face.lam(p), face.axes[0]))
-    face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
-    return Problem(cube4, tuple(contacts), (face,) * k, 0.3, 8, 'potential', 'com_projection',
-                   10.0, options)
+    """The paper's Example 1, Case II, for Method 2 (budget 10 s)."""
+    return example1_case2(cube4, 'potential', k, 10.0, options)
 
 
 def test_obstacle_rows_are_the_reduced_points(cube4):

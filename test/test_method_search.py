@@ -9,10 +9,10 @@ from formclosure_core.closure_lp import reference_closure
 from formclosure_core.method_search import default_radius_steps, directions, layer_candidates
 from formclosure_core.method_search import ReducedPoints, systems_empty
 from formclosure_core.object_model import load_object
-from formclosure_core.problem import Contact, Problem
 from formclosure_core.reduction import reduced_points
 from formclosure_core.synthesis import grasp_wrenches, prepare, reduction_of
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
+from paper_cases import example1_case2
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -23,14 +23,8 @@ def cube4():
 
 
 def case2(cube4, k=1):
-    """The paper's Example 1, Case II (see test_synthesis), with k free fingers on y = -2."""
-    contacts = []
-    for p in ((2, 1.5, 1.5), (0.2, 2, -1.5), (-0.5, -0.5, 2)):
-        _, _, index = cube4.closest_point(np.asarray(p, float)[None, :])
-        face = cube4.faces[int(index[0])]
-        contacts.append(Contact(p, face.inward_normal, face.index, face.lam(p), face.axes[0]))
-    face = cube4.select_face({'normal': [0, -1, 0], 'point': [0, -2, 0]})
-    return Problem(cube4, tuple(contacts), (face,) * k, 0.3, 8, 'search', 'com_projection', 1.0)
+    """The paper's Example 1, Case II, for Method 1 (budget 1 s)."""
+    return example1_case2(cube4, 'search', k, 1.0)
 
 
 def test_directions_plane_evenly_spaced_unit():

@@ -19,6 +19,8 @@
   <exec_depend>python3-networkx</exec_depend>
   <!-- manifold3d (trimesh's boolean engine, for uniting overlapping pieces) has no rosdep key:
        pip install manifold3d (setup.py's install_requires lists it). -->
+  <!-- highspy (HiGHS's own binding, 4x faster reference LPs than scipy's linprog) has none either:
+       pip install highspy. Without it the reference LP falls back to scipy's linprog. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

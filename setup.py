@@ -17,7 +17,8 @@ setup(
         ('share/' + PACKAGE + '/examples', glob('examples/*.*')),
     ],
     python_requires='>=3.10',
-    install_requires=['numpy', 'scipy', 'trimesh', 'jsonschema', 'manifold3d', 'networkx'],
+    install_requires=['numpy', 'scipy', 'highspy', 'trimesh', 'jsonschema', 'manifold3d',
+                      'networkx'],
     extras_require={
         # ROS 2 Jazzy from wheels, for machines without a ROS distro; on a real Jazzy install
         # rclpy and the message packages come from the distro instead.

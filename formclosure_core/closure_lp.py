@@ -1,5 +1,5 @@
 """
-The reference form-closure test: a linear program through scipy's HiGHS.
+The reference form-closure test: a linear program solved by HiGHS.
 
 W is (6, N) (columns: primitive wrenches, torque divided by L, see ``wrench``). The grasp is
 form-closure iff W positively spans R^6, i.e. iff rank(W) = 6 and W alpha = 0 for some alpha with
@@ -9,15 +9,33 @@ The LP margin is ``t* = max t  s.t.  W alpha = 0, sum(alpha) = 1, alpha_i >= t``
 strictly positive alpha exists; t* <= 1/N. It is reported so callers see how far from the
 boundary a grasp is. Closure is claimed only when rank(W) = 6 and t* > ``tol.closure_margin``, and
 only after the LP's alpha is checked again (``verify_certificate``): trust, then verify.
+
+Two front ends pose the same LP to HiGHS's dual simplex, presolve off: ``lp_margin_highspy``
+(HiGHS's own Python binding, one solver object per thread; about 0.25 ms a call for 32 wrenches)
+and ``lp_margin_linprog`` (``scipy.optimize.linprog``, about 1.1 ms: most of it is scipy's option
+checks and sparse-matrix set-up). ``lp_margin`` uses the first when highspy is installed (it is
+in ``install_requires``) and the second otherwise, e.g. on a ROS install without it; the tests
+check that they agree.
 """
 
 from dataclasses import dataclass
+import threading
 from typing import Optional
 
 import numpy as np
 from scipy.optimize import linprog
 
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+try:
+    # The binding's core class, not the ``highspy.Highs`` wrapper: the wrapper installs a log
+    # callback in its constructor, which prints HiGHS's banner on stdout before ``output_flag``
+    # can be turned off (HiGHS issue 2749); that would corrupt the CLI's JSON on stdout.
+    from highspy import _core as _highs
+except ImportError:  # pragma: no cover - exercised only where highspy is not installed
+    _highs = None
+
+LP_BACKEND = 'highspy' if _highs is not None else 'scipy.optimize.linprog'
 
 
 @dataclass(frozen=True)
@@ -56,9 +74,42 @@ def wrench_rank(W, tol=DEFAULT_TOLERANCES):
     return int(np.sum(s > tol.rank_relative * s[0]))
 
 
+def margin_lp(W):
+    """
+    Return the margin LP of W in the 7-row form both front ends solve.
+
+    alpha = s + t 1 with s >= 0 shrinks the 6 + N rows to 7 equality rows:
+    ``W s + t (W 1) = 0,  1's + N t = 1,  s >= 0,  t <= 1/N`` (t free below); maximize t, i.e.
+    minimize ``cost . (s, t)``. HiGHS's presolve costs more than it saves on an LP this small
+    (measured with linprog: 1.8 ms per call with the original form and presolve, 1.1 ms with this
+    one and none; same margins to 1e-15).
+
+    Returns
+    -------
+    a_eq : (7, N + 1) float
+    b_eq : (7,) float
+    cost : (N + 1,) float
+    upper_t : float
+        1 / N, the bound on t.
+
+    """
+    W = np.asarray(W, dtype=float)
+    d, n = W.shape
+    a_eq = np.empty((d + 1, n + 1))
+    a_eq[:d, :n] = W
+    a_eq[:d, n] = W.sum(axis=1)
+    a_eq[d, :n] = 1.0
+    a_eq[d, n] = n
+    b_eq = np.zeros(d + 1)
+    b_eq[d] = 1.0
+    cost = np.zeros(n + 1)
+    cost[n] = -1.0
+    return a_eq, b_eq, cost, 1.0 / n
+
+
 def lp_margin(W):
     """
-    Solve the margin LP with HiGHS.
+    Solve the margin LP with HiGHS (``lp_margin_highspy`` when installed, else linprog).
 
     Parameters
     ----------
@@ -73,22 +124,16 @@ def lp_margin(W):
         The optimal weights.
 
     """
-    W = np.asarray(W, dtype=float)
-    d, n = W.shape
-    # Substitute alpha = s + t 1 with s >= 0: the 6 + N rows shrink to 7 equality rows,
-    #   W s + t (W 1) = 0,  1's + N t = 1,  s >= 0,  t <= 1/N (t free below);  maximize t.
-    # HiGHS's presolve costs more than it saves on an LP this small (measured: 1.8 ms per call
-    # with the original form and presolve, 1.1 ms with this one and none; same margins to 1e-15).
-    a_eq = np.empty((d + 1, n + 1))
-    a_eq[:d, :n] = W
-    a_eq[:d, n] = W.sum(axis=1)
-    a_eq[d, :n] = 1.0
-    a_eq[d, n] = n
-    b_eq = np.zeros(d + 1)
-    b_eq[d] = 1.0
-    cost = np.zeros(n + 1)
-    cost[n] = -1.0
-    bounds = [(0.0, None)] * n + [(None, 1.0 / n)]
+    if _highs is not None:
+        return lp_margin_highspy(W)
+    return lp_margin_linprog(W)  # pragma: no cover - only where highspy is not installed
+
+
+def lp_margin_linprog(W):
+    """Solve the margin LP through ``scipy.optimize.linprog(method='highs')``; as ``lp_margin``."""
+    a_eq, b_eq, cost, upper_t = margin_lp(W)
+    n = a_eq.shape[1] - 1
+    bounds = [(0.0, None)] * n + [(None, upper_t)]
     res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method='highs',
                   options={'presolve': False})
     if res.status == 2:
@@ -97,6 +142,51 @@ def lp_margin(W):
         return np.nan, None
     t = float(res.x[n])
     return t, res.x[:n] + t
+
+
+_THREAD = threading.local()
+
+
+def _thread_solver():
+    """Return this thread's HiGHS object (created silent, presolve off; never shared)."""
+    solver = getattr(_THREAD, 'highs', None)
+    if solver is None:
+        solver = _highs._Highs()
+        solver.setOptionValue('output_flag', False)  # before any other call: no banner
+        solver.setOptionValue('presolve', 'off')
+        _THREAD.highs = solver
+    return solver
+
+
+def lp_margin_highspy(W):
+    """Solve the margin LP through HiGHS's own binding; as ``lp_margin``."""
+    if _highs is None:  # pragma: no cover
+        raise RuntimeError('highspy is not installed')
+    a_eq, b_eq, cost, upper_t = margin_lp(W)
+    rows, cols = a_eq.shape
+    solver = _thread_solver()
+    infinity = solver.getInfinity()
+    lp = _highs.HighsLp()
+    lp.num_col_, lp.num_row_ = cols, rows
+    lp.col_cost_ = cost
+    lp.col_lower_ = np.concatenate([np.zeros(cols - 1), [-infinity]])
+    lp.col_upper_ = np.concatenate([np.full(cols - 1, infinity), [upper_t]])
+    lp.row_lower_ = lp.row_upper_ = b_eq
+    lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
+    lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
+    lp.a_matrix_.value_ = np.ascontiguousarray(a_eq.T).ravel()
+    solver.clearSolver()  # no basis carried over from the previous call: same answer every time
+    solver.passModel(lp)
+    solver.run()
+    status = solver.getModelStatus()
+    if status == _highs.HighsModelStatus.kInfeasible:
+        return -np.inf, None
+    if status != _highs.HighsModelStatus.kOptimal:
+        return np.nan, None
+    x = np.array(solver.getSolution().col_value)
+    t = float(x[-1])
+    return t, x[:-1] + t
 
 
 def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):

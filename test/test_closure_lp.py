@@ -1,6 +1,7 @@
 """Specification of the reference form-closure test (HiGHS LP margin, rank 6, certificate)."""
 
 import dataclasses
+import threading
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
+from formclosure_core import closure_lp
 from formclosure_core.closure_lp import reference_closure, verify_certificate, wrench_rank
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from formclosure_core.wrench import wrench_matrix
@@ -252,3 +254,55 @@ def test_reference_raising_mu_or_doubling_edges_never_destroys_closure(params, e
     finer = wrench_matrix(points, -normals, mu, 2 * m, np.zeros(3), L_CUBE)  # closer to the cone
     assert reference_closure(higher_mu).form_closure
     assert reference_closure(finer).form_closure
+
+
+def _margin_cases(rng, count):
+    """Random wrench matrices: centred (often closure), shifted (often not), low rank, tiny."""
+    for i in range(count):
+        n = int(rng.integers(7, 40))
+        W = rng.normal(size=(6, n))
+        if i % 3 == 0:
+            W += rng.normal(size=(6, 1)) * rng.uniform(0.0, 3.0)
+        if i % 5 == 0:
+            W[5] = W[4]  # rank 5
+        yield W * 10.0 ** rng.uniform(-3, 3)
+
+
+def test_highspy_and_linprog_front_ends_solve_the_same_lp():
+    rng = np.random.default_rng(11)
+    signs = set()
+    for W in _margin_cases(rng, 300):
+        fast, alpha_fast = closure_lp.lp_margin_highspy(W)
+        slow, alpha_slow = closure_lp.lp_margin_linprog(W)
+        assert fast == pytest.approx(slow, rel=1e-9, abs=1e-12)
+        assert alpha_fast.sum() == pytest.approx(1.0)
+        assert np.min(alpha_fast) == pytest.approx(fast, rel=1e-9, abs=1e-12)
+        signs.add(bool(fast > 0))
+    assert signs == {True, False}  # both closure and non-closure cases were compared
+
+
+def test_reference_uses_highspy_when_installed():
+    assert closure_lp.LP_BACKEND == 'highspy'
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])
+    (margin, alpha), (fast, alpha_fast) = closure_lp.lp_margin(W), closure_lp.lp_margin_highspy(W)
+    assert margin == fast and np.array_equal(alpha, alpha_fast)
+
+
+def test_highspy_solver_is_per_thread_and_carries_nothing_between_calls():
+    rng = np.random.default_rng(5)
+    matrices = list(_margin_cases(rng, 40))
+    expected = [closure_lp.lp_margin_highspy(W)[0] for W in matrices]
+    assert [closure_lp.lp_margin_highspy(W)[0] for W in matrices[::-1]] == expected[::-1]
+    results = {}
+
+    def run(name, order):
+        results[name] = {i: closure_lp.lp_margin_highspy(matrices[i])[0] for i in order}
+
+    threads = [threading.Thread(target=run, args=(name, order)) for name, order in
+               (('forward', range(40)), ('backward', range(39, -1, -1)))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for margins in results.values():
+        assert [margins[i] for i in range(40)] == expected

@@ -90,6 +90,10 @@ class ObjectModel:
             lookup = np.array(self.triangle_face, dtype=np.int64)
         lookup.setflags(write=False)
         object.__setattr__(self, 'triangle_face', lookup)
+        planes = np.array([np.concatenate([face.origin, face.normal]) for face in self.faces],
+                          dtype=float).reshape(-1, 6)
+        planes.setflags(write=False)
+        object.__setattr__(self, '_planes', planes)  # (F, 6): origin, outward normal per face
 
     def __repr__(self):
         return (f'ObjectModel(source={self.source!r}, faces={len(self.faces)}, '
@@ -155,7 +159,7 @@ class ObjectModel:
         normal = _unit_vector(given, self.tol)
         point = _as_points(position)[0]
         limit = self.tol.on_surface_distance * self.characteristic_length
-        near = [f.normal for f in self.faces if face_distance(f, point) <= limit] or [face.normal]
+        near = [self.faces[i].normal for i in self.faces_near(point, limit)] or [face.normal]
         _, residual = nnls(np.array(near).T, normal)
         if residual > math.sin(self.tol.face_selector_angle):
             raise InvalidParameter(
@@ -163,6 +167,18 @@ class ObjectModel:
                 f'surface at {point.tolist()} (face {face.index} has outward normal '
                 f'{np.round(face.normal, 6).tolist()})')
         return normal
+
+    def faces_near(self, point, limit):
+        """
+        Return the indices of the faces within ``limit`` (mesh units) of a 3-D point, ascending.
+
+        The plane offsets of all faces are computed at once (a face is never nearer than its
+        plane); only faces whose plane is within ``limit`` get the exact ``face_distance``.
+        """
+        point = _as_points(point)[0]
+        offsets = np.abs(np.einsum('fk,fk->f', point - self._planes[:, :3], self._planes[:, 3:]))
+        return [int(i) for i in np.flatnonzero(offsets <= limit)
+                if face_distance(self.faces[i], point) <= limit]
 
     def closest_point(self, points):
         """

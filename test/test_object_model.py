@@ -225,3 +225,22 @@ def test_object_with_center_of_mass_override_recomputes_length_and_warnings():
     assert moved.faces is obj.faces
     with pytest.raises(InvalidParameter):
         obj.with_center_of_mass([np.nan, 0.0, 0.0])
+
+
+@pytest.mark.parametrize('name', ['cube.obj', 'l_block.obj', 'cylinder.stl', 'prism_open.stl'])
+def test_faces_near_matches_the_plain_loop_over_every_face(name):
+    obj = load_object(EXAMPLES / name)
+    rng = np.random.default_rng(3)
+    vertices = np.asarray(obj.mesh.vertices)
+    # points on the surface, on edges and vertices, and a little off it
+    points = np.vstack([obj.closest_point(rng.uniform(vertices.min(0), vertices.max(0),
+                                                      (60, 3)))[0],
+                        vertices[rng.integers(len(vertices), size=20)]])
+    points += rng.normal(scale=2e-4 * obj.characteristic_length, size=points.shape)
+    limit = TOL.on_surface_distance * obj.characteristic_length
+    found_several = False
+    for point in points:
+        expected = [f.index for f in obj.faces if face_distance(f, point) <= limit]
+        assert obj.faces_near(point, limit) == expected
+        found_several |= len(expected) > 1
+    assert found_several  # edges and vertices were among the points

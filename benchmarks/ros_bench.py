@@ -14,7 +14,8 @@ In the same run it measures
    its own executor thread (``--node inprocess``) or as a ``python -m formclosure_ros``
    subprocess (``--node subprocess``);
 3. throughput under a burst: ``--burst`` requests published at once, ``max_queue`` large enough
-   to hold them, timed from the first publish to the last result.
+   to hold them, timed from the first publish to the last result; ``--solver-processes N``
+   sets the node's ``solver_processes`` (N solver child processes; 1: its solver thread).
 
 ROS overhead per request = round trip minus the node's own ``timings.total_s`` for that request
 (robust to the machine's load, which changes solve times); the median of the paired differences
@@ -76,6 +77,8 @@ def parse_args(argv=None):
                         help='replay: the in-process node answers with one precomputed result '
                              '(isolates the ROS plumbing: overhead and throughput)')
     parser.add_argument('--seed', type=int, default=0, help='options.seed of the request')
+    parser.add_argument('--solver-processes', type=int, default=1,
+                        help='the solver_processes parameter (1: the solver thread)')
     return parser.parse_args(argv)
 
 
@@ -215,7 +218,8 @@ def replay_planner(request):
 def start_node(options, context, namespace, max_queue, request):
     """Start the planner (in this process or as a subprocess); return a stop function."""
     params = {'max_queue': max_queue, 'publish_markers': options.markers,
-              'allowed_mesh_dirs': [str(ROOT / 'examples')]}
+              'allowed_mesh_dirs': [str(ROOT / 'examples')],
+              'solver_processes': options.solver_processes}
     if options.node == 'subprocess':
         if options.planner != 'real':
             raise SystemExit('--planner replay needs --node inprocess')
@@ -271,7 +275,7 @@ def main(argv=None):
     request = load_request(options)
     solve = local_planner(request)
     print(f'problem: {options.request or options.problem}; planner {options.planner}; '
-          f'node {options.node}, '
+          f'node {options.node}, solver_processes {options.solver_processes}, '
           f'publish_in {options.publish_in}, markers {options.markers}')
     context = rclpy.Context()
     rclpy.init(context=context)

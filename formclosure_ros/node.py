@@ -10,9 +10,11 @@ Topics (relative, so namespaces and remapping apply):
   ``grasp_markers`` (visualization_msgs/MarkerArray).
 
 The subscription callback only parses the JSON (to read ``request_id``) and queues the request;
-the solver runs on ``worker.RequestWorker``'s thread. A full queue is answered at once with error
-code ``busy``. Every request gets exactly one result, and no request stops the node. Parameters
-are specified and validated in ``parameters``; message conversions are in ``conversions``.
+the solver runs on ``worker.RequestWorker``'s thread (with ``solver_processes`` n > 1: n threads,
+each handing its requests to its own ``solver_process.SolverProcess``). A full queue is answered
+at once with error code ``busy``. Every request gets exactly one result, and no request stops the
+node. Parameters are specified and validated in ``parameters``; message conversions are in
+``conversions``.
 """
 
 import argparse
@@ -32,6 +34,7 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
 from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
                                         SPEC_BY_NAME, SPECS)
+from formclosure_ros.solver_process import SolverProcess
 from formclosure_ros.worker import RequestWorker
 from geometry_msgs.msg import PoseArray
 import numpy as np
@@ -103,6 +106,7 @@ def descriptor(spec):
                                            step=1)]
     if spec.choices:
         desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    desc.read_only = spec.read_only
     return desc
 
 
@@ -166,13 +170,37 @@ class GraspPlannerNode(Node):
         self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
         self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
+        self._processes = self._start_solver_processes(planner)
         self._worker = RequestWorker(self._solve, max_queue=self.settings.max_queue,
-                                     on_error=self._solver_failed).start()
+                                     on_error=self._solver_failed,
+                                     threads=max(1, len(self._processes))).start()
         self.request_sub = self.create_subscription(
             String, 'grasp_request', self.request_callback, REQUEST_QOS)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} listening on '
-            f'{self.request_sub.topic_name}, max_queue={self.settings.max_queue}')
+            f'{self.request_sub.topic_name}, max_queue={self.settings.max_queue}, '
+            f'solver_processes={self.settings.solver_processes}')
+
+    def _start_solver_processes(self, planner):
+        """
+        Return the solver child processes (none with ``solver_processes`` 1 or an injected
+        ``planner``), one per solver thread; ``_solve`` hands each thread's requests to its own.
+        """
+        count = self.settings.solver_processes
+        if count <= 1 or planner is not None:
+            return []
+        processes = [SolverProcess(f'formclosure_solver_{i}') for i in range(count)]
+        self._process_of = {}  # solver thread -> its process, assigned on first use
+        self._process_lock = threading.Lock()
+        return processes
+
+    def _own_process(self):
+        """Return the solver process of the calling solver thread."""
+        thread = threading.current_thread()
+        with self._process_lock:
+            if thread not in self._process_of:
+                self._process_of[thread] = self._processes[len(self._process_of)]
+            return self._process_of[thread]
 
     @property
     def settings(self):
@@ -241,8 +269,12 @@ class GraspPlannerNode(Node):
     def _solve(self, request):
         settings, cache = self._state  # one consistent snapshot
         try:
-            result = self._planner(request.document, mesh_loader=cache.load,
-                                   defaults=settings.planner_defaults())
+            if self._processes:
+                result = self._own_process().plan(request.document, settings.planner_defaults(),
+                                                  settings.mesh_limits())
+            else:
+                result = self._planner(request.document, mesh_loader=cache.load,
+                                       defaults=settings.planner_defaults())
         except Exception as exc:  # noqa: B902 - the contract says plan never raises; be safe
             self.get_logger().error(f'planner raised: {exc!r}')
             result = error_result(request_id_of(request.document), 'internal_error',
@@ -330,6 +362,8 @@ class GraspPlannerNode(Node):
         worker = getattr(self, '_worker', None)
         if worker is not None:
             left = worker.stop(self._stop_timeout_s)
+            for process in getattr(self, '_processes', ()):
+                process.close()  # a request still in a child is among ``left``
             self._outbox_guard = None  # the executor is gone: publish from here
             self.outbox_callback()
             for request in left:

@@ -39,6 +39,8 @@ class ParameterSpec:
         Inclusive range, also declared in the descriptor.
     choices : tuple of str
         Allowed values of a string parameter (empty: any).
+    read_only : bool
+        Set at start only (``--ros-args -p``); later sets are refused by rclpy.
 
     """
 
@@ -49,6 +51,7 @@ class ParameterSpec:
     low: Optional[float] = None
     high: Optional[float] = None
     choices: Tuple[str, ...] = ()
+    read_only: bool = False
 
 
 SPECS = (
@@ -75,6 +78,10 @@ SPECS = (
                   'error code busy.', 1, 100_000),
     ParameterSpec('publish_markers', 'bool', True,
                   'Publish grasp_markers (contacts, friction pyramids, free faces) for RViz.'),
+    ParameterSpec('solver_processes', 'integer', 1,
+                  'Requests solved at once: 1 solves on a thread of the node; n > 1 starts n '
+                  'solver child processes (use up to the number of cores). Read-only.', 1, 64,
+                  read_only=True),
 )
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 
@@ -208,6 +215,7 @@ class PlannerSettings:
     time_budget_s: float
     max_queue: int
     publish_markers: bool
+    solver_processes: int
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, object]):
@@ -232,6 +240,10 @@ class PlannerSettings:
         fields['allowed_mesh_dirs'] = tuple(
             str(Path(d).expanduser().resolve()) for d in fields['allowed_mesh_dirs'])
         return cls(**fields)
+
+    def mesh_limits(self):
+        """Return ``(allowed_mesh_dirs, max_mesh_bytes, max_mesh_faces)``, the mesh cache's."""
+        return self.allowed_mesh_dirs, self.max_mesh_bytes, self.max_mesh_faces
 
     def planner_defaults(self):
         """Return the request-field defaults handed to ``plan(defaults=...)``."""

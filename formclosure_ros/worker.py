@@ -1,21 +1,23 @@
 """
-A bounded request queue and one solver thread, off the executor thread (plumbing only).
+A bounded request queue and its solver threads, off the executor thread (plumbing only).
 
 The executor's subscription callback calls ``submit``, which never blocks: it returns False when
 ``max_queue`` requests are already waiting, and the caller answers ``busy`` at once. The solver
-thread takes requests in arrival order and calls ``handle(item)`` for each, one at a time. The
-bound counts waiting requests, not the one being solved. Hand-written over ``queue.Queue``
+threads (one by default; one per solver process with ``solver_processes`` > 1) take requests in
+arrival order and call ``handle(item)`` for each. The bound counts waiting requests, not those
+being solved. Hand-written over ``queue.Queue``
 because the bound changes at run time (the ``max_queue`` parameter) and ``stop`` must hand back
 what was still waiting so that the node can answer it.
 """
 
 import collections
 import threading
+import time
 
 
 class RequestWorker:
     """
-    FIFO of pending requests served by one daemon thread.
+    FIFO of pending requests served by ``threads`` daemon threads.
 
     Parameters
     ----------
@@ -27,24 +29,42 @@ class RequestWorker:
     on_error : callable, optional
         ``on_error(item, exc)``; default: ignore. Its own exceptions are swallowed.
     name : str
-        Thread name.
+        Thread name (numbered when there are several).
+    threads : int
+        Solver threads (>= 1); ``handle`` may then run on several at once.
 
     """
 
-    def __init__(self, handle, *, max_queue, on_error=None, name='formclosure_solver'):
+    def __init__(self, handle, *, max_queue, on_error=None, name='formclosure_solver',
+                 threads=1):
         self._handle = handle
         self._on_error = on_error or (lambda item, exc: None)
         self._max_queue = int(max_queue)
         self._items = collections.deque()
-        self._current = None  # the item being handled and not yet claimed for answering
+        self._current = []  # items being handled and not yet claimed for answering
         self._cond = threading.Condition()
         self._stopping = False
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        count = max(1, int(threads))
+        self._threads = [threading.Thread(target=self._run, daemon=True,
+                                          name=name if count == 1 else f'{name}_{i}')
+                         for i in range(count)]
 
     def start(self):
-        """Start the solver thread."""
-        self._thread.start()
+        """Start the solver threads."""
+        for thread in self._threads:
+            thread.start()
         return self
+
+    def join(self, timeout=None):
+        """Wait up to ``timeout`` seconds (in all) for the solver threads to end."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        for thread in self._threads:
+            if threading.current_thread() is not thread:
+                thread.join(None if deadline is None else max(0.0, deadline - time.monotonic()))
+
+    def is_alive(self):
+        """Return whether any solver thread is still running."""
+        return any(thread.is_alive() for thread in self._threads)
 
     @property
     def max_queue(self):
@@ -57,7 +77,7 @@ class RequestWorker:
             self._max_queue = int(max_queue)
 
     def pending(self):
-        """Return the number of requests waiting (not counting the one being solved)."""
+        """Return the number of requests waiting (not counting those being solved)."""
         with self._cond:
             return len(self._items)
 
@@ -80,18 +100,18 @@ class RequestWorker:
 
     def stop(self, timeout=5.0):
         """
-        Stop taking requests, give the current one ``timeout`` to finish, and join the thread.
+        Stop taking requests, give those being solved ``timeout`` to finish, join the threads.
 
         Parameters
         ----------
         timeout : float
-            Seconds to wait for the request being solved.
+            Seconds to wait for the requests being solved (in all).
 
         Returns
         -------
         list
-            Requests the caller must answer, in arrival order: the one being solved when it
-            outlasted ``timeout`` (its handler's later ``claim`` fails), then those waiting.
+            Requests the caller must answer, in arrival order: those being solved that
+            outlasted ``timeout`` (their handlers' later ``claim`` fails), then those waiting.
 
         """
         with self._cond:
@@ -99,12 +119,10 @@ class RequestWorker:
             left = list(self._items)
             self._items.clear()
             self._cond.notify_all()
-        if self._thread.is_alive() and threading.current_thread() is not self._thread:
-            self._thread.join(timeout)
+        self.join(timeout)
         with self._cond:
-            if self._current is not None:  # still being solved: the caller answers it now
-                left.insert(0, self._current)
-                self._current = None  # so that the handler's later ``claim`` fails
+            # still being solved: the caller answers them now, and the handlers' claims fail
+            left[:0], self._current = self._current, []
         return left
 
     def claim(self, item):
@@ -119,17 +137,21 @@ class RequestWorker:
 
         """
         with self._cond:
-            if self._current is item:
-                self._current = None
-                return True
+            for i, current in enumerate(self._current):
+                if current is item:
+                    del self._current[i]
+                    return True
             return False
 
     def _next(self):
         with self._cond:
             while not self._items and not self._stopping:
                 self._cond.wait()
-            self._current = self._items.popleft() if self._items else None
-            return self._current
+            if self._stopping or not self._items:
+                return None
+            item = self._items.popleft()
+            self._current.append(item)
+            return item
 
     def _run(self):
         while True:

@@ -8,13 +8,18 @@ Shutdown order: executor.shutdown, thread.join, destroy nodes, context.try_shutd
 """
 
 import json
+import os
 from pathlib import Path
+import signal
 import threading
 import time
 import uuid
 
+from formclosure_core.mesh_cache import MeshCache
+from formclosure_core.planning import plan
 from formclosure_core.schemas import validate
 from formclosure_ros.node import GraspPlannerNode
+from formclosure_ros.solver_process import SolverProcess, SolverProcessDied
 from formclosure_ros.worker import RequestWorker
 from geometry_msgs.msg import PoseArray
 import numpy as np
@@ -323,6 +328,64 @@ def test_node_burst_beyond_queue_every_request_answered(harness_factory):
     assert len(harness.got['grasp_contacts']) == len(harness.got['form_closure']) == BURST
 
 
+def test_node_solver_processes_burst_each_answered_once_same_answers(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'solver_processes': 2,
+                               'publish_markers': False, 'max_queue': 100})
+    pids = {process.pid for process in harness.node._processes}
+    assert len(pids) == 2 and os.getpid() not in pids
+    ids = [f'proc-{i}' for i in range(24)]
+    for rid in ids:
+        harness.send(solvable_request(rid))
+    assert harness.wait(lambda: len(harness.got['grasp_result']) >= len(ids), timeout=120.0)
+    answers = {r['request_id']: r for r in harness.got['grasp_result']}
+    assert sorted(answers) == sorted(ids) and len(harness.got['grasp_result']) == len(ids)
+    expected = plan(solvable_request('proc-0'), mesh_loader=MeshCache().load)
+    for rid in ids:  # the children answer as the in-thread planner does
+        assert answers[rid]['status'] == 'ok'
+        assert answers[rid]['contacts'] == expected['contacts']
+    harness.send({'request_id': 'proc-bad', 'mesh_path': 'no/such.obj'})  # errors travel too
+    assert harness.wait(lambda: harness.results('proc-bad'))
+    assert harness.results('proc-bad')[0]['error']['code'] in ('mesh_not_found',
+                                                              'invalid_request')
+
+
+def test_node_solver_processes_is_read_only(harness_factory):
+    harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'solver_processes': 2})
+    results = harness.node.set_parameters([Parameter('solver_processes', value=1)])
+    assert not results[0].successful
+    assert harness.node.get_parameter('solver_processes').value == 2
+
+
+def test_solver_process_child_killed_mid_request_reported_and_replaced():
+    process = SolverProcess()
+    limits = ((str(EXAMPLES),), 1 << 20, 10_000)
+    try:
+        first = process.plan(solvable_request('sp-1'), {}, limits)
+        assert first['status'] == 'ok'
+        outcome = []
+        slow = dict(no_solution_request('sp-2'), time_budget_s=30.0)
+        thread = threading.Thread(target=lambda: outcome.append(_plan_or_error(process, slow,
+                                                                               limits)))
+        thread.start()
+        time.sleep(1.0)  # the child is searching (30 s budget)
+        os.kill(process.pid, signal.SIGKILL)
+        thread.join(TIMEOUT_S)
+        assert not thread.is_alive() and isinstance(outcome[0], SolverProcessDied)
+        again = process.plan(solvable_request('sp-3'), {}, limits)  # a new child answers
+        assert again['status'] == 'ok' and again['contacts'] == first['contacts']
+    finally:
+        process.close()
+    with pytest.raises(SolverProcessDied):
+        process.plan(solvable_request('sp-4'), {}, limits)
+
+
+def _plan_or_error(process, document, limits):
+    try:
+        return process.plan(document, {}, limits)
+    except SolverProcessDied as exc:
+        return exc
+
+
 def test_node_late_subscriber_gets_last_result(harness):
     harness.answer(solvable_request('early-1'))
     harness.answer(infeasible_request('early-2'))
@@ -434,8 +497,8 @@ def test_node_destroyed_with_waiting_and_running_requests_answers_each_once_busy
     harness.executor.remove_node(harness.node)
     harness.node.destroy_node()  # wait-0 outlasts stop_timeout_s: answered busy too
     gate.set()
-    harness.node._worker._thread.join(TIMEOUT_S)  # its late answer is dropped, not published
-    assert not harness.node._worker._thread.is_alive()
+    harness.node._worker.join(TIMEOUT_S)  # its late answer is dropped, not published
+    assert not harness.node._worker.is_alive()
     assert harness.wait(lambda: len(harness.got['grasp_result']) >= 3)
     codes = [(r['request_id'], r['error']['code']) for r in harness.got['grasp_result']]
     assert sorted(codes) == [('wait-0', 'busy'), ('wait-1', 'busy'), ('wait-2', 'busy')]
@@ -488,7 +551,7 @@ def test_worker_full_queue_refuses_and_keeps_fifo_order():
     # 'a' outlasts the timeout: handed back first, then the waiting ones in arrival order
     assert worker.stop(timeout=0.01) == ['a', 'b', 'c', 'e']
     gate.set()
-    worker._thread.join(TIMEOUT_S)
+    worker.join(TIMEOUT_S)
     assert handled == ['a']
 
 
@@ -532,8 +595,8 @@ def test_worker_stop_returns_waiting_items_and_refuses_more():
     assert worker.stop(timeout=0.01) == [0, 1, 2, 3]  # 0 is still being solved: handed back
     assert not worker.submit(9)
     gate.set()
-    worker._thread.join(TIMEOUT_S)
-    assert handled == [0] and not worker._thread.is_alive()
+    worker.join(TIMEOUT_S)
+    assert handled == [0] and not worker.is_alive()
     assert not worker.claim(0)  # its handler may not answer it any more
 
 
@@ -549,4 +612,4 @@ def test_worker_stop_after_handler_claimed_does_not_hand_back():
     assert worker.submit('x') and claimed.wait(TIMEOUT_S)
     assert worker.stop(timeout=0.01) == []  # answered by its handler, not twice
     gate.set()
-    worker._thread.join(TIMEOUT_S)
+    worker.join(TIMEOUT_S)

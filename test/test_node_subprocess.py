@@ -87,6 +87,18 @@ def test_subprocess_module_entry_sigterm_exits_zero(planners, ros_namespace, tmp
     assert planner.stop(signal.SIGTERM) == (0, signal.SIGTERM), planner.log()
 
 
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
+def test_subprocess_solver_processes_answer_then_stop_cleanly(planners, ros_namespace, tmp_path,
+                                                              stop):
+    planner = planners(ros_namespace, params={'allowed_mesh_dirs': dirs_param(EXAMPLES),
+                                              'solver_processes': '2'})
+    done = run_client(write_request(tmp_path / 'request.json', 'pool-1'), ros_namespace)
+    assert done.returncode == 0, done.stderr + planner.log()
+    assert json.loads(done.stdout)['status'] == 'ok'
+    assert 'solver_processes=2' in planner.log()
+    assert planner.stop(stop) == (0, stop), planner.log()  # the children do not hold it up
+
+
 def test_subprocess_sigint_ignored_by_parent_still_stops(planners, ros_namespace):
     """A script that backgrounds the node leaves SIGINT ignored; the node re-installs it."""
     def ignore_sigint():

@@ -6,7 +6,7 @@ and of a random convex polyhedron (half each), mu uniform in [0.3, 1.0], so that
 is form-closure. Methods, all on the same wrench matrices:
 
 - batched: ``closure_batched.batched_closure`` on the whole stack in one call;
-- lp: ``closure_lp.reference_closure`` (scipy HiGHS), one call per grasp;
+- lp: ``closure_lp.reference_closure`` (HiGHS through highspy), one call per grasp;
 - hull: ``quality.hull_closure`` (scipy Qhull), one call per grasp;
 - paper: ``closure_paper.paper_closure`` (the paper's reduction), one call per grasp, when that
   module exists.

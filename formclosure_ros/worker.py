@@ -5,9 +5,9 @@ The executor's subscription callback calls ``submit``, which never blocks: it re
 ``max_queue`` requests are already waiting, and the caller answers ``busy`` at once. The solver
 threads (one by default; one per solver process with ``solver_processes`` > 1) take requests in
 arrival order and call ``handle(item)`` for each. The bound counts waiting requests, not those
-being solved. Hand-written over ``queue.Queue``
-because the bound changes at run time (the ``max_queue`` parameter) and ``stop`` must hand back
-what was still waiting so that the node can answer it.
+being solved. Hand-written over ``queue.Queue`` because the bound changes at run time (the
+``max_queue`` parameter) and ``stop`` must hand back what was still waiting or being solved, so
+that the node can answer it.
 """
 
 import collections

@@ -27,14 +27,13 @@ import time
 from typing import Optional
 
 from formclosure_core.errors import FormClosureError
-from formclosure_core.mesh_cache import MeshCache
 from formclosure_core.planning import error_result, plan
 from formclosure_core.schemas import parse_json
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
 from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
                                         SPEC_BY_NAME, SPECS)
-from formclosure_ros.solver_process import SolverProcess
+from formclosure_ros.solver_process import new_mesh_cache, SolverProcess
 from formclosure_ros.worker import RequestWorker
 from geometry_msgs.msg import PoseArray
 import numpy as np
@@ -68,7 +67,6 @@ MARKER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
                         history=HistoryPolicy.KEEP_LAST, depth=1)
 MARKER_SIZE_FRACTION = 0.04  # contact sphere diameter / characteristic length L (RViz only)
-MESH_CACHE_ENTRIES = 16      # object models kept (LRU)
 STOP_TIMEOUT_S = 5.0         # how long destroy_node waits for the request being solved
 
 _KIND_TO_TYPE = {'double': ParameterType.PARAMETER_DOUBLE,
@@ -88,10 +86,7 @@ class _Request:
 
 def default_cache_factory(settings, tol=DEFAULT_TOLERANCES):
     """Return a ``MeshCache`` (LRU, real path + size + mtime keys) with the settings' limits."""
-    return MeshCache(max_entries=MESH_CACHE_ENTRIES,
-                     allowed_dirs=list(settings.allowed_mesh_dirs),
-                     max_bytes=settings.max_mesh_bytes, max_faces=settings.max_mesh_faces,
-                     tol=tol)
+    return new_mesh_cache(settings.mesh_limits(), tol)
 
 
 def descriptor(spec):

@@ -20,9 +20,21 @@ import threading
 
 from formclosure_core.mesh_cache import MeshCache
 from formclosure_core.planning import error_result, plan
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
-# Object models kept per child (LRU), as the node's own cache.
-CHILD_CACHE_ENTRIES = 16
+MESH_CACHE_ENTRIES = 16  # object models kept (LRU), by the node and by each child
+
+
+def new_mesh_cache(limits, tol=DEFAULT_TOLERANCES):
+    """
+    Return the solver's ``MeshCache`` (LRU, real path + size + mtime keys) for mesh limits.
+
+    ``limits`` is ``PlannerSettings.mesh_limits()``: (allowed_mesh_dirs, max_mesh_bytes,
+    max_mesh_faces). The node's in-thread solver and every child process build theirs here.
+    """
+    allowed_dirs, max_bytes, max_faces = limits
+    return MeshCache(max_entries=MESH_CACHE_ENTRIES, allowed_dirs=list(allowed_dirs),
+                     max_bytes=max_bytes, max_faces=max_faces, tol=tol)
 
 
 class SolverProcessDied(RuntimeError):
@@ -41,9 +53,7 @@ def _serve(conn):
         try:
             cache = caches.get(limits)
             if cache is None:
-                allowed_dirs, max_bytes, max_faces = limits
-                cache = MeshCache(max_entries=CHILD_CACHE_ENTRIES, allowed_dirs=list(allowed_dirs),
-                                  max_bytes=max_bytes, max_faces=max_faces)
+                cache = new_mesh_cache(limits)
                 caches = {limits: cache}  # limits changed: the old models are not needed
             answer = plan(document, mesh_loader=cache.load, defaults=defaults)
         except Exception as exc:  # noqa: B902 - plan never raises; a child must answer anyway

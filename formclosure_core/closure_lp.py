@@ -16,6 +16,11 @@ and ``lp_margin_linprog`` (``scipy.optimize.linprog``, about 1.1 ms: most of it 
 checks and sparse-matrix set-up). ``lp_margin`` uses the first when highspy is installed (it is
 in ``install_requires``) and the second otherwise, e.g. on a ROS install without it; the tests
 check that they agree.
+
+The LP's row duals on ``W alpha = 0`` form a twist d (6,) with ``d . w_i <= t*`` for every column,
+with equality where alpha_i > t* (``lp_margin_dual``): for t* < 0 a certificate that W does not
+positively span R^6 (every column lies in the open half-space d . w < 0), and, by the envelope
+theorem, the sensitivity ``d t* / d W = outer(d, alpha)`` wherever the optimal basis is unique.
 """
 
 from dataclasses import dataclass
@@ -56,6 +61,8 @@ class ClosureVerdict:
         Optimal weights (sum 1), when the LP was solved.
     status : str
         ``'ok'``, ``'infeasible'`` or ``'numerical_failure'``.
+    dual : (6,) float or None
+        The LP's twist d (see the module docstring), when the LP was solved.
 
     """
 
@@ -64,6 +71,7 @@ class ClosureVerdict:
     rank: int
     alpha: Optional[np.ndarray]
     status: str
+    dual: Optional[np.ndarray] = None
 
 
 def wrench_rank(W, tol=DEFAULT_TOLERANCES):
@@ -124,24 +132,50 @@ def lp_margin(W):
         The optimal weights.
 
     """
+    return lp_margin_dual(W)[:2]
+
+
+def lp_margin_dual(W):
+    """
+    Solve the margin LP as ``lp_margin``; also return its twist.
+
+    Returns
+    -------
+    margin : float
+    alpha : (N,) float or None
+    dual : (6,) float or None
+        The row duals of ``W alpha = 0``: ``d . w_i <= margin`` for every column, with equality
+        where ``alpha_i > margin`` (the module docstring). None when alpha is.
+
+    """
     if _highs is not None:
-        return lp_margin_highspy(W)
-    return lp_margin_linprog(W)  # pragma: no cover - only where highspy is not installed
+        return _margin_highspy(W)
+    return _margin_linprog(W)  # pragma: no cover - only where highspy is not installed
 
 
 def lp_margin_linprog(W):
     """Solve the margin LP through ``scipy.optimize.linprog(method='highs')``; as ``lp_margin``."""
+    return _margin_linprog(W)[:2]
+
+
+def lp_margin_highspy(W):
+    """Solve the margin LP through HiGHS's own binding; as ``lp_margin``."""
+    return _margin_highspy(W)[:2]
+
+
+def _margin_linprog(W):
+    """Return (margin, alpha, dual) through linprog; see ``lp_margin_dual``."""
     a_eq, b_eq, cost, upper_t = margin_lp(W)
     n = a_eq.shape[1] - 1
     bounds = [(0.0, None)] * n + [(None, upper_t)]
     res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method='highs',
                   options={'presolve': False})
     if res.status == 2:
-        return -np.inf, None
+        return -np.inf, None, None
     if res.status != 0:
-        return np.nan, None
+        return np.nan, None, None
     t = float(res.x[n])
-    return t, res.x[:n] + t
+    return t, res.x[:n] + t, np.array(res.eqlin.marginals[:-1])
 
 
 _THREAD = threading.local()
@@ -158,8 +192,8 @@ def _thread_solver():
     return solver
 
 
-def lp_margin_highspy(W):
-    """Solve the margin LP through HiGHS's own binding; as ``lp_margin``."""
+def _margin_highspy(W):
+    """Return (margin, alpha, dual) through highspy; see ``lp_margin_dual``."""
     if _highs is None:  # pragma: no cover
         raise RuntimeError('highspy is not installed')
     a_eq, b_eq, cost, upper_t = margin_lp(W)
@@ -181,12 +215,13 @@ def lp_margin_highspy(W):
     solver.run()
     status = solver.getModelStatus()
     if status == _highs.HighsModelStatus.kInfeasible:
-        return -np.inf, None
+        return -np.inf, None, None
     if status != _highs.HighsModelStatus.kOptimal:
-        return np.nan, None
-    x = np.array(solver.getSolution().col_value)
+        return np.nan, None, None
+    solution = solver.getSolution()
+    x = np.array(solution.col_value)
     t = float(x[-1])
-    return t, x[:-1] + t
+    return t, x[:-1] + t, np.array(solution.row_dual[:-1])
 
 
 def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):
@@ -252,7 +287,7 @@ def reference_closure(W, tol=DEFAULT_TOLERANCES):
     rank = wrench_rank(W, tol)
     if W.shape[1] == 0:
         return ClosureVerdict(False, -np.inf, rank, None, 'infeasible')
-    margin, alpha = lp_margin(W)
+    margin, alpha, dual = lp_margin_dual(W)
     if alpha is None:
         status = 'infeasible' if margin == -np.inf else 'numerical_failure'
         return ClosureVerdict(False, margin, rank, None, status)
@@ -260,4 +295,4 @@ def reference_closure(W, tol=DEFAULT_TOLERANCES):
     status = 'ok'
     if closure and not verify_certificate(W, alpha, margin, tol):
         closure, status = False, 'numerical_failure'
-    return ClosureVerdict(closure, margin, rank, alpha, status)
+    return ClosureVerdict(closure, margin, rank, alpha, status, dual)

@@ -1,5 +1,5 @@
 """
-The default synthesis method: batched candidate evaluation, then local refinement.
+The default synthesis method: boundary descent from the u-optimal start, else batched sampling.
 
 The paper's methods test one candidate at a time along a fixed pattern (Method 1) or a gradient
 path (Method 2). Here many joint candidates lam (B, 2k) are decided at once by the batched closure
@@ -8,16 +8,20 @@ about as much for 32 candidates as the reference LP for one. Stages:
 
 1. The u-optimal start (``synthesis.start_point``), tested by the reference LP: when it is
    form-closure it is the answer (no placement in the faces has a smaller u).
-2. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
+2. Boundary descent from the start (``boundary_descent``): one LP a step, each giving the margin
+   and its gradient; steps minimize u subject to the linearized margin. When an iterate is
+   closure, the closure iterates are the answer (best u first). The descent is local: it gives up
+   when its margin stalls (it circles a region it cannot enter) or after ``DESCENT_STEPS`` LPs.
+3. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
    edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
    chunks (a small first one, then the rest), smallest u first. The first closure placement
    found has the smallest u of the whole sample.
-3. When the sample holds none: ``synthesis.infeasibility`` looks for a proof; failing that, a
+4. When the sample holds none: ``synthesis.infeasibility`` looks for a proof; failing that, a
    margin-guided local search (the candidates with the largest LP margin, negative but
    informative, are perturbed at shrinking radii) runs until a closure placement turns up or the
    budget is spent, with a fresh global sample whenever the radius collapses.
-4. Refinement towards small u: points on the segment from the best closure placement to the start
+5. Refinement towards small u: points on the segment from the best closure placement to the start
    (u is convex, so it decreases along it) and Gaussian perturbations at halving radii, in one
    batch per round; a candidate is accepted when it is closure and has a smaller u.
 
@@ -26,8 +30,11 @@ Candidates are returned best first; ``synthesis.solve`` confirms them with the r
 
 import numpy as np
 
+from formclosure_core.boundary_descent import closure_iterates, descend
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 
+# LPs of the boundary descent from the u-optimal start (``boundary_descent``), before sampling.
+DESCENT_STEPS = 8
 DEFAULT_SAMPLES = 256
 DEFAULT_ROUNDS = 1
 # Candidate points keep this fraction of sqrt(face area) away from the face's edges, so that a
@@ -305,22 +312,35 @@ def default_method(ctx):
     """
     Run the default method on a prepared ``synthesis.SearchContext``.
 
-    Options: ``samples`` (joint candidates per global sample, default 256), ``rounds``
-    (refinement rounds, default 1), ``seed``.
+    Options: ``descent_steps`` (LPs of the boundary descent, default 8; 0 skips it),
+    ``samples`` (joint candidates per global sample, default 256), ``rounds`` (refinement
+    rounds, default 1), ``seed``.
 
     Returns
     -------
     synthesis.MethodOutcome
 
     """
-    if ctx.reference(ctx.start).form_closure:
+    verdict = ctx.reference(ctx.start)
+    if verdict.form_closure:
         return MethodOutcome((ctx.start,), 0, 1, 'the u-optimal start is form-closure')
+    steps = int(ctx.option('descent_steps', DESCENT_STEPS))
+    iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
+    found = closure_iterates(iterates)
+    if found:
+        return MethodOutcome(tuple(found[:MAX_CONFIRMATIONS]), len(iterates), len(iterates),
+                             f'default method: the u-optimal start, then {len(iterates) - 1} '
+                             'boundary-descent steps (linearized LP margin); '
+                             f'{len(iterates)} placements tested')
     samples = int(ctx.option('samples', DEFAULT_SAMPLES))
     rounds = int(ctx.option('rounds', DEFAULT_ROUNDS))
     tally = _Tally(ctx)
+    tally.evaluations = max(len(iterates) - 1, 0)  # the descent's LPs after the start's
     pool, _ = global_candidates(ctx, samples)
     index, margins = first_closure(tally, pool)
     stage = f'{len(pool)} sampled joint placements'
+    if len(iterates) > 1:
+        stage = f'{len(iterates) - 1} boundary-descent steps that found none, then ' + stage
     if index is None:
         reason = None if ctx.expired() else infeasibility(ctx)
         if reason is not None:

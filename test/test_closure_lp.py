@@ -306,3 +306,24 @@ def test_highspy_solver_is_per_thread_and_carries_nothing_between_calls():
         thread.join()
     for margins in results.values():
         assert [margins[i] for i in range(40)] == expected
+
+
+def test_lp_twist_bounds_every_wrench_by_the_margin_and_front_ends_agree():
+    """d . w_i <= t* for every column, equal where alpha_i > t* (complementary slackness)."""
+    rng = np.random.default_rng(13)
+    for W in _margin_cases(rng, 200):
+        margin, alpha, dual = closure_lp.lp_margin_dual(W)
+        scale = np.max(np.abs(W)) * np.linalg.norm(dual)
+        products = dual @ W
+        assert np.max(products) <= margin + 1e-9 * scale
+        loose = alpha > margin + 1e-9
+        np.testing.assert_allclose(products[loose], margin, atol=1e-9 * scale)
+        _, _, slow = closure_lp._margin_linprog(W)
+        np.testing.assert_allclose(dual, slow, rtol=1e-7, atol=1e-12 * np.linalg.norm(dual))
+
+
+def test_reference_verdict_of_non_closure_carries_a_separating_twist():
+    W = np.hstack([np.eye(6), np.ones((6, 1))])  # all in the closed positive orthant: not closure
+    verdict = reference_closure(W)
+    assert not verdict.form_closure and verdict.margin < 0.0
+    assert np.max(verdict.dual @ W) <= verdict.margin + 1e-12 < 0.0

@@ -1,0 +1,165 @@
+"""
+Boundary descent: lower u by sequential linearization of the LP margin (an SQP-like local search).
+
+The reference LP's margin t*(lam) (``closure_lp``) is piecewise smooth in the free fingers'
+coordinates lam (2k,), and one LP gives both its value and its gradient: with alpha the optimal
+weights and d the LP's twist (``closure_lp.lp_margin_dual``), the envelope theorem gives
+``d t* / d lam_j = d . (dW / d lam_j) alpha`` (``AffineWrenches.slopes``) wherever the optimal basis is
+unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized margin
+``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every finger back
+into its face polygon. From outside the closure region the steps head for its boundary; from
+inside they slide along it towards smaller u. Every iterate costs one LP.
+
+The margins are decided on the affine wrench matrix, like the batched test: the candidates are
+confirmed by the reference test (``synthesis.confirm``) before anything is called ``ok``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formclosure_core.closure_lp import lp_margin_dual, wrench_rank
+
+# The margin aimed at, in multiples of ``tol.agreement_band`` (a closure iterate must exceed one
+# band, as in the default method's refinement).
+TARGET_BANDS = 2.0
+# rho as a fraction of the largest eigenvalue of J^T J (u = |J lam + r|^2): small enough not to
+# bias the step, large enough to make it unique where J has a null space (centroid, k > 1).
+PROXIMAL_FRACTION = 1e-3
+# Steps end when a finger moves less than this fraction of sqrt(face area), or u improves by less
+# than this fraction between two closure iterates.
+STEP_FRACTION = 1e-6
+U_FRACTION = 1e-2
+# Before any closure iterate: the descent gives up after this many iterates in a row whose margin
+# is no better than the best so far (it circles a region it cannot enter).
+STALLED = 2
+
+
+@dataclass(frozen=True)
+class Iterate:
+    """
+    One LP of the descent.
+
+    Attributes
+    ----------
+    lam : (2k,) float
+    margin : float
+        t* on the affine wrench matrix (``-inf``/``nan`` when the LP was not solved).
+    u : float
+        Mesh units squared.
+    closure : bool
+        Rank 6 and a margin above ``tol.agreement_band`` (the method's verdict, not yet the
+        reference test's).
+
+    """
+
+    lam: np.ndarray
+    margin: float
+    u: float
+    closure: bool
+
+
+def margin_gradient(slopes, alpha, dual):
+    """
+    Return ``d t* / d lam`` (2k,) from the LP's weights and twist (the envelope theorem).
+
+    Parameters
+    ----------
+    slopes : (2k, 6, N) float
+        ``AffineWrenches.slopes``.
+    alpha : (N,) float
+    dual : (6,) float
+
+    """
+    return np.einsum('i,aij,j->a', dual, slopes, alpha)
+
+
+def linearized_step(objective, lam, margin, gradient, target, rho):
+    """
+    Return argmin ``u(x) + rho |x - lam|^2`` s.t. ``margin + gradient . (x - lam) >= target``.
+
+    Parameters
+    ----------
+    objective : synthesis.Objective
+        ``u(x) = |J x + r|^2``.
+    lam, gradient : (2k,) float
+    margin, target, rho : float
+        rho > 0.
+
+    Returns
+    -------
+    (2k,) float
+        Not yet moved into the faces.
+
+    """
+    J, r = objective.jacobian, objective.offset
+    H = J.T @ J + rho * np.eye(len(lam))
+    free = np.linalg.solve(H, rho * lam - J.T @ r)
+    need = target - margin + gradient @ lam  # the constraint is gradient . x >= need
+    slack = gradient @ free - need
+    if slack >= 0.0:
+        return free
+    direction = np.linalg.solve(H, gradient)
+    curvature = gradient @ direction
+    if not curvature > 0.0:
+        return free  # a flat margin: nothing to aim at
+    return free - slack / curvature * direction
+
+
+def descend(ctx, lam, steps, first=None):
+    """
+    Run at most ``steps`` linearized steps from ``lam``; return every iterate, in order.
+
+    Parameters
+    ----------
+    ctx : synthesis.SearchContext
+    lam : (2k,) float
+        Inside the faces.
+    steps : int
+        LPs allowed (the first may be given as ``first``).
+    first : closure_lp.ClosureVerdict, optional
+        The LP already solved at ``lam`` (its alpha and twist are used; no LP is run for it).
+
+    Returns
+    -------
+    list of Iterate
+
+    """
+    band = ctx.tol.agreement_band
+    target = TARGET_BANDS * band
+    J = ctx.objective.jacobian
+    rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
+    size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
+    iterates, best_u, best_margin, stalled = [], np.inf, -np.inf, 0
+    lam = np.asarray(lam, dtype=float)
+    for step in range(steps):
+        if step == 0 and first is not None:
+            margin, alpha, dual, rank = first.margin, first.alpha, first.dual, first.rank
+        else:
+            W = ctx.wrenches.at(lam)
+            (margin, alpha, dual), rank = lp_margin_dual(W), wrench_rank(W, ctx.tol)
+        u = float(ctx.objective.value(lam))
+        closure = bool(rank == 6 and margin > band)
+        iterates.append(Iterate(lam, float(margin), u, closure))
+        if alpha is None or dual is None or ctx.expired():
+            break
+        if closure:
+            if u > best_u * (1.0 - U_FRACTION):
+                break  # no real progress along the boundary
+            best_u = u
+        elif best_u == np.inf:
+            stalled = 0 if margin > best_margin else stalled + 1
+            best_margin = max(best_margin, margin)
+            if stalled >= STALLED:
+                break
+        gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
+        new = ctx.fingers.clip(linearized_step(ctx.objective, lam, margin, gradient, target, rho))
+        if np.all(np.abs(new - lam) <= STEP_FRACTION * size):
+            break
+        lam = new
+    return iterates
+
+
+def closure_iterates(iterates):
+    """Return the lam of the closure iterates, by increasing u."""
+    return [it.lam for it in sorted((it for it in iterates if it.closure), key=lambda it: it.u)]

@@ -1,0 +1,132 @@
+"""
+Specification of the boundary descent: the margin's gradient, the linearized step, the iterates.
+
+The paper-like cases are read as in test_synthesis (Example 1 Case II: the cube [-2, 2]^3, three
+fixed contacts, the free finger on y = -2, whose centre is not closure; Example 2: the corner
+tetrahedron, whose closure region on y = 0 is a thin strip away from the start).
+"""
+
+from pathlib import Path
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from formclosure_core import method_default
+from formclosure_core.boundary_descent import closure_iterates, descend, linearized_step
+from formclosure_core.boundary_descent import margin_gradient
+from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_closure
+from formclosure_core.object_model import load_object
+from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.synthesis import Objective, prepare, solve
+from paper_cases import example1_case2
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def cube4():
+    return load_object(ROOT / 'examples' / 'cube.obj', 2.0)
+
+
+def example2(method='default', options=None):
+    tetra = load_object(ROOT / 'examples' / 'tetrahedron.off')
+    contacts = []
+    for p in ((0.5, 2.0, 0.0), (0.0, 0.6, 2.0), (1.2, 1.2, 0.6)):
+        _, _, index = tetra.closest_point(np.asarray(p, float)[None, :])
+        face = tetra.faces[int(index[0])]
+        contacts.append(Contact(p, face.inward_normal, face.index, face.lam(p), face.axes[0]))
+    face = tetra.select_face({'normal': [0, -1, 0], 'point': [1, 0, 1]})
+    return Problem(tetra, tuple(contacts), (face,), 0.6, 8, method, 'com_projection', 2.0,
+                   options or {})
+
+
+@settings(max_examples=30, deadline=None)
+@given(offset=st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)))
+def test_margin_gradient_matches_finite_differences(cube4, offset):
+    ctx = prepare(example1_case2(cube4, 'default'))
+    lam = ctx.start + np.array(offset)
+    margin, alpha, dual = lp_margin_dual(ctx.wrenches.at(lam))
+    gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
+    h = 1e-4  # smaller steps see the LP's rounding (about 1e-12 in t*)
+    numeric = [(lp_margin(ctx.wrenches.at(lam + h * e))[0]
+                - lp_margin(ctx.wrenches.at(lam - h * e))[0]) / (2 * h) for e in np.eye(2)]
+    # a kink of t* (a change of optimal basis) inside +-h is the only excuse: then the one-sided
+    # differences disagree with each other too
+    right = [(lp_margin(ctx.wrenches.at(lam + h * e))[0] - margin) / h for e in np.eye(2)]
+    left = [(margin - lp_margin(ctx.wrenches.at(lam - h * e))[0]) / h for e in np.eye(2)]
+    if np.allclose(right, left, rtol=1e-2, atol=1e-6):
+        np.testing.assert_allclose(gradient, numeric, rtol=1e-4, atol=1e-6)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), k=st.integers(1, 3))
+def test_linearized_step_is_the_constrained_minimizer(seed, k):
+    """KKT: on the constraint with u's gradient anti-parallel to the margin's, or unconstrained."""
+    rng = np.random.default_rng(seed)
+    rows = int(rng.integers(1, 3 * k + 1))
+    objective = Objective('centroid', rng.normal(size=(rows, 2 * k)), rng.normal(size=rows))
+    lam, gradient = rng.normal(size=2 * k), rng.normal(size=2 * k)
+    margin, target, rho = float(rng.normal()), float(rng.normal()), 10.0 ** rng.uniform(-3, 0)
+    x = linearized_step(objective, lam, margin, gradient, target, rho)
+    value = margin + gradient @ (x - lam)
+    assert value >= target - 1e-9 * (1 + abs(target))
+    grad_f = objective.gradient(x) + 2 * rho * (x - lam)
+    if value > target + 1e-9 * (1 + abs(target)):
+        np.testing.assert_allclose(grad_f, 0.0, atol=1e-8)  # inactive: the free minimizer
+    else:
+        multiplier = (grad_f @ gradient) / (gradient @ gradient)
+        assert multiplier >= -1e-9  # grad f = multiplier * gradient, multiplier >= 0
+        np.testing.assert_allclose(grad_f, multiplier * gradient, atol=1e-8 * (1 + abs(multiplier)))
+
+
+def test_descent_case2_reaches_closure_and_beats_sampling(cube4):
+    problem = example1_case2(cube4, 'default')
+    ctx = prepare(problem)
+    start = ctx.reference(ctx.start)
+    assert not start.form_closure
+    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    found = closure_iterates(iterates)
+    assert found and len(iterates) <= method_default.DESCENT_STEPS
+    for lam in found:  # every iterate the descent calls closure is, by the reference test
+        assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
+    u = [float(ctx.objective.value(lam)) for lam in found]
+    assert u == sorted(u)
+    sampled = solve(example1_case2(cube4, 'default', options={'descent_steps': 0}))
+    described = solve(problem)
+    assert described.status is Status.OK and 'boundary-descent' in described.message
+    # measured: u 0.133 by descent against 0.212 by sampling and refinement
+    assert described.quality.u < sampled.quality.u
+    assert described.quality.lp_margin > ctx.tol.agreement_band
+
+
+def test_descent_gives_up_on_example2_and_sampling_solves_it():
+    problem = example2()
+    ctx = prepare(problem)
+    start = ctx.reference(ctx.start)
+    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    assert not closure_iterates(iterates)
+    assert len(iterates) < method_default.DESCENT_STEPS  # the stall rule stopped it early
+    result = solve(problem)
+    assert result.status is Status.OK and 'that found none' in result.message
+    assert reference_closure(ctx.rebuilt_wrenches(result.contacts[-1].lam)).form_closure
+
+
+def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):
+    """Two frictional contacts: the margin LP can be positive, the rank is 5 at most."""
+    fixed_face = cube4.select_face({'normal': [1, 0, 0], 'point': [2, 0, 0]})
+    free_face = cube4.select_face({'normal': [-1, 0, 0], 'point': [-2, 0, 0]})
+    p = np.array([2.0, 0.0, 0.0])
+    fixed = (Contact(p, fixed_face.inward_normal, fixed_face.index, fixed_face.lam(p),
+                     fixed_face.axes[0]),)
+    problem = Problem(cube4, fixed, (free_face,), 0.5, 8, 'default', 'com_projection', 0.2)
+    ctx = prepare(problem)
+    start = ctx.reference(ctx.start)
+    assert start.rank < 6 and start.margin > ctx.tol.agreement_band
+    iterates = descend(ctx, ctx.start, 4, first=start)
+    assert not closure_iterates(iterates) and not any(it.closure for it in iterates)
+
+
+def test_descent_steps_option_zero_skips_the_descent(cube4):
+    result = solve(example1_case2(cube4, 'default', options={'descent_steps': 0}))
+    assert result.status is Status.OK and 'boundary-descent' not in result.message

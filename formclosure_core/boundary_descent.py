@@ -4,10 +4,10 @@ Boundary descent: lower u by sequential linearization of the LP margin (an SQP-l
 The reference LP's margin t*(lam) (``closure_lp``) is piecewise smooth in the free fingers'
 coordinates lam (2k,), and one LP gives both its value and its gradient: with alpha the optimal
 weights and d the LP's twist (``closure_lp.lp_margin_dual``), the envelope theorem gives
-``d t* / d lam_j = d . (dW / d lam_j) alpha`` (``AffineWrenches.slopes``) wherever the optimal basis is
-unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized margin
-``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every finger back
-into its face polygon. From outside the closure region the steps head for its boundary; from
+``d t* / d lam_j = d . (dW / d lam_j) alpha`` (``AffineWrenches.slopes``) wherever the optimal
+basis is unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized
+margin ``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every
+finger back into its face polygon. From outside the closure region the steps head for its boundary; from
 inside they slide along it towards smaller u. Every iterate costs one LP.
 
 The margins are decided on the affine wrench matrix, like the batched test: the candidates are

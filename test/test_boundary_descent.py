@@ -77,7 +77,8 @@ def test_linearized_step_is_the_constrained_minimizer(seed, k):
     else:
         multiplier = (grad_f @ gradient) / (gradient @ gradient)
         assert multiplier >= -1e-9  # grad f = multiplier * gradient, multiplier >= 0
-        np.testing.assert_allclose(grad_f, multiplier * gradient, atol=1e-8 * (1 + abs(multiplier)))
+        np.testing.assert_allclose(grad_f, multiplier * gradient,
+                                   atol=1e-8 * (1 + abs(multiplier)))
 
 
 def test_descent_case2_reaches_closure_and_beats_sampling(cube4):

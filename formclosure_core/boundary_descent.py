@@ -7,8 +7,8 @@ weights and d the LP's twist (``closure_lp.lp_margin_dual``), the envelope theor
 ``d t* / d lam_j = d . (dW / d lam_j) alpha`` (``AffineWrenches.slopes``) wherever the optimal
 basis is unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized
 margin ``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every
-finger back into its face polygon. From outside the closure region the steps head for its boundary; from
-inside they slide along it towards smaller u. Every iterate costs one LP.
+finger back into its face polygon. From outside the closure region the steps head for its
+boundary; from inside they slide along it towards smaller u. Every iterate costs one LP.
 
 The margins are decided on the affine wrench matrix, like the batched test: the candidates are
 confirmed by the reference test (``synthesis.confirm``) before anything is called ``ok``.

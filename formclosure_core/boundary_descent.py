@@ -32,7 +32,7 @@ STEP_FRACTION = 1e-6
 U_FRACTION = 1e-2
 # Before any closure iterate: the descent gives up after this many iterates in a row whose margin
 # is no better than the best so far (it circles a region it cannot enter).
-STALLED = 2
+STALLED = 1
 
 
 @dataclass(frozen=True)
@@ -126,38 +126,52 @@ def descend(ctx, lam, steps, first=None):
 
     """
     band = ctx.tol.agreement_band
-    target = TARGET_BANDS * band
     J = ctx.objective.jacobian
     rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
     iterates, best_u, best_margin, stalled = [], np.inf, -np.inf, 0
     lam = np.asarray(lam, dtype=float)
     for step in range(steps):
-        if step == 0 and first is not None:
-            margin, alpha, dual, rank = first.margin, first.alpha, first.dual, first.rank
-        else:
-            W = ctx.wrenches.at(lam)
-            (margin, alpha, dual), rank = lp_margin_dual(W), wrench_rank(W, ctx.tol)
-        u = float(ctx.objective.value(lam))
-        closure = bool(rank == 6 and margin > band)
-        iterates.append(Iterate(lam, float(margin), u, closure))
-        if alpha is None or dual is None or ctx.expired():
+        iterate, alpha, dual = _evaluate(ctx, lam, first if step == 0 else None)
+        iterates.append(iterate)
+        if alpha is None or ctx.expired():
             break
-        if closure:
-            if u > best_u * (1.0 - U_FRACTION):
+        if iterate.closure:
+            if iterate.u > best_u * (1.0 - U_FRACTION):
                 break  # no real progress along the boundary
-            best_u = u
+            best_u = iterate.u
         elif best_u == np.inf:
-            stalled = 0 if margin > best_margin else stalled + 1
-            best_margin = max(best_margin, margin)
+            stalled = 0 if iterate.margin > best_margin else stalled + 1
+            best_margin = max(best_margin, iterate.margin)
             if stalled >= STALLED:
                 break
         gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
-        new = ctx.fingers.clip(linearized_step(ctx.objective, lam, margin, gradient, target, rho))
+        step_to = linearized_step(ctx.objective, lam, iterate.margin, gradient,
+                                  TARGET_BANDS * band, rho)
+        new = ctx.fingers.clip(step_to)
         if np.all(np.abs(new - lam) <= STEP_FRACTION * size):
             break
+        if iterate.closure and ctx.objective.value(new) > iterate.u * (1.0 - U_FRACTION):
+            break  # the linearization promises no real progress: spare the LP
         lam = new
     return iterates
+
+
+def _evaluate(ctx, lam, verdict=None):
+    """
+    Return (Iterate, alpha, dual) at ``lam``: the given verdict's LP, else one on the affine W.
+
+    The rank (an SVD) is computed only where the margin would make the iterate closure.
+    """
+    if verdict is not None:
+        margin, alpha, dual = verdict.margin, verdict.alpha, verdict.dual
+        full_rank = verdict.rank == 6
+    else:
+        W = ctx.wrenches.at(lam)
+        margin, alpha, dual = lp_margin_dual(W)
+        full_rank = margin > ctx.tol.agreement_band and wrench_rank(W, ctx.tol) == 6
+    closure = bool(full_rank and margin > ctx.tol.agreement_band)
+    return Iterate(lam, float(margin), float(ctx.objective.value(lam)), closure), alpha, dual
 
 
 def closure_iterates(iterates):

@@ -179,6 +179,8 @@ def _margin_linprog(W):
 
 
 _THREAD = threading.local()
+# LP models kept per thread, one per wrench-matrix shape (``_lp_template``).
+TEMPLATES_PER_THREAD = 64
 
 
 def _thread_solver():
@@ -192,23 +194,41 @@ def _thread_solver():
     return solver
 
 
+def _lp_template(solver, a_eq, b_eq, cost, upper_t):
+    """
+    Return this thread's ``HighsLp`` of ``margin_lp``'s LP for ``a_eq``'s shape, matrix unset.
+
+    Everything in ``margin_lp``'s output but ``a_eq``'s values depends on the shape alone;
+    building the model anew costs about 0.1 ms a call (pybind11 copies every array), a third of
+    the whole LP.
+    """
+    rows, cols = a_eq.shape
+    templates = _THREAD.__dict__.setdefault('templates', {})
+    lp = templates.get((rows, cols))
+    if lp is None:
+        if len(templates) >= TEMPLATES_PER_THREAD:
+            templates.clear()  # a memory bound: shapes come from requests
+        infinity = solver.getInfinity()
+        lp = _highs.HighsLp()
+        lp.num_col_, lp.num_row_ = cols, rows
+        lp.col_cost_ = cost
+        lp.col_lower_ = np.concatenate([np.zeros(cols - 1), [-infinity]])
+        lp.col_upper_ = np.concatenate([np.full(cols - 1, infinity), [upper_t]])
+        lp.row_lower_ = lp.row_upper_ = b_eq
+        lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
+        lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
+        templates[(rows, cols)] = lp
+    return lp
+
+
 def _margin_highspy(W):
     """Return (margin, alpha, dual) through highspy; see ``lp_margin_dual``."""
     if _highs is None:  # pragma: no cover
         raise RuntimeError('highspy is not installed')
     a_eq, b_eq, cost, upper_t = margin_lp(W)
-    rows, cols = a_eq.shape
     solver = _thread_solver()
-    infinity = solver.getInfinity()
-    lp = _highs.HighsLp()
-    lp.num_col_, lp.num_row_ = cols, rows
-    lp.col_cost_ = cost
-    lp.col_lower_ = np.concatenate([np.zeros(cols - 1), [-infinity]])
-    lp.col_upper_ = np.concatenate([np.full(cols - 1, infinity), [upper_t]])
-    lp.row_lower_ = lp.row_upper_ = b_eq
-    lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
-    lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
+    lp = _lp_template(solver, a_eq, b_eq, cost, upper_t)
     lp.a_matrix_.value_ = np.ascontiguousarray(a_eq.T).ravel()
     solver.clearSolver()  # no basis carried over from the previous call: same answer every time
     solver.passModel(lp)

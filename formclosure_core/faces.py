@@ -226,9 +226,23 @@ class PlanarFace:
         """
         lam = np.asarray(lam, dtype=float)
         flat = lam.reshape(-1, 2)
-        nearest, _ = _nearest_on_segments(flat, self._edges)
-        out = np.where(even_odd(flat, self._edges)[:, None], flat, nearest)
+        out = flat.copy()
+        rest = np.ones(len(flat), dtype=bool)
+        if self.is_convex and len(self.h):  # strictly inside every hull edge: inside, unmoved
+            rest = np.max(flat @ self.G.T - self.h, axis=1) >= 0.0
+        if rest.any():
+            out[rest] = clip_to_polygon(flat[rest], self._edges)
         return out.reshape(lam.shape)
+
+
+def clip_to_polygon(points, edges):
+    """
+    Return each 2-D point itself when inside the polygon (even-odd), else its nearest edge point.
+
+    The general path of ``PlanarFace.clip`` (any polygon, holes included), (n, 2) float.
+    """
+    nearest, _ = _nearest_on_segments(points, edges)
+    return np.where(even_odd(points, edges)[:, None], points, nearest)
 
 
 def _cyclic(array, shift, axis=0):

@@ -11,8 +11,9 @@ import pytest
 import trimesh
 
 from formclosure_core.errors import MeshError
-from formclosure_core.faces import (boundary_loops, coplanar_groups, coplanar_groups_reference,
-                                    even_odd, even_odd_reference, planar_faces)
+from formclosure_core.faces import (boundary_loops, clip_to_polygon, coplanar_groups,
+                                    coplanar_groups_reference, even_odd, even_odd_reference,
+                                    planar_faces)
 from formclosure_core.mesh_io import load_mesh
 from formclosure_core.object_model import object_from_mesh
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
@@ -197,6 +198,27 @@ def test_face_clip_outside_to_boundary_inside_unchanged():
     np.testing.assert_array_equal(face.clip(inside), inside)
     clipped = face.clip(np.stack([outside, corner, inside]))
     assert face.contains(clipped, margin=-1e-12).all()
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), mesh=st.sampled_from(['cube.obj', 'cylinder.stl',
+                                                              'tetrahedron.off', 'l_block.obj']))
+def test_face_clip_convex_fast_path_agrees_with_general_path(seed, mesh):
+    """Inside, outside, on and near the boundary: the same points as the general path."""
+    rng = np.random.default_rng(seed)
+    _, faces = _faces_of(mesh)
+    convex = [face for face in faces if face.is_convex]
+    assert convex
+    face = convex[int(rng.integers(len(convex)))]
+    outer = np.asarray(face.loops_2d[0])
+    low, high = outer.min(axis=0), outer.max(axis=0)
+    span = high - low
+    points = [rng.uniform(low - 0.5 * span, high + 0.5 * span, size=(60, 2)), outer,
+              outer + rng.normal(scale=1e-13, size=outer.shape),
+              0.5 * (outer + np.roll(outer, 1, axis=0))]
+    points = np.concatenate(points)
+    np.testing.assert_allclose(face.clip(points), clip_to_polygon(points, face.edges_2d),
+                               rtol=0.0, atol=1e-12 * (1.0 + np.abs(points).max()))
 
 
 def test_face_clip_in_hole_to_hole_boundary():

@@ -12,7 +12,10 @@ reference-LP confirmation and quality), by ``time.perf_counter``, after a warm-u
 Prints, for each method, the success rate, the median and 95th-percentile time, the median u,
 then the paper-like cases (its Example 1 Cases I and II, Example 2; see test/test_synthesis.py for
 how they were read) with their time split into search (the method without its reference tests),
-confirm (every reference LP test, ``timings['reference_s']``) and quality (epsilon and u), then
+confirm (every reference LP test, ``timings['reference_s']``) and quality (epsilon and u), with
+two measures timed alongside in the same loop: the case's time in reference LP tests (a yardstick
+for the machine's speed of the moment, which varies by 2x here) and the ratio to the default
+method without its boundary descent (sampling and refinement only), then
 the whole document path on ``examples/plan_cube.json`` (``planning.plan`` with a warm
 ``MeshCache``: validation, problem, solve, result document), and last one machine-readable line:
 ``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>
@@ -35,7 +38,7 @@ from formclosure_core.mesh_cache import MeshCache
 from formclosure_core.object_model import load_object
 from formclosure_core.planning import plan
 from formclosure_core.problem import Contact, Problem, Status
-from formclosure_core.synthesis import solve
+from formclosure_core.synthesis import prepare, solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_core.wrench import wrench_matrix
 
@@ -119,6 +122,12 @@ def with_method(problem, method):
                    problem.m, method, problem.objective, problem.time_budget_s, problem.options)
 
 
+def with_options(problem, options):
+    """Return the problem with other method options."""
+    return Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
+                   problem.m, problem.method, problem.objective, problem.time_budget_s, options)
+
+
 def run(problems, method):
     """Solve every problem with ``method``; return (successes, times (s), u of successes)."""
     solve(with_method(problems[0][1], method))  # warm-up (imports, caches)
@@ -162,14 +171,22 @@ def _fixed(obj, position):
 
 def time_paper_case(problem, repeats):
     """
-    Return (result, median total ms, median [search, confirm, quality] ms) of ``solve``.
+    Return (result, median total ms, median [search, confirm, quality] ms, median LP ms,
+    median sampling-only ms) of ``solve``.
 
     Search is the method and the confirmation without their reference LP tests, confirm is the
     reference tests (``timings['reference_s']``, the start's test included), quality is
-    ``timings['quality_s']``.
+    ``timings['quality_s']``. Interleaved with each solve, in the same loop so that the machine's
+    speed of the moment weighs on all alike: one reference LP test at the start (a yardstick) and
+    the same case without the boundary descent (``descent_steps`` 0, the default method of
+    before it: sampling and refinement only).
     """
+    baseline = with_options(problem, {'descent_steps': 0})
+    ctx = prepare(problem)
+    W = ctx.rebuilt_wrenches(ctx.start)
     solve(problem)
-    times, parts = [], []
+    solve(baseline)
+    times, parts, lp, sampled = [], [], [], []
     for _ in range(repeats):
         start = time.perf_counter()
         result = solve(problem)
@@ -177,7 +194,14 @@ def time_paper_case(problem, repeats):
         t = result.timings
         parts.append([t['solve_s'] + t['verify_s'] - t['reference_s'], t['reference_s'],
                       t.get('quality_s', 0.0)])
-    return result, 1e3 * np.median(times), 1e3 * np.median(parts, axis=0)
+        start = time.perf_counter()
+        reference_closure(W)
+        lp.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        solve(baseline)
+        sampled.append(time.perf_counter() - start)
+    return (result, 1e3 * np.median(times), 1e3 * np.median(parts, axis=0),
+            1e3 * np.median(lp), 1e3 * np.median(sampled))
 
 
 def time_plan_cube(repeats):
@@ -224,14 +248,17 @@ def main(argv=None):
         print(_row(method, *results[method]), flush=True)
     print(f'paper-like cases (default method; ms per case, median of {args.repeats}; search = '
           'method without reference tests, confirm = reference LP tests, quality = epsilon '
-          '(Qhull) and u):')
+          '(Qhull) and u; LP = one reference LP test, timed alongside; ratio = sampling only '
+          '(descent_steps 0) / default, timed alongside):')
     paper_ms = []
     for name, problem in paper_cases():
-        result, total, (search, confirm, quality) = time_paper_case(problem, args.repeats)
+        result, total, (search, confirm, quality), lp, sampled = time_paper_case(problem,
+                                                                               args.repeats)
         paper_ms.append(total)
-        print(f'  {name:<16} {result.status.value:<12} {total:8.2f} ms '
+        print(f'  {name:<16} {result.status.value:<4} {total:7.2f} ms '
               f'(search {search:.2f}, confirm {confirm:.2f}, quality {quality:.2f} ms; '
-              f'{result.search.closure_evaluations} placements tested)')
+              f'{result.search.closure_evaluations} placements tested; u {result.quality.u:.4f}) '
+              f'= {total / lp:.1f} LPs of {lp:.2f} ms; ratio {sampled / total:.2f}')
     status, plan_ms = time_plan_cube(args.repeats)
     print(f'plan() on examples/plan_cube.json (warm mesh cache, median of {args.repeats}): '
           f'{status}, {plan_ms:.2f} ms = {1e3 / plan_ms:.0f} requests/s in-process')

@@ -163,14 +163,14 @@ def _evaluate(ctx, lam, verdict=None):
 
     The rank (an SVD) is computed only where the margin would make the iterate closure.
     """
-    if verdict is not None:
+    band = ctx.tol.agreement_band
+    if verdict is not None:  # the reference test's own verdict (rank and certificate) decides
         margin, alpha, dual = verdict.margin, verdict.alpha, verdict.dual
-        full_rank = verdict.rank == 6
+        closure = bool(verdict.form_closure and margin > band)
     else:
         W = ctx.wrenches.at(lam)
         margin, alpha, dual = lp_margin_dual(W)
-        full_rank = margin > ctx.tol.agreement_band and wrench_rank(W, ctx.tol) == 6
-    closure = bool(full_rank and margin > ctx.tol.agreement_band)
+        closure = bool(margin > band and wrench_rank(W, ctx.tol) == 6)
     return Iterate(lam, float(margin), float(ctx.objective.value(lam)), closure), alpha, dual
 
 

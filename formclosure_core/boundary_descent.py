@@ -8,7 +8,9 @@ weights and d the LP's twist (``closure_lp.lp_margin_dual``), the envelope theor
 basis is unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized
 margin ``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every
 finger back into its face polygon. From outside the closure region the steps head for its
-boundary; from inside they slide along it towards smaller u. Every iterate costs one LP.
+boundary; from inside they slide along it towards smaller u; a step from inside that lands
+outside (the margin bends) is followed by a secant step back along that segment. Every iterate
+costs one LP.
 
 The margins are decided on the affine wrench matrix, like the batched test: the candidates are
 confirmed by the reference test (``synthesis.confirm``) before anything is called ``ok``.
@@ -33,6 +35,9 @@ U_FRACTION = 1e-2
 # Before any closure iterate: the descent gives up after this many iterates in a row whose margin
 # is no better than the best so far (it circles a region it cannot enter).
 STALLED = 1
+# The share of the segment from a closure iterate to an overshooting one that a secant step may
+# move (a margin of nan or -inf interpolates to the middle).
+SECANT_LIMITS = (0.05, 0.95)
 
 
 @dataclass(frozen=True)
@@ -129,7 +134,7 @@ def descend(ctx, lam, steps, first=None):
     J = ctx.objective.jacobian
     rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
-    iterates, best_u, best_margin, stalled = [], np.inf, -np.inf, 0
+    iterates, best, best_margin, stalled = [], None, -np.inf, 0
     lam = np.asarray(lam, dtype=float)
     for step in range(steps):
         iterate, alpha, dual = _evaluate(ctx, lam, first if step == 0 else None)
@@ -137,24 +142,40 @@ def descend(ctx, lam, steps, first=None):
         if alpha is None or ctx.expired():
             break
         if iterate.closure:
-            if iterate.u > best_u * (1.0 - U_FRACTION):
+            if best is not None and iterate.u > best.u * (1.0 - U_FRACTION):
                 break  # no real progress along the boundary
-            best_u = iterate.u
-        elif best_u == np.inf:
+            best = iterate
+        elif best is None:
             stalled = 0 if iterate.margin > best_margin else stalled + 1
             best_margin = max(best_margin, iterate.margin)
             if stalled >= STALLED:
                 break
-        gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
-        step_to = linearized_step(ctx.objective, lam, iterate.margin, gradient,
-                                  TARGET_BANDS * band, rho)
-        new = ctx.fingers.clip(step_to)
+        if best is not None and not iterate.closure:
+            new = secant_point(best, iterate, TARGET_BANDS * band)  # overshot: back off
+        else:
+            gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
+            new = ctx.fingers.clip(linearized_step(ctx.objective, lam, iterate.margin, gradient,
+                                                   TARGET_BANDS * band, rho))
         if np.all(np.abs(new - lam) <= STEP_FRACTION * size):
             break
-        if iterate.closure and ctx.objective.value(new) > iterate.u * (1.0 - U_FRACTION):
-            break  # the linearization promises no real progress: spare the LP
+        if best is not None and ctx.objective.value(new) > best.u * (1.0 - U_FRACTION):
+            break  # no real progress promised: spare the LP
         lam = new
     return iterates
+
+
+def secant_point(inside, outside, target):
+    """
+    Return the point between a closure iterate and a later non-closure one where the margin,
+    interpolated linearly between them, is ``target`` (at most ``SECANT_LIMITS`` of the way).
+
+    A step from a closure iterate overshoots where the margin bends; this backs off along the
+    segment (regula falsi) instead of stepping from the far side again.
+    """
+    drop = inside.margin - outside.margin
+    share = (inside.margin - target) / drop if drop > 0.0 else 0.5
+    share = float(np.clip(share, *SECANT_LIMITS))
+    return inside.lam + share * (outside.lam - inside.lam)
 
 
 def _evaluate(ctx, lam, verdict=None):

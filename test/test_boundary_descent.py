@@ -14,7 +14,7 @@ import pytest
 
 from formclosure_core import method_default
 from formclosure_core.boundary_descent import closure_iterates, descend, linearized_step
-from formclosure_core.boundary_descent import margin_gradient
+from formclosure_core.boundary_descent import Iterate, margin_gradient, secant_point
 from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_closure
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
@@ -131,3 +131,14 @@ def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):
 def test_descent_steps_option_zero_skips_the_descent(cube4):
     result = solve(example1_case2(cube4, 'default', options={'descent_steps': 0}))
     assert result.status is Status.OK and 'boundary-descent' not in result.message
+
+
+def test_secant_point_interpolates_the_margin_and_stays_inside_the_segment():
+    inside = Iterate(np.array([2.0, 0.0]), 6e-3, 0.5, True)
+    outside = Iterate(np.array([0.0, 0.0]), -4e-3, 0.05, False)
+    point = secant_point(inside, outside, 1e-3)  # margin 1e-3 at half of the drop: 0.5
+    np.testing.assert_allclose(point, [1.0, 0.0])
+    near = secant_point(inside, Iterate(outside.lam, -1e3, 0.05, False), 0.0)
+    np.testing.assert_allclose(near, [2.0 - 2.0 * 0.05, 0.0])  # at least SECANT_LIMITS[0]
+    lost = secant_point(inside, Iterate(outside.lam, np.nan, 0.05, False), 0.0)
+    np.testing.assert_allclose(lost, [1.0, 0.0])  # no margin to interpolate: the middle

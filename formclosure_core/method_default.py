@@ -364,7 +364,7 @@ def default_method(ctx):
     tally.found.extend(closure_iterates(polish))
     stage += f', then {rounds} refinement rounds'
     if polish:
-        stage += f' and {len(polish) - 1} boundary-descent steps'
+        stage += f' and a boundary descent of {len(polish)} LPs'
     return _outcome(tally, 1 + rounds, stage)
 
 

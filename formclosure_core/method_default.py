@@ -331,9 +331,12 @@ def default_method(ctx):
         return MethodOutcome((ctx.start,), 0, 1, 'the u-optimal start is form-closure')
     steps = int(ctx.option('descent_steps', DESCENT_STEPS))
     iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
-    found = closure_iterates(iterates)
-    if found:
-        return MethodOutcome(tuple(found[:MAX_CONFIRMATIONS]), len(iterates), len(iterates),
+    # the reference test here (cached for ``synthesis.confirm``): should it reject every closure
+    # iterate, the sampling below still runs
+    found = next((lam for lam in closure_iterates(iterates) if ctx.reference(lam).form_closure),
+                 None)
+    if found is not None:
+        return MethodOutcome((found,), len(iterates), len(iterates),
                              f'default method: the u-optimal start, then {len(iterates) - 1} '
                              'boundary-descent steps (linearized LP margin); '
                              f'{len(iterates)} placements tested')

@@ -142,3 +142,13 @@ def test_secant_point_interpolates_the_margin_and_stays_inside_the_segment():
     np.testing.assert_allclose(near, [2.0 - 2.0 * 0.05, 0.0])  # at least SECANT_LIMITS[0]
     lost = secant_point(inside, Iterate(outside.lam, np.nan, 0.05, False), 0.0)
     np.testing.assert_allclose(lost, [1.0, 0.0])  # no margin to interpolate: the middle
+
+
+def test_sampling_still_runs_when_the_reference_rejects_the_descent(cube4, monkeypatch):
+    """A descent 'closure' that the reference test rejects is not the end of the search."""
+    def wrong(ctx, lam, steps, first=None):
+        return [Iterate(np.asarray(ctx.start, float), 1.0, 0.0, True)]  # the start is not closure
+    monkeypatch.setattr(method_default, 'descend', wrong)
+    result = solve(example1_case2(cube4, 'default'))
+    assert result.status is Status.OK and 'sampled joint placements' in result.message
+    assert result.quality.u > 0.0  # not the start

@@ -26,6 +26,7 @@ paper_max_ms=<ms> plan_cube_ms=<ms>``.
 """
 
 import argparse
+from dataclasses import replace
 import json
 import os
 from pathlib import Path
@@ -116,24 +117,12 @@ def generate(count, seed, budget):
     return problems
 
 
-def with_method(problem, method):
-    """Return the problem with another method."""
-    return Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
-                   problem.m, method, problem.objective, problem.time_budget_s, problem.options)
-
-
-def with_options(problem, options):
-    """Return the problem with other method options."""
-    return Problem(problem.obj, problem.fixed_contacts, problem.free_faces, problem.mu,
-                   problem.m, problem.method, problem.objective, problem.time_budget_s, options)
-
-
 def run(problems, method):
     """Solve every problem with ``method``; return (successes, times (s), u of successes)."""
-    solve(with_method(problems[0][1], method))  # warm-up (imports, caches)
+    solve(replace(problems[0][1], method=method))  # warm-up (imports, caches)
     ok, times, u = [], [], []
     for _, problem in problems:
-        problem = with_method(problem, method)
+        problem = replace(problem, method=method)
         start = time.perf_counter()
         result = solve(problem)
         times.append(time.perf_counter() - start)
@@ -181,7 +170,7 @@ def time_paper_case(problem, repeats):
     the same case without the boundary descent (``descent_steps`` 0, the default method of
     before it: sampling and refinement only).
     """
-    baseline = with_options(problem, {'descent_steps': 0})
+    baseline = replace(problem, options={'descent_steps': 0})
     ctx = prepare(problem)
     W = ctx.rebuilt_wrenches(ctx.start)
     solve(problem)

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import checked_wrench_matrix
 
 try:
     # The binding's core class, not the ``highspy.Highs`` wrapper: the wrapper installs a log
@@ -301,9 +302,7 @@ def reference_closure(W, tol=DEFAULT_TOLERANCES):
     False
 
     """
-    W = np.asarray(W, dtype=float)
-    if W.ndim != 2 or W.shape[0] != 6 or not np.all(np.isfinite(W)):
-        raise ValueError('W must be a finite (6, N) array')
+    W = checked_wrench_matrix(W)
     rank = wrench_rank(W, tol)
     if W.shape[1] == 0:
         return ClosureVerdict(False, -np.inf, rank, None, 'infeasible')

@@ -30,6 +30,7 @@ from formclosure_core.closure_lp import wrench_rank
 from formclosure_core.inequality_systems import proposition3
 from formclosure_core.reduction import groups_from_wrenches, reduce_forces, reduced_points
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import checked_wrench_matrix
 
 REASON_RANK = 'rank_deficient'
 REASON_FORCES = 'forces_not_spanning'
@@ -116,9 +117,7 @@ def paper_closure(W, tol=DEFAULT_TOLERANCES, edges_per_contact=None):
     'forces_not_spanning'
 
     """
-    W = np.asarray(W, dtype=float)
-    if W.ndim != 2 or W.shape[0] != 6 or not np.all(np.isfinite(W)):
-        raise ValueError('W must be a finite (6, N) array')
+    W = checked_wrench_matrix(W)
     rank = wrench_rank(W, tol)
     if rank < 6:
         return PaperVerdict(False, 0, f'{REASON_RANK}: rank(W) = {rank} < 6')

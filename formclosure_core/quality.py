@@ -16,18 +16,11 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.wrench import checked_wrench_matrix
 
 WRENCH_DIM = 6
 # Rounding allowed in Qhull's plane equations when re-checking them (relative to max |W|).
 SUPPORT_SLACK = 1e-12
-
-
-def _check_wrenches(W):
-    """Return W as a finite float (6, N) array, or raise ValueError."""
-    W = np.asarray(W, dtype=float)
-    if W.ndim != 2 or W.shape[0] != WRENCH_DIM or not np.all(np.isfinite(W)):
-        raise ValueError('W must be a finite (6, N) array')
-    return W
 
 
 def _facet_distances(W):
@@ -109,7 +102,7 @@ def epsilon_quality(W):
     1.0
 
     """
-    distances = _facet_distances(_check_wrenches(W))
+    distances = _facet_distances(checked_wrench_matrix(W))
     if distances is None:
         return 0.0
     return float(max(0.0, np.min(distances)))
@@ -142,7 +135,7 @@ def hull_closure(W, tol=DEFAULT_TOLERANCES):
     (True, False)
 
     """
-    distances = _facet_distances(_check_wrenches(W))
+    distances = _facet_distances(checked_wrench_matrix(W))
     return bool(distances is not None and np.all(distances > tol.hull_margin))
 
 

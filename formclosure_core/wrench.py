@@ -18,6 +18,18 @@ from formclosure_core.friction import pyramid_edges
 MAX_WRENCH_COLUMNS = 256
 
 
+def checked_wrench_matrix(W):
+    """
+    Return W as a float array, or raise ValueError unless it is a finite (6, N) wrench matrix.
+
+    The one input check that the closure tests and the quality measures share.
+    """
+    W = np.asarray(W, dtype=float)
+    if W.ndim != 2 or W.shape[0] != 6 or not np.all(np.isfinite(W)):
+        raise ValueError('W must be a finite (6, N) array')
+    return W
+
+
 def wrenches_from_edges(positions, edges, center, length):
     """
     Return wrench columns for contacts at ``positions`` pushing along ``edges``.

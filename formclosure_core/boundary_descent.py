@@ -38,6 +38,9 @@ STALLED = 1
 # The share of the segment from a closure iterate to an overshooting one that a secant step may
 # move (a margin of nan or -inf interpolates to the middle).
 SECANT_LIMITS = (0.05, 0.95)
+# An LP margin within this of 0 is the exact 0 of a degenerate placement (rounding is about
+# 1e-16), not a value to interpolate.
+FLAT = 1e-12
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,7 @@ def linearized_step(objective, lam, margin, gradient, target, rho):
     return free - slack / curvature * direction
 
 
-def descend(ctx, lam, steps, first=None):
+def descend(ctx, lam, steps, first=None, outside=None):
     """
     Run at most ``steps`` linearized steps from ``lam``; return every iterate, in order.
 
@@ -124,6 +127,10 @@ def descend(ctx, lam, steps, first=None):
         LPs allowed (the first may be given as ``first``).
     first : closure_lp.ClosureVerdict, optional
         The LP already solved at ``lam`` (its alpha and twist are used; no LP is run for it).
+    outside : Iterate, optional
+        A placement known not to be closure, with a smaller u (e.g. the start). When ``lam`` is
+        closure, the first step is the secant step towards it (the step a linearized step from
+        ``lam`` would overshoot into costs an LP).
 
     Returns
     -------
@@ -134,7 +141,7 @@ def descend(ctx, lam, steps, first=None):
     J = ctx.objective.jacobian
     rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
-    iterates, best, best_margin, stalled = [], None, -np.inf, 0
+    iterates, best, best_margin, stalled, secant = [], None, -np.inf, 0, False
     lam = np.asarray(lam, dtype=float)
     for step in range(steps):
         iterate, alpha, dual = _evaluate(ctx, lam, first if step == 0 else None)
@@ -150,9 +157,13 @@ def descend(ctx, lam, steps, first=None):
             best_margin = max(best_margin, iterate.margin)
             if stalled >= STALLED:
                 break
-        if best is not None and not iterate.closure:
-            new = secant_point(best, iterate, TARGET_BANDS * band)  # overshot: back off
+        if best is not None and not iterate.closure:  # overshot: back off
+            new = secant_point(best, iterate, TARGET_BANDS * band, bisect=secant)
+            secant = True
+        elif step == 0 and iterate.closure and outside is not None and outside.u < iterate.u:
+            new, secant = secant_point(iterate, outside, TARGET_BANDS * band), True
         else:
+            secant = False
             gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
             new = ctx.fingers.clip(linearized_step(ctx.objective, lam, iterate.margin, gradient,
                                                    TARGET_BANDS * band, rho))
@@ -164,16 +175,23 @@ def descend(ctx, lam, steps, first=None):
     return iterates
 
 
-def secant_point(inside, outside, target):
+def secant_point(inside, outside, target, bisect=False):
     """
     Return the point between a closure iterate and a later non-closure one where the margin,
     interpolated linearly between them, is ``target`` (at most ``SECANT_LIMITS`` of the way).
 
     A step from a closure iterate overshoots where the margin bends; this backs off along the
-    segment (regula falsi) instead of stepping from the far side again.
+    segment (regula falsi) instead of stepping from the far side again. A far margin of 0 (within
+    ``FLAT``) carries no slope: it is often exactly 0 on a whole region of degenerate placements,
+    where the interpolation goes ``SECANT_LIMITS[1]`` of the way (right where the boundary is
+    near the far end) and would creep a few percent a step where it is not; so with ``bisect``
+    (the caller's previous secant point was not closure either) the middle is taken there.
     """
     drop = inside.margin - outside.margin
-    share = (inside.margin - target) / drop if drop > 0.0 else 0.5
+    if outside.margin >= -FLAT and bisect:
+        share = 0.5
+    else:
+        share = (inside.margin - target) / drop if drop > 0.0 else 0.5
     share = float(np.clip(share, *SECANT_LIMITS))
     return inside.lam + share * (outside.lam - inside.lam)
 

@@ -65,6 +65,7 @@ the library sets nothing process-wide.
 
 from dataclasses import dataclass
 import logging
+from typing import Optional
 
 import numpy as np
 
@@ -135,6 +136,10 @@ class BatchVerdict:
     converged : (B,) bool
         False when the interior-point method hit its iteration limit, broke down, or produced a
         closure certificate that failed verification. Such elements are not form-closure.
+    weights : (B, N) float or None
+        The LP's optimal alpha (sum 1, each at least the margin), meaningful where
+        ``form_closure`` (the verified certificate); nan where the LP was infeasible or not
+        solved. None from the plain path.
 
     """
 
@@ -142,6 +147,7 @@ class BatchVerdict:
     margin: np.ndarray
     rank: np.ndarray
     converged: np.ndarray
+    weights: Optional[np.ndarray] = None
 
     def __len__(self):
         """Return the batch size B."""
@@ -908,7 +914,7 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
 
 def _solve_margins(W, rows, removed, rank, tol):
     """
-    Return margin, converged, form_closure and failed (certificate), all (B,).
+    Return margin, converged, form_closure and failed (certificate), all (B,), and alpha (N, B).
 
     Infeasible elements get margin -inf (converged). A closure claim (rank 6, converged,
     margin > ``tol.closure_margin``) stands only if its certificate verifies against W; if it
@@ -920,7 +926,8 @@ def _solve_margins(W, rows, removed, rank, tol):
     feasible = _feasible(ones_out, tol)
     if not np.any(feasible):
         return (np.full(batch, -np.inf), np.ones(batch, dtype=bool),
-                np.zeros(batch, dtype=bool), np.zeros(batch, dtype=bool))
+                np.zeros(batch, dtype=bool), np.zeros(batch, dtype=bool),
+                np.full((W.shape[2], batch), np.nan))
     removed = _stand_in_for_infeasible(feasible, rows, r, ones_out, removed)
     A, b = _standard_form(rows, r, ones_out)
     s, ok = _solve_lps(A, b, removed)
@@ -932,7 +939,8 @@ def _solve_margins(W, rows, removed, rank, tol):
     closure[claim] = verify_certificates(W[claim], alpha[:, claim].T, t[claim], tol)
     failed = claim & ~closure
     margin = np.where(feasible, np.where(failed, np.nan, t), -np.inf)
-    return margin, ~feasible | (ok & ~failed), closure, failed
+    alpha[:, ~(feasible & ok)] = np.nan
+    return margin, ~feasible | (ok & ~failed), closure, failed, alpha
 
 
 def _stand_in_for_infeasible(feasible, rows, r, ones_out, removed):
@@ -991,21 +999,21 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
     if batch == 0 or n == 0:
         rank = np.zeros(batch, dtype=int)
         return BatchVerdict(np.zeros(batch, dtype=bool), np.full(batch, -np.inf), rank,
-                            np.ones(batch, dtype=bool))
+                            np.ones(batch, dtype=bool), np.full((batch, n), np.nan))
     parts = [_decide_chunk(W[i:i + BATCH_CHUNK], tol) for i in range(0, batch, BATCH_CHUNK)]
-    closure, margin, rank, converged, failed = (np.concatenate(f) for f in zip(*parts))
+    closure, margin, rank, converged, failed, alpha = (np.concatenate(f) for f in zip(*parts))
     if not np.all(converged):
         LOGGER.debug('batched_closure: %d of %d elements did not converge (%d failed the '
                      'certificate check)', np.count_nonzero(~converged), batch,
                      np.count_nonzero(failed))
-    return BatchVerdict(closure, margin, rank, converged)
+    return BatchVerdict(closure, margin, rank, converged, alpha)
 
 
 def _decide_chunk(W, tol):
-    """Return (form_closure, margin, rank, converged, failed) arrays for one chunk of W."""
+    """Return (form_closure, margin, rank, converged, failed, alpha (B, N)) for one chunk of W."""
     rank, rows, removed = _row_space(W, tol)
-    margin, converged, closure, failed = _solve_margins(W, rows, removed, rank, tol)
-    return closure, margin, rank, converged, failed
+    margin, converged, closure, failed, alpha = _solve_margins(W, rows, removed, rank, tol)
+    return closure, margin, rank, converged, failed, alpha.T
 
 
 def reference_batched_closure(W, tol=DEFAULT_TOLERANCES):

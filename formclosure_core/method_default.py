@@ -12,6 +12,10 @@ about as much for 32 candidates as the reference LP for one. Stages:
    and its gradient; steps minimize u subject to the linearized margin. When an iterate is
    closure, the closure iterates are the answer (best u first). The descent is local: it gives up
    when its margin stalls (it circles a region it cannot enter) or after ``DESCENT_STEPS`` LPs.
+   With one free finger, a direction seed (``direction_seeds``: one batched test finds where the
+   finger pushing along one pyramid edge, or the normal, is balanced by the fixed contacts) gives
+   a closure placement elsewhere on the face, and the descent runs again from it, its first step
+   back towards the start.
 3. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
    edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
@@ -32,6 +36,7 @@ Candidates are returned best first; ``synthesis.solve`` confirms them with the r
 import numpy as np
 
 from formclosure_core.boundary_descent import closure_iterates, descend
+from formclosure_core.direction_seeds import direction_seed
 from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
 
 # LPs of the boundary descent from the u-optimal start (``boundary_descent``), before sampling,
@@ -316,8 +321,8 @@ def default_method(ctx):
     """
     Run the default method on a prepared ``synthesis.SearchContext``.
 
-    Options: ``descent_steps`` (LPs of the boundary descent from the start, default 8, and at
-    most ``POLISH_STEPS`` of it after refinement; 0 skips both),
+    Options: ``descent_steps`` (LPs of each boundary descent, from the start and from a direction
+    seed, default 8, and at most ``POLISH_STEPS`` after refinement; 0 skips them and the seed),
     ``samples`` (joint candidates per global sample, default 256), ``rounds`` (refinement
     rounds, default 1), ``seed``.
 
@@ -331,24 +336,34 @@ def default_method(ctx):
         return MethodOutcome((ctx.start,), 0, 1, 'the u-optimal start is form-closure')
     steps = int(ctx.option('descent_steps', DESCENT_STEPS))
     iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
-    # the reference test here (cached for ``synthesis.confirm``): should it reject every closure
-    # iterate, the sampling below still runs
-    found = next((lam for lam in closure_iterates(iterates) if ctx.reference(lam).form_closure),
-                 None)
+    found = _confirmed(ctx, iterates)
     if found is not None:
         return MethodOutcome((found,), len(iterates), len(iterates),
                              f'default method: the u-optimal start, then {len(iterates) - 1} '
                              'boundary-descent steps (linearized LP margin); '
                              f'{len(iterates)} placements tested')
+    stage = ''
+    if len(iterates) > 1:
+        stage = f'{len(iterates) - 1} boundary-descent steps that found none, then '
+    seed, seed_tests = direction_seed(ctx) if steps > 0 else (None, 0)
+    seeded = descend(ctx, seed, steps, outside=iterates[0]) if seed is not None else []
+    found = _confirmed(ctx, seeded)
+    tested = len(iterates) + seed_tests + len(seeded)
+    if seed_tests:
+        stage += (f'a direction seed ({seed_tests} closure tests of one pushing direction at the '
+                  f'face corners) and {len(seeded)} boundary-descent steps from it')
+    if found is not None:
+        return MethodOutcome((found,), 2, tested, f'default method: the u-optimal start, {stage}; '
+                             f'{tested} placements tested')
+    if seed_tests:
+        stage += ' that found none, then '
     samples = int(ctx.option('samples', DEFAULT_SAMPLES))
     rounds = int(ctx.option('rounds', DEFAULT_ROUNDS))
     tally = _Tally(ctx)
-    tally.evaluations = max(len(iterates) - 1, 0)  # the descent's LPs after the start's
+    tally.evaluations = tested - 1  # the LPs since the start's
     pool, _ = global_candidates(ctx, samples)
     index, margins = first_closure(tally, pool)
-    stage = f'{len(pool)} sampled joint placements'
-    if len(iterates) > 1:
-        stage = f'{len(iterates) - 1} boundary-descent steps that found none, then ' + stage
+    stage += f'{len(pool)} sampled joint placements'
     if index is None:
         reason = None if ctx.expired() else infeasibility(ctx)
         if reason is not None:
@@ -369,6 +384,17 @@ def default_method(ctx):
     if polish:
         stage += f' and a boundary descent of {len(polish)} LPs'
     return _outcome(tally, 1 + rounds, stage)
+
+
+def _confirmed(ctx, iterates):
+    """
+    Return the best closure iterate the reference test confirms, or None.
+
+    The reference test here is cached for ``synthesis.confirm``; should it reject every closure
+    iterate, the method goes on searching.
+    """
+    return next((lam for lam in closure_iterates(iterates) if ctx.reference(lam).form_closure),
+                None)
 
 
 def _outcome(tally, iterations, stage):

@@ -19,7 +19,7 @@ from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_clo
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
 from formclosure_core.synthesis import Objective, prepare, solve
-from paper_cases import example1_case2
+from paper_cases import example1_case2, example2
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -27,18 +27,6 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope='module')
 def cube4():
     return load_object(ROOT / 'examples' / 'cube.obj', 2.0)
-
-
-def example2(method='default', options=None):
-    tetra = load_object(ROOT / 'examples' / 'tetrahedron.off')
-    contacts = []
-    for p in ((0.5, 2.0, 0.0), (0.0, 0.6, 2.0), (1.2, 1.2, 0.6)):
-        _, _, index = tetra.closest_point(np.asarray(p, float)[None, :])
-        face = tetra.faces[int(index[0])]
-        contacts.append(Contact(p, face.inward_normal, face.index, face.lam(p), face.axes[0]))
-    face = tetra.select_face({'normal': [0, -1, 0], 'point': [1, 0, 1]})
-    return Problem(tetra, tuple(contacts), (face,), 0.6, 8, method, 'com_projection', 2.0,
-                   options or {})
 
 
 @settings(max_examples=30, deadline=None)
@@ -101,8 +89,13 @@ def test_descent_case2_reaches_closure_and_beats_sampling(cube4):
     assert described.quality.lp_margin > ctx.tol.agreement_band
 
 
-def test_descent_gives_up_on_example2_and_sampling_solves_it():
-    problem = example2()
+@pytest.fixture(scope='module')
+def tetra():
+    return load_object(ROOT / 'examples' / 'tetrahedron.off')
+
+
+def test_descent_gives_up_on_example2_and_the_search_goes_on(tetra):
+    problem = example2(tetra)
     ctx = prepare(problem)
     start = ctx.reference(ctx.start)
     iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
@@ -146,7 +139,7 @@ def test_secant_point_interpolates_the_margin_and_stays_inside_the_segment():
 
 def test_sampling_still_runs_when_the_reference_rejects_the_descent(cube4, monkeypatch):
     """A descent 'closure' that the reference test rejects is not the end of the search."""
-    def wrong(ctx, lam, steps, first=None):
+    def wrong(ctx, lam, steps, first=None, outside=None):
         return [Iterate(np.asarray(ctx.start, float), 1.0, 0.0, True)]  # the start is not closure
     monkeypatch.setattr(method_default, 'descend', wrong)
     result = solve(example1_case2(cube4, 'default'))

@@ -158,6 +158,22 @@ def test_batched_random_grasps_unconverged_are_few_and_not_closure(agreement_sui
     assert not any(np.any(v.form_closure & ~v.converged) for v in fast)
 
 
+def test_batched_weights_are_the_verified_certificates(agreement_suite):
+    """Where closure: W alpha = 0, sum 1, every weight at least the margin; nan if infeasible."""
+    groups, fast, _ = agreement_suite
+    assert sum(np.count_nonzero(v.form_closure) for v in fast) >= MIN_CLASS_COUNT
+    assert sum(np.count_nonzero(np.isneginf(v.margin)) for v in fast) > 0
+    for W, verdict in zip(groups, fast):
+        assert verdict.weights.shape == (W.shape[0], W.shape[2])
+        alpha, closure = verdict.weights, verdict.form_closure
+        np.testing.assert_allclose(np.einsum('bdn,bn->bd', W[closure], alpha[closure]), 0.0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(alpha[closure].sum(axis=1), 1.0, atol=1e-9)
+        assert np.all(alpha[closure].min(axis=1)
+                      >= verdict.margin[closure] - TOL.certificate_alpha_slack)
+        assert np.all(np.isnan(alpha[np.isneginf(verdict.margin)]))
+
+
 def test_batched_seven_frictionless_cube_contacts_closure_with_known_margin():
     W, weights = seven_contact_cube()
     assert np.allclose(W @ weights, 0.0, atol=1e-15)  # the hand derivation, checked

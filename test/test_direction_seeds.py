@@ -1,0 +1,124 @@
+"""
+Specification of the direction seeds: one free finger pushing along a fixed pyramid direction.
+
+Example 2 is read as in test_synthesis (the corner tetrahedron, mu = 0.6, the free finger on
+y = 0): its closure region is a thin strip away from the u-optimal start, which the boundary
+descent from the start cannot enter.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formclosure_core import method_default
+from formclosure_core.boundary_descent import descend, Iterate, secant_point, TARGET_BANDS
+from formclosure_core.closure_lp import reference_closure, wrench_rank
+from formclosure_core.direction_seeds import corner_matrices, deep_points, direction_seed
+from formclosure_core.direction_seeds import finger_directions
+from formclosure_core.object_model import load_object
+from formclosure_core.problem import Problem, Status
+from formclosure_core.synthesis import prepare, solve
+from generated_cases import fixed_contact, MESHES, witness_problem
+from paper_cases import example2
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope='module')
+def objects():
+    return {name: load_object(ROOT / 'examples' / name) for name in MESHES}
+
+
+def test_directions_are_the_edges_then_the_normal():
+    directions = finger_directions(6)
+    np.testing.assert_array_equal(directions[:6], np.eye(6))
+    np.testing.assert_allclose(directions[6], np.full(6, 1 / 6))
+
+
+def test_corner_columns_are_the_pushed_wrenches_at_the_corners(objects):
+    problem = example2(objects['tetrahedron.off'])
+    ctx = prepare(problem)
+    W, corners = corner_matrices(ctx, finger_directions(problem.m))
+    n = 3 * problem.m
+    assert W.shape == (problem.m + 1, 6, n + len(corners))
+    for i, corner in enumerate(corners):
+        at_corner = ctx.wrenches.at(corner)
+        np.testing.assert_array_equal(W[:, :, :n], np.broadcast_to(at_corner[:, :n],
+                                                                  W[:, :, :n].shape))
+        np.testing.assert_allclose(W[:problem.m, :, n + i], at_corner[:, n:].T, atol=1e-14)
+        np.testing.assert_allclose(W[problem.m, :, n + i], at_corner[:, n:].mean(axis=1),
+                                   atol=1e-14)
+
+
+def test_every_deep_point_inside_the_face_is_form_closure(objects):
+    """The region theorem: a closure corner matrix gives a closure grasp at its weights' point."""
+    rng = np.random.default_rng(11)
+    checked = 0
+    for trial in range(24):
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1)
+        ctx = prepare(problem)
+        fixed = ctx.wrenches.base[:, :-problem.m]
+        if wrench_rank(fixed, ctx.tol) < 6:
+            continue
+        face = ctx.fingers.faces[0]
+        for lam in deep_points(ctx):
+            if np.isfinite(lam[0]) and face.contains(lam):
+                assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
+                checked += 1
+    # measured: 84 deep points on 14 of the 24 problems (on 10 the fixed wrenches have rank < 6)
+    assert checked >= 40
+
+
+def test_no_seed_without_exactly_one_finger_and_a_fixed_contact(objects):
+    cube = objects['cube.obj']
+    top = cube.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1]})
+    two = Problem(cube, (fixed_contact(cube, (1.0, 0.5, 0.5)),), (top, top), 0.5, 6, 'default',
+                  'centroid', 1.0)
+    alone = Problem(cube, (), (top,), 0.5, 6, 'default', 'centroid', 1.0)
+    assert direction_seed(prepare(two)) == (None, 0)
+    assert direction_seed(prepare(alone)) == (None, 0)
+
+
+def test_example2_seed_descent_finds_the_strip(objects):
+    problem = example2(objects['tetrahedron.off'])
+    ctx = prepare(problem)
+    start = ctx.reference(ctx.start)
+    from_start = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    assert not any(it.closure for it in from_start)
+    seed, tested = direction_seed(ctx)
+    assert tested == problem.m + 1
+    assert reference_closure(ctx.rebuilt_wrenches(seed)).form_closure
+    result = solve(problem)
+    assert result.status is Status.OK and 'direction seed' in result.message
+    assert 'sampled' not in result.message
+    # measured: u 0.8202 in 18 closure tests; sampling and refinement (298 tests) gave 0.8192,
+    # the best point of a 120 x 120 grid 0.8126
+    assert result.quality.u < 0.83
+    assert result.search.closure_evaluations <= 24
+
+
+def test_descent_from_a_seed_first_steps_back_towards_the_known_outside(objects):
+    ctx = prepare(example2(objects['tetrahedron.off']))
+    start = ctx.reference(ctx.start)
+    outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
+    seed, _ = direction_seed(ctx)
+    iterates = descend(ctx, seed, 2, outside=outside)
+    target = TARGET_BANDS * ctx.tol.agreement_band
+    assert iterates[0].closure
+    np.testing.assert_allclose(iterates[1].lam, secant_point(iterates[0], outside, target))
+
+
+def test_secant_point_bisects_a_flat_far_side_only_after_a_missed_secant():
+    inside = Iterate(np.array([2.0, 0.0]), 4e-3, 0.5, True)
+    flat = Iterate(np.array([0.0, 0.0]), -0.0, 0.05, False)
+    np.testing.assert_allclose(secant_point(inside, flat, 1e-4), [0.1, 0.0])  # 95 % of the way
+    np.testing.assert_allclose(secant_point(inside, flat, 1e-4, bisect=True), [1.0, 0.0])
+    sloped = Iterate(np.array([0.0, 0.0]), -4e-3, 0.05, False)
+    np.testing.assert_allclose(secant_point(inside, sloped, 0.0, bisect=True), [1.0, 0.0])
+    np.testing.assert_allclose(secant_point(inside, sloped, 2e-3, bisect=True), [1.5, 0.0])
+
+
+def test_seed_disabled_with_descent_steps_zero(objects):
+    result = solve(example2(objects['tetrahedron.off'], options={'descent_steps': 0}))
+    assert result.status is Status.OK and 'direction seed' not in result.message

@@ -348,19 +348,22 @@ def default_method(ctx):
     seed, seed_tests = direction_seed(ctx) if steps > 0 else (None, 0)
     seeded = descend(ctx, seed, steps, outside=iterates[0]) if seed is not None else []
     found = _confirmed(ctx, seeded)
-    tested = len(iterates) + seed_tests + len(seeded)
-    if seed_tests:
-        stage += (f'a direction seed ({seed_tests} closure tests of one pushing direction at the '
-                  f'face corners) and {len(seeded)} boundary-descent steps from it')
+    tested = max(len(iterates), 1) + seed_tests + len(seeded)  # the start's test included
+    where = f'{seed_tests} closure tests of one pushing direction at the face corners'
     if found is not None:
-        return MethodOutcome((found,), 2, tested, f'default method: the u-optimal start, {stage}; '
+        return MethodOutcome((found,), 2, tested,
+                             f'default method: the u-optimal start, {stage}a direction seed '
+                             f'({where}) and {len(seeded)} boundary-descent steps from it; '
                              f'{tested} placements tested')
-    if seed_tests:
-        stage += ' that found none, then '
+    if seed is not None:
+        stage += (f'a direction seed ({where}) and {len(seeded)} boundary-descent steps from it '
+                  'that found none, then ')
+    elif seed_tests:
+        stage += f'no direction seed ({where}), then '
     samples = int(ctx.option('samples', DEFAULT_SAMPLES))
     rounds = int(ctx.option('rounds', DEFAULT_ROUNDS))
     tally = _Tally(ctx)
-    tally.evaluations = tested - 1  # the LPs since the start's
+    tally.evaluations = tested - 1  # every test since the start's
     pool, _ = global_candidates(ctx, samples)
     index, margins = first_closure(tally, pool)
     stage += f'{len(pool)} sampled joint placements'

@@ -1,29 +1,30 @@
 """
-Direction seeds: closure placements of one free finger found by fixing the direction it pushes.
+Direction seeds: closure placements found by fixing the direction one free finger pushes.
 
-One free finger (k = 1) at lam pushing along a fixed direction f of its friction pyramid (an edge,
-or the inward normal) exerts the wrench w_f(lam) = (f, (p(lam) - c) x f / L), affine in lam
+One free finger at lam_i pushing along a fixed direction f of its friction pyramid (an edge, or
+the inward normal) exerts the wrench w_f(lam_i) = (f, (p(lam_i) - c) x f / L), affine in lam_i
 (``synthesis.AffineWrenches``; a direction is a weight vector x over the finger's m edge columns,
-w_f = W_free(lam) x). If the fixed contacts balance it with strictly positive weights on all their
-columns, and their columns span R^6, then -w_f(lam) is inside the cone K of the fixed wrenches and
-the grasp is form-closure (for any wrench v, v - s w_f lies in K for s large enough). For a fixed
-f that set of lam is convex: the region P_f.
+w_f = W_i(lam_i) x). Hold every other contact where it is: the fixed contacts and the other free
+fingers (at the u-optimal start). If those balance w_f with strictly positive weights on all
+their columns, and their columns span R^6, then -w_f(lam_i) is inside the cone K of their
+wrenches and the grasp is form-closure (for any wrench v, v - s w_f lies in K for s large enough).
+For a fixed f that set of lam_i is convex: the region P_f.
 
 Finding a point of P_f is one margin LP (``closure_lp``): a point of the face is a convex
-combination lam = sum_i g_i v_i of the vertices v_i of its outer loop, and w_f is affine, so
-w_f(lam) = sum_i g_i w_f(v_i). The margin LP on the columns [fixed wrenches | w_f(v_1) .. w_f(v_q)]
-is positive exactly when fixed weights beta > 0 and corner weights g > 0 exist with
-G beta + sum_i g_i w_f(v_i) = 0, i.e. when P_f meets the inside of the face's convex hull, and
-its weights give that point, lam = sum_i g_i v_i / sum_i g_i (deep inside P_f: every weight is at
-least the margin). All directions are decided by one batched test (``closure_batched``, whose
-verified weights give the points).
+combination lam_i = sum_j g_j v_j of the vertices v_j of its outer loop, and w_f is affine, so
+w_f(lam_i) = sum_j g_j w_f(v_j). The margin LP on the columns [other wrenches | w_f(v_1) ..
+w_f(v_q)] is positive exactly when weights beta > 0 and g > 0 exist with
+G beta + sum_j g_j w_f(v_j) = 0, i.e. when P_f meets the inside of the face's convex hull, and
+its weights give that point, lam_i = sum_j g_j v_j / sum_j g_j (deep inside P_f: every weight is
+at least the margin). Every finger's directions are decided by one batched test
+(``closure_batched``, whose verified weights give the points).
 
 The regions P_f of the pyramid's edges and normal cover only part of the closure region (other
-directions are mixtures), but where the closure region is a thin strip that local steps from the
-u-optimal start cannot find (the paper's Example 2 as read in test/test_synthesis.py), a seed in
-it lets ``boundary_descent`` slide along its boundary towards small u. A seed is only a start:
-the descent decides every iterate with the LP on the whole grasp, and ``synthesis.confirm``
-checks the answer with the reference test.
+directions are mixtures, and the other fingers may move too), but where the closure region lies
+away from the u-optimal start, out of reach of local steps from it (the paper's Example 2 as
+read in test/test_synthesis.py: a thin strip), a seed in it lets ``boundary_descent`` slide along
+its boundary towards small u. A seed is only a start: the descent decides every iterate with the
+LP on the whole grasp, and ``synthesis.confirm`` checks the answer with the reference test.
 """
 
 import numpy as np
@@ -41,63 +42,87 @@ def finger_directions(m):
     return np.vstack([np.eye(m), np.full((1, m), 1.0 / m)])
 
 
-def corner_matrices(ctx, directions):
+def corner_matrices(ctx, lam, finger, directions):
     """
-    Return the wrench matrices of the fixed contacts plus one direction at the face's corners.
+    Return the wrench matrices of every other contact plus one finger's directions at its corners.
 
     Parameters
     ----------
     ctx : synthesis.SearchContext
-        One free finger (k = 1).
+    lam : (2k,) float
+        Where the other free fingers stay (their columns join the fixed contacts').
+    finger : int
+        The free finger that pushes along ``directions``.
     directions : (D, m) float
-        Weights over the free finger's edge columns.
+        Weights over that finger's edge columns.
 
     Returns
     -------
-    W : (D, 6, n + q) float
-        The n fixed columns, then w_f(v_i) at the q vertices of the face's outer loop.
+    W : (D, 6, N - m + q) float
+        The other N - m columns of W(lam), then w_f(v_i) at the q vertices of the finger's face's
+        outer loop.
     corners : (q, 2) float
-        Those vertices, lam frame (mesh units).
+        Those vertices, the face's lam frame (mesh units).
 
     """
     m = ctx.problem.m
-    n = ctx.wrenches.base.shape[1] - m
-    corners = np.asarray(ctx.fingers.faces[0].loops_2d[0], dtype=float)
-    base = ctx.wrenches.base[:, n:] @ directions.T                       # (6, D)
-    slope = np.einsum('aim,dm->dai', ctx.wrenches.slopes[:, :, n:], directions)  # (D, 2, 6)
-    pushed = base.T[:, :, None] + np.einsum('qa,dai->diq', corners, slope)      # (D, 6, q)
-    fixed = np.broadcast_to(ctx.wrenches.base[:, :n], (len(directions), 6, n))
+    start = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
+    block = slice(start, start + m)
+    others = np.delete(ctx.wrenches.at(lam), block, axis=1)
+    corners = np.asarray(ctx.fingers.faces[finger].loops_2d[0], dtype=float)
+    base = ctx.wrenches.base[:, block] @ directions.T                                 # (6, D)
+    slopes = ctx.wrenches.slopes[2 * finger:2 * finger + 2, :, block]                  # (2, 6, m)
+    slope = np.einsum('aim,dm->dai', slopes, directions)                              # (D, 2, 6)
+    pushed = base.T[:, :, None] + np.einsum('qa,dai->diq', corners, slope)           # (D, 6, q)
+    fixed = np.broadcast_to(others, (len(directions),) + others.shape)
     return np.concatenate([fixed, pushed], axis=2), corners
 
 
-def deep_points(ctx):
+def deep_points(ctx, lam):
     """
-    Return the deep point of every direction's region, from one batched test.
+    Return the deep point of every finger's and direction's region, from one batched test.
+
+    Finger i pushes along each ``finger_directions`` row with the other free fingers at ``lam``;
+    the corner lists of different faces are padded to one length by repeating a vertex (a
+    repeated column changes no verdict and no point).
 
     Parameters
     ----------
     ctx : synthesis.SearchContext
-        One free finger (k = 1) and at least one fixed contact.
+        With at least one contact besides each free finger.
+    lam : (2k,) float
 
     Returns
     -------
-    (m + 1, 2) float
-        Per ``finger_directions`` row: lam = sum_i g_i v_i / sum_i g_i from the corner matrix's
-        verified LP weights (in the face's convex hull, not clipped), nan where the batched
-        test does not call the corner matrix form-closure.
+    (k, m + 1, 2k) float
+        ``lam`` with finger i at lam_i = sum_j g_j v_j / sum_j g_j from the corner matrix's
+        verified LP weights (in the face's convex hull, not clipped); nan where the batched test
+        does not call the corner matrix form-closure.
 
     """
-    W, corners = corner_matrices(ctx, finger_directions(ctx.problem.m))
+    directions = finger_directions(ctx.problem.m)
+    blocks = [corner_matrices(ctx, lam, i, directions) for i in range(ctx.k)]
+    q = max(len(corners) for _, corners in blocks)
+    W = np.concatenate([np.concatenate([w, np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)
+                        for w, c in blocks])
+    corners = np.stack([np.vstack([c, np.repeat(c[-1:], q - len(c), axis=0)]) for _, c in blocks])
     verdict = batched_closure(W, ctx.tol)
-    weights = verdict.weights[:, W.shape[2] - len(corners):]
-    deep = weights @ corners / weights.sum(axis=1, keepdims=True)
-    deep[~verdict.form_closure] = np.nan
+    d = len(directions)
+    weights = verdict.weights[:, W.shape[2] - q:].reshape(ctx.k, d, q)
+    moved = np.einsum('kdq,kqa->kda', weights, corners) / weights.sum(axis=2, keepdims=True)
+    deep = np.broadcast_to(ctx.fingers.split(lam), (d, ctx.k, 2)).copy()
+    deep = np.repeat(deep[None], ctx.k, axis=0)                                      # (k, d, k, 2)
+    deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved
+    deep = deep.reshape(ctx.k, d, 2 * ctx.k)
+    deep[~verdict.form_closure.reshape(ctx.k, d)] = np.nan
     return deep
 
 
 def direction_seed(ctx):
     """
-    Return the deep point with the smallest u, clipped into the face, or None.
+    Return the deep point with the smallest u, clipped into the faces, or None.
+
+    The other free fingers stay at the u-optimal start.
 
     Parameters
     ----------
@@ -105,15 +130,15 @@ def direction_seed(ctx):
 
     Returns
     -------
-    seed : (2,) float or None
-        None when k != 1, there are no fixed contacts, or no direction's region meets the face.
+    seed : (2k,) float or None
+        None when a free finger is the only contact or no region meets its face.
     tested : int
         Corner matrices tested (closure-test evaluations).
 
     """
-    if ctx.k != 1 or not ctx.problem.fixed_contacts:
+    if ctx.problem.n_contacts < 2:
         return None, 0
-    deep = deep_points(ctx)
+    deep = deep_points(ctx, ctx.start).reshape(-1, 2 * ctx.k)
     found = deep[np.isfinite(deep[:, 0])]
     if not len(found):
         return None, len(deep)

@@ -19,7 +19,7 @@ from formclosure_core.direction_seeds import finger_directions
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Problem, Status
 from formclosure_core.synthesis import prepare, solve
-from generated_cases import fixed_contact, MESHES, witness_problem
+from generated_cases import MESHES, witness_problem
 from paper_cases import example2
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,10 +36,10 @@ def test_directions_are_the_edges_then_the_normal():
     np.testing.assert_allclose(directions[6], np.full(6, 1 / 6))
 
 
-def test_corner_columns_are_the_pushed_wrenches_at_the_corners(objects):
+def test_corner_columns_are_the_other_wrenches_then_the_pushed_ones(objects):
     problem = example2(objects['tetrahedron.off'])
     ctx = prepare(problem)
-    W, corners = corner_matrices(ctx, finger_directions(problem.m))
+    W, corners = corner_matrices(ctx, ctx.start, 0, finger_directions(problem.m))
     n = 3 * problem.m
     assert W.shape == (problem.m + 1, 6, n + len(corners))
     for i, corner in enumerate(corners):
@@ -51,32 +51,49 @@ def test_corner_columns_are_the_pushed_wrenches_at_the_corners(objects):
                                    atol=1e-14)
 
 
-def test_every_deep_point_inside_the_face_is_form_closure(objects):
+def test_corner_matrices_of_a_middle_finger_keep_the_others_at_lam(objects):
+    problem, _ = witness_problem(objects['cube.obj'], np.random.default_rng(5), 3)
+    ctx = prepare(problem)
+    lam = ctx.fingers.centroids()
+    m, k = problem.m, 3
+    W, corners = corner_matrices(ctx, lam, 1, finger_directions(m))
+    full = ctx.wrenches.at(lam)
+    block = full.shape[1] - (k - 1) * m
+    others = np.delete(full, np.s_[block:block + m], axis=1)
+    np.testing.assert_array_equal(W[0, :, :others.shape[1]], others)
+    moved = lam.copy()
+    moved[2:4] = corners[0]
+    np.testing.assert_allclose(W[:m, :, others.shape[1]],
+                               ctx.wrenches.at(moved)[:, block:block + m].T, atol=1e-14)
+
+
+def test_every_deep_point_inside_the_faces_is_form_closure(objects):
     """The region theorem: a closure corner matrix gives a closure grasp at its weights' point."""
     rng = np.random.default_rng(11)
     checked = 0
     for trial in range(24):
-        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1)
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
         ctx = prepare(problem)
-        fixed = ctx.wrenches.base[:, :-problem.m]
-        if wrench_rank(fixed, ctx.tol) < 6:
-            continue
-        face = ctx.fingers.faces[0]
-        for lam in deep_points(ctx):
-            if np.isfinite(lam[0]) and face.contains(lam):
-                assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
-                checked += 1
-    # measured: 84 deep points on 14 of the 24 problems (on 10 the fixed wrenches have rank < 6)
-    assert checked >= 40
+        deep = deep_points(ctx, ctx.start)
+        for finger in range(ctx.k):
+            m = problem.m
+            block = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
+            others = np.delete(ctx.wrenches.at(ctx.start), np.s_[block:block + m], axis=1)
+            if wrench_rank(others, ctx.tol) < 6:
+                continue
+            for lam in deep[finger]:
+                if np.isfinite(lam[0]) and ctx.fingers.contains(lam):
+                    assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
+                    checked += 1
+    # measured: 241 deep points inside the faces on 20 of the 24 problems (13 more lie outside a
+    # non-convex face, in its hull; 6 fingers have other wrenches of rank < 6)
+    assert checked >= 150
 
 
-def test_no_seed_without_exactly_one_finger_and_a_fixed_contact(objects):
+def test_no_seed_for_a_lone_finger(objects):
     cube = objects['cube.obj']
     top = cube.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1]})
-    two = Problem(cube, (fixed_contact(cube, (1.0, 0.5, 0.5)),), (top, top), 0.5, 6, 'default',
-                  'centroid', 1.0)
     alone = Problem(cube, (), (top,), 0.5, 6, 'default', 'centroid', 1.0)
-    assert direction_seed(prepare(two)) == (None, 0)
     assert direction_seed(prepare(alone)) == (None, 0)
 
 

@@ -11,6 +11,8 @@ inward normal.
 
 import numpy as np
 
+from formclosure_core.vectors import cross
+
 
 def tangent_basis(inward_normals, first_tangents=None):
     """
@@ -36,12 +38,12 @@ def tangent_basis(inward_normals, first_tangents=None):
         axis = np.zeros_like(n)
         idx = np.argmin(np.abs(n), axis=-1)
         np.put_along_axis(axis, idx[..., None], 1.0, axis=-1)
-        t1 = np.cross(n, axis)
+        t1 = cross(n, axis)
     else:
         t = np.asarray(first_tangents, dtype=float)
         t1 = t - np.sum(t * n, axis=-1, keepdims=True) * n
     t1 = t1 / np.linalg.norm(t1, axis=-1, keepdims=True)
-    t2 = np.cross(n, t1)
+    t2 = cross(n, t1)
     return t1, t2
 
 

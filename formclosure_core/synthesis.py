@@ -34,6 +34,7 @@ from formclosure_core.problem import Contact, Quality, Result, SearchStats, Stat
 from formclosure_core.quality import centroid_index, com_projection_index, epsilon_quality
 from formclosure_core.reduction import MAX_REQUEST_COLUMNS, reduce_forces
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core.vectors import cross
 from formclosure_core.wrench import wrench_matrix, wrenches_from_edges
 
 LOGGER = logging.getLogger(__name__)
@@ -184,7 +185,7 @@ def affine_wrenches(problem, fingers):
     for i in range(fingers.k):
         columns = slice(offset + i * problem.m, offset + (i + 1) * problem.m)
         for a in range(2):
-            slopes[2 * i + a, 3:, columns] = np.cross(fingers.axes[i, a], edges[i]).T / length
+            slopes[2 * i + a, 3:, columns] = cross(fingers.axes[i, a], edges[i]).T / length
     return AffineWrenches(base, slopes)
 
 

@@ -11,6 +11,7 @@ W is (6, n*m): column ``i*m + j`` is w_ij. Batched forms put the batch axis firs
 import numpy as np
 
 from formclosure_core.friction import pyramid_edges
+from formclosure_core.vectors import cross
 
 # Most primitive wrenches (contacts x cone edges) a request may ask for. The epsilon quality's
 # Qhull hull in 6-D grows fast with the columns (measured here: 32 -> 9 ms, 128 -> 60-200 ms,
@@ -52,7 +53,7 @@ def wrenches_from_edges(positions, edges, center, length):
     """
     p = np.asarray(positions, dtype=float) - np.asarray(center, dtype=float)
     e = np.asarray(edges, dtype=float)
-    torques = np.cross(p[..., :, None, :], e) / float(length)
+    torques = cross(p[..., :, None, :], e) / float(length)
     w = np.concatenate([e, torques], axis=-1)  # (..., n, m, 6)
     w = w.reshape(w.shape[:-3] + (-1, 6))
     return np.swapaxes(w, -1, -2)

@@ -1,0 +1,26 @@
+"""Specification of the vector helpers: the same numbers as numpy's, on every broadcast shape."""
+
+from hypothesis import given, settings, strategies as st
+from hypothesis.extra.numpy import arrays, broadcastable_shapes
+import numpy as np
+
+from formclosure_core.vectors import cross
+
+FINITE = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data(), shape=broadcastable_shapes((4, 3), min_dims=1, max_dims=3))
+def test_cross_equals_numpy_cross(data, shape):
+    shape = shape[:-1] + (3,)
+    a = data.draw(arrays(float, shape, elements=FINITE))
+    b = data.draw(arrays(float, (4, 3), elements=FINITE))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))  # the same operations
+    np.testing.assert_array_equal(cross(b, a), -cross(a, b))
+
+
+def test_cross_right_handed_basis():
+    x, y, z = np.eye(3)
+    np.testing.assert_array_equal(cross(x, y), z)
+    np.testing.assert_array_equal(cross(y, z), x)
+    np.testing.assert_array_equal(cross(z, x), y)

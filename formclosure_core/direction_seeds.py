@@ -31,6 +31,11 @@ import numpy as np
 
 from formclosure_core.closure_batched import batched_closure
 
+# At most this many vertices of a face's outer loop become corner columns (a finely tessellated
+# round cap would otherwise make the batched test's matrices wide); fewer vertices span a smaller
+# polygon inside the face, so a seed stays valid.
+MAX_CORNERS = 32
+
 
 def finger_directions(m):
     """
@@ -59,8 +64,8 @@ def corner_matrices(ctx, lam, finger, directions):
     Returns
     -------
     W : (D, 6, N - m + q) float
-        The other N - m columns of W(lam), then w_f(v_i) at the q vertices of the finger's face's
-        outer loop.
+        The other N - m columns of W(lam), then w_f(v_i) at q vertices of the finger's face's
+        outer loop (all of them, or every j-th when there are more than ``MAX_CORNERS``).
     corners : (q, 2) float
         Those vertices, the face's lam frame (mesh units).
 
@@ -69,7 +74,8 @@ def corner_matrices(ctx, lam, finger, directions):
     start = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
     block = slice(start, start + m)
     others = np.delete(ctx.wrenches.at(lam), block, axis=1)
-    corners = np.asarray(ctx.fingers.faces[finger].loops_2d[0], dtype=float)
+    loop = np.asarray(ctx.fingers.faces[finger].loops_2d[0], dtype=float)
+    corners = loop[::-(-len(loop) // MAX_CORNERS)]  # every j-th vertex: a polygon in the face
     base = ctx.wrenches.base[:, block] @ directions.T                                 # (6, D)
     slopes = ctx.wrenches.slopes[2 * finger:2 * finger + 2, :, block]                  # (2, 6, m)
     slope = np.einsum('aim,dm->dai', slopes, directions)                              # (D, 2, 6)

@@ -10,16 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from formclosure_core import method_default
 from formclosure_core.boundary_descent import descend, Iterate, secant_point, TARGET_BANDS
 from formclosure_core.closure_lp import reference_closure, wrench_rank
 from formclosure_core.direction_seeds import corner_matrices, deep_points, direction_seed
-from formclosure_core.direction_seeds import finger_directions
-from formclosure_core.object_model import load_object
+from formclosure_core.direction_seeds import finger_directions, MAX_CORNERS
+from formclosure_core.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Problem, Status
 from formclosure_core.synthesis import prepare, solve
-from generated_cases import MESHES, witness_problem
+from generated_cases import fixed_contact, MESHES, witness_problem
 from paper_cases import example2
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,6 +89,26 @@ def test_every_deep_point_inside_the_faces_is_form_closure(objects):
     # measured: 241 deep points inside the faces on 20 of the 24 problems (13 more lie outside a
     # non-convex face, in its hull; 6 fingers have other wrenches of rank < 6)
     assert checked >= 150
+
+
+def test_a_many_sided_cap_gives_at_most_max_corners_columns():
+    """A 100-gon cap: every 4th vertex (25 corners); the deep points (measured: 7) are closure."""
+    obj = object_from_mesh(trimesh.creation.cylinder(radius=1.0, height=1.0, sections=100))
+    cap = obj.select_face({'normal': [0, 0, 1], 'point': [0, 0, 0.5]})
+    assert len(cap.loops_2d[0]) == 100
+    sides = [max(obj.faces, key=lambda f: f.normal @ axis) for axis in ([1, 0, 0], [-1, 0, 0])]
+    bottom = obj.select_face({'normal': [0, 0, -1], 'point': [0, 0, -0.5]})
+    fixed = tuple(fixed_contact(obj, face.centroid) for face in [bottom] + sides)
+    problem = Problem(obj, fixed, (cap,), 0.8, 6, 'default', 'centroid', 1.0)
+    ctx = prepare(problem)
+    W, corners = corner_matrices(ctx, ctx.start, 0, finger_directions(problem.m))
+    assert len(corners) == 25 <= MAX_CORNERS
+    np.testing.assert_array_equal(corners, np.asarray(cap.loops_2d[0])[::4])
+    deep = deep_points(ctx, ctx.start)[0]
+    found = deep[np.isfinite(deep[:, 0])]
+    assert len(found)
+    for lam in found:
+        assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
 
 
 def test_no_seed_for_a_lone_finger(objects):

@@ -335,38 +335,18 @@ def default_method(ctx):
     if verdict.form_closure:
         return MethodOutcome((ctx.start,), 0, 1, 'the u-optimal start is form-closure')
     steps = int(ctx.option('descent_steps', DESCENT_STEPS))
-    iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
-    found = _confirmed(ctx, iterates)
+    found, tested, stage, iterations = _descents(ctx, verdict, steps)
     if found is not None:
-        return MethodOutcome((found,), len(iterates), len(iterates),
-                             f'default method: the u-optimal start, then {len(iterates) - 1} '
-                             'boundary-descent steps (linearized LP margin); '
-                             f'{len(iterates)} placements tested')
-    stage = ''
-    if len(iterates) > 1:
-        stage = f'{len(iterates) - 1} boundary-descent steps that found none, then '
-    seed, seed_tests = direction_seed(ctx) if steps > 0 else (None, 0)
-    seeded = descend(ctx, seed, steps, outside=iterates[0]) if seed is not None else []
-    found = _confirmed(ctx, seeded)
-    tested = max(len(iterates), 1) + seed_tests + len(seeded)  # the start's test included
-    where = f'{seed_tests} closure tests of one pushing direction at the face corners'
-    if found is not None:
-        return MethodOutcome((found,), 2, tested,
-                             f'default method: the u-optimal start, {stage}a direction seed '
-                             f'({where}) and {len(seeded)} boundary-descent steps from it; '
+        return MethodOutcome((found,), iterations, tested,
+                             f'default method: the u-optimal start, {stage}; '
                              f'{tested} placements tested')
-    if seed is not None:
-        stage += (f'a direction seed ({where}) and {len(seeded)} boundary-descent steps from it '
-                  'that found none, then ')
-    elif seed_tests:
-        stage += f'no direction seed ({where}), then '
     samples = int(ctx.option('samples', DEFAULT_SAMPLES))
     rounds = int(ctx.option('rounds', DEFAULT_ROUNDS))
     tally = _Tally(ctx)
     tally.evaluations = tested - 1  # every test since the start's
     pool, _ = global_candidates(ctx, samples)
     index, margins = first_closure(tally, pool)
-    stage += f'{len(pool)} sampled joint placements'
+    stage = ', then '.join([stage] * bool(stage) + [f'{len(pool)} sampled joint placements'])
     if index is None:
         reason = None if ctx.expired() else infeasibility(ctx)
         if reason is not None:
@@ -387,6 +367,50 @@ def default_method(ctx):
     if polish:
         stage += f' and a boundary descent of {len(polish)} LPs'
     return _outcome(tally, 1 + rounds, stage)
+
+
+def _descents(ctx, verdict, steps):
+    """
+    Run the boundary descent from the start, then from a direction seed when it found nothing.
+
+    Parameters
+    ----------
+    ctx : synthesis.SearchContext
+    verdict : closure_lp.ClosureVerdict
+        The reference test at the start (not closure).
+    steps : int
+        LPs of each descent (``descent_steps``); 0 runs neither, nor the seed.
+
+    Returns
+    -------
+    found : (2k,) float or None
+        The best closure iterate the reference test confirms.
+    tested : int
+        Closure tests so far, the start's included.
+    stage : str
+        What was run and found, for the result's message ('' when nothing ran).
+    iterations : int
+        Descent iterates (LPs), the start's included.
+
+    """
+    iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
+    found = _confirmed(ctx, iterates)
+    if found is not None:
+        return (found, len(iterates), f'then {len(iterates) - 1} boundary-descent steps '
+                '(linearized LP margin)', len(iterates))
+    parts = [f'{len(iterates) - 1} boundary-descent steps that found none'] * (len(iterates) > 1)
+    seed, seed_tests = direction_seed(ctx) if steps > 0 else (None, 0)
+    seeded = descend(ctx, seed, steps, outside=iterates[0]) if seed is not None else []
+    found = _confirmed(ctx, seeded)
+    where = f'{seed_tests} closure tests of one pushing direction at the face corners'
+    if seed is not None:
+        parts.append(f'a direction seed ({where}) and {len(seeded)} boundary-descent steps from '
+                     'it' + ('' if found is not None else ' that found none'))
+    elif seed_tests:
+        parts.append(f'no direction seed ({where})')
+    tested = max(len(iterates), 1) + seed_tests + len(seeded)
+    stage = ', then '.join(parts)
+    return found, tested, stage, len(iterates) + len(seeded)
 
 
 def _confirmed(ctx, iterates):

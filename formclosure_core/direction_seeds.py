@@ -116,7 +116,7 @@ def deep_points(ctx, lam):
     d = len(directions)
     weights = verdict.weights[:, W.shape[2] - q:].reshape(ctx.k, d, q)
     moved = np.einsum('kdq,kqa->kda', weights, corners) / weights.sum(axis=2, keepdims=True)
-    deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))                           # (k, d, k, 2)
+    deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))  # (k, d, k, 2)
     deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved
     deep = deep.reshape(ctx.k, d, 2 * ctx.k)
     deep[~verdict.form_closure.reshape(ctx.k, d)] = np.nan

@@ -2,9 +2,10 @@
 ROS benchmark: request -> result round trip and burst throughput of the grasp planner node.
 
 The problem is a cached-mesh, one-free-finger request: ``--problem paper`` (default) is
-``examples/plan_cube.json`` (the paper's example 1, case 2: the default method samples and
-refines); ``--problem quick`` is a cube request whose u-optimal start is already form-closure, so
-that the planner's time is small beside the ROS plumbing; ``--request FILE`` reads any other.
+``examples/plan_cube.json`` (the paper's example 1, case 2: the default method's boundary
+descent moves the finger off the u-optimal start); ``--problem quick`` is a cube request whose
+u-optimal start is already form-closure, so that the planner's time is small beside the ROS
+plumbing; ``--request FILE`` reads any other.
 In the same run it measures
 
 1. the same problem solved in-process (``formclosure_core.planning.plan`` with a warm

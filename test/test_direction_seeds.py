@@ -160,3 +160,11 @@ def test_secant_point_bisects_a_flat_far_side_only_after_a_missed_secant():
 def test_seed_disabled_with_descent_steps_zero(objects):
     result = solve(example2(objects['tetrahedron.off'], options={'descent_steps': 0}))
     assert result.status is Status.OK and 'direction seed' not in result.message
+
+
+def test_without_a_seed_the_sampling_finds_the_strip(objects, monkeypatch):
+    monkeypatch.setattr(method_default, 'direction_seed', lambda ctx: (None, 9))
+    result = solve(example2(objects['tetrahedron.off']))
+    assert result.status is Status.OK
+    assert 'no direction seed (9 closure tests' in result.message
+    assert 'sampled joint placements' in result.message

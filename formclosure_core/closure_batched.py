@@ -709,6 +709,7 @@ def _crash(A, b):
     slack, basis = np.ones((n, batch)), np.zeros((k, batch), dtype=int)
     Q, R = np.zeros((k, k, batch)), np.zeros((k, k, batch))
     failed = np.zeros(batch, dtype=bool)
+    elements = np.arange(batch)
     for j in range(k):
         p, norm = _crash_direction(Q[:, :j], b)
         rate = np.einsum('knb,kb->nb', A, p)
@@ -716,7 +717,7 @@ def _crash(A, b):
         failed |= ~np.isfinite(theta)
         theta = np.where(np.isfinite(theta), theta, 0.0)
         np.maximum(slack - theta * rate, 0.0, out=slack)
-        np.put_along_axis(slack, q[None], 0.0, axis=0)
+        slack[q, elements] = 0.0
         basis[j] = q
         column = _columns_at(A, q)
         v = _outside_span(Q[:, :j], column)
@@ -740,20 +741,23 @@ def _pivot(A, vertex, r):
     Take one dual simplex pivot in place: basis row r (B,) leaves, the first row met enters.
 
     The direction p = -(row r of A_B^-1) keeps the other basic rows active and frees row r,
-    raising b^T y by -x_B[r] per unit step. Returns where no row bounded the step.
+    raising b^T y by -x_B[r] per unit step. Returns where no row bounded the step. (Plain fancy
+    indexing with an element index: ``np.take_along_axis`` and ``np.put_along_axis`` build their
+    index arrays in Python on every call, about 10 us each.)
     """
-    rho = np.take_along_axis(vertex.inverse, r[None, None, :], axis=0)[0]
+    elements = np.arange(r.size)
+    rho = vertex.inverse[r, :, elements].T
     rate = -np.einsum('knb,kb->nb', A, rho)
     q, theta = _ratio_test(vertex.slack, rate, np.sqrt(np.einsum('kb,kb->b', rho, rho)))
     unbounded = ~np.isfinite(theta)
     theta = np.where(unbounded, 0.0, theta)
     np.maximum(vertex.slack - theta * rate, 0.0, out=vertex.slack)
-    np.put_along_axis(vertex.slack, q[None], 0.0, axis=0)
-    np.put_along_axis(vertex.basis, r[None], q[None], axis=0)
+    vertex.slack[q, elements] = 0.0
+    vertex.basis[r, elements] = q
     w = np.einsum('ijb,jb->ib', vertex.inverse, _columns_at(A, q))
-    row = rho / np.take_along_axis(w, r[None], axis=0)
+    row = rho / w[r, elements]
     vertex.inverse[...] -= w[:, None, :] * row[None]
-    np.put_along_axis(vertex.inverse, r[None, None, :], row[None], axis=0)
+    vertex.inverse[r, :, elements] = row.T
     return unbounded
 
 
@@ -794,7 +798,7 @@ def _vertex_solution(A, b, basis, inverse):
     computed afresh: ``measure`` is the IPM's own ``_stopping_measure`` of that point.
     """
     x = np.zeros(A.shape[1:])
-    np.put_along_axis(x, basis, np.maximum(np.einsum('ijb,jb->ib', inverse, b), 0.0), axis=0)
+    x[basis, np.arange(x.shape[1])] = np.maximum(np.einsum('ijb,jb->ib', inverse, b), 0.0)
     y = np.einsum('ijb->jb', inverse)
     rp = b - np.einsum('knb,nb->kb', A, x)
     rd = np.minimum(1.0 - np.einsum('knb,kb->nb', A, y), 0.0)    # 1 - A^T y - z

@@ -741,10 +741,10 @@ def _pivot(A, vertex, r):
     Take one dual simplex pivot in place: basis row r (B,) leaves, the first row met enters.
 
     The direction p = -(row r of A_B^-1) keeps the other basic rows active and frees row r,
-    raising b^T y by -x_B[r] per unit step. Returns where no row bounded the step. (Plain fancy
-    indexing with an element index: ``np.take_along_axis`` and ``np.put_along_axis`` build their
-    index arrays in Python on every call, about 10 us each.)
+    raising b^T y by -x_B[r] per unit step. Returns where no row bounded the step.
     """
+    # plain fancy indexing by element: np.take_along_axis / np.put_along_axis build their index
+    # arrays in Python on every call (about 10 us each, several per pivot)
     elements = np.arange(r.size)
     rho = vertex.inverse[r, :, elements].T
     rate = -np.einsum('knb,kb->nb', A, rho)

@@ -33,7 +33,7 @@ from formclosure_core.closure_batched import batched_closure
 
 # At most this many vertices of a face's outer loop become corner columns (a finely tessellated
 # round cap would otherwise make the batched test's matrices wide); fewer vertices span a smaller
-# polygon inside the face, so a seed stays valid.
+# polygon inside the face's convex hull, so a deep point stays a valid seed.
 MAX_CORNERS = 32
 
 

@@ -140,7 +140,7 @@ def _check(document, tol):
     W = wrench_matrix(positions, inward, mu, m, com, length, first_tangents=tangents)
     verdict = reference_closure(W, tol)
     from formclosure_core.quality import centroid_index, epsilon_quality
-    epsilon = epsilon_quality(W) if verdict.form_closure else 0.0
+    epsilon = epsilon_quality(W, verdict.dual) if verdict.form_closure else 0.0
     margin = verdict.margin if np.isfinite(verdict.margin) else None
     result = {
         'form_closure': bool(verdict.form_closure), 'lp_margin': margin, 'rank': verdict.rank,

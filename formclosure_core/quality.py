@@ -21,6 +21,14 @@ from formclosure_core.wrench import checked_wrench_matrix
 WRENCH_DIM = 6
 # Rounding allowed in Qhull's plane equations when re-checking them (relative to max |W|).
 SUPPORT_SLACK = 1e-12
+# Epsilon's constraint generation (``_inscribed_radius``) starts from every SUBSET_STRIDE-th
+# wrench and the SUBSET_ALONG_TWIST share of them farthest along a weak twist when one is given
+# (every SUBSET_STRIDE_ALONE-th otherwise), and leaves it to the whole hull after SUBSET_ROUNDS
+# planes (on the benchmark's answers: at most 4 were needed).
+SUBSET_STRIDE = 3
+SUBSET_ALONG_TWIST = 1.0 / 3.0
+SUBSET_STRIDE_ALONE = 2
+SUBSET_ROUNDS = 8
 
 
 def _facet_distances(W):
@@ -41,18 +49,27 @@ def _facet_distances(W):
     """
     if W.shape[1] <= WRENCH_DIM:
         return None
-    points = W.T
-    try:  # fast path: no facet merging ('Q0'), kept only when every facet plane re-checks
-        hull = ConvexHull(points, qhull_options='Q0')
-        if _planes_support(points, hull.equations):
-            return -hull.equations[:, -1]
-    except QhullError:
-        pass  # precision trouble without merging: the default options decide
+    planes = _hull_planes(W.T)
+    return None if planes is None else -planes[:, -1]
+
+
+def _hull_planes(points):
+    """
+    Return the facet planes (F, 7) of the hull of ``points`` (P, 6), or None when it is flat.
+
+    Qhull without facet merging ('Q0') first, kept only when every plane re-checks
+    (``_planes_support``); after precision trouble there, Qhull's default options decide.
+    """
     try:
-        hull = ConvexHull(points)
+        equations = ConvexHull(points, qhull_options='Q0').equations
+        if _planes_support(points, equations):
+            return equations
+    except QhullError:
+        pass
+    try:
+        return ConvexHull(points).equations
     except QhullError:
         return None
-    return -hull.equations[:, -1]
 
 
 def _planes_support(points, equations):
@@ -69,19 +86,96 @@ def _planes_support(points, equations):
     return bool(np.max(points @ equations[:, :-1].T + equations[:, -1]) <= slack)
 
 
-def epsilon_quality(W):
+def _first_subset(points, twist):
+    """
+    Return the columns the constraint generation starts from, (P,) bool.
+
+    Every ``SUBSET_STRIDE``-th point, and the ``SUBSET_ALONG_TWIST`` share with the largest
+    ``twist . w``: a weak twist of the grasp (e.g. the margin LP's dual, along which every
+    wrench is small) points roughly at the nearest facet, whose vertices are then among them.
+    Without a twist, every ``SUBSET_STRIDE_ALONE``-th point.
+    """
+    chosen = np.zeros(len(points), dtype=bool)
+    if twist is None:
+        chosen[::SUBSET_STRIDE_ALONE] = True
+        return chosen
+    chosen[::SUBSET_STRIDE] = True
+    chosen[np.argsort(-(points @ twist))[:int(SUBSET_ALONG_TWIST * len(points))]] = True
+    return chosen
+
+
+def _inscribed_radius(W, twist=None):
+    """
+    Return the smallest origin distance of the hull's facet planes from hulls of subsets, or None.
+
+    Constraint generation, exact: for a subset S of the columns, hull(S) lies inside hull(W), so
+    the nearest facet plane of hull(S) (distance e, unit normal d) gives epsilon(W) >= e; if no
+    column lies beyond that plane (d . w <= e for all w), it supports hull(W) too and
+    epsilon(W) <= e, so epsilon(W) = e. Otherwise the columns beyond it are added to hull(S)
+    (Qhull's incremental mode: no hull is built twice) and its new nearest plane decides. Qhull's
+    time goes with the number of facets, and a hull of half the wrenches has about a fifth of
+    them.
+
+    Parameters
+    ----------
+    W : (6, N) float
+    twist : (6,) float, optional
+        A weak twist of the grasp (``_first_subset``); it only decides where to start.
+
+    Returns
+    -------
+    float or None
+        e (negative when the origin is outside the hull). None when the first subset has at
+        most 6 points, Qhull reports precision trouble or a plane that cuts off a point
+        (``_planes_support``), or after ``SUBSET_ROUNDS`` planes: the whole hull decides then.
+
+    """
+    points = W.T
+    slack = SUPPORT_SLACK * max(1.0, float(np.max(np.abs(points))))
+    chosen = _first_subset(points, twist)
+    if np.count_nonzero(chosen) <= WRENCH_DIM:
+        return None
+    try:
+        hull = ConvexHull(points[chosen], qhull_options='Q0', incremental=True)
+    except QhullError:
+        return None
+    try:
+        for _ in range(SUBSET_ROUNDS):
+            planes = hull.equations
+            if not _planes_support(points[chosen], planes):
+                return None
+            nearest = planes[np.argmax(planes[:, -1])]  # the largest offset: the nearest plane
+            beyond = points @ nearest[:-1] + nearest[-1] > slack
+            if not np.any(beyond):
+                return float(-nearest[-1])
+            hull.add_points(points[beyond & ~chosen])
+            chosen |= beyond
+    except QhullError:
+        return None
+    finally:
+        hull.close()
+    return None
+
+
+def epsilon_quality(W, twist=None):
     """
     Return the Ferrari-Canny L1 epsilon quality of a grasp.
 
     The L1 variant: the radius of the largest origin-centred ball inside the convex hull of the
     primitive wrenches themselves (W's columns: unit-length pyramid edges, torque divided by L),
     i.e. the wrenches resistible when the contact force magnitudes sum to at most 1. It is the
-    smallest distance from the origin to a facet plane of that hull.
+    smallest distance from the origin to a facet plane of that hull, found from hulls of subsets
+    of the wrenches where that is certain (``_inscribed_radius``), else from the whole hull
+    (``_facet_distances``, the plain path); the two agree to rounding.
 
     Parameters
     ----------
     W : (6, N) float
         Wrench matrix (dimensionless).
+    twist : (6,) float, optional
+        A twist along which the grasp is weak, e.g. the margin LP's dual
+        (``closure_lp.ClosureVerdict.dual``): it makes the subsets smaller, never the answer
+        different.
 
     Returns
     -------
@@ -102,10 +196,16 @@ def epsilon_quality(W):
     1.0
 
     """
-    distances = _facet_distances(checked_wrench_matrix(W))
-    if distances is None:
-        return 0.0
-    return float(max(0.0, np.min(distances)))
+    W = checked_wrench_matrix(W)
+    if twist is not None:
+        twist = np.asarray(twist, dtype=float).reshape(WRENCH_DIM)
+    radius = _inscribed_radius(W, twist) if W.shape[1] > WRENCH_DIM else None
+    if radius is None:
+        distances = _facet_distances(W)
+        if distances is None:
+            return 0.0
+        radius = np.min(distances)
+    return float(max(0.0, radius))
 
 
 def hull_closure(W, tol=DEFAULT_TOLERANCES):

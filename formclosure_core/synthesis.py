@@ -574,7 +574,7 @@ def quality_of(ctx, lam, verdict):
     positions, _, _ = fixed_arrays(problem)
     everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
-    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon_quality(W)),
+    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon_quality(W, verdict.dual)),
                    u=objective_reference(problem, ctx.fingers, lam), objective=problem.objective,
                    u_centroid=float(centroid_index(everything, center)))
 

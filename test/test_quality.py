@@ -198,3 +198,43 @@ def test_facet_distances_fast_path_equals_default_qhull():
             assert fast is None
         else:
             assert fast is not None and fast.min() == pytest.approx(plain.min(), abs=1e-12)
+
+
+def _whole_hull_epsilon(W):
+    """The plain path: the nearest facet plane of the whole hull (0 when none or outside)."""
+    distances = quality._facet_distances(W)
+    return 0.0 if distances is None else max(0.0, float(distances.min()))
+
+
+def test_epsilon_from_subset_hulls_equals_whole_hull():
+    # Constraint generation (hulls of subsets, certified by a plane no wrench lies beyond) against
+    # the whole hull, started without a twist and from the reference LP's dual twist.
+    rng = np.random.default_rng(23)
+    grasps = [*box_grasps(rng, 120, 4, 8, (0.0, 1.0)), *box_grasps(rng, 60, 3, 6, (0.2, 1.0))]
+    from_subsets = {'none': 0, 'dual': 0}
+    for W in grasps:
+        expected = _whole_hull_epsilon(W)
+        for name, twist in (('none', None), ('dual', reference_closure(W, TOL).dual)):
+            radius = quality._inscribed_radius(W, twist)
+            if radius is not None:
+                from_subsets[name] += 1
+                assert max(0.0, radius) == pytest.approx(expected, abs=1e-12)
+            assert epsilon_quality(W, twist) == pytest.approx(expected, abs=1e-12)
+    # the subset path decides most grasps (it falls back to the whole hull on Qhull trouble)
+    assert min(from_subsets.values()) >= 0.8 * len(grasps)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1))
+def test_epsilon_does_not_depend_on_the_twist_hint(seed):
+    rng = np.random.default_rng(seed)
+    W = box_grasps(rng, 1, 4, 6, (0.0, 1.0))[0]
+    expected = _whole_hull_epsilon(W)
+    for twist in (rng.normal(size=6), -reference_closure(W, TOL).dual, np.zeros(6)):
+        assert epsilon_quality(W, twist) == pytest.approx(expected, abs=1e-12)
+
+
+def test_epsilon_with_twist_zero_when_origin_outside():
+    W = np.hstack([np.eye(6), np.eye(6) + 0.1])          # every coordinate >= 0
+    assert epsilon_quality(W, np.ones(6)) == 0.0
+    assert epsilon_quality(W, -np.ones(6)) == 0.0

@@ -379,9 +379,9 @@ def test_solve_warning_on_edge_matches_answer(cube4):
 def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatch, method, case):
     seen = []
 
-    def counting(W):
+    def counting(W, twist=None):
         seen.append(np.array(W))
-        return quality.epsilon_quality(W)
+        return quality.epsilon_quality(W, twist)
     monkeypatch.setattr(synthesis, 'epsilon_quality', counting)
     problem = example1(cube4, case, method)
     result = solve(problem)
@@ -396,7 +396,7 @@ def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatc
 
 
 def test_solve_no_epsilon_without_an_answer(cube4, monkeypatch):
-    def forbidden(W, tol=TOL):
+    def forbidden(W, twist=None):
         raise AssertionError('epsilon computed for a result that is not ok')
     monkeypatch.setattr(synthesis, 'epsilon_quality', forbidden)
     for method in METHODS:

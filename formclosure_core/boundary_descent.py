@@ -12,15 +12,24 @@ boundary; from inside they slide along it towards smaller u; a step from inside 
 outside (the margin bends) is followed by a secant step back along that segment. Every iterate
 costs one LP.
 
+Once a closure iterate is known, a step's point is first screened (``margin_screen``, one NNLS
+at a tenth of an LP's cost): where the margin there does not reach the screen's target, the
+step is cut back by bisection towards the closure iterate, screens only, and the LP is paid for
+the point found. An LP then rarely lands outside; on Example 2 the descent from the direction
+seed went from 6 LPs to 3 (and 7 screens), and on the benchmark's 240 problems the sum of u went
+from 15.44 to 14.87.
+
 The margins are decided on the affine wrench matrix, like the batched test: the candidates are
 confirmed by the reference test (``synthesis.confirm``) before anything is called ``ok``.
 """
 
 from dataclasses import dataclass
+from typing import Tuple
 
 import numpy as np
 
 from formclosure_core.closure_lp import lp_margin_dual, wrench_rank
+from formclosure_core.margin_screen import margin_reaches
 
 # The margin aimed at, in multiples of ``tol.agreement_band`` (a closure iterate must exceed one
 # band, as in the default method's refinement).
@@ -41,6 +50,12 @@ SECANT_LIMITS = (0.05, 0.95)
 # An LP margin within this of 0 is the exact 0 of a degenerate placement (rounding is about
 # 1e-16), not a value to interpolate.
 FLAT = 1e-12
+# The margin a screened point must reach, in multiples of ``tol.agreement_band``: above the band
+# a closure iterate needs, with room for the LP's rounding, and below the step's target.
+SCREEN_BANDS = 1.5
+# Bisections of a step that fails the screen (1/16 of the step; 6 gave a sum of u 0.3 % lower on
+# the benchmark's problems for 40 % more screens, and no faster Example 2).
+SCREEN_HALVINGS = 4
 
 
 @dataclass(frozen=True)
@@ -65,6 +80,29 @@ class Iterate:
     margin: float
     u: float
     closure: bool
+
+
+@dataclass(frozen=True)
+class Descent:
+    """
+    What ``descend`` ran.
+
+    Attributes
+    ----------
+    iterates : tuple of Iterate
+        One per LP, in order.
+    screens : int
+        NNLS screens (``screened_point``) between them.
+
+    """
+
+    iterates: Tuple[Iterate, ...]
+    screens: int
+
+    @property
+    def tests(self):
+        """Return the closure tests run: LPs and screens."""
+        return len(self.iterates) + self.screens
 
 
 def margin_gradient(slopes, alpha, dual):
@@ -116,7 +154,7 @@ def linearized_step(objective, lam, margin, gradient, target, rho):
 
 def descend(ctx, lam, steps, first=None, outside=None):
     """
-    Run at most ``steps`` linearized steps from ``lam``; return every iterate, in order.
+    Run at most ``steps`` linearized steps from ``lam``.
 
     Parameters
     ----------
@@ -134,14 +172,14 @@ def descend(ctx, lam, steps, first=None, outside=None):
 
     Returns
     -------
-    list of Iterate
+    Descent
 
     """
     band = ctx.tol.agreement_band
     J = ctx.objective.jacobian
     rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
-    iterates, best, best_margin, stalled, secant = [], None, -np.inf, 0, False
+    iterates, best, best_margin, stalled, secant, screens = [], None, -np.inf, 0, False, 0
     lam = np.asarray(lam, dtype=float)
     for step in range(steps):
         iterate, alpha, dual = _evaluate(ctx, lam, first if step == 0 else None)
@@ -157,6 +195,8 @@ def descend(ctx, lam, steps, first=None, outside=None):
             best_margin = max(best_margin, iterate.margin)
             if stalled >= STALLED:
                 break
+        if step == steps - 1:
+            break  # no LP left for a next point
         if best is not None and not iterate.closure:  # overshot: back off
             new = secant_point(best, iterate, TARGET_BANDS * band, bisect=secant)
             secant = True
@@ -167,12 +207,60 @@ def descend(ctx, lam, steps, first=None, outside=None):
             gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
             new = ctx.fingers.clip(linearized_step(ctx.objective, lam, iterate.margin, gradient,
                                                    TARGET_BANDS * band, rho))
+        if best is not None:
+            new, used = screened_point(ctx, best.lam, new, SCREEN_BANDS * band)
+            screens += used
+            if new is None:
+                break  # the screen passes nowhere on the step: the boundary is at best
         if np.all(np.abs(new - lam) <= STEP_FRACTION * size):
             break
         if best is not None and ctx.objective.value(new) > best.u * (1.0 - U_FRACTION):
             break  # no real progress promised: spare the LP
         lam = new
-    return iterates
+    return Descent(tuple(iterates), screens)
+
+
+def screened_point(ctx, inside, candidate, target):
+    """
+    Return the point of the segment ``inside`` -> ``candidate`` where an LP is worth running.
+
+    ``candidate`` itself when its margin reaches ``target`` (``margin_screen``); otherwise the
+    farthest point from ``inside`` that bisection (``SCREEN_HALVINGS`` screens) finds reaching
+    it, or None when none does.
+
+    Parameters
+    ----------
+    ctx : synthesis.SearchContext
+    inside, candidate : (2k,) float
+        A closure iterate and the step's point. A point off the faces (a non-convex face may
+        leave the segment) fails the screen.
+    target : float
+        Margin the point must reach.
+
+    Returns
+    -------
+    point : (2k,) float or None
+    screens : int
+        Screens run (NNLS problems solved).
+
+    """
+    slack = -ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
+
+    def passes(point):  # on the faces (as ``synthesis.confirm`` has it) and reaching target
+        return (bool(ctx.fingers.contains(point, slack))
+                and margin_reaches(ctx.wrenches.at(point), target)[0])
+
+    if passes(candidate):
+        return candidate, 1
+    low, high = 0.0, 1.0
+    for _ in range(SCREEN_HALVINGS):
+        middle = 0.5 * (low + high)
+        if passes(inside + middle * (candidate - inside)):
+            low = middle
+        else:
+            high = middle
+    point = inside + low * (candidate - inside) if low > 0.0 else None
+    return point, 1 + SCREEN_HALVINGS
 
 
 def secant_point(inside, outside, target, bisect=False):

@@ -16,8 +16,12 @@ w_f(lam_i) = sum_j g_j w_f(v_j). The margin LP on the columns [other wrenches | 
 w_f(v_q)] is positive exactly when weights beta > 0 and g > 0 exist with
 G beta + sum_j g_j w_f(v_j) = 0, i.e. when P_f meets the inside of the face's convex hull, and
 its weights give that point, lam_i = sum_j g_j v_j / sum_j g_j (deep inside P_f: every weight is
-at least the margin). Every finger's directions are decided by one batched test
-(``closure_batched``, whose verified weights give the points).
+at least the margin). Most of these corner matrices have no such weights (on Example 2, 8 of
+9), so each is first screened (``margin_screen``, one NNLS: does its margin reach
+``tol.agreement_band``?), and only those that pass are solved for their deep points: one by one
+with the reference LP when there are at most ``ONE_BY_ONE``, else by one batched test
+(``closure_batched``, whose verified weights give the points). On Example 2 that is 9 screens and
+one LP where the batched test of all 9 took 1.1-1.5 ms.
 
 The regions P_f of the pyramid's edges and normal cover only part of the closure region (other
 directions are mixtures, and the other fingers may move too), but where the closure region lies
@@ -30,11 +34,16 @@ LP on the whole grasp, and ``synthesis.confirm`` checks the answer with the refe
 import numpy as np
 
 from formclosure_core.closure_batched import batched_closure
+from formclosure_core.closure_lp import reference_closure
+from formclosure_core.margin_screen import margin_reaches
 
 # At most this many vertices of a face's outer loop become corner columns (a finely tessellated
 # round cap would otherwise make the batched test's matrices wide); fewer vertices span a smaller
 # polygon inside the face's convex hull, so a deep point stays a valid seed.
 MAX_CORNERS = 32
+# Corner matrices that pass the screen are solved by the reference LP one by one up to this many
+# (about 0.3 ms each), by the batched test above (about 0.9 ms for one, 1.3 ms for 32).
+ONE_BY_ONE = 2
 
 
 def finger_directions(m):
@@ -86,7 +95,7 @@ def corner_matrices(ctx, lam, finger, directions):
 
 def deep_points(ctx, lam):
     """
-    Return the deep point of every finger's and direction's region, from one batched test.
+    Return the deep point of every finger's and direction's region, and the tests run.
 
     Finger i pushes along each ``finger_directions`` row with the other free fingers at ``lam``;
     the corner lists of different faces are padded to one length by repeating a vertex (a
@@ -100,10 +109,12 @@ def deep_points(ctx, lam):
 
     Returns
     -------
-    (k, m + 1, 2k) float
+    deep : (k, m + 1, 2k) float
         ``lam`` with finger i at lam_i = sum_j g_j v_j / sum_j g_j from the corner matrix's
-        verified LP weights (in the face's convex hull, not clipped); nan where the batched test
-        does not call the corner matrix form-closure.
+        verified LP weights (in the face's convex hull, not clipped); nan where the corner
+        matrix fails the screen or is not form-closure.
+    tests : int
+        Screens (one per corner matrix) and LPs (one per matrix that passed).
 
     """
     directions = finger_directions(ctx.problem.m)
@@ -112,15 +123,35 @@ def deep_points(ctx, lam):
     W = np.concatenate([np.concatenate([w, np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)
                         for w, c in blocks])
     corners = np.stack([np.vstack([c, np.repeat(c[-1:], q - len(c), axis=0)]) for _, c in blocks])
-    verdict = batched_closure(W, ctx.tol)
+    passed = np.flatnonzero([margin_reaches(w, ctx.tol.agreement_band)[0] for w in W])
+    weights = _verified_weights(ctx, W[passed])
     d = len(directions)
-    weights = verdict.weights[:, W.shape[2] - q:].reshape(ctx.k, d, q)
-    moved = np.einsum('kdq,kqa->kda', weights, corners) / weights.sum(axis=2, keepdims=True)
     deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))  # (k, d, k, 2)
-    deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved
+    moved = np.full((ctx.k * d, 2), np.nan)
+    corner_weights = weights[:, W.shape[2] - q:]
+    moved[passed] = (np.einsum('pq,pqa->pa', corner_weights, corners[passed // d])
+                     / corner_weights.sum(axis=1, keepdims=True))
+    deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved.reshape(ctx.k, d, 2)
     deep = deep.reshape(ctx.k, d, 2 * ctx.k)
-    deep[~verdict.form_closure.reshape(ctx.k, d)] = np.nan
-    return deep
+    deep[~np.isfinite(moved[:, 0]).reshape(ctx.k, d)] = np.nan
+    return deep, len(W) + len(passed)
+
+
+def _verified_weights(ctx, W):
+    """
+    Return the verified LP weights of corner matrices W (P, 6, N), (P, N); nan where not closure.
+
+    The reference LP one by one for at most ``ONE_BY_ONE`` matrices, else the batched test.
+    """
+    if len(W) > ONE_BY_ONE:
+        verdict = batched_closure(W, ctx.tol)
+        return np.where(verdict.form_closure[:, None], verdict.weights, np.nan)
+    weights = np.full(W.shape[::2], np.nan)
+    for i, w in enumerate(W):
+        verdict = reference_closure(w, ctx.tol)
+        if verdict.form_closure:
+            weights[i] = verdict.alpha
+    return weights
 
 
 def direction_seed(ctx):
@@ -138,14 +169,14 @@ def direction_seed(ctx):
     seed : (2k,) float or None
         None when a free finger is the only contact or no region meets its face.
     tested : int
-        Corner matrices tested (closure-test evaluations).
+        Closure tests run (``deep_points``).
 
     """
     if ctx.problem.n_contacts < 2:
         return None, 0
-    deep = deep_points(ctx, ctx.start).reshape(-1, 2 * ctx.k)
+    deep, tests = deep_points(ctx, ctx.start)
+    deep = deep.reshape(-1, 2 * ctx.k)
     found = deep[np.isfinite(deep[:, 0])]
     if not len(found):
-        return None, len(deep)
-    seed = ctx.fingers.clip(found[int(np.argmin(ctx.objective.value(found)))])
-    return seed, len(deep)
+        return None, tests
+    return ctx.fingers.clip(found[int(np.argmin(ctx.objective.value(found)))]), tests

@@ -360,12 +360,12 @@ def default_method(ctx):
         best = pool[index]
     refine(tally, best, rounds)
     polish_steps = min(POLISH_STEPS, steps)
-    polish = descend(ctx, tally.best()[0], polish_steps) if tally.found and polish_steps else []
-    tally.evaluations += len(polish)
-    tally.found.extend(closure_iterates(polish))
+    polish = descend(ctx, tally.best()[0], polish_steps) if tally.found and polish_steps else None
     stage += f', then {rounds} refinement rounds'
-    if polish:
-        stage += f' and a boundary descent of {len(polish)} LPs'
+    if polish is not None:
+        tally.evaluations += polish.tests
+        tally.found.extend(closure_iterates(polish.iterates))
+        stage += f' and a boundary descent of {len(polish.iterates)} LPs'
     return _outcome(tally, 1 + rounds, stage)
 
 
@@ -393,24 +393,33 @@ def _descents(ctx, verdict, steps):
         Descent iterates (LPs), the start's included.
 
     """
-    iterates = descend(ctx, ctx.start, steps, first=verdict) if steps > 0 else []
-    found = _confirmed(ctx, iterates)
+    if steps <= 0:
+        return None, 1, '', 0
+    start = descend(ctx, ctx.start, steps, first=verdict)
+    found = _confirmed(ctx, start.iterates)
     if found is not None:
-        return (found, len(iterates), f'then {len(iterates) - 1} boundary-descent steps '
-                '(linearized LP margin)', len(iterates))
-    parts = [f'{len(iterates) - 1} boundary-descent steps that found none'] * (len(iterates) > 1)
-    seed, seed_tests = direction_seed(ctx) if steps > 0 else (None, 0)
-    seeded = descend(ctx, seed, steps, outside=iterates[0]) if seed is not None else []
-    found = _confirmed(ctx, seeded)
+        return (found, start.tests, f'then {len(start.iterates) - 1} boundary-descent steps '
+                '(linearized LP margin)' + _screened(start), len(start.iterates))
+    parts = [f'{len(start.iterates) - 1} boundary-descent steps that found none'] * (
+        len(start.iterates) > 1)
+    seed, seed_tests = direction_seed(ctx)
+    seeded = descend(ctx, seed, steps, outside=start.iterates[0]) if seed is not None else None
+    found = _confirmed(ctx, seeded.iterates) if seeded is not None else None
     where = f'{seed_tests} closure tests of one pushing direction at the face corners'
-    if seed is not None:
-        parts.append(f'a direction seed ({where}) and {len(seeded)} boundary-descent steps from '
-                     'it' + ('' if found is not None else ' that found none'))
+    if seeded is not None:
+        parts.append(f'a direction seed ({where}) and {len(seeded.iterates)} boundary-descent '
+                     'steps from it' + _screened(seeded)
+                     + ('' if found is not None else ' that found none'))
     elif seed_tests:
         parts.append(f'no direction seed ({where})')
-    tested = max(len(iterates), 1) + seed_tests + len(seeded)
-    stage = ', then '.join(parts)
-    return found, tested, stage, len(iterates) + len(seeded)
+    tested = start.tests + seed_tests + (seeded.tests if seeded is not None else 0)
+    iterations = len(start.iterates) + (len(seeded.iterates) if seeded is not None else 0)
+    return found, tested, ', then '.join(parts), iterations
+
+
+def _screened(descent):
+    """Return ' (N screened placements)' for a descent that screened its steps, else ''."""
+    return f' ({descent.screens} screened placements)' if descent.screens else ''
 
 
 def _confirmed(ctx, iterates):

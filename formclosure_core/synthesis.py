@@ -567,14 +567,15 @@ def quality_of(ctx, lam, verdict):
     Return the ``Quality`` of a confirmed placement.
 
     Epsilon (Qhull) is computed here and nowhere else, once per answer, on the W the reference
-    test confirmed (``SearchContext.rebuilt_wrenches``).
+    test confirmed (``SearchContext.rebuilt_wrenches``), started from that test's twist.
     """
     problem = ctx.problem
     W = ctx.rebuilt_wrenches(lam)
     positions, _, _ = fixed_arrays(problem)
     everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
-    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon_quality(W, verdict.dual)),
+    epsilon = epsilon_quality(W, verdict.dual)  # the LP's twist: where the weakest facet lies
+    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon),
                    u=objective_reference(problem, ctx.fingers, lam), objective=problem.objective,
                    u_centroid=float(centroid_index(everything, center)))
 

@@ -1,6 +1,7 @@
-"""Shared test data: generated problems with a known witness, on the bundled example meshes."""
+"""Shared test data: generated problems with a known witness, and random box grasps."""
 
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from formclosure_core.closure_lp import reference_closure
 from formclosure_core.problem import Contact, Problem
@@ -52,3 +53,21 @@ def witness_problem(obj, rng, k, method='default', budget=10.0):
     problem = Problem(obj, fixed, tuple(faces[i] for i in sorted(free)), mu, m, method,
                       objective, budget)
     return problem, np.concatenate([lams[i] for i in sorted(free)])
+
+
+def box_grasps(rng, count, contacts, m, mu_range):
+    """Return (count, 6, contacts * m) wrench matrices of random grasps on a box's faces."""
+    vertices = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-0.6, 0.6) for z in (-0.4, 0.4)])
+    hull = ConvexHull(vertices)
+    tri = vertices[hull.simplices]
+    length = float(np.max(np.linalg.norm(vertices, axis=1)))
+    out = []
+    for _ in range(count):
+        pick = rng.choice(len(tri), size=contacts)
+        u = rng.random((contacts, 2))
+        u = np.where(u.sum(axis=1, keepdims=True) > 1.0, 1.0 - u, u)
+        t = tri[pick]
+        p = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+        out.append(wrench_matrix(p, -hull.equations[pick, :3], rng.uniform(*mu_range), m,
+                                 np.zeros(3), length))
+    return np.stack(out)

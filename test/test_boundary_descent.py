@@ -14,8 +14,11 @@ import pytest
 
 from formclosure_core import method_default
 from formclosure_core.boundary_descent import closure_iterates, descend, linearized_step
-from formclosure_core.boundary_descent import Iterate, margin_gradient, secant_point
+from formclosure_core.boundary_descent import Descent, Iterate, margin_gradient, secant_point
+from formclosure_core.boundary_descent import screened_point, SCREEN_BANDS, SCREEN_HALVINGS
 from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_closure
+from formclosure_core.direction_seeds import direction_seed
+from formclosure_core.margin_screen import margin_reaches
 from formclosure_core.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
 from formclosure_core.synthesis import Objective, prepare, solve
@@ -74,7 +77,7 @@ def test_descent_case2_reaches_closure_and_beats_sampling(cube4):
     ctx = prepare(problem)
     start = ctx.reference(ctx.start)
     assert not start.form_closure
-    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start).iterates
     found = closure_iterates(iterates)
     assert found and len(iterates) <= method_default.DESCENT_STEPS
     for lam in found:  # every iterate the descent calls closure is, by the reference test
@@ -98,12 +101,44 @@ def test_descent_gives_up_on_example2_and_the_search_goes_on(tetra):
     problem = example2(tetra)
     ctx = prepare(problem)
     start = ctx.reference(ctx.start)
-    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    iterates = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start).iterates
     assert not closure_iterates(iterates)
     assert len(iterates) < method_default.DESCENT_STEPS  # the stall rule stopped it early
     result = solve(problem)
     assert result.status is Status.OK and 'that found none' in result.message
     assert reference_closure(ctx.rebuilt_wrenches(result.contacts[-1].lam)).form_closure
+
+
+def test_screened_point_keeps_a_passing_step_and_bisects_a_failing_one(tetra):
+    problem = example2(tetra)
+    ctx = prepare(problem)
+    target = SCREEN_BANDS * ctx.tol.agreement_band
+    inside, _ = direction_seed(ctx)  # deep in the thin closure strip
+    assert margin_reaches(ctx.wrenches.at(inside), target)[0]
+    assert screened_point(ctx, inside, inside, target) == (pytest.approx(inside), 1)
+    point, screens = screened_point(ctx, inside, ctx.start, target)  # the start is outside
+    assert screens == 1 + SCREEN_HALVINGS
+    share = (point - inside) / (ctx.start - inside)
+    assert share[0] == pytest.approx(share[1]) and share[0] > 0.0
+    assert share[0] * 2 ** SCREEN_HALVINGS == pytest.approx(round(share[0] * 2 ** SCREEN_HALVINGS))
+    beyond = inside + (share[0] + 0.5 ** SCREEN_HALVINGS) * (ctx.start - inside)
+    assert margin_reaches(ctx.wrenches.at(point), target)[0]
+    assert not margin_reaches(ctx.wrenches.at(beyond), target)[0]
+    # from a point that fails too there is nothing to keep
+    assert screened_point(ctx, ctx.start, 2 * ctx.start - inside, target) == (
+        None, 1 + SCREEN_HALVINGS)
+
+
+def test_screened_point_rejects_points_off_the_faces(tetra):
+    """The affine wrenches go on past a face's edge; the margin there means nothing."""
+    ctx = prepare(example2(tetra))
+    target = SCREEN_BANDS * ctx.tol.agreement_band
+    inside, _ = direction_seed(ctx)  # 0.02 above the face's edge lambda2 = 0
+    far = inside + np.array([0.05, -0.1])
+    assert not ctx.fingers.contains(far) and margin_reaches(ctx.wrenches.at(far), target)[0]
+    point, screens = screened_point(ctx, inside, far, target)
+    assert screens == 1 + SCREEN_HALVINGS
+    assert ctx.fingers.contains(point) and margin_reaches(ctx.wrenches.at(point), target)[0]
 
 
 def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):
@@ -117,7 +152,7 @@ def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):
     ctx = prepare(problem)
     start = ctx.reference(ctx.start)
     assert start.rank < 6 and start.margin > ctx.tol.agreement_band
-    iterates = descend(ctx, ctx.start, 4, first=start)
+    iterates = descend(ctx, ctx.start, 4, first=start).iterates
     assert not closure_iterates(iterates) and not any(it.closure for it in iterates)
 
 
@@ -140,7 +175,8 @@ def test_secant_point_interpolates_the_margin_and_stays_inside_the_segment():
 def test_sampling_still_runs_when_the_reference_rejects_the_descent(cube4, monkeypatch):
     """A descent 'closure' that the reference test rejects is not the end of the search."""
     def wrong(ctx, lam, steps, first=None, outside=None):
-        return [Iterate(np.asarray(ctx.start, float), 1.0, 0.0, True)]  # the start is not closure
+        # the start is not closure
+        return Descent((Iterate(np.asarray(ctx.start, float), 1.0, 0.0, True),), 0)
     monkeypatch.setattr(method_default, 'descend', wrong)
     result = solve(example1_case2(cube4, 'default'))
     assert result.status is Status.OK and 'sampled joint placements' in result.message

@@ -13,8 +13,11 @@ import pytest
 import trimesh
 
 from formclosure_core import method_default
-from formclosure_core.boundary_descent import descend, Iterate, secant_point, TARGET_BANDS
+from formclosure_core.boundary_descent import descend, Iterate, secant_point, SCREEN_BANDS
+from formclosure_core.boundary_descent import SCREEN_HALVINGS, TARGET_BANDS
+from formclosure_core.closure_batched import batched_closure
 from formclosure_core.closure_lp import reference_closure, wrench_rank
+from formclosure_core.margin_screen import margin_reaches
 from formclosure_core.direction_seeds import corner_matrices, deep_points, direction_seed
 from formclosure_core.direction_seeds import finger_directions, MAX_CORNERS
 from formclosure_core.object_model import load_object, object_from_mesh
@@ -75,7 +78,7 @@ def test_every_deep_point_inside_the_faces_is_form_closure(objects):
     for trial in range(24):
         problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
         ctx = prepare(problem)
-        deep = deep_points(ctx, ctx.start)
+        deep, _ = deep_points(ctx, ctx.start)
         for finger in range(ctx.k):
             m = problem.m
             block = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
@@ -91,6 +94,25 @@ def test_every_deep_point_inside_the_faces_is_form_closure(objects):
     assert checked >= 150
 
 
+def test_screened_regions_are_the_regions_the_batched_test_calls_closure(objects):
+    """The plain path: every corner matrix through the batched test, no screen, no padding."""
+    rng = np.random.default_rng(11)
+    regions = 0
+    for trial in range(24):
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
+        ctx = prepare(problem)
+        deep, tests = deep_points(ctx, ctx.start)
+        found = np.isfinite(deep[..., 0])
+        assert tests >= found.size + np.count_nonzero(found)  # a screen each, an LP per pass
+        for finger in range(ctx.k):
+            W, _ = corner_matrices(ctx, ctx.start, finger, finger_directions(problem.m))
+            verdict = batched_closure(W, ctx.tol)
+            decided = np.abs(verdict.margin) > ctx.tol.agreement_band
+            assert np.array_equal(found[finger][decided], verdict.form_closure[decided])
+            regions += np.count_nonzero(verdict.form_closure)
+    assert regions >= 200  # measured: 268 regions, every one found through the screen
+
+
 def test_a_many_sided_cap_gives_at_most_max_corners_columns():
     """A 100-gon cap: every 4th vertex (25 corners); the deep points (measured: 7) are closure."""
     obj = object_from_mesh(trimesh.creation.cylinder(radius=1.0, height=1.0, sections=100))
@@ -104,7 +126,7 @@ def test_a_many_sided_cap_gives_at_most_max_corners_columns():
     W, corners = corner_matrices(ctx, ctx.start, 0, finger_directions(problem.m))
     assert len(corners) == 25 <= MAX_CORNERS
     np.testing.assert_array_equal(corners, np.asarray(cap.loops_2d[0])[::4])
-    deep = deep_points(ctx, ctx.start)[0]
+    deep = deep_points(ctx, ctx.start)[0][0]
     found = deep[np.isfinite(deep[:, 0])]
     assert len(found)
     for lam in found:
@@ -122,18 +144,19 @@ def test_example2_seed_descent_finds_the_strip(objects):
     problem = example2(objects['tetrahedron.off'])
     ctx = prepare(problem)
     start = ctx.reference(ctx.start)
-    from_start = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    from_start = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start).iterates
     assert not any(it.closure for it in from_start)
     seed, tested = direction_seed(ctx)
-    assert tested == problem.m + 1
+    assert tested == (problem.m + 1) + 1  # every direction screened, the one that passes solved
     assert reference_closure(ctx.rebuilt_wrenches(seed)).form_closure
     result = solve(problem)
     assert result.status is Status.OK and 'direction seed' in result.message
     assert 'sampled' not in result.message
-    # measured: u 0.8202 in 18 closure tests; sampling and refinement (298 tests) gave 0.8192,
-    # the best point of a 120 x 120 grid 0.8126
+    # measured: u 0.8139 in 6 LPs, 16 screens and one corner LP (23 closure tests; before the
+    # screens u 0.8202 in 9 LPs and a batched test of 9); sampling and refinement (298 tests)
+    # gave 0.8192, the best point of a 120 x 120 grid 0.8126
     assert result.quality.u < 0.83
-    assert result.search.closure_evaluations <= 24
+    assert result.search.iterations <= 8 and result.search.closure_evaluations <= 24
 
 
 def test_descent_from_a_seed_first_steps_back_towards_the_known_outside(objects):
@@ -141,10 +164,15 @@ def test_descent_from_a_seed_first_steps_back_towards_the_known_outside(objects)
     start = ctx.reference(ctx.start)
     outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
     seed, _ = direction_seed(ctx)
-    iterates = descend(ctx, seed, 2, outside=outside)
-    target = TARGET_BANDS * ctx.tol.agreement_band
-    assert iterates[0].closure
-    np.testing.assert_allclose(iterates[1].lam, secant_point(iterates[0], outside, target))
+    run = descend(ctx, seed, 2, outside=outside)
+    first, second = run.iterates
+    assert first.closure and second.closure
+    # the secant point towards the start, cut back by the screen to a point on that segment
+    secant = secant_point(first, outside, TARGET_BANDS * ctx.tol.agreement_band)
+    share = (second.lam - first.lam) / (secant - first.lam)
+    assert 0.0 < share[0] <= 1.0 and share[1] == pytest.approx(share[0], rel=1e-12)
+    assert margin_reaches(ctx.wrenches.at(second.lam), SCREEN_BANDS * ctx.tol.agreement_band)[0]
+    assert run.screens == 1 + SCREEN_HALVINGS and run.tests == 2 + run.screens
 
 
 def test_secant_point_bisects_a_flat_far_side_only_after_a_missed_secant():

@@ -14,7 +14,7 @@ from formclosure_core.closure_lp import reference_closure
 from formclosure_core.quality import (centroid_index, com_projection_index, epsilon_quality,
                                       hull_closure)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
-from formclosure_core.wrench import wrench_matrix
+from generated_cases import box_grasps
 
 # Expected epsilons below are exact (square roots of integers); Qhull's facet equations carry
 # rounding of a few ulps, so analytic cases are compared this tightly.
@@ -22,24 +22,6 @@ ANALYTIC = 1e-12
 # Epsilons of the same hull computed from differently ordered or rotated input: Qhull rounds
 # differently, nothing more.
 INVARIANCE = 1e-9
-
-
-def box_grasps(rng, count, contacts, m, mu_range):
-    """Return (count, 6, contacts * m) wrench matrices of random grasps on a box's faces."""
-    vertices = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-0.6, 0.6) for z in (-0.4, 0.4)])
-    hull = ConvexHull(vertices)
-    tri = vertices[hull.simplices]
-    length = float(np.max(np.linalg.norm(vertices, axis=1)))
-    out = []
-    for _ in range(count):
-        pick = rng.choice(len(tri), size=contacts)
-        u = rng.random((contacts, 2))
-        u = np.where(u.sum(axis=1, keepdims=True) > 1.0, 1.0 - u, u)
-        t = tri[pick]
-        p = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
-        out.append(wrench_matrix(p, -hull.equations[pick, :3], rng.uniform(*mu_range), m,
-                                 np.zeros(3), length))
-    return np.stack(out)
 
 
 def test_epsilon_cross_polytope_is_one_over_sqrt6():

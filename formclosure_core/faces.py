@@ -193,12 +193,18 @@ class PlanarFace:
         """
         lam = np.asarray(lam, dtype=float)
         flat = lam.reshape(-1, 2)
-        inside = even_odd(flat, self._edges)
-        _, distance = _nearest_on_segments(flat, self._edges)
-        if margin > 0.0:
-            result = inside & (distance >= margin)
-        else:
-            result = inside | (distance <= -margin)
+        result = np.ones(len(flat), dtype=bool)
+        rest = np.ones(len(flat), dtype=bool)
+        if margin <= 0.0 and self.is_convex and len(self.h):  # strictly inside every hull edge
+            rest = np.max(flat @ self.G.T - self.h, axis=1) >= 0.0
+        if rest.any():
+            points = flat[rest]
+            inside = even_odd(points, self._edges)
+            _, distance = _nearest_on_segments(points, self._edges)
+            if margin > 0.0:
+                result[rest] = inside & (distance >= margin)
+            else:
+                result[rest] = inside | (distance <= -margin)
         return result.reshape(lam.shape[:-1])
 
     def outside_distance(self, lam):

@@ -221,6 +221,27 @@ def test_face_clip_convex_fast_path_agrees_with_general_path(seed, mesh):
                                rtol=0.0, atol=1e-12 * (1.0 + np.abs(points).max()))
 
 
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), mesh=st.sampled_from(['cube.obj', 'cylinder.stl',
+                                                              'tetrahedron.off', 'l_block.obj']),
+       margin=st.sampled_from([0.0, -1e-9, -0.05, 0.05]))
+def test_face_contains_convex_fast_path_agrees_with_general_path(seed, mesh, margin):
+    """Even-odd and the distance to the edges decide wherever the hull test is not sure."""
+    rng = np.random.default_rng(seed)
+    _, faces = _faces_of(mesh)
+    face = [face for face in faces if face.is_convex][0]
+    outer = np.asarray(face.loops_2d[0])
+    low, high = outer.min(axis=0), outer.max(axis=0)
+    span = high - low
+    points = np.concatenate([rng.uniform(low - 0.5 * span, high + 0.5 * span, size=(80, 2)),
+                             outer + rng.normal(scale=1e-6, size=outer.shape)])
+    _, distance = faces_module._nearest_on_segments(points, face.edges_2d)
+    inside = even_odd(points, face.edges_2d)
+    general = inside & (distance >= margin) if margin > 0 else inside | (distance <= -margin)
+    clear = distance > 1e-12  # on the boundary itself either answer is rounding
+    np.testing.assert_array_equal(face.contains(points, margin)[clear], general[clear])
+
+
 def test_face_clip_in_hole_to_hole_boundary():
     model = object_from_mesh(_plate_with_hole())
     top = model.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1.0]})

@@ -24,9 +24,11 @@ SUPPORT_SLACK = 1e-12
 # Epsilon's constraint generation (``_inscribed_radius``) starts from every SUBSET_STRIDE-th
 # wrench and the SUBSET_ALONG_TWIST share of them farthest along a weak twist when one is given
 # (every SUBSET_STRIDE_ALONE-th otherwise), and leaves it to the whole hull after SUBSET_ROUNDS
-# planes (on the benchmark's answers: at most 4 were needed).
-SUBSET_STRIDE = 3
-SUBSET_ALONG_TWIST = 1.0 / 3.0
+# planes (on the benchmark's answers: at most 4 were needed). Measured on those 243 answers
+# (total epsilon time, interleaved): share 0.3 and stride 4 took 131-133 ms, 1/3 and 3 155-161
+# ms, 1/4 and 4 155 ms, strides 5 and 6 163-180 ms; the whole hull 363-399 ms.
+SUBSET_STRIDE = 4
+SUBSET_ALONG_TWIST = 0.3
 SUBSET_STRIDE_ALONE = 2
 SUBSET_ROUNDS = 8
 

@@ -212,7 +212,8 @@ def test_epsilon_does_not_depend_on_the_twist_hint(seed):
     rng = np.random.default_rng(seed)
     W = box_grasps(rng, 1, 4, 6, (0.0, 1.0))[0]
     expected = _whole_hull_epsilon(W)
-    for twist in (rng.normal(size=6), -reference_closure(W, TOL).dual, np.zeros(6)):
+    dual = reference_closure(W, TOL).dual  # None when the LP is infeasible
+    for twist in (rng.normal(size=6), np.zeros(6)) + ((-dual,) if dual is not None else ()):
         assert epsilon_quality(W, twist) == pytest.approx(expected, abs=1e-12)
 
 

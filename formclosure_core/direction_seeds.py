@@ -123,7 +123,7 @@ def deep_points(ctx, lam):
     W = np.concatenate([np.concatenate([w, np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)
                         for w, c in blocks])
     corners = np.stack([np.vstack([c, np.repeat(c[-1:], q - len(c), axis=0)]) for _, c in blocks])
-    passed = np.flatnonzero([margin_reaches(w, ctx.tol.agreement_band)[0] for w in W])
+    passed = np.flatnonzero([margin_reaches(w, ctx.tol.agreement_band).reached for w in W])
     weights = _verified_weights(ctx, W[passed])
     d = len(directions)
     deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))  # (k, d, k, 2)

@@ -20,11 +20,35 @@ there (``boundary_descent``, ``direction_seeds``); it decides nothing on its own
 checked, and every closure claim still comes from an LP.
 """
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.optimize import nnls
 
 # A residual at most this times max(1, |right-hand side|) means "feasible" (rounding: 1e-16).
 FEASIBLE_RESIDUAL = 1e-12
+
+
+class Screen(NamedTuple):
+    """
+    A screen's answer (``margin_reaches``).
+
+    Attributes
+    ----------
+    reached : bool
+        t* >= target, up to rounding.
+    alpha : (N,) float
+        target + beta: sum 1 and W alpha = 0 (to rounding) when reached; otherwise the
+        least-squares weights, meaningless as a certificate.
+    residual : float
+        The NNLS residual |[W; 1^T] beta - rhs|: 0 when reached, else growing with the shortfall
+        target - t* (for comparing two placements, not a margin).
+
+    """
+
+    reached: bool
+    alpha: np.ndarray
+    residual: float
 
 
 def margin_reaches(W, target):
@@ -40,18 +64,15 @@ def margin_reaches(W, target):
 
     Returns
     -------
-    reached : bool
-        True when NNLS finds beta >= 0 with residual within ``FEASIBLE_RESIDUAL``: t* >= target
-        up to rounding. False near the boundary errs towards "not reached".
-    alpha : (N,) float
-        target + beta: sum 1 and W alpha = 0 (to rounding) when reached; otherwise the
-        least-squares weights, meaningless as a certificate.
+    Screen
+        ``reached`` when NNLS finds beta >= 0 with a residual within ``FEASIBLE_RESIDUAL``
+        (False near the boundary errs towards "not reached").
 
     Examples
     --------
     >>> import numpy as np
     >>> W = np.hstack([np.eye(6), -np.ones((6, 1))])  # t* = 1/7: every alpha_i = 1/7
-    >>> margin_reaches(W, 0.14)[0], margin_reaches(W, 0.15)[0]
+    >>> margin_reaches(W, 0.14).reached, margin_reaches(W, 0.15).reached
     (True, False)
 
     """
@@ -65,4 +86,4 @@ def margin_reaches(W, target):
     rhs[rows] = 1.0 - n * target
     beta, residual = nnls(system, rhs)
     reached = residual <= FEASIBLE_RESIDUAL * max(1.0, float(np.max(np.abs(rhs))))
-    return bool(reached), beta + target
+    return Screen(bool(reached), beta + target, float(residual))

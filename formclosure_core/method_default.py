@@ -398,23 +398,26 @@ def _descents(ctx, verdict, steps):
     start = descend(ctx, ctx.start, steps, first=verdict)
     found = _confirmed(ctx, start.iterates)
     if found is not None:
-        return (found, start.tests, f'then {len(start.iterates) - 1} boundary-descent steps '
-                '(linearized LP margin)' + _screened(start), len(start.iterates))
-    parts = [f'{len(start.iterates) - 1} boundary-descent steps that found none'] * (
-        len(start.iterates) > 1)
+        return (found, start.tests, f'then {_steps(len(start.iterates) - 1)} (linearized LP '
+                'margin)' + _screened(start), len(start.iterates))
+    parts = [f'{_steps(len(start.iterates) - 1)} that found none'] * (len(start.iterates) > 1)
     seed, seed_tests = direction_seed(ctx)
     seeded = descend(ctx, seed, steps, outside=start.iterates[0]) if seed is not None else None
     found = _confirmed(ctx, seeded.iterates) if seeded is not None else None
     where = f'{seed_tests} closure tests of one pushing direction at the face corners'
     if seeded is not None:
-        parts.append(f'a direction seed ({where}) and {len(seeded.iterates)} boundary-descent '
-                     'steps from it' + _screened(seeded)
-                     + ('' if found is not None else ' that found none'))
+        parts.append(f'a direction seed ({where}) and {_steps(len(seeded.iterates))} from it'
+                     + _screened(seeded) + ('' if found is not None else ' that found none'))
     elif seed_tests:
         parts.append(f'no direction seed ({where})')
     tested = start.tests + seed_tests + (seeded.tests if seeded is not None else 0)
     iterations = len(start.iterates) + (len(seeded.iterates) if seeded is not None else 0)
     return found, tested, ', then '.join(parts), iterations
+
+
+def _steps(count):
+    """Return 'N boundary-descent step(s)'."""
+    return f'{count} boundary-descent step' + 's' * (count != 1)
 
 
 def _screened(descent):

@@ -16,6 +16,7 @@ from formclosure_core import method_default
 from formclosure_core.boundary_descent import closure_iterates, descend, linearized_step
 from formclosure_core.boundary_descent import Descent, Iterate, margin_gradient, secant_point
 from formclosure_core.boundary_descent import screened_point, SCREEN_BANDS, SCREEN_HALVINGS
+from formclosure_core.boundary_descent import PROXIMAL_FRACTION, TARGET_BANDS
 from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_closure
 from formclosure_core.direction_seeds import direction_seed
 from formclosure_core.margin_screen import margin_reaches
@@ -114,7 +115,7 @@ def test_screened_point_keeps_a_passing_step_and_bisects_a_failing_one(tetra):
     ctx = prepare(problem)
     target = SCREEN_BANDS * ctx.tol.agreement_band
     inside, _ = direction_seed(ctx)  # deep in the thin closure strip
-    assert margin_reaches(ctx.wrenches.at(inside), target)[0]
+    assert margin_reaches(ctx.wrenches.at(inside), target).reached
     assert screened_point(ctx, inside, inside, target) == (pytest.approx(inside), 1)
     point, screens = screened_point(ctx, inside, ctx.start, target)  # the start is outside
     assert screens == 1 + SCREEN_HALVINGS
@@ -122,8 +123,8 @@ def test_screened_point_keeps_a_passing_step_and_bisects_a_failing_one(tetra):
     assert share[0] == pytest.approx(share[1]) and share[0] > 0.0
     assert share[0] * 2 ** SCREEN_HALVINGS == pytest.approx(round(share[0] * 2 ** SCREEN_HALVINGS))
     beyond = inside + (share[0] + 0.5 ** SCREEN_HALVINGS) * (ctx.start - inside)
-    assert margin_reaches(ctx.wrenches.at(point), target)[0]
-    assert not margin_reaches(ctx.wrenches.at(beyond), target)[0]
+    assert margin_reaches(ctx.wrenches.at(point), target).reached
+    assert not margin_reaches(ctx.wrenches.at(beyond), target).reached
     # from a point that fails too there is nothing to keep
     assert screened_point(ctx, ctx.start, 2 * ctx.start - inside, target) == (
         None, 1 + SCREEN_HALVINGS)
@@ -135,10 +136,26 @@ def test_screened_point_rejects_points_off_the_faces(tetra):
     target = SCREEN_BANDS * ctx.tol.agreement_band
     inside, _ = direction_seed(ctx)  # 0.02 above the face's edge lambda2 = 0
     far = inside + np.array([0.05, -0.1])
-    assert not ctx.fingers.contains(far) and margin_reaches(ctx.wrenches.at(far), target)[0]
+    assert not ctx.fingers.contains(far) and margin_reaches(ctx.wrenches.at(far), target).reached
     point, screens = screened_point(ctx, inside, far, target)
     assert screens == 1 + SCREEN_HALVINGS
-    assert ctx.fingers.contains(point) and margin_reaches(ctx.wrenches.at(point), target)[0]
+    assert ctx.fingers.contains(point) and margin_reaches(ctx.wrenches.at(point), target).reached
+
+
+def test_residual_stall_spares_the_lp_the_margin_rule_would_have_stopped_at(tetra):
+    ctx = prepare(example2(tetra))
+    start = ctx.reference(ctx.start)
+    run = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start)
+    first, last = run.iterates  # the start, one step, then the screens ended it
+    assert not last.closure and last.margin > first.margin and run.screens == 2
+    # the step the screens judged: the LP there is no better, so the margin rule agrees
+    _, alpha, dual = lp_margin_dual(ctx.wrenches.at(last.lam))
+    J = ctx.objective.jacobian
+    rho = PROXIMAL_FRACTION * np.linalg.norm(J, 2) ** 2
+    spared = ctx.fingers.clip(linearized_step(
+        ctx.objective, last.lam, last.margin, margin_gradient(ctx.wrenches.slopes, alpha, dual),
+        TARGET_BANDS * ctx.tol.agreement_band, rho))
+    assert lp_margin(ctx.wrenches.at(spared))[0] <= last.margin
 
 
 def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):

@@ -152,7 +152,7 @@ def test_example2_seed_descent_finds_the_strip(objects):
     result = solve(problem)
     assert result.status is Status.OK and 'direction seed' in result.message
     assert 'sampled' not in result.message
-    # measured: u 0.8139 in 6 LPs, 16 screens and one corner LP (23 closure tests; before the
+    # measured: u 0.8139 in 5 LPs, 18 screens and one corner LP (24 closure tests; before the
     # screens u 0.8202 in 9 LPs and a batched test of 9); sampling and refinement (298 tests)
     # gave 0.8192, the best point of a 120 x 120 grid 0.8126
     assert result.quality.u < 0.83
@@ -171,7 +171,8 @@ def test_descent_from_a_seed_first_steps_back_towards_the_known_outside(objects)
     secant = secant_point(first, outside, TARGET_BANDS * ctx.tol.agreement_band)
     share = (second.lam - first.lam) / (secant - first.lam)
     assert 0.0 < share[0] <= 1.0 and share[1] == pytest.approx(share[0], rel=1e-12)
-    assert margin_reaches(ctx.wrenches.at(second.lam), SCREEN_BANDS * ctx.tol.agreement_band)[0]
+    screen_target = SCREEN_BANDS * ctx.tol.agreement_band
+    assert margin_reaches(ctx.wrenches.at(second.lam), screen_target).reached
     assert run.screens == 1 + SCREEN_HALVINGS and run.tests == 2 + run.screens
 
 

@@ -28,7 +28,7 @@ def test_screen_agrees_with_the_lp_margin_away_from_the_target(grasps, target):
         margin, _ = lp_margin(W)
         if abs(margin - target) <= BOUNDARY:
             continue
-        reached, _ = margin_reaches(W, target)
+        reached = margin_reaches(W, target).reached
         assert reached == (margin >= target)
         outcomes[reached] += 1
     assert min(outcomes.values()) >= 50
@@ -37,11 +37,12 @@ def test_screen_agrees_with_the_lp_margin_away_from_the_target(grasps, target):
 def test_weights_of_a_reached_target_are_a_margin_certificate(grasps):
     target = 1e-4
     for W in grasps:
-        reached, alpha = margin_reaches(W, target)
+        reached, alpha, residual = margin_reaches(W, target)
         if reached:
             assert np.max(np.abs(W @ alpha)) <= 1e-12 * max(1.0, np.max(np.abs(W)))
             assert alpha.sum() == pytest.approx(1.0, abs=1e-12)
             assert alpha.min() >= target - 1e-15
+            assert residual <= 1e-12
 
 
 @settings(max_examples=60, deadline=None)
@@ -49,8 +50,8 @@ def test_weights_of_a_reached_target_are_a_margin_certificate(grasps):
 def test_a_reached_target_means_every_lower_one_is_reached(seed, low, high):
     low, high = sorted((low, high))
     W = box_grasps(np.random.default_rng(seed), 1, 4, 6, (0.0, 1.0))[0]
-    if margin_reaches(W, high)[0]:
-        assert margin_reaches(W, low)[0]
+    if margin_reaches(W, high).reached:
+        assert margin_reaches(W, low).reached
 
 
 def test_input_not_modified(grasps):
@@ -62,3 +63,10 @@ def test_input_not_modified(grasps):
 def test_margin_screen_docstring_examples_run():
     result = doctest.testmod(margin_screen)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_residual_grows_with_the_shortfall_of_the_margin():
+    """The residual ranks placements for the descent's stall rule; here along a scaled family."""
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])  # t* = 1/7
+    residuals = [margin_reaches(W, target).residual for target in (0.15, 0.2, 0.3, 0.4)]
+    assert residuals[0] > 0.0 and residuals == sorted(residuals)

@@ -195,6 +195,28 @@ def _thread_solver():
     return solver
 
 
+def _column_values(W):
+    """
+    Return ``margin_lp(W)``'s a_eq column by column, flat (the values of HiGHS's colwise matrix).
+
+    Written straight into that order: building a_eq and copying its transpose cost 10 us more.
+    """
+    d, n = W.shape
+    values = np.empty((n + 1, d + 1))
+    values[:n, :d] = W.T
+    values[:n, d] = 1.0
+    values[n, :d] = W.sum(axis=1)
+    values[n, d] = n
+    return values.ravel()
+
+
+def _thread_template(solver, W):
+    """Return this thread's LP template for W's shape (``_lp_template``), built on first use."""
+    templates = _THREAD.__dict__.setdefault('templates', {})
+    lp = templates.get(W.shape)
+    return lp if lp is not None else _lp_template(solver, *margin_lp(W))
+
+
 def _lp_template(solver, a_eq, b_eq, cost, upper_t):
     """
     Return this thread's ``HighsLp`` of ``margin_lp``'s LP for ``a_eq``'s shape, matrix unset.
@@ -205,7 +227,7 @@ def _lp_template(solver, a_eq, b_eq, cost, upper_t):
     """
     rows, cols = a_eq.shape
     templates = _THREAD.__dict__.setdefault('templates', {})
-    lp = templates.get((rows, cols))
+    lp = templates.get((rows - 1, cols - 1))  # keyed by W's shape
     if lp is None:
         if len(templates) >= TEMPLATES_PER_THREAD:
             templates.clear()  # a memory bound: shapes come from requests
@@ -219,7 +241,7 @@ def _lp_template(solver, a_eq, b_eq, cost, upper_t):
         lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
         lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
         lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
-        templates[(rows, cols)] = lp
+        templates[(rows - 1, cols - 1)] = lp
     return lp
 
 
@@ -227,10 +249,10 @@ def _margin_highspy(W):
     """Return (margin, alpha, dual) through highspy; see ``lp_margin_dual``."""
     if _highs is None:  # pragma: no cover
         raise RuntimeError('highspy is not installed')
-    a_eq, b_eq, cost, upper_t = margin_lp(W)
+    W = np.asarray(W, dtype=float)
     solver = _thread_solver()
-    lp = _lp_template(solver, a_eq, b_eq, cost, upper_t)
-    lp.a_matrix_.value_ = np.ascontiguousarray(a_eq.T).ravel()
+    lp = _thread_template(solver, W)
+    lp.a_matrix_.value_ = _column_values(W)
     solver.clearSolver()  # no basis carried over from the previous call: same answer every time
     solver.passModel(lp)
     solver.run()

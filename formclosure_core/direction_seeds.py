@@ -42,7 +42,7 @@ from formclosure_core.margin_screen import margin_reaches
 # polygon inside the face's convex hull, so a deep point stays a valid seed.
 MAX_CORNERS = 32
 # Corner matrices that pass the screen are solved by the reference LP one by one up to this many
-# (about 0.3 ms each), by the batched test above (about 0.9 ms for one, 1.3 ms for 32).
+# (about 0.3 ms each), by the batched test when more pass (about 0.9 ms for one, 1.3 ms for 32).
 ONE_BY_ONE = 2
 
 
@@ -112,7 +112,9 @@ def deep_points(ctx, lam):
     deep : (k, m + 1, 2k) float
         ``lam`` with finger i at lam_i = sum_j g_j v_j / sum_j g_j from the corner matrix's
         verified LP weights (in the face's convex hull, not clipped); nan where the corner
-        matrix fails the screen or is not form-closure.
+        matrix fails the screen or is not form-closure. The LP's optimal weights need not be
+        unique (only the smallest is fixed), so the reference LP and the batched test may give
+        different deep points of one region.
     tests : int
         Screens (one per corner matrix) and LPs (one per matrix that passed).
 

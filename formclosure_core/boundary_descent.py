@@ -180,8 +180,7 @@ def descend(ctx, lam, steps, first=None, outside=None):
 
     """
     band = ctx.tol.agreement_band
-    J = ctx.objective.jacobian
-    rho = PROXIMAL_FRACTION * max(float(np.linalg.norm(J, 2)) ** 2, np.finfo(float).tiny)
+    rho = PROXIMAL_FRACTION * max(ctx.objective.curvature, np.finfo(float).tiny)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
     iterates, best, best_margin, stalled, secant, screens = [], None, -np.inf, 0, False, 0
     here = None  # the screen at lam before any closure iterate (its residual ranks points)

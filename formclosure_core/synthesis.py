@@ -21,6 +21,7 @@ Infeasibility is claimed only with a proof (``infeasibility``).
 """
 
 from dataclasses import dataclass, field
+from functools import cached_property
 import logging
 import time
 from typing import Any, Optional, Tuple
@@ -234,6 +235,11 @@ class Objective:
     def gradient(self, lam):
         """Return du/dlam, (..., 2k) float."""
         return 2.0 * self.residual(lam) @ self.jacobian
+
+    @cached_property
+    def curvature(self):
+        """Return the largest eigenvalue of J^T J (half u's largest curvature), computed once."""
+        return float(np.linalg.norm(self.jacobian, 2)) ** 2
 
 
 def com_projections(center, fingers):

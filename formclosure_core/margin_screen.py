@@ -85,5 +85,5 @@ def margin_reaches(W, target):
     rhs[:rows] = -target * W.sum(axis=1)
     rhs[rows] = 1.0 - n * target
     beta, residual = nnls(system, rhs)
-    reached = residual <= FEASIBLE_RESIDUAL * max(1.0, float(np.max(np.abs(rhs))))
+    reached = residual <= FEASIBLE_RESIDUAL * max(1.0, rhs.max(), -rhs.min())
     return Screen(bool(reached), beta + target, float(residual))

@@ -71,14 +71,19 @@ def test_corner_matrices_of_a_middle_finger_keep_the_others_at_lam(objects):
                                ctx.wrenches.at(moved)[:, block:block + m].T, atol=1e-14)
 
 
-def test_every_deep_point_inside_the_faces_is_form_closure(objects):
-    """The region theorem: a closure corner matrix gives a closure grasp at its weights' point."""
+def _generated_deep_points(objects):
+    """Yield (problem, ctx, deep, tests) of ``deep_points`` at the start of 24 witness problems."""
     rng = np.random.default_rng(11)
-    checked = 0
     for trial in range(24):
         problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
         ctx = prepare(problem)
-        deep, _ = deep_points(ctx, ctx.start)
+        yield (problem, ctx) + deep_points(ctx, ctx.start)
+
+
+def test_every_deep_point_inside_the_faces_is_form_closure(objects):
+    """The region theorem: a closure corner matrix gives a closure grasp at its weights' point."""
+    checked = 0
+    for problem, ctx, deep, _ in _generated_deep_points(objects):
         for finger in range(ctx.k):
             m = problem.m
             block = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
@@ -96,12 +101,8 @@ def test_every_deep_point_inside_the_faces_is_form_closure(objects):
 
 def test_screened_regions_are_the_regions_the_batched_test_calls_closure(objects):
     """The plain path: every corner matrix through the batched test, no screen, no padding."""
-    rng = np.random.default_rng(11)
     regions = 0
-    for trial in range(24):
-        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
-        ctx = prepare(problem)
-        deep, tests = deep_points(ctx, ctx.start)
+    for problem, ctx, deep, tests in _generated_deep_points(objects):
         found = np.isfinite(deep[..., 0])
         assert tests >= found.size + np.count_nonzero(found)  # a screen each, an LP per pass
         for finger in range(ctx.k):

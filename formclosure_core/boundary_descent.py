@@ -124,7 +124,7 @@ def margin_gradient(slopes, alpha, dual):
     return np.einsum('i,aij,j->a', dual, slopes, alpha)
 
 
-def linearized_step(objective, lam, margin, gradient, target, rho):
+def linearized_step(objective, lam, margin, gradient, target, rho, inverse=None):
     """
     Return argmin ``u(x) + rho |x - lam|^2`` s.t. ``margin + gradient . (x - lam) >= target``.
 
@@ -135,6 +135,8 @@ def linearized_step(objective, lam, margin, gradient, target, rho):
     lam, gradient : (2k,) float
     margin, target, rho : float
         rho > 0.
+    inverse : (2k, 2k) float, optional
+        ``(J^T J + rho I)^-1`` when the caller has it (one per descent: ``step_inverse``).
 
     Returns
     -------
@@ -143,17 +145,24 @@ def linearized_step(objective, lam, margin, gradient, target, rho):
 
     """
     J, r = objective.jacobian, objective.offset
-    H = J.T @ J + rho * np.eye(len(lam))
-    free = np.linalg.solve(H, rho * lam - J.T @ r)
+    if inverse is None:
+        inverse = step_inverse(objective, rho)
+    free = inverse @ (rho * lam - J.T @ r)
     need = target - margin + gradient @ lam  # the constraint is gradient . x >= need
     slack = gradient @ free - need
     if slack >= 0.0:
         return free
-    direction = np.linalg.solve(H, gradient)
+    direction = inverse @ gradient
     curvature = gradient @ direction
     if not curvature > 0.0:
         return free  # a flat margin: nothing to aim at
     return free - slack / curvature * direction
+
+
+def step_inverse(objective, rho):
+    """Return ``(J^T J + rho I)^-1``, (2k, 2k) float: ``linearized_step``'s system (SPD)."""
+    J = objective.jacobian
+    return np.linalg.inv(J.T @ J + rho * np.eye(J.shape[1]))
 
 
 def descend(ctx, lam, steps, first=None, outside=None):
@@ -181,6 +190,7 @@ def descend(ctx, lam, steps, first=None, outside=None):
     """
     band = ctx.tol.agreement_band
     rho = PROXIMAL_FRACTION * max(ctx.objective.curvature, np.finfo(float).tiny)
+    inverse = step_inverse(ctx.objective, rho)
     size = np.repeat([np.sqrt(face.area) for face in ctx.fingers.faces], 2)
     iterates, best, best_margin, stalled, secant, screens = [], None, -np.inf, 0, False, 0
     here = None  # the screen at lam before any closure iterate (its residual ranks points)
@@ -210,7 +220,7 @@ def descend(ctx, lam, steps, first=None, outside=None):
             secant = False
             gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
             new = ctx.fingers.clip(linearized_step(ctx.objective, lam, iterate.margin, gradient,
-                                                   TARGET_BANDS * band, rho))
+                                                   TARGET_BANDS * band, rho, inverse))
         if best is not None:
             new, used = screened_point(ctx, best.lam, new, SCREEN_BANDS * band)
             screens += used

@@ -388,17 +388,44 @@ class SearchContext:
 
     def rebuilt_wrenches(self, lam):
         """
-        Return W at ``lam (2k,)`` rebuilt from scratch (``grasp_wrenches``), once per lam.
+        Return W at ``lam (2k,)`` rebuilt from the contact positions, once per lam.
+
+        The plain path's numbers (``grasp_wrenches``), with what does not depend on lam built
+        once (``_constant_parts``).
 
         The reference test and the quality of a confirmed answer then see the same matrix.
         """
         lam = np.asarray(lam, dtype=float)
         key = ('wrenches', lam.tobytes())
         if key not in self.cache:
-            W = grasp_wrenches(self.problem, self.fingers, lam)
+            fixed, edges = self._constant_parts()
+            free = wrenches_from_edges(self.fingers.positions_reference(lam), edges,
+                                       self.problem.obj.center_of_mass,
+                                       self.problem.obj.characteristic_length)
+            W = np.concatenate([fixed, free], axis=1)
             W.setflags(write=False)
             self.cache[key] = W
         return self.cache[key]
+
+    def _constant_parts(self):
+        """
+        Return the fixed contacts' columns and the free fingers' pyramid edges, built once.
+
+        Both come from ``grasp_wrenches``'s own functions on the problem's contacts and the faces'
+        normals, not from ``AffineWrenches``; they do not depend on lam, so only the free
+        fingers' positions and torques are rebuilt per placement (the same numbers as
+        ``grasp_wrenches``, bit for bit: every column is computed row by row).
+        """
+        if 'constant parts' not in self.cache:
+            problem, fingers = self.problem, self.fingers
+            positions, normals, tangents = fixed_arrays(problem)
+            fixed = wrench_matrix(positions, normals, problem.mu, problem.m,
+                                  np.asarray(problem.obj.center_of_mass, float),
+                                  problem.obj.characteristic_length, tangents).reshape(6, -1)
+            edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m,
+                                  fingers.first_tangents)
+            self.cache['constant parts'] = (fixed, edges)
+        return self.cache['constant parts']
 
     @property
     def k(self):

@@ -417,6 +417,17 @@ def test_rebuilt_wrenches_built_once_read_only_equal_to_grasp_wrenches(cube4):
     assert (verdict.form_closure, verdict.margin) == (fresh.form_closure, fresh.margin)
 
 
+def test_rebuilt_wrenches_equal_grasp_wrenches_bit_for_bit_on_generated_problems(objects):
+    """The constant parts (fixed columns, free edges) are built once; the numbers do not change."""
+    rng = np.random.default_rng(29)
+    for trial in range(12):
+        problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
+        ctx = prepare(problem)
+        for lam in (ctx.start, ctx.fingers.centroids()):
+            np.testing.assert_array_equal(ctx.rebuilt_wrenches(lam),
+                                          grasp_wrenches(problem, ctx.fingers, lam))
+
+
 @pytest.mark.parametrize('case', [1, 2])
 def test_solve_reference_time_is_part_of_search_and_confirmation(cube4, case):
     result = solve(example1(cube4, case))

@@ -23,8 +23,12 @@ nearer to closure than the current, best iterate ends the descent without its LP
 benchmark that changed no answer (the same u on all 240 problems) and spared the last LP of
 every stalled descent (Example 2: 2 screens for 1 LP).
 
-The margins are decided on the affine wrench matrix, like the batched test: the candidates are
-confirmed by the reference test (``synthesis.confirm``) before anything is called ``ok``.
+The margins are decided on the affine wrench matrix, like the batched test, except at points
+that passed the screen: those are expected to be closure, and their LP is the reference test
+itself (``SearchContext.reference``: the rebuilt W, rank and certificate; cached), so the
+closure iterate a descent ends with is usually confirmed already (on Example 1 Case II and
+Example 2 that spares one LP, 0.3-0.4 ms). Every candidate is confirmed by the reference test
+(``synthesis.confirm``) before anything is called ``ok``.
 """
 
 from dataclasses import dataclass
@@ -71,12 +75,13 @@ class Iterate:
     ----------
     lam : (2k,) float
     margin : float
-        t* on the affine wrench matrix (``-inf``/``nan`` when the LP was not solved).
+        t* on the affine wrench matrix, or on the rebuilt one where the reference test was the
+        LP (``-inf``/``nan`` when the LP was not solved).
     u : float
         Mesh units squared.
     closure : bool
-        Rank 6 and a margin above ``tol.agreement_band`` (the method's verdict, not yet the
-        reference test's).
+        Rank 6 and a margin above ``tol.agreement_band`` (the method's verdict; the reference
+        test's only where it was the LP).
 
     """
 
@@ -195,8 +200,10 @@ def descend(ctx, lam, steps, first=None, outside=None):
     iterates, best, best_margin, stalled, secant, screens = [], None, -np.inf, 0, False, 0
     here = None  # the screen at lam before any closure iterate (its residual ranks points)
     lam = np.asarray(lam, dtype=float)
+    screened = False  # lam passed the screen: its LP is the reference test (cached for confirm)
     for step in range(steps):
-        iterate, alpha, dual = _evaluate(ctx, lam, first if step == 0 else None)
+        verdict = first if step == 0 else (ctx.reference(lam) if screened else None)
+        iterate, alpha, dual = _evaluate(ctx, lam, verdict)
         iterates.append(iterate)
         if alpha is None or ctx.expired():
             break
@@ -221,11 +228,13 @@ def descend(ctx, lam, steps, first=None, outside=None):
             gradient = margin_gradient(ctx.wrenches.slopes, alpha, dual)
             new = ctx.fingers.clip(linearized_step(ctx.objective, lam, iterate.margin, gradient,
                                                    TARGET_BANDS * band, rho, inverse))
+        screened = False
         if best is not None:
             new, used = screened_point(ctx, best.lam, new, SCREEN_BANDS * band)
             screens += used
             if new is None:
                 break  # the screen passes nowhere on the step: the boundary is at best
+            screened = True
         elif step >= 1:  # the stall rule's verdict on the next point, from screens
             if here is None:
                 here = margin_reaches(ctx.wrenches.at(lam), SCREEN_BANDS * band)
@@ -234,7 +243,7 @@ def descend(ctx, lam, steps, first=None, outside=None):
             screens += 1
             if not there.reached and there.residual >= here.residual:
                 break  # no nearer to closure than the best iterate: stalled, LP spared
-            here = there
+            here, screened = there, there.reached
         if np.all(np.abs(new - lam) <= STEP_FRACTION * size):
             break
         if best is not None and ctx.objective.value(new) > best.u * (1.0 - U_FRACTION):

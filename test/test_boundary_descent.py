@@ -158,6 +158,19 @@ def test_residual_stall_spares_the_lp_the_margin_rule_would_have_stopped_at(tetr
     assert lp_margin(ctx.wrenches.at(spared))[0] <= last.margin
 
 
+def test_points_placed_by_the_screen_are_decided_by_the_reference_test(tetra):
+    ctx = prepare(example2(tetra))
+    start = ctx.reference(ctx.start)
+    outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
+    seed, _ = direction_seed(ctx)
+    run = descend(ctx, seed, method_default.DESCENT_STEPS, outside=outside)
+    decided = [('reference', it.lam.tobytes()) in ctx.cache for it in run.iterates]
+    assert decided == [False] + [True] * (len(run.iterates) - 1)  # the seed's LP is not
+    for it in run.iterates[1:]:
+        verdict = ctx.reference(it.lam)  # cached: the descent's own LP
+        assert it.margin == verdict.margin and it.closure == verdict.form_closure
+
+
 def test_descent_never_calls_a_rank_deficient_grasp_closure(cube4):
     """Two frictional contacts: the margin LP can be positive, the rank is 5 at most."""
     fixed_face = cube4.select_face({'normal': [1, 0, 0], 'point': [2, 0, 0]})

@@ -400,7 +400,8 @@ def _descents(ctx, verdict, steps):
     if found is not None:
         return (found, start.tests, f'then {_steps(len(start.iterates) - 1)} (linearized LP '
                 'margin)' + _screened(start), len(start.iterates))
-    parts = [f'{_steps(len(start.iterates) - 1)} that found none'] * (len(start.iterates) > 1)
+    parts = [f'{_steps(len(start.iterates) - 1)}{_screened(start)} that found none'] * (
+        len(start.iterates) > 1)
     seed, seed_tests = direction_seed(ctx)
     seeded = descend(ctx, seed, steps, outside=start.iterates[0]) if seed is not None else None
     found = _confirmed(ctx, seeded.iterates) if seeded is not None else None

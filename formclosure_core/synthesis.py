@@ -163,7 +163,28 @@ def fixed_arrays(problem):
     return positions, normals, tangents
 
 
-def affine_wrenches(problem, fingers):
+def constant_parts(problem, fingers):
+    """
+    Return the parts of a grasp's W that do not depend on lam, from ``grasp_wrenches``'s functions.
+
+    Returns
+    -------
+    fixed : (6, n m) float
+        The fixed contacts' columns (``wrench_matrix``).
+    edges : (k, m, 3) float
+        The free fingers' pyramid edges (unit, object frame): their faces' normals are fixed.
+
+    """
+    obj = problem.obj
+    positions, normals, tangents = fixed_arrays(problem)
+    fixed = wrench_matrix(positions, normals, problem.mu, problem.m,
+                          np.asarray(obj.center_of_mass, float), obj.characteristic_length,
+                          tangents).reshape(6, -1)
+    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
+    return fixed, edges
+
+
+def affine_wrenches(problem, fingers, parts=None):
     """
     Return the ``AffineWrenches`` of a problem's grasp.
 
@@ -171,6 +192,8 @@ def affine_wrenches(problem, fingers):
     ----------
     problem : Problem
     fingers : FreeFingers
+    parts : tuple, optional
+        ``constant_parts(problem, fingers)``, when the caller has them.
 
     Returns
     -------
@@ -179,13 +202,11 @@ def affine_wrenches(problem, fingers):
     """
     obj = problem.obj
     center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
-    positions, normals, tangents = fixed_arrays(problem)
-    fixed = wrench_matrix(positions, normals, problem.mu, problem.m, center, length, tangents)
-    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
+    fixed, edges = constant_parts(problem, fingers) if parts is None else parts
     free = wrenches_from_edges(fingers.origins, edges, center, length)
-    base = np.concatenate([fixed.reshape(6, -1), free], axis=1)
+    base = np.concatenate([fixed, free], axis=1)
     slopes = np.zeros((2 * fingers.k,) + base.shape)
-    offset = fixed.reshape(6, -1).shape[1]
+    offset = fixed.shape[1]
     for i in range(fingers.k):
         columns = slice(offset + i * problem.m, offset + (i + 1) * problem.m)
         for a in range(2):
@@ -345,7 +366,8 @@ class SearchContext:
         Seeded by ``options['seed']`` (default 0).
     cache : dict
         Reference verdicts and the wrench matrices they were decided on, by lam (filled by
-        ``reference``), the reduction and the infeasibility proof.
+        ``reference``), the ``constant_parts`` of those matrices, the reduction and the
+        infeasibility proof.
     clock : dict
         Seconds spent so far in reference tests (``'reference_s'``), for ``Result.timings``.
 
@@ -390,15 +412,18 @@ class SearchContext:
         """
         Return W at ``lam (2k,)`` rebuilt from the contact positions, once per lam.
 
-        The plain path's numbers (``grasp_wrenches``), with what does not depend on lam built
-        once (``_constant_parts``).
+        The plain path's numbers (``grasp_wrenches``, bit for bit: every column is computed row
+        by row), with what does not depend on lam built once (``constant_parts``, shared with
+        ``AffineWrenches``: the same function's output, whichever uses it).
 
         The reference test and the quality of a confirmed answer then see the same matrix.
         """
         lam = np.asarray(lam, dtype=float)
         key = ('wrenches', lam.tobytes())
         if key not in self.cache:
-            fixed, edges = self._constant_parts()
+            if 'constant parts' not in self.cache:  # ``prepare`` puts them there
+                self.cache['constant parts'] = constant_parts(self.problem, self.fingers)
+            fixed, edges = self.cache['constant parts']
             free = wrenches_from_edges(self.fingers.positions_reference(lam), edges,
                                        self.problem.obj.center_of_mass,
                                        self.problem.obj.characteristic_length)
@@ -406,26 +431,6 @@ class SearchContext:
             W.setflags(write=False)
             self.cache[key] = W
         return self.cache[key]
-
-    def _constant_parts(self):
-        """
-        Return the fixed contacts' columns and the free fingers' pyramid edges, built once.
-
-        Both come from ``grasp_wrenches``'s own functions on the problem's contacts and the faces'
-        normals, not from ``AffineWrenches``; they do not depend on lam, so only the free
-        fingers' positions and torques are rebuilt per placement (the same numbers as
-        ``grasp_wrenches``, bit for bit: every column is computed row by row).
-        """
-        if 'constant parts' not in self.cache:
-            problem, fingers = self.problem, self.fingers
-            positions, normals, tangents = fixed_arrays(problem)
-            fixed = wrench_matrix(positions, normals, problem.mu, problem.m,
-                                  np.asarray(problem.obj.center_of_mass, float),
-                                  problem.obj.characteristic_length, tangents).reshape(6, -1)
-            edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m,
-                                  fingers.first_tangents)
-            self.cache['constant parts'] = (fixed, edges)
-        return self.cache['constant parts']
 
     @property
     def k(self):
@@ -470,9 +475,12 @@ def prepare(problem, tol=DEFAULT_TOLERANCES, start_time=None):
     objective = objective_of(problem, fingers)
     seed = int(problem.options.get('seed', 0))
     resolution = (tol.coplanar_distance * float(problem.obj.characteristic_length)) ** 2
-    return SearchContext(problem, tol, fingers, affine_wrenches(problem, fingers), objective,
-                         start_point(objective, fingers, resolution=resolution),
-                         start_time + problem.time_budget_s, np.random.default_rng(seed))
+    parts = constant_parts(problem, fingers)
+    ctx = SearchContext(problem, tol, fingers, affine_wrenches(problem, fingers, parts),
+                        objective, start_point(objective, fingers, resolution=resolution),
+                        start_time + problem.time_budget_s, np.random.default_rng(seed))
+    ctx.cache['constant parts'] = parts
+    return ctx
 
 
 def relaxed_wrenches(problem, fingers):

@@ -21,7 +21,10 @@ from 15.44 to 14.88. Before any closure iterate, from the second step on, the sc
 (which grows with the margin's shortfall) stands in for the stall rule: a point that is not
 nearer to closure than the current, best iterate ends the descent without its LP. On the
 benchmark that changed no answer (the same u on all 240 problems) and spared the last LP of
-every stalled descent (Example 2: 2 screens for 1 LP).
+every stalled descent (Example 2: 2 screens for 1 LP). A direction seed's own LP is spared too
+when the whole grasp there passes the screen: its corner matrix's margin stands in for the
+secant step (Example 2: 2 LPs from the seed instead of 3; on the benchmark the sum of u went
+from 14.88 to 14.95, each problem's u a local optimum of a slightly different path).
 
 The margins are decided on the affine wrench matrix, like the batched test, except at points
 that passed the screen: those are expected to be closure, and their LP is the reference test
@@ -82,6 +85,8 @@ class Iterate:
     closure : bool
         Rank 6 and a margin above ``tol.agreement_band`` (the method's verdict; the reference
         test's only where it was the LP).
+    lp : bool
+        False for a seed taken without an LP (``descend``'s ``seed_margin``).
 
     """
 
@@ -89,6 +94,7 @@ class Iterate:
     margin: float
     u: float
     closure: bool
+    lp: bool = True
 
 
 @dataclass(frozen=True)
@@ -99,7 +105,7 @@ class Descent:
     Attributes
     ----------
     iterates : tuple of Iterate
-        One per LP, in order.
+        One per LP, in order (the first may be a seed taken without one: ``Iterate.lp``).
     screens : int
         NNLS screens (``screened_point``) between them.
 
@@ -109,9 +115,14 @@ class Descent:
     screens: int
 
     @property
+    def lps(self):
+        """Return the LPs run (or given as ``first``)."""
+        return sum(it.lp for it in self.iterates)
+
+    @property
     def tests(self):
         """Return the closure tests run: LPs and screens."""
-        return len(self.iterates) + self.screens
+        return self.lps + self.screens
 
 
 def margin_gradient(slopes, alpha, dual):
@@ -170,7 +181,7 @@ def step_inverse(objective, rho):
     return np.linalg.inv(J.T @ J + rho * np.eye(J.shape[1]))
 
 
-def descend(ctx, lam, steps, first=None, outside=None):
+def descend(ctx, lam, steps, first=None, outside=None, seed_margin=None):
     """
     Run at most ``steps`` linearized steps from ``lam``.
 
@@ -187,6 +198,11 @@ def descend(ctx, lam, steps, first=None, outside=None):
         A placement known not to be closure, with a smaller u (e.g. the start). When ``lam`` is
         closure, the first step is the secant step towards it (the step a linearized step from
         ``lam`` would overshoot into costs an LP).
+    seed_margin : float, optional
+        With ``outside``: ``lam`` is a seed about this deep in a closure region (a direction
+        seed's corner-matrix margin). If the whole grasp there passes the screen and has rank 6,
+        no LP is run at ``lam``: its iterate carries this margin (``Iterate.lp`` False) for the
+        secant step. Otherwise its LP is run as usual.
 
     Returns
     -------
@@ -201,8 +217,21 @@ def descend(ctx, lam, steps, first=None, outside=None):
     here = None  # the screen at lam before any closure iterate (its residual ranks points)
     lam = np.asarray(lam, dtype=float)
     screened = False  # lam passed the screen: its LP is the reference test (cached for confirm)
+    u_lam = float(ctx.objective.value(lam))
+    if seed_margin is not None and outside is not None and outside.u < u_lam:
+        screens += 1
+        if _seed_passes(ctx, lam):  # the seed's secant step without its LP
+            seed = Iterate(lam, float(seed_margin), u_lam, True, lp=False)
+            iterates.append(seed)
+            new, used = screened_point(ctx, lam, secant_point(seed, outside, TARGET_BANDS * band),
+                                       SCREEN_BANDS * band)
+            screens += used
+            if new is None:
+                return Descent(tuple(iterates), screens)
+            best, lam, outside, secant, screened = seed, new, None, True, True
     for step in range(steps):
-        verdict = first if step == 0 else (ctx.reference(lam) if screened else None)
+        verdict = first if step == 0 and first is not None else (
+            ctx.reference(lam) if screened else None)
         iterate, alpha, dual = _evaluate(ctx, lam, verdict)
         iterates.append(iterate)
         if alpha is None or ctx.expired():
@@ -250,6 +279,13 @@ def descend(ctx, lam, steps, first=None, outside=None):
             break  # no real progress promised: spare the LP
         lam = new
     return Descent(tuple(iterates), screens)
+
+
+def _seed_passes(ctx, lam):
+    """Return whether the whole grasp at ``lam`` passes the screen and has rank 6."""
+    W = ctx.wrenches.at(lam)
+    return (margin_reaches(W, SCREEN_BANDS * ctx.tol.agreement_band).reached
+            and wrench_rank(W, ctx.tol) == 6)
 
 
 def screened_point(ctx, inside, candidate, target):

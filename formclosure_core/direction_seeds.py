@@ -117,6 +117,8 @@ def deep_points(ctx, lam):
         different deep points of one region.
     tests : int
         Screens (one per corner matrix) and LPs (one per matrix that passed).
+    margins : (k, m + 1) float
+        The corner matrices' LP margins where ``deep`` is finite, else nan.
 
     """
     directions = finger_directions(ctx.problem.m)
@@ -126,7 +128,7 @@ def deep_points(ctx, lam):
                         for w, c in blocks])
     corners = np.stack([np.vstack([c, np.repeat(c[-1:], q - len(c), axis=0)]) for _, c in blocks])
     passed = np.flatnonzero([margin_reaches(w, ctx.tol.agreement_band).reached for w in W])
-    weights = _verified_weights(ctx, W[passed])
+    weights, margins = _verified_weights(ctx, W[passed])
     d = len(directions)
     deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))  # (k, d, k, 2)
     moved = np.full((ctx.k * d, 2), np.nan)
@@ -135,25 +137,32 @@ def deep_points(ctx, lam):
                      / corner_weights.sum(axis=1, keepdims=True))
     deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved.reshape(ctx.k, d, 2)
     deep = deep.reshape(ctx.k, d, 2 * ctx.k)
-    deep[~np.isfinite(moved[:, 0]).reshape(ctx.k, d)] = np.nan
-    return deep, len(W) + len(passed)
+    found = np.isfinite(moved[:, 0])
+    deep[~found.reshape(ctx.k, d)] = np.nan
+    all_margins = np.full(ctx.k * d, np.nan)
+    all_margins[passed] = margins
+    all_margins[~found] = np.nan
+    return deep, len(W) + len(passed), all_margins.reshape(ctx.k, d)
 
 
 def _verified_weights(ctx, W):
     """
-    Return the verified LP weights of corner matrices W (P, 6, N), (P, N); nan where not closure.
+    Return the verified LP weights (P, N) and margins (P,) of corner matrices W (P, 6, N).
 
-    The reference LP one by one for at most ``ONE_BY_ONE`` matrices, else the batched test.
+    nan where not closure. The reference LP one by one for at most ``ONE_BY_ONE`` matrices, else
+    the batched test.
     """
     if len(W) > ONE_BY_ONE:
         verdict = batched_closure(W, ctx.tol)
-        return np.where(verdict.form_closure[:, None], verdict.weights, np.nan)
-    weights = np.full(W.shape[::2], np.nan)
+        closure = verdict.form_closure
+        return (np.where(closure[:, None], verdict.weights, np.nan),
+                np.where(closure, verdict.margin, np.nan))
+    weights, margins = np.full(W.shape[::2], np.nan), np.full(len(W), np.nan)
     for i, w in enumerate(W):
         verdict = reference_closure(w, ctx.tol)
         if verdict.form_closure:
-            weights[i] = verdict.alpha
-    return weights
+            weights[i], margins[i] = verdict.alpha, verdict.margin
+    return weights, margins
 
 
 def direction_seed(ctx):
@@ -172,13 +181,17 @@ def direction_seed(ctx):
         None when a free finger is the only contact or no region meets its face.
     tested : int
         Closure tests run (``deep_points``).
+    margin : float
+        The LP margin of the seed's corner matrix (nan without a seed): how deep the seed lies
+        in its region, a stand-in for the whole grasp's margin there.
 
     """
     if ctx.problem.n_contacts < 2:
-        return None, 0
-    deep, tests = deep_points(ctx, ctx.start)
-    deep = deep.reshape(-1, 2 * ctx.k)
-    found = deep[np.isfinite(deep[:, 0])]
+        return None, 0, np.nan
+    deep, tests, margins = deep_points(ctx, ctx.start)
+    deep, margins = deep.reshape(-1, 2 * ctx.k), margins.ravel()
+    found = np.flatnonzero(np.isfinite(deep[:, 0]))
     if not len(found):
-        return None, tests
-    return ctx.fingers.clip(found[int(np.argmin(ctx.objective.value(found)))]), tests
+        return None, tests, np.nan
+    best = found[int(np.argmin(ctx.objective.value(deep[found])))]
+    return ctx.fingers.clip(deep[best]), tests, float(margins[best])

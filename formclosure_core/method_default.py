@@ -402,17 +402,18 @@ def _descents(ctx, verdict, steps):
                 'margin)' + _screened(start), len(start.iterates))
     parts = [f'{_steps(len(start.iterates) - 1)}{_screened(start)} that found none'] * (
         len(start.iterates) > 1)
-    seed, seed_tests = direction_seed(ctx)
-    seeded = descend(ctx, seed, steps, outside=start.iterates[0]) if seed is not None else None
+    seed, seed_tests, seed_margin = direction_seed(ctx)
+    seeded = (descend(ctx, seed, steps, outside=start.iterates[0], seed_margin=seed_margin)
+              if seed is not None else None)
     found = _confirmed(ctx, seeded.iterates) if seeded is not None else None
     where = f'{seed_tests} closure tests of one pushing direction at the face corners'
     if seeded is not None:
-        parts.append(f'a direction seed ({where}) and {_steps(len(seeded.iterates))} from it'
+        parts.append(f'a direction seed ({where}) and {_steps(seeded.lps)} from it'
                      + _screened(seeded) + ('' if found is not None else ' that found none'))
     elif seed_tests:
         parts.append(f'no direction seed ({where})')
     tested = start.tests + seed_tests + (seeded.tests if seeded is not None else 0)
-    iterations = len(start.iterates) + (len(seeded.iterates) if seeded is not None else 0)
+    iterations = start.lps + (seeded.lps if seeded is not None else 0)
     return found, tested, ', then '.join(parts), iterations
 
 

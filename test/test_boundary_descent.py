@@ -114,7 +114,7 @@ def test_screened_point_keeps_a_passing_step_and_bisects_a_failing_one(tetra):
     problem = example2(tetra)
     ctx = prepare(problem)
     target = SCREEN_BANDS * ctx.tol.agreement_band
-    inside, _ = direction_seed(ctx)  # deep in the thin closure strip
+    inside, _, _ = direction_seed(ctx)  # deep in the thin closure strip
     assert margin_reaches(ctx.wrenches.at(inside), target).reached
     assert screened_point(ctx, inside, inside, target) == (pytest.approx(inside), 1)
     point, screens = screened_point(ctx, inside, ctx.start, target)  # the start is outside
@@ -134,7 +134,7 @@ def test_screened_point_rejects_points_off_the_faces(tetra):
     """The affine wrenches go on past a face's edge; the margin there means nothing."""
     ctx = prepare(example2(tetra))
     target = SCREEN_BANDS * ctx.tol.agreement_band
-    inside, _ = direction_seed(ctx)  # 0.02 above the face's edge lambda2 = 0
+    inside, _, _ = direction_seed(ctx)  # 0.02 above the face's edge lambda2 = 0
     far = inside + np.array([0.05, -0.1])
     assert not ctx.fingers.contains(far) and margin_reaches(ctx.wrenches.at(far), target).reached
     point, screens = screened_point(ctx, inside, far, target)
@@ -162,7 +162,7 @@ def test_points_placed_by_the_screen_are_decided_by_the_reference_test(tetra):
     ctx = prepare(example2(tetra))
     start = ctx.reference(ctx.start)
     outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
-    seed, _ = direction_seed(ctx)
+    seed, _, _ = direction_seed(ctx)
     run = descend(ctx, seed, method_default.DESCENT_STEPS, outside=outside)
     decided = [('reference', it.lam.tobytes()) in ctx.cache for it in run.iterates]
     assert decided == [False] + [True] * (len(run.iterates) - 1)  # the seed's LP is not
@@ -204,7 +204,7 @@ def test_secant_point_interpolates_the_margin_and_stays_inside_the_segment():
 
 def test_sampling_still_runs_when_the_reference_rejects_the_descent(cube4, monkeypatch):
     """A descent 'closure' that the reference test rejects is not the end of the search."""
-    def wrong(ctx, lam, steps, first=None, outside=None):
+    def wrong(ctx, lam, steps, first=None, outside=None, seed_margin=None):
         # the start is not closure
         return Descent((Iterate(np.asarray(ctx.start, float), 1.0, 0.0, True),), 0)
     monkeypatch.setattr(method_default, 'descend', wrong)

@@ -77,7 +77,7 @@ def _generated_deep_points(objects):
     for trial in range(24):
         problem, _ = witness_problem(objects[MESHES[trial % len(MESHES)]], rng, 1 + trial % 3)
         ctx = prepare(problem)
-        yield (problem, ctx) + deep_points(ctx, ctx.start)
+        yield (problem, ctx) + deep_points(ctx, ctx.start)[:2]
 
 
 def test_every_deep_point_inside_the_faces_is_form_closure(objects):
@@ -138,7 +138,8 @@ def test_no_seed_for_a_lone_finger(objects):
     cube = objects['cube.obj']
     top = cube.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1]})
     alone = Problem(cube, (), (top,), 0.5, 6, 'default', 'centroid', 1.0)
-    assert direction_seed(prepare(alone)) == (None, 0)
+    seed, tests, margin = direction_seed(prepare(alone))
+    assert (seed, tests) == (None, 0) and np.isnan(margin)
 
 
 def test_example2_seed_descent_finds_the_strip(objects):
@@ -147,24 +148,44 @@ def test_example2_seed_descent_finds_the_strip(objects):
     start = ctx.reference(ctx.start)
     from_start = descend(ctx, ctx.start, method_default.DESCENT_STEPS, first=start).iterates
     assert not any(it.closure for it in from_start)
-    seed, tested = direction_seed(ctx)
+    seed, tested, margin = direction_seed(ctx)
     assert tested == (problem.m + 1) + 1  # every direction screened, the one that passes solved
     assert reference_closure(ctx.rebuilt_wrenches(seed)).form_closure
     result = solve(problem)
     assert result.status is Status.OK and 'direction seed' in result.message
     assert 'sampled' not in result.message
-    # measured: u 0.8139 in 5 LPs, 18 screens and one corner LP (24 closure tests; before the
+    # measured: u 0.8197 in 4 LPs, 19 screens and one corner LP (24 closure tests; before the
     # screens u 0.8202 in 9 LPs and a batched test of 9); sampling and refinement (298 tests)
     # gave 0.8192, the best point of a 120 x 120 grid 0.8126
     assert result.quality.u < 0.83
     assert result.search.iterations <= 8 and result.search.closure_evaluations <= 24
 
 
+def test_a_seed_with_its_corner_margin_costs_no_lp(objects):
+    """The seed's secant step uses its corner matrix's margin; its own LP is spared."""
+    problem = example2(objects['tetrahedron.off'])
+    ctx = prepare(problem)
+    start = ctx.reference(ctx.start)
+    outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
+    seed, _, margin = direction_seed(ctx)
+    assert 0.0 < margin < 1.0 / 27  # a margin of the 24 + 3 corner columns
+    run = descend(ctx, seed, method_default.DESCENT_STEPS, outside=outside, seed_margin=margin)
+    first, second = run.iterates[:2]
+    assert not first.lp and first.closure and first.margin == margin
+    assert all(it.lp for it in run.iterates[1:]) and run.lps == len(run.iterates) - 1
+    secant = secant_point(first, outside, TARGET_BANDS * ctx.tol.agreement_band)
+    share = (second.lam - seed) / (secant - seed)
+    assert 0.0 < share[0] <= 1.0 and share[1] == pytest.approx(share[0], rel=1e-12)
+    assert second.closure and run.tests == run.lps + run.screens
+    # the seed is a candidate like any closure iterate: the reference test confirms it
+    assert reference_closure(ctx.rebuilt_wrenches(seed)).form_closure
+
+
 def test_descent_from_a_seed_first_steps_back_towards_the_known_outside(objects):
     ctx = prepare(example2(objects['tetrahedron.off']))
     start = ctx.reference(ctx.start)
     outside = Iterate(ctx.start, start.margin, float(ctx.objective.value(ctx.start)), False)
-    seed, _ = direction_seed(ctx)
+    seed, _, _ = direction_seed(ctx)
     run = descend(ctx, seed, 2, outside=outside)
     first, second = run.iterates
     assert first.closure and second.closure
@@ -193,7 +214,7 @@ def test_seed_disabled_with_descent_steps_zero(objects):
 
 
 def test_without_a_seed_the_sampling_finds_the_strip(objects, monkeypatch):
-    monkeypatch.setattr(method_default, 'direction_seed', lambda ctx: (None, 9))
+    monkeypatch.setattr(method_default, 'direction_seed', lambda ctx: (None, 9, np.nan))
     result = solve(example2(objects['tetrahedron.off']))
     assert result.status is Status.OK
     assert 'no direction seed (9 closure tests' in result.message

@@ -217,15 +217,10 @@ def descend(ctx, lam, steps, first=None, outside=None, seed_margin=None):
     here = None  # the screen at lam before any closure iterate (its residual ranks points)
     lam = np.asarray(lam, dtype=float)
     screened = False  # lam passed the screen: its LP is the reference test (cached for confirm)
-    u_lam = float(ctx.objective.value(lam))
-    if seed_margin is not None and outside is not None and outside.u < u_lam:
-        screens += 1
-        if _seed_passes(ctx, lam):  # the seed's secant step without its LP
-            seed = Iterate(lam, float(seed_margin), u_lam, True, lp=False)
+    if seed_margin is not None and outside is not None:
+        seed, new, screens = _seed_secant(ctx, lam, outside, seed_margin)
+        if seed is not None:
             iterates.append(seed)
-            new, used = screened_point(ctx, lam, secant_point(seed, outside, TARGET_BANDS * band),
-                                       SCREEN_BANDS * band)
-            screens += used
             if new is None:
                 return Descent(tuple(iterates), screens)
             best, lam, outside, secant, screened = seed, new, None, True, True
@@ -281,11 +276,26 @@ def descend(ctx, lam, steps, first=None, outside=None, seed_margin=None):
     return Descent(tuple(iterates), screens)
 
 
-def _seed_passes(ctx, lam):
-    """Return whether the whole grasp at ``lam`` passes the screen and has rank 6."""
+def _seed_secant(ctx, lam, outside, seed_margin):
+    """
+    Return (seed, next point, screens) of ``descend``'s seed taken without its LP.
+
+    The seed's Iterate carries ``seed_margin`` and ``lp`` False, and the next point is the
+    secant point towards ``outside`` cut back by the screen (None when it passes nowhere).
+    seed is None (one screen run, no point) unless the whole grasp at ``lam`` passes the screen
+    and has rank 6, and ``outside`` has the smaller u.
+    """
+    band = ctx.tol.agreement_band
+    u = float(ctx.objective.value(lam))
+    if not outside.u < u:
+        return None, None, 0
     W = ctx.wrenches.at(lam)
-    return (margin_reaches(W, SCREEN_BANDS * ctx.tol.agreement_band).reached
-            and wrench_rank(W, ctx.tol) == 6)
+    if not (margin_reaches(W, SCREEN_BANDS * band).reached and wrench_rank(W, ctx.tol) == 6):
+        return None, None, 1
+    seed = Iterate(lam, float(seed_margin), u, True, lp=False)
+    new, used = screened_point(ctx, lam, secant_point(seed, outside, TARGET_BANDS * band),
+                               SCREEN_BANDS * band)
+    return seed, new, 1 + used
 
 
 def screened_point(ctx, inside, candidate, target):

@@ -327,3 +327,41 @@ def test_reference_verdict_of_non_closure_carries_a_separating_twist():
     verdict = reference_closure(W)
     assert not verdict.form_closure and verdict.margin < 0.0
     assert np.max(verdict.dual @ W) <= verdict.margin + 1e-12 < 0.0
+
+
+# A fresh interpreter per case: HiGHS's scheduler is process-wide and set by the first run.
+SCHEDULER_CASE = """
+import sys
+import numpy as np
+from highspy import _core as highs
+from formclosure_core import closure_lp
+
+def default_user():  # another highspy user: the default thread count, its own model
+    solver = highs._Highs()
+    solver.setOptionValue('output_flag', False)
+    lp = highs.HighsLp()
+    lp.num_col_, lp.num_row_ = 1, 0
+    lp.col_cost_, lp.col_lower_, lp.col_upper_ = np.array([1.0]), np.array([0.0]), np.array([1.0])
+    solver.passModel(lp)
+    solver.run()
+    return solver.getModelStatus() == highs.HighsModelStatus.kOptimal
+
+W = np.hstack([np.eye(6), -np.ones((6, 1))])
+first = sys.argv[1]
+ok = default_user() if first == 'other' else True
+margins = [closure_lp.lp_margin_dual(W)[0] for _ in range(3)]
+ok = ok and (default_user() if first == 'ours' else True)
+print(ok, margins, closure_lp._ONE_THREAD[0])
+"""
+
+
+@pytest.mark.parametrize('first, one_thread', [('ours', True), ('other', False)])
+def test_one_thread_solver_falls_back_when_another_highspy_user_ran_first(first, one_thread):
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-c', SCHEDULER_CASE, first], capture_output=True,
+                         text=True, timeout=120, check=True).stdout.split()
+    assert out[0] == 'True'  # the other user's solve worked either way
+    margins = [float(x.strip('[],')) for x in out[1:4]]
+    assert margins == pytest.approx([1.0 / 7.0] * 3, abs=1e-12)
+    assert out[4] == str(one_thread)

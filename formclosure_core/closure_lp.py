@@ -11,11 +11,11 @@ boundary a grasp is. Closure is claimed only when rank(W) = 6 and t* > ``tol.clo
 only after the LP's alpha is checked again (``verify_certificate``): trust, then verify.
 
 Two front ends pose the same LP to HiGHS's dual simplex, presolve off: ``lp_margin_highspy``
-(HiGHS's own Python binding, one single-threaded solver object per thread, ``_ONE_THREAD``;
-about 0.2-0.3 ms a call for 32 wrenches) and ``lp_margin_linprog`` (``scipy.optimize.linprog``,
-about 1.1 ms: most of it is scipy's option checks and sparse-matrix set-up). ``lp_margin`` uses
-the first when highspy is installed (it is in ``install_requires``) and the second otherwise,
-e.g. on a ROS install without it; the tests check that they agree.
+(HiGHS's own Python binding, one solver object per thread; about 0.25 ms a call for 32 wrenches)
+and ``lp_margin_linprog`` (``scipy.optimize.linprog``, about 1.1 ms: most of it is scipy's option
+checks and sparse-matrix set-up). ``lp_margin`` uses the first when highspy is installed (it is
+in ``install_requires``) and the second otherwise, e.g. on a ROS install without it; the tests
+check that they agree.
 
 The LP's row duals on ``W alpha = 0`` form a twist d (6,) with ``d . w_i <= t*`` for every column,
 with equality where alpha_i > t* (``lp_margin_dual``): for t* < 0 a certificate that W does not
@@ -184,14 +184,6 @@ _THREAD = threading.local()
 TEMPLATES_PER_THREAD = 64
 
 
-# HiGHS's task scheduler is process-wide and takes the thread count of the first solver that
-# runs. One thread spares its start-up on every LP this small (measured: 188 against 217-233 us
-# an LP, fresh processes); but once another highspy user in the process has run with the default
-# count, a one-thread solver's run fails (model status kNotset), and from then on this module
-# makes default solvers (``_margin_highspy`` retries once).
-_ONE_THREAD = [True]
-
-
 def _thread_solver():
     """Return this thread's HiGHS object (created silent, presolve off; never shared)."""
     solver = getattr(_THREAD, 'highs', None)
@@ -199,9 +191,6 @@ def _thread_solver():
         solver = _highs._Highs()
         solver.setOptionValue('output_flag', False)  # before any other call: no banner
         solver.setOptionValue('presolve', 'off')
-        _THREAD.one_thread = _ONE_THREAD[0]
-        if _THREAD.one_thread:
-            solver.setOptionValue('threads', 1)
         _THREAD.highs = solver
     return solver
 
@@ -264,12 +253,10 @@ def _margin_highspy(W):
     solver = _thread_solver()
     lp = _thread_template(solver, W)
     lp.a_matrix_.value_ = _column_values(W)
-    status = _run(solver, lp)
-    if status == _highs.HighsModelStatus.kNotset and _THREAD.one_thread:
-        _ONE_THREAD[0] = False  # the scheduler has another thread count: default solvers
-        _THREAD.highs = None
-        solver = _thread_solver()
-        status = _run(solver, lp)
+    solver.clearSolver()  # no basis carried over from the previous call: same answer every time
+    solver.passModel(lp)
+    solver.run()
+    status = solver.getModelStatus()
     if status == _highs.HighsModelStatus.kInfeasible:
         return -np.inf, None, None
     if status != _highs.HighsModelStatus.kOptimal:
@@ -278,14 +265,6 @@ def _margin_highspy(W):
     x = np.array(solution.col_value)
     t = float(x[-1])
     return t, x[:-1] + t, np.array(solution.row_dual[:-1])
-
-
-def _run(solver, lp):
-    """Solve ``lp`` afresh (no basis carried over: the same answer every time); its status."""
-    solver.clearSolver()
-    solver.passModel(lp)
-    solver.run()
-    return solver.getModelStatus()
 
 
 def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):

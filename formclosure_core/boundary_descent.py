@@ -10,7 +10,7 @@ margin ``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), the
 finger back into its face polygon. From outside the closure region the steps head for its
 boundary; from inside they slide along it towards smaller u; a step from inside that lands
 outside (the margin bends) is followed by a secant step back along that segment. Every iterate
-costs one LP.
+costs one LP, but for a direction seed taken without its LP (below).
 
 Once a closure iterate is known, a step's point is first screened (``margin_screen``, one NNLS
 at a tenth of an LP's cost): where the margin there does not reach the screen's target, the
@@ -22,9 +22,10 @@ from 15.44 to 14.88. Before any closure iterate, from the second step on, the sc
 nearer to closure than the current, best iterate ends the descent without its LP. On the
 benchmark that changed no answer (the same u on all 240 problems) and spared the last LP of
 every stalled descent (Example 2: 2 screens for 1 LP). A direction seed's own LP is spared too
-when the whole grasp there passes the screen: its corner matrix's margin stands in for the
-secant step (Example 2: 2 LPs from the seed instead of 3; on the benchmark the sum of u went
-from 14.88 to 14.95, each problem's u a local optimum of a slightly different path).
+when the whole grasp there passes the screen and has rank 6: its corner matrix's margin (on
+other columns, so only a rough stand-in for the grasp's) places the secant step, which the
+screen then cuts back (Example 2: 2 LPs from the seed instead of 3; on the benchmark the sum of
+u went from 14.88 to 14.95, each problem's u a local optimum of a slightly different path).
 
 The margins are decided on the affine wrench matrix, like the batched test, except at points
 that passed the screen: those are expected to be closure, and their LP is the reference test
@@ -72,7 +73,7 @@ SCREEN_HALVINGS = 4
 @dataclass(frozen=True)
 class Iterate:
     """
-    One LP of the descent.
+    One LP of the descent (or a seed taken without one).
 
     Attributes
     ----------
@@ -84,7 +85,8 @@ class Iterate:
         Mesh units squared.
     closure : bool
         Rank 6 and a margin above ``tol.agreement_band`` (the method's verdict; the reference
-        test's only where it was the LP).
+        test's only where it was the LP; for a seed taken without an LP, the screen's: margin
+        at least ``SCREEN_BANDS`` bands, and rank 6).
     lp : bool
         False for a seed taken without an LP (``descend``'s ``seed_margin``).
 
@@ -107,7 +109,8 @@ class Descent:
     iterates : tuple of Iterate
         One per LP, in order (the first may be a seed taken without one: ``Iterate.lp``).
     screens : int
-        NNLS screens (``screened_point``) between them.
+        Placements screened (``margin_screen``): the steps' (``screened_point``), the stall
+        rule's and a seed's.
 
     """
 
@@ -282,8 +285,8 @@ def _seed_secant(ctx, lam, outside, seed_margin):
 
     The seed's Iterate carries ``seed_margin`` and ``lp`` False, and the next point is the
     secant point towards ``outside`` cut back by the screen (None when it passes nowhere).
-    seed is None (one screen run, no point) unless the whole grasp at ``lam`` passes the screen
-    and has rank 6, and ``outside`` has the smaller u.
+    seed is None, with no point, when ``outside`` does not have the smaller u (no screen run)
+    or the whole grasp at ``lam`` fails the screen or has rank below 6 (one screen run).
     """
     band = ctx.tol.agreement_band
     u = float(ctx.objective.value(lam))
@@ -319,7 +322,7 @@ def screened_point(ctx, inside, candidate, target):
     -------
     point : (2k,) float or None
     screens : int
-        Screens run (NNLS problems solved).
+        Placements screened (a point off the faces counts, though no NNLS is solved for it).
 
     """
     slack = -ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)

@@ -184,7 +184,10 @@ class PlanarFace:
             Mesh units. ``margin > 0`` shrinks the face: a point must also be at least ``margin``
             from every boundary edge. ``margin < 0`` grows it: points within ``-margin`` of the
             boundary count as inside. With 0, points exactly on the boundary count as inside;
-            rounded boundary points may not, so pass a small negative margin for those.
+            rounded boundary points may not, so pass a small negative margin for those. With
+            ``margin <= 0`` on a face flagged ``is_convex`` (outer vertices within
+            ``tol.coplanar_distance * L`` of their hull's boundary), a point strictly inside the
+            hull counts as inside without the polygon test: exact to that tolerance.
 
         Returns
         -------
@@ -196,7 +199,7 @@ class PlanarFace:
         result = np.ones(len(flat), dtype=bool)
         rest = np.ones(len(flat), dtype=bool)
         if margin <= 0.0 and self.is_convex and len(self.h):  # strictly inside every hull edge
-            rest = np.max(flat @ self.G.T - self.h, axis=1) >= 0.0
+            rest = ~(np.max(flat @ self.G.T - self.h, axis=1) < 0.0)  # nan: the general path
         if rest.any():
             points = flat[rest]
             inside = even_odd(points, self._edges)
@@ -235,7 +238,7 @@ class PlanarFace:
         out = flat.copy()
         rest = np.ones(len(flat), dtype=bool)
         if self.is_convex and len(self.h):  # strictly inside every hull edge: inside, unmoved
-            rest = np.max(flat @ self.G.T - self.h, axis=1) >= 0.0
+            rest = ~(np.max(flat @ self.G.T - self.h, axis=1) < 0.0)  # nan: the general path
         if rest.any():
             out[rest] = clip_to_polygon(flat[rest], self._edges)
         return out.reshape(lam.shape)

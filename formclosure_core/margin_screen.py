@@ -16,8 +16,9 @@ grasps with t* >= 2e-5), an infeasible one a residual that grows with the shortf
 It answers a yes/no question that the LP answers with more (the exact margin, its gradient
 through the twist), at a fraction of the cost: 25-40 us against 210-290 us for the HiGHS LP on
 32 wrenches (same machine, same loop). Searches use it to place a point before paying for an LP
-there (``boundary_descent``, ``direction_seeds``); it decides nothing on its own: rank is not
-checked, and every closure claim still comes from an LP.
+there (``boundary_descent``, ``direction_seeds``). It checks no rank, and it decides no answer:
+the one place a search takes its word (with a rank check) for closure is a direction seed's
+first iterate in ``boundary_descent``, and every answer is confirmed by the reference LP test.
 """
 
 from typing import NamedTuple
@@ -60,7 +61,8 @@ def margin_reaches(W, target):
     W : (6, N) float
         Wrench matrix (torque divided by L); finite.
     target : float
-        The margin asked for, 0 <= target < 1/N (dimensionless, like t*).
+        The margin asked for, >= 0 (dimensionless, like t*; t* <= 1/N, so a larger target is
+        never reached).
 
     Returns
     -------

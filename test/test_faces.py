@@ -242,6 +242,16 @@ def test_face_contains_convex_fast_path_agrees_with_general_path(seed, mesh, mar
     np.testing.assert_array_equal(face.contains(points, margin)[clear], general[clear])
 
 
+@pytest.mark.parametrize('margin', [0.0, -1e-9])
+def test_face_contains_non_finite_points_false_on_convex_faces(margin):
+    _, faces = _faces_of('cube.obj')
+    face = faces[0]
+    assert face.is_convex
+    points = np.array([[np.nan, 0.5], [np.inf, 0.5], [0.5, -np.inf]])
+    with np.errstate(invalid='ignore'):
+        assert not face.contains(points, margin).any()
+
+
 def test_face_clip_in_hole_to_hole_boundary():
     model = object_from_mesh(_plate_with_hole())
     top = model.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1.0]})

@@ -65,8 +65,15 @@ def test_margin_screen_docstring_examples_run():
     assert result.attempted > 0 and result.failed == 0
 
 
-def test_residual_grows_with_the_shortfall_of_the_margin():
-    """The residual ranks placements for the descent's stall rule; here along a scaled family."""
-    W = np.hstack([np.eye(6), -np.ones((6, 1))])  # t* = 1/7
-    residuals = [margin_reaches(W, target).residual for target in (0.15, 0.2, 0.3, 0.4)]
-    assert residuals[0] > 0.0 and residuals == sorted(residuals)
+def test_residual_grows_with_the_shortfall_of_the_margin(grasps):
+    """The residual ranks placements for the descent's stall rule: targets just above t*."""
+    checked = 0
+    for W in grasps:
+        margin, _ = lp_margin(W)
+        shortfalls = np.array([1e-5, 1e-4, 1e-3, 3e-3])
+        if not (0.0 < margin and margin + shortfalls[-1] < 1.0 / W.shape[1]):
+            continue  # only targets the margin could reach (below 1/N)
+        residuals = [margin_reaches(W, margin + d).residual for d in shortfalls]
+        assert residuals[0] > 0.0 and residuals == sorted(residuals)
+        checked += 1
+    assert checked >= 50

@@ -325,10 +325,8 @@ def screened_point(ctx, inside, candidate, target):
         Placements screened (a point off the faces counts, though no NNLS is solved for it).
 
     """
-    slack = -ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
-
     def passes(point):  # on the faces (as ``synthesis.confirm`` has it) and reaching target
-        return (bool(ctx.fingers.contains(point, slack))
+        return (bool(ctx.fingers.contains(point, ctx.face_slack))
                 and margin_reaches(ctx.wrenches.at(point), target).reached)
 
     if passes(candidate):

@@ -180,7 +180,7 @@ def _margin_linprog(W):
 
 
 _THREAD = threading.local()
-# LP models kept per thread, one per wrench-matrix shape (``_lp_template``).
+# LP models kept per thread, one per wrench-matrix shape (``_thread_template``).
 TEMPLATES_PER_THREAD = 64
 
 
@@ -211,26 +211,20 @@ def _column_values(W):
 
 
 def _thread_template(solver, W):
-    """Return this thread's LP template for W's shape (``_lp_template``), built on first use."""
-    templates = _THREAD.__dict__.setdefault('templates', {})
-    lp = templates.get(W.shape)
-    return lp if lp is not None else _lp_template(solver, *margin_lp(W))
-
-
-def _lp_template(solver, a_eq, b_eq, cost, upper_t):
     """
-    Return this thread's ``HighsLp`` of ``margin_lp``'s LP for ``a_eq``'s shape, matrix unset.
+    Return this thread's ``HighsLp`` of ``margin_lp(W)``'s LP for W's shape, matrix unset.
 
     Everything in ``margin_lp``'s output but ``a_eq``'s values depends on the shape alone;
     building the model anew costs about 0.1 ms a call (pybind11 copies every array), a third of
-    the whole LP.
+    the whole LP. Built on first use for a shape.
     """
-    rows, cols = a_eq.shape
     templates = _THREAD.__dict__.setdefault('templates', {})
-    lp = templates.get((rows - 1, cols - 1))  # keyed by W's shape
+    lp = templates.get(W.shape)
     if lp is None:
         if len(templates) >= TEMPLATES_PER_THREAD:
             templates.clear()  # a memory bound: shapes come from requests
+        a_eq, b_eq, cost, upper_t = margin_lp(W)
+        rows, cols = a_eq.shape
         infinity = solver.getInfinity()
         lp = _highs.HighsLp()
         lp.num_col_, lp.num_row_ = cols, rows
@@ -241,7 +235,7 @@ def _lp_template(solver, a_eq, b_eq, cost, upper_t):
         lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
         lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
         lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
-        templates[(rows - 1, cols - 1)] = lp
+        templates[W.shape] = lp
     return lp
 
 

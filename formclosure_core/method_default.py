@@ -12,10 +12,10 @@ about as much for 32 candidates as the reference LP for one. Stages:
    and its gradient; steps minimize u subject to the linearized margin. When an iterate is
    closure, the closure iterates are the answer (best u first). The descent is local: it gives up
    when its margin stalls (it circles a region it cannot enter) or after ``DESCENT_STEPS`` LPs.
-   Then a direction seed (``direction_seeds``: one batched test finds where one free finger
-   pushing along one pyramid edge, or its normal, is balanced by the other contacts, the other
-   free fingers at the start) gives a closure placement away from the start, and the descent runs
-   again from it, its first step back towards the start.
+   Then a direction seed (``direction_seeds``: screens, then an LP for each region that passes,
+   find where one free finger pushing along one pyramid edge, or its normal, is balanced by the
+   other contacts, the other free fingers at the start) gives a closure placement away from the
+   start, and the descent runs again from it, its first step back towards the start.
 3. Global candidates: per finger, a shifted Halton sample of its face polygon, inset from the
    edges by ``INSET_FRACTION`` of the face's size, plus the face centroid and the start; joint
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in

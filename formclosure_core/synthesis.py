@@ -388,6 +388,16 @@ class SearchContext:
         """Return whether the time budget is spent."""
         return time.perf_counter() >= self.deadline
 
+    @property
+    def face_slack(self):
+        """
+        Return how far off its face polygon a free finger may lie and still count as on it.
+
+        Mesh units, negative (``PlanarFace.contains``'s margin): ``tol.coplanar_distance * L``,
+        for boundary points that rounding puts just outside (a clipped start, say).
+        """
+        return -self.tol.coplanar_distance * float(self.problem.obj.characteristic_length)
+
     def option(self, name, default):
         """Return ``problem.options[name]``, or ``default``."""
         return self.problem.options.get(name, default)
@@ -583,10 +593,9 @@ def confirm(ctx, candidates):
     reference tests are run.
     """
     tried = 0
-    slack = -ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
     for lam in candidates:
         lam = np.asarray(lam, dtype=float)
-        if not bool(ctx.fingers.contains(lam, slack)):
+        if not bool(ctx.fingers.contains(lam, ctx.face_slack)):
             continue
         verdict = ctx.reference(lam)
         if verdict.form_closure:

@@ -2,14 +2,15 @@
 
 from glob import glob
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 PACKAGE = 'formclosure_ros'
 
 setup(
     name=PACKAGE,
     version='0.1.0',
-    packages=['formclosure_core', 'formclosure_ros'],
+    packages=find_packages(include=['formclosure_core', 'formclosure_core.*',
+                                    'formclosure_ros', 'formclosure_ros.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
@@ -23,7 +24,7 @@ setup(
         # ROS 2 Jazzy from wheels, for machines without a ROS distro; on a real Jazzy install
         # rclpy and the message packages come from the distro instead.
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
-        'test': ['pytest', 'hypothesis'],
+        'test': ['pytest', 'hypothesis', 'import-linter'],
         'colcon': ['colcon-common-extensions'],
     },
     zip_safe=True,
@@ -33,7 +34,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'formclosure = formclosure_core.cli:main',
+            'formclosure = formclosure_core.documents.cli:main',
             'grasp_planner = formclosure_ros.node:main',
             'grasp_client = formclosure_ros.client:main',
         ],

@@ -36,11 +36,11 @@ import time
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from formclosure_core.closure_batched import batched_closure
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.quality import hull_closure
+from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.quality import hull_closure
+from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import wrench_matrix
 
 CONTACTS = 4
 EDGES = 8
@@ -103,7 +103,7 @@ def sample_grasps(count, seed):
 def load_paper_test():
     """Return ``closure_paper.paper_closure``, or None when that module is not there yet."""
     try:
-        module = importlib.import_module('formclosure_core.closure_paper')
+        module = importlib.import_module('formclosure_core.closure.paper')
     except ImportError:
         return None
     return getattr(module, 'paper_closure', None)

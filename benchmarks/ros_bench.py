@@ -8,7 +8,7 @@ u-optimal start is already form-closure, so that the planner's time is small bes
 plumbing; ``--request FILE`` reads any other.
 In the same run it measures
 
-1. the same problem solved in-process (``formclosure_core.planning.plan`` with a warm
+1. the same problem solved in-process (``formclosure_core.documents.plan.plan`` with a warm
    ``MeshCache``): the baseline, alternated with
 2. the round trip through ROS, one request at a time: a client publishes on ``grasp_request``
    and waits for the ``grasp_result`` with its ``request_id``. The node runs in this process on
@@ -104,8 +104,8 @@ def percentile_ms(values, q):
 
 def local_planner(request):
     """Return ``solve(request_id) -> seconds``: ``plan`` in this process with a warm cache."""
-    from formclosure_core.mesh_cache import MeshCache
-    from formclosure_core.planning import plan
+    from formclosure_core.geometry.mesh_cache import MeshCache
+    from formclosure_core.documents.plan import plan
     cache = MeshCache(allowed_dirs=[str(Path(request['mesh_path']).parent)])
 
     def solve(request_id):
@@ -202,8 +202,8 @@ def burst(client, request, count):
 
 def replay_planner(request):
     """Return a planner that answers every request with one precomputed result, instantly."""
-    from formclosure_core.mesh_cache import MeshCache
-    from formclosure_core.planning import plan
+    from formclosure_core.geometry.mesh_cache import MeshCache
+    from formclosure_core.documents.plan import plan
     cache = MeshCache(allowed_dirs=[str(Path(request['mesh_path']).parent)])
     text = json.dumps(plan(request, mesh_loader=cache.load))
 

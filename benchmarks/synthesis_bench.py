@@ -34,14 +34,15 @@ import time
 
 import numpy as np
 
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.mesh_cache import MeshCache
-from formclosure_core.object_model import load_object
-from formclosure_core.planning import plan
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.documents.plan import plan
+from formclosure_core.geometry.mesh_cache import MeshCache
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
-from formclosure_core.synthesis import prepare, solve
+from formclosure_core.synthesis.context import prepare
+from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import wrench_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
 MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',

@@ -2,6 +2,6 @@
 
 import sys
 
-from formclosure_core.cli import main
+from formclosure_core.documents.cli import main
 
 sys.exit(main())

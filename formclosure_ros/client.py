@@ -20,8 +20,8 @@ import sys
 import time
 import uuid
 
-from formclosure_core.errors import FormClosureError
-from formclosure_core.schemas import parse_json
+from formclosure_core import FormClosureError
+from formclosure_core.documents.schemas import parse_json
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node

@@ -11,8 +11,7 @@ are ROS order ``(x, y, z, w)``. Every message of one request carries the same he
 import json
 import math
 
-from formclosure_core.friction import pyramid_edges
-from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core import DEFAULT_TOLERANCES, pyramid_edges
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 import numpy as np
 from scipy.spatial.transform import Rotation

@@ -26,10 +26,9 @@ import threading
 import time
 from typing import Optional
 
-from formclosure_core.errors import FormClosureError
-from formclosure_core.planning import error_result, plan
-from formclosure_core.schemas import parse_json
-from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core import DEFAULT_TOLERANCES, FormClosureError
+from formclosure_core.documents.plan import error_result, plan
+from formclosure_core.documents.schemas import parse_json
 from formclosure_ros import conversions
 from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
                                         SPEC_BY_NAME, SPECS)
@@ -127,7 +126,7 @@ class GraspPlannerNode(Node):
     ----------
     planner : callable, optional
         ``planner(document, *, mesh_loader, defaults) -> result document``; default
-        ``formclosure_core.planning.plan``. Injected by tests.
+        ``formclosure_core.documents.plan.plan``. Injected by tests.
     cache_factory : callable, optional
         ``cache_factory(settings) -> object with .load(path, scale)``; default
         ``default_cache_factory`` (``MeshCache``). Called again when a limit changes.

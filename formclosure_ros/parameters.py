@@ -95,7 +95,7 @@ def default_allowed_dirs():
     install mode (source tree, ``share/formclosure_ros`` of a pip or colcon install). Only a broken
     install without it falls back to ``'.'`` (the parameter must name a folder).
     """
-    from formclosure_core import schemas  # the core finds the share folder in every mode
+    from formclosure_core.documents import schemas  # the core finds the share folder in every mode
     try:
         examples = schemas.schema_dir().parent / 'examples'
     except FileNotFoundError:

@@ -18,9 +18,8 @@ import multiprocessing
 import signal
 import threading
 
-from formclosure_core.mesh_cache import MeshCache
-from formclosure_core.planning import error_result, plan
-from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from formclosure_core import DEFAULT_TOLERANCES, MeshCache
+from formclosure_core.documents.plan import error_result, plan
 
 MESH_CACHE_ENTRIES = 16  # object models kept (LRU), by the node and by each child
 

@@ -3,9 +3,9 @@
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from formclosure_core.closure_lp import reference_closure
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.problem import Contact, Problem
-from formclosure_core.wrench import wrench_matrix
 
 MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
           'two_boxes_overlap.obj')

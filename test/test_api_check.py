@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import formclosure_core
-from formclosure_core import schemas
+from formclosure_core.documents import schemas
 
 ROOT = Path(__file__).resolve().parents[1]
 CUBE = str(ROOT / 'examples' / 'cube.obj')
@@ -115,3 +115,11 @@ def test_check_normal_on_edge_may_lie_between_faces():
     result = formclosure_core.check(document)
     schemas.validate(result, 'check_result')
     np.testing.assert_allclose(result['contacts'][0]['inward_normal'], [-s, -s, 0.0])
+
+
+def test_public_names_all_resolve_and_unknown_names_raise():
+    for name in formclosure_core.__all__:
+        assert getattr(formclosure_core, name) is not None, name
+    assert formclosure_core.plan is formclosure_core.documents.plan.plan
+    with pytest.raises(AttributeError, match='no attribute'):
+        formclosure_core.not_a_public_name  # noqa: B018

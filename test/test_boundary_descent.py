@@ -12,17 +12,19 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from formclosure_core import method_default
-from formclosure_core.boundary_descent import closure_iterates, descend, linearized_step
-from formclosure_core.boundary_descent import Descent, Iterate, margin_gradient, secant_point
-from formclosure_core.boundary_descent import screened_point, SCREEN_BANDS, SCREEN_HALVINGS
-from formclosure_core.boundary_descent import PROXIMAL_FRACTION, TARGET_BANDS
-from formclosure_core.closure_lp import lp_margin, lp_margin_dual, reference_closure
-from formclosure_core.direction_seeds import direction_seed
-from formclosure_core.margin_screen import margin_reaches
-from formclosure_core.object_model import load_object
+from formclosure_core.closure.lp import lp_margin, lp_margin_dual, reference_closure
+from formclosure_core.closure.screen import margin_reaches
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
-from formclosure_core.synthesis import Objective, prepare, solve
+from formclosure_core.synthesis import default as method_default
+from formclosure_core.synthesis.boundary_descent import closure_iterates, descend, Descent
+from formclosure_core.synthesis.boundary_descent import Iterate, linearized_step, margin_gradient
+from formclosure_core.synthesis.boundary_descent import PROXIMAL_FRACTION, screened_point
+from formclosure_core.synthesis.boundary_descent import SCREEN_BANDS, SCREEN_HALVINGS
+from formclosure_core.synthesis.boundary_descent import secant_point, TARGET_BANDS
+from formclosure_core.synthesis.context import Objective, prepare
+from formclosure_core.synthesis.direction_seeds import direction_seed
+from formclosure_core.synthesis.solve import solve
 from paper_cases import example1_case2, example2
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from formclosure_core import schemas
-from formclosure_core.cli import main
+from formclosure_core.documents import schemas
+from formclosure_core.documents.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,12 +10,12 @@ from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
-from formclosure_core import closure_batched
-from formclosure_core.closure_batched import (batched_closure, reference_batched_closure,
+from formclosure_core.closure import batched as closure_batched
+from formclosure_core.closure.batched import (batched_closure, reference_batched_closure,
                                               verify_certificates)
-from formclosure_core.closure_lp import reference_closure, verify_certificate
+from formclosure_core.closure.lp import reference_closure, verify_certificate
+from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
-from formclosure_core.wrench import wrench_matrix
 
 # Margins from HiGHS carry its default primal/dual feasibility tolerance (1e-7); the batched
 # margins are compared with them at this tolerance, relative to max(1, |t*|).

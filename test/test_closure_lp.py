@@ -9,10 +9,10 @@ import pytest
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
-from formclosure_core import closure_lp
-from formclosure_core.closure_lp import reference_closure, verify_certificate, wrench_rank
+from formclosure_core.closure import lp as closure_lp
+from formclosure_core.closure.lp import reference_closure, verify_certificate, wrench_rank
+from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
-from formclosure_core.wrench import wrench_matrix
 
 CUBE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]],
                         dtype=float)  # outward, cube [-1, 1]^3

@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from formclosure_core import closure_paper, emptiness, inequality_systems
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.closure_paper import paper_closure, paper_closure_reduced
-from formclosure_core.emptiness import is_empty
-from formclosure_core.friction import tangent_basis
-from formclosure_core.inequality_systems import (lifted_state, lifted_systems, projection_spans,
-                                                 proposition3, systems)
-from formclosure_core.reduction import reduce_forces, reduced_points
+from formclosure_core.closure import paper as closure_paper
+from formclosure_core.closure import emptiness
+from formclosure_core.closure import inequality_systems
+from formclosure_core.closure.emptiness import is_empty
+from formclosure_core.closure.friction import tangent_basis
+from formclosure_core.closure.inequality_systems import (lifted_state, lifted_systems,
+                                                         projection_spans, proposition3, systems)
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.paper import paper_closure, paper_closure_reduced
+from formclosure_core.closure.reduction import reduce_forces, reduced_points
+from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import wrench_matrix
 
 TOL = DEFAULT_TOLERANCES
 OCTAHEDRON = np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]])

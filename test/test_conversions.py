@@ -4,8 +4,8 @@ import json
 import math
 
 from builtin_interfaces.msg import Time
-from formclosure_core.planning import error_result
-from formclosure_core.schemas import parse_json, validate
+from formclosure_core.documents.plan import error_result
+from formclosure_core.documents.schemas import parse_json, validate
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 from formclosure_ros import conversions
 from hypothesis import given, settings, strategies as st

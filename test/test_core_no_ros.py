@@ -1,4 +1,10 @@
-"""formclosure_core must stay pure Python: no ROS import anywhere below it."""
+"""
+formclosure_core must stay pure Python: no ROS import anywhere below it.
+
+``.importlinter``'s no-ros contract (test_layering.py) names the ROS packages one by one; what it
+cannot say is kept here: any package by prefix or suffix (``*_msgs``, ``rosidl_*``, ``tf2_*``,
+``rmw_*``), and an import that no static graph sees (importlib, ``__import__``).
+"""
 
 import ast
 from pathlib import Path
@@ -47,8 +53,10 @@ def test_core_imports_and_plans_with_ros_unimportable():
         "for name in ('rclpy', 'std_msgs', 'geometry_msgs', 'visualization_msgs',\n"
         "             'rcl_interfaces', 'builtin_interfaces', 'ament_index_python'):\n"
         "    sys.modules[name] = None\n"
-        "import formclosure_core, formclosure_core.cli, formclosure_core.planning\n"
-        "import formclosure_core.closure_batched, formclosure_core.closure_paper\n"
+        "import formclosure_core, formclosure_core.documents.cli\n"
+        "import formclosure_core.documents.plan, formclosure_core.closure.batched\n"
+        "import formclosure_core.closure.paper\n"
+        "formclosure_core.MeshCache, formclosure_core.plan, formclosure_core.pyramid_edges\n"
         "doc = {'center_of_mass': [0, 0, 0], 'contacts': [\n"
         "    {'position': [1, 0, 0], 'normal': [1, 0, 0]}]}\n"
         "print(formclosure_core.check(doc)['form_closure'])\n")

@@ -12,17 +12,18 @@ import numpy as np
 import pytest
 import trimesh
 
-from formclosure_core import method_default
-from formclosure_core.boundary_descent import descend, Iterate, secant_point, SCREEN_BANDS
-from formclosure_core.boundary_descent import SCREEN_HALVINGS, TARGET_BANDS
-from formclosure_core.closure_batched import batched_closure
-from formclosure_core.closure_lp import reference_closure, wrench_rank
-from formclosure_core.margin_screen import margin_reaches
-from formclosure_core.direction_seeds import corner_matrices, deep_points, direction_seed
-from formclosure_core.direction_seeds import finger_directions, MAX_CORNERS
-from formclosure_core.object_model import load_object, object_from_mesh
+from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.lp import reference_closure, wrench_rank
+from formclosure_core.closure.screen import margin_reaches
+from formclosure_core.geometry.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Problem, Status
-from formclosure_core.synthesis import prepare, solve
+from formclosure_core.synthesis import default as method_default
+from formclosure_core.synthesis.boundary_descent import descend, Iterate, secant_point
+from formclosure_core.synthesis.boundary_descent import SCREEN_BANDS, SCREEN_HALVINGS, TARGET_BANDS
+from formclosure_core.synthesis.context import prepare
+from formclosure_core.synthesis.direction_seeds import corner_matrices, deep_points, direction_seed
+from formclosure_core.synthesis.direction_seeds import finger_directions, MAX_CORNERS
+from formclosure_core.synthesis.solve import solve
 from generated_cases import fixed_contact, MESHES, witness_problem
 from paper_cases import example2
 

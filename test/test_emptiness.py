@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from formclosure_core.emptiness import (certificate_holds, check_emptiness,
-                                        check_emptiness_reference, is_empty, max_gap_plain)
+from formclosure_core.closure.emptiness import (certificate_holds, check_emptiness,
+                                                check_emptiness_reference, is_empty, max_gap_plain)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 TOL = DEFAULT_TOLERANCES

@@ -1,4 +1,4 @@
-"""Tests of planar faces and their frames (formclosure_core.faces)."""
+"""Tests of planar faces and their frames (formclosure_core.geometry.faces)."""
 
 import doctest
 import importlib
@@ -11,15 +11,15 @@ import pytest
 import trimesh
 
 from formclosure_core.errors import MeshError
-from formclosure_core.faces import (boundary_loops, clip_to_polygon, coplanar_groups,
-                                    coplanar_groups_reference, even_odd, even_odd_reference,
-                                    planar_faces)
-from formclosure_core.mesh_io import load_mesh
-from formclosure_core.object_model import object_from_mesh
+from formclosure_core.geometry.faces import (boundary_loops, clip_to_polygon, coplanar_groups,
+                                             coplanar_groups_reference, even_odd,
+                                             even_odd_reference, planar_faces)
+from formclosure_core.geometry.mesh_io import load_mesh
+from formclosure_core.geometry.object_model import object_from_mesh
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 
-# by module path: the package attribute ``formclosure_core.faces`` may be the API function
-faces_module = importlib.import_module('formclosure_core.faces')
+# by module path: the package attribute ``formclosure_core.geometry.faces`` may be the API function
+faces_module = importlib.import_module('formclosure_core.geometry.faces')
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 EXAMPLE_FILES = ['cube.obj', 'tetrahedron.off', 'l_block.obj', 'prism_open.stl',
                  'two_boxes_overlap.obj', 'cylinder.stl']

@@ -3,8 +3,8 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from formclosure_core.friction import pyramid_edges, tangent_basis
-from formclosure_core.wrench import wrench_matrix
+from formclosure_core.closure.friction import pyramid_edges, tangent_basis
+from formclosure_core.closure.wrench import wrench_matrix
 
 unit_vectors = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1)).map(
     np.array).filter(lambda v: np.linalg.norm(v) > 0.1).map(lambda v: v / np.linalg.norm(v))

@@ -6,9 +6,9 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from formclosure_core import margin_screen
-from formclosure_core.closure_lp import lp_margin
-from formclosure_core.margin_screen import margin_reaches
+from formclosure_core.closure import screen as margin_screen
+from formclosure_core.closure.lp import lp_margin
+from formclosure_core.closure.screen import margin_reaches
 from generated_cases import box_grasps
 
 # Grasps whose LP margin lies this close to the target may go either way (rounding).

@@ -1,4 +1,4 @@
-"""Tests of the mesh cache and its path checks (formclosure_core.mesh_cache)."""
+"""Tests of the mesh cache and its path checks (formclosure_core.geometry.mesh_cache)."""
 
 import os
 from pathlib import Path
@@ -7,10 +7,10 @@ import threading
 
 import pytest
 
-from formclosure_core import mesh_io
 from formclosure_core.errors import MeshNotFound, MeshTooLarge, PathNotAllowed
-from formclosure_core.mesh_cache import check_mesh_path, MeshCache
-from formclosure_core.object_model import ObjectModel
+from formclosure_core.geometry import mesh_io
+from formclosure_core.geometry.mesh_cache import check_mesh_path, MeshCache
+from formclosure_core.geometry.object_model import ObjectModel
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 

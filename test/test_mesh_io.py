@@ -1,4 +1,4 @@
-"""Tests of mesh loading and cleaning (formclosure_core.mesh_io)."""
+"""Tests of mesh loading and cleaning (formclosure_core.geometry.mesh_io)."""
 
 import doctest
 from pathlib import Path
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from formclosure_core import mesh_io
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
-from formclosure_core.mesh_io import load_mesh, merge_vertices, prepare_mesh, read_mesh
+from formclosure_core.geometry import mesh_io
+from formclosure_core.geometry.mesh_io import load_mesh, merge_vertices, prepare_mesh, read_mesh
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 

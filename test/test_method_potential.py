@@ -5,13 +5,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.inequality_systems import lifted_state, lifted_systems
-from formclosure_core.method_potential import _depth_lp, obstacles
-from formclosure_core.object_model import load_object
+from formclosure_core.closure.inequality_systems import lifted_state, lifted_systems
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.reduction import reduced_points
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Status
-from formclosure_core.reduction import reduced_points
-from formclosure_core.synthesis import grasp_wrenches, prepare, reduction_of, solve
+from formclosure_core.synthesis.context import grasp_wrenches, prepare, reduction_of
+from formclosure_core.synthesis.potential import _depth_lp, obstacles
+from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from paper_cases import example1_case2
 

@@ -5,12 +5,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.method_search import default_radius_steps, directions, layer_candidates
-from formclosure_core.method_search import ReducedPoints, systems_empty
-from formclosure_core.object_model import load_object
-from formclosure_core.reduction import reduced_points
-from formclosure_core.synthesis import grasp_wrenches, prepare, reduction_of
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.reduction import reduced_points
+from formclosure_core.geometry.object_model import load_object
+from formclosure_core.synthesis.context import grasp_wrenches, prepare, reduction_of
+from formclosure_core.synthesis.search import default_radius_steps, directions, layer_candidates
+from formclosure_core.synthesis.search import ReducedPoints, systems_empty
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from paper_cases import example1_case2
 
@@ -94,7 +94,7 @@ def test_search_reference_veto_continues_to_next_candidate(cube4, monkeypatch):
             return verdict.__class__(False, verdict.margin, verdict.rank, None, 'ok')
         return verdict
     monkeypatch.setattr(type(ctx), 'reference', veto_first)
-    from formclosure_core.method_search import search
+    from formclosure_core.synthesis.search import search
     outcome = search(ctx)
     assert len(vetoed) == 1 and len(outcome.candidates) == 1
     assert not np.allclose(outcome.candidates[0], vetoed[0])  # went on past the veto

@@ -15,9 +15,9 @@ import threading
 import time
 import uuid
 
-from formclosure_core.mesh_cache import MeshCache
-from formclosure_core.planning import plan
-from formclosure_core.schemas import validate
+from formclosure_core.documents.plan import plan
+from formclosure_core.documents.schemas import validate
+from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_ros.node import GraspPlannerNode
 from formclosure_ros.solver_process import SolverProcess, SolverProcessDied
 from formclosure_ros.worker import RequestWorker

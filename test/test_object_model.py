@@ -1,4 +1,4 @@
-"""Tests of the object model (formclosure_core.object_model)."""
+"""Tests of the object model (formclosure_core.geometry.object_model)."""
 
 import doctest
 import importlib
@@ -11,11 +11,11 @@ import pytest
 import trimesh
 
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
-from formclosure_core.object_model import (face_distance, load_object, object_from_mesh,
-                                           SURFACE_COM_WARNING)
+from formclosure_core.geometry.object_model import (face_distance, load_object, object_from_mesh,
+                                                    SURFACE_COM_WARNING)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 
-object_model_module = importlib.import_module('formclosure_core.object_model')
+object_model_module = importlib.import_module('formclosure_core.geometry.object_model')
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 
 

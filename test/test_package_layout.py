@@ -66,7 +66,7 @@ def test_layout_colcon_build_installs_executable_and_index_marker(workspace):
 
 def test_layout_sourced_workspace_imports_installed_copy(workspace):
     install = workspace / 'install'
-    probe = ('import formclosure_ros, formclosure_core.schemas as s; '
+    probe = ('import formclosure_ros, formclosure_core.documents.schemas as s; '
              'print(formclosure_ros.__file__); print(s.schema_dir())')
     done = subprocess.run(sourced(install, sys.executable, '-c', probe), capture_output=True,
                           text=True, timeout=60, cwd=workspace)

@@ -132,7 +132,7 @@ def test_settings_from_mapping_missing_raises(tmp_path):
 
 def test_specs_ranges_match_request_schema():
     """The node's ranges agree with the request schema's documented defaults."""
-    from formclosure_core.schemas import load_schema
+    from formclosure_core.documents.schemas import load_schema
     props = load_schema('grasp_request')['properties']
     for name in ('friction_coefficient', 'cone_edges', 'method', 'time_budget_s'):
         assert SPEC_BY_NAME[name].default == props[name]['default'], name

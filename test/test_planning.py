@@ -8,13 +8,13 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from formclosure_core import schemas
+from formclosure_core.documents import schemas
+from formclosure_core.documents.plan import BUILTIN_DEFAULTS, DEFAULT_FIELDS, error_result
+from formclosure_core.documents.plan import fixed_contact, merged_request, plan, plan_text
+from formclosure_core.documents.plan import problem_from_request
+from formclosure_core.documents.schemas import load_schema, validate
 from formclosure_core.errors import InvalidDocument, MeshTooLarge, PathNotAllowed
-from formclosure_core.object_model import load_object
-from formclosure_core.planning import BUILTIN_DEFAULTS, DEFAULT_FIELDS, error_result
-from formclosure_core.planning import fixed_contact, merged_request, plan, plan_text
-from formclosure_core.planning import problem_from_request
-from formclosure_core.schemas import load_schema, validate
+from formclosure_core.geometry.object_model import load_object
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / 'examples').glob('plan_*.json'))
@@ -217,7 +217,7 @@ def test_plan_loader_errors_keep_their_codes(error, code):
 def test_plan_unexpected_exception_internal_error_logged(caplog):
     def loader(path, scale):
         raise RuntimeError('disk on fire')
-    with caplog.at_level(logging.ERROR, logger='formclosure_core.planning'):
+    with caplog.at_level(logging.ERROR, logger='formclosure_core.documents.plan'):
         result = assert_error(plan(cube_request(), mesh_loader=loader), 'internal_error')
     assert 'disk on fire' in result['error']['message']
     assert any(record.exc_info for record in caplog.records)

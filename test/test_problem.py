@@ -5,11 +5,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from formclosure_core.documents.schemas import load_schema
 from formclosure_core.errors import InvalidParameter
-from formclosure_core.object_model import load_object
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, MAX_FREE_FINGERS, Problem, Quality, Result
 from formclosure_core.problem import SearchStats, Status
-from formclosure_core.schemas import load_schema
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -113,8 +113,17 @@ def test_result_ok_requires_quality_and_contacts():
 
 
 def test_docstring_examples_run():
+    # every module of the core, so that a moved or new module's examples are run too
     import doctest
-    from formclosure_core import method_default, method_search, planning, problem
-    for module in (problem, planning, method_search, method_default):
-        result = doctest.testmod(module)
-        assert result.failed == 0 and result.attempted > 0, module.__name__
+    import importlib
+    import pkgutil
+    import formclosure_core
+    attempted = {}
+    for info in pkgutil.walk_packages(formclosure_core.__path__, 'formclosure_core.'):
+        if info.name.endswith('__main__'):
+            continue
+        result = doctest.testmod(importlib.import_module(info.name))
+        assert result.failed == 0, info.name
+        attempted[info.name] = result.attempted
+    for name in ('problem', 'documents.plan', 'synthesis.search', 'geometry.face_sampling'):
+        assert attempted['formclosure_core.' + name] > 0, name

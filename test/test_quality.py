@@ -9,10 +9,10 @@ import pytest
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.transform import Rotation
 
-from formclosure_core import quality
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.quality import (centroid_index, com_projection_index, epsilon_quality,
-                                      hull_closure)
+from formclosure_core.closure import quality
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.quality import (centroid_index, com_projection_index,
+                                              epsilon_quality, hull_closure)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
 from generated_cases import box_grasps
 

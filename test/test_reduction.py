@@ -9,10 +9,10 @@ import pytest
 from scipy.optimize import nnls
 from scipy.spatial import ConvexHull, QhullError
 
-from formclosure_core import reduction
-from formclosure_core.reduction import (contact_faces, groups_from_wrenches, reduce_forces,
-                                        reduce_forces_reference, reduced_points)
-from formclosure_core.wrench import wrench_matrix
+from formclosure_core.closure import reduction
+from formclosure_core.closure.reduction import (contact_faces, groups_from_wrenches, reduce_forces,
+                                                reduce_forces_reference, reduced_points)
+from formclosure_core.closure.wrench import wrench_matrix
 
 
 def supports(red):

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from formclosure_core import schemas
+from formclosure_core.documents import schemas
 from formclosure_core.errors import InvalidDocument
 
 ROOT = Path(__file__).resolve().parents[1]

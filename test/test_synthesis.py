@@ -31,16 +31,18 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from formclosure_core import method_default, quality, synthesis
-from formclosure_core.closure_lp import ClosureVerdict, reference_closure
-from formclosure_core.object_model import load_object, object_from_mesh
+from formclosure_core.closure import quality
+from formclosure_core.closure.lp import ClosureVerdict, reference_closure
+from formclosure_core.closure.quality import centroid_index, com_projection_index
+from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.geometry.object_model import load_object, object_from_mesh
 from formclosure_core.problem import Problem, Quality, Status
-from formclosure_core.quality import centroid_index, com_projection_index
-from formclosure_core.synthesis import affine_wrenches, com_projections, confirm, FreeFingers
-from formclosure_core.synthesis import grasp_wrenches, objective_of, prepare, solve
-from formclosure_core.synthesis import start_point
+from formclosure_core.synthesis.context import affine_wrenches, com_projections, FreeFingers
+from formclosure_core.synthesis.context import grasp_wrenches, objective_of, prepare
+from formclosure_core.synthesis.context import start_point
+from formclosure_core.synthesis import solve as solve_module
+from formclosure_core.synthesis.solve import answer_warnings, confirm, solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
-from formclosure_core.wrench import wrench_matrix
 from generated_cases import fixed_contact, MESHES, point_in_face, witness_problem
 from paper_cases import example2
 
@@ -350,11 +352,11 @@ def test_answer_warnings_small_margin_and_edge_contact_named(cube4):
     inside = np.mean(np.asarray(face.loops_2d[0], dtype=float), axis=0)
     weak = Quality(TOL.agreement_band / 2, 1e-6, 1.0, 'centroid', 1.0)
     strong = Quality(10 * TOL.agreement_band, 1e-2, 1.0, 'centroid', 1.0)
-    warnings = synthesis.answer_warnings(ctx, corner, weak)
+    warnings = answer_warnings(ctx, corner, weak)
     assert any('closure boundary' in w for w in warnings)
     assert any('lever arms shorter' in w for w in warnings)
     assert any(f'free finger 0 lies on an edge of face {face.index}' in w for w in warnings)
-    assert synthesis.answer_warnings(ctx, inside, strong) == ()
+    assert answer_warnings(ctx, inside, strong) == ()
 
 
 def test_solve_warning_on_edge_matches_answer(cube4):
@@ -382,7 +384,7 @@ def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatc
     def counting(W, twist=None):
         seen.append(np.array(W))
         return quality.epsilon_quality(W, twist)
-    monkeypatch.setattr(synthesis, 'epsilon_quality', counting)
+    monkeypatch.setattr(solve_module, 'epsilon_quality', counting)
     problem = example1(cube4, case, method)
     result = solve(problem)
     recheck(problem, result)
@@ -398,7 +400,7 @@ def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatc
 def test_solve_no_epsilon_without_an_answer(cube4, monkeypatch):
     def forbidden(W, twist=None):
         raise AssertionError('epsilon computed for a result that is not ok')
-    monkeypatch.setattr(synthesis, 'epsilon_quality', forbidden)
+    monkeypatch.setattr(solve_module, 'epsilon_quality', forbidden)
     for method in METHODS:
         result = solve(parallel_faces_problem(cube4, method, 0.0))
         assert result.status is Status.INFEASIBLE
@@ -434,35 +436,3 @@ def test_solve_reference_time_is_part_of_search_and_confirmation(cube4, case):
     timings = result.timings
     assert 0.0 < timings['reference_s'] <= timings['solve_s'] + timings['verify_s']
     assert timings['quality_s'] > 0.0 and timings['total_s'] >= timings['quality_s']
-
-
-def _radical_inverse_scalar(n, base):
-    """Van der Corput radical inverse of one integer (the textbook digit loop)."""
-    value, scale = 0.0, 1.0 / base
-    while n:
-        n, digit = divmod(n, base)
-        value += digit * scale
-        scale /= base
-    return value
-
-
-class _NoShift:
-    def random(self, n):
-        return np.zeros(n)
-
-
-@pytest.mark.parametrize('count, start', [(7, 1), (300, 1), (300, 301), (20000, 5)])
-def test_halton_cached_blocks_match_digit_loop(count, start):
-    expected = [[_radical_inverse_scalar(i, 2), _radical_inverse_scalar(i, 3)]
-                for i in range(start, start + count)]
-    first = method_default.halton(count, _NoShift(), start)
-    np.testing.assert_array_equal(first, expected)
-    again = method_default.halton(count, _NoShift(), start)  # from the cache when small
-    np.testing.assert_array_equal(again, expected)
-    cached = (count, start) in method_default._HALTON_CACHE
-    assert cached == (count <= method_default.HALTON_CACHE_POINTS)
-    if cached:
-        assert not method_default._HALTON_CACHE[(count, start)].flags.writeable
-    shifted = method_default.halton(count, np.random.default_rng(4), start)
-    shift = np.random.default_rng(4).random(2)
-    np.testing.assert_allclose(shifted, np.mod(np.array(expected) + shift, 1.0), atol=1e-15)

@@ -4,7 +4,7 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays, broadcastable_shapes
 import numpy as np
 
-from formclosure_core.vectors import cross
+from formclosure_core.geometry.vectors import cross
 
 FINITE = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 

@@ -23,8 +23,8 @@ from scipy.optimize import nnls
 import trimesh
 
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
-from formclosure_core.faces import planar_faces
-from formclosure_core.mesh_io import load_mesh, prepare_mesh
+from formclosure_core.geometry.faces import planar_faces
+from formclosure_core.geometry.mesh_io import load_mesh, prepare_mesh
 from formclosure_core.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 # Point-triangle pairs handled per vectorized batch in ``closest_point`` (bounds memory to about

@@ -65,8 +65,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formclosure_core.emptiness import is_empty
-from formclosure_core.reduction import FORCE_DIM
+from formclosure_core.closure.emptiness import is_empty
+from formclosure_core.closure.reduction import FORCE_DIM
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 REASON_OK = 'ok'

@@ -13,7 +13,7 @@ import os
 import threading
 
 from formclosure_core.errors import MeshNotFound, MeshTooLarge, PathNotAllowed
-from formclosure_core.object_model import load_object
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 

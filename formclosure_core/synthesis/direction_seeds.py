@@ -33,9 +33,9 @@ LP on the whole grasp, and ``synthesis.confirm`` checks the answer with the refe
 
 import numpy as np
 
-from formclosure_core.closure_batched import batched_closure
-from formclosure_core.closure_lp import reference_closure
-from formclosure_core.margin_screen import margin_reaches
+from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.screen import margin_reaches
 
 # At most this many vertices of a face's outer loop become corner columns (a finely tessellated
 # round cap would otherwise make the batched test's matrices wide); fewer vertices span a smaller

@@ -45,10 +45,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-from formclosure_core.inequality_systems import lifted_systems, projection_spans
-from formclosure_core.method_default import face_samples
-from formclosure_core.synthesis import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
-from formclosure_core.synthesis import reduction_of
+from formclosure_core.closure.inequality_systems import lifted_systems, projection_spans
+from formclosure_core.geometry.face_sampling import face_samples
+from formclosure_core.synthesis.context import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
+from formclosure_core.synthesis.context import reduction_of
 
 DEFAULT_ETA = 1e-3
 DEFAULT_RHO0 = 0.05

@@ -30,8 +30,8 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.closure.wrench import checked_wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import checked_wrench_matrix
 
 try:
     # The binding's core class, not the ``highspy.Highs`` wrapper: the wrapper installs a log

@@ -14,9 +14,9 @@ import json
 import logging
 import sys
 
-from formclosure_core import api
+from formclosure_core.documents import check as api
+from formclosure_core.documents.schemas import parse_json
 from formclosure_core.errors import InvalidDocument
-from formclosure_core.schemas import parse_json
 
 EXIT_OK, EXIT_NOT_FOUND, EXIT_ERROR = 0, 1, 2
 
@@ -75,7 +75,7 @@ def _command_check(args):
 
 
 def _command_plan(args):
-    from formclosure_core.planning import plan
+    from formclosure_core.documents.plan import plan
     try:
         result = plan(_read_document(args.document))
     except InvalidDocument as exc:

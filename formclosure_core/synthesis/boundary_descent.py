@@ -40,8 +40,8 @@ from typing import Tuple
 
 import numpy as np
 
-from formclosure_core.closure_lp import lp_margin_dual, wrench_rank
-from formclosure_core.margin_screen import margin_reaches
+from formclosure_core.closure.lp import lp_margin_dual, wrench_rank
+from formclosure_core.closure.screen import margin_reaches
 
 # The margin aimed at, in multiples of ``tol.agreement_band`` (a closure iterate must exceed one
 # band, as in the default method's refinement).

@@ -10,8 +10,8 @@ W is (6, n*m): column ``i*m + j`` is w_ij. Batched forms put the batch axis firs
 
 import numpy as np
 
-from formclosure_core.friction import pyramid_edges
-from formclosure_core.vectors import cross
+from formclosure_core.closure.friction import pyramid_edges
+from formclosure_core.geometry.vectors import cross
 
 # Most primitive wrenches (contacts x cone edges) a request may ask for. The epsilon quality's
 # Qhull hull in 6-D grows fast with the columns (measured here: 32 -> 9 ms, 128 -> 60-200 ms,

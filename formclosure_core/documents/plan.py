@@ -16,16 +16,16 @@ import time
 
 import numpy as np
 
-from formclosure_core import schemas
+from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
+from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
+from formclosure_core.documents import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.errors import UnknownFace
-from formclosure_core.object_model import load_object
+from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
 from formclosure_core.problem import Problem, unit_vector
-from formclosure_core.reduction import MAX_REQUEST_COLUMNS
-from formclosure_core.synthesis import solve
+from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import MAX_WRENCH_COLUMNS
 
 LOGGER = logging.getLogger(__name__)
 

@@ -69,7 +69,7 @@ from typing import Optional
 
 import numpy as np
 
-from formclosure_core.closure_lp import reference_closure
+from formclosure_core.closure.lp import reference_closure
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)

@@ -31,10 +31,10 @@ def schema_dir():
         When no candidate folder has the schemas (a broken install).
 
     """
-    here = Path(__file__).resolve()
-    candidates = [here.parents[1] / 'msg_schemas']
-    if len(here.parents) > 4:  # colcon / pip: <prefix>/lib/pythonX.Y/site-packages/<pkg>/
-        candidates.append(here.parents[4] / 'share' / PACKAGE / 'msg_schemas')
+    core = Path(__file__).resolve().parents[1]  # the formclosure_core package folder
+    candidates = [core.parent / 'msg_schemas']
+    if len(core.parents) > 3:  # colcon / pip: <prefix>/lib/pythonX.Y/site-packages/<pkg>/
+        candidates.append(core.parents[3] / 'share' / PACKAGE / 'msg_schemas')
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'msg_schemas')
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:

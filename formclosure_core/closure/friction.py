@@ -11,7 +11,7 @@ inward normal.
 
 import numpy as np
 
-from formclosure_core.vectors import cross
+from formclosure_core.geometry.vectors import cross
 
 
 def tangent_basis(inward_normals, first_tangents=None):

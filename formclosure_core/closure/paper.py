@@ -26,11 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formclosure_core.closure_lp import wrench_rank
-from formclosure_core.inequality_systems import proposition3
-from formclosure_core.reduction import groups_from_wrenches, reduce_forces, reduced_points
+from formclosure_core.closure.inequality_systems import proposition3
+from formclosure_core.closure.lp import wrench_rank
+from formclosure_core.closure.reduction import groups_from_wrenches, reduce_forces, reduced_points
+from formclosure_core.closure.wrench import checked_wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import checked_wrench_matrix
 
 REASON_RANK = 'rank_deficient'
 REASON_FORCES = 'forces_not_spanning'

@@ -29,9 +29,9 @@ corner of every face (an explicit ``radius_step`` serves every finger).
 
 import numpy as np
 
-from formclosure_core.closure_paper import paper_closure_reduced
-from formclosure_core.reduction import reduced_points
-from formclosure_core.synthesis import infeasibility, MethodOutcome, reduction_of
+from formclosure_core.closure.paper import paper_closure_reduced
+from formclosure_core.closure.reduction import reduced_points
+from formclosure_core.synthesis.context import infeasibility, MethodOutcome, reduction_of
 
 DEFAULT_LAYERS = 6
 BASE_DIRECTIONS = 8

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from formclosure_core import schemas
-from formclosure_core.closure_lp import reference_closure
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
+from formclosure_core.documents import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
 
 LOGGER = logging.getLogger(__name__)
 
@@ -80,7 +80,7 @@ def list_faces(mesh_path, mesh_scale=1.0, tol=DEFAULT_TOLERANCES):
 
 
 def _faces(document, tol):
-    from formclosure_core.object_model import load_object
+    from formclosure_core.geometry.object_model import load_object
     obj = load_object(document['mesh_path'], document['mesh_scale'], tol=tol)
     return {
         'mesh_path': document['mesh_path'],
@@ -139,7 +139,7 @@ def _check(document, tol):
     tangents = np.array([c['tangent'] for c in contacts])
     W = wrench_matrix(positions, inward, mu, m, com, length, first_tangents=tangents)
     verdict = reference_closure(W, tol)
-    from formclosure_core.quality import centroid_index, epsilon_quality
+    from formclosure_core.closure.quality import centroid_index, epsilon_quality
     epsilon = epsilon_quality(W, verdict.dual) if verdict.form_closure else 0.0
     margin = verdict.margin if np.isfinite(verdict.margin) else None
     result = {
@@ -164,7 +164,7 @@ def _contact_entry(contact, position):
 
 
 def _contacts_on_mesh(document, positions, given, tol):
-    from formclosure_core.object_model import load_object
+    from formclosure_core.geometry.object_model import load_object
     com = document.get('center_of_mass')
     com = None if com is None else _finite(com, 'center_of_mass')
     obj = load_object(document['mesh_path'], document.get('mesh_scale', 1.0), com, tol=tol)
@@ -188,7 +188,7 @@ def _contacts_without_mesh(document, positions, given, tol):
         raise InvalidParameter('without mesh_path, center_of_mass and every contact normal '
                                'are required')
     com = _finite(document['center_of_mass'], 'center_of_mass')
-    from formclosure_core.friction import tangent_basis
+    from formclosure_core.closure.friction import tangent_basis
     contacts = []
     for i, normal in enumerate(given):
         n = _unit(_finite(normal, f'contact {i} normal'), f'contact {i} normal', tol)

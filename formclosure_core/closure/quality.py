@@ -15,8 +15,8 @@ full-dimensional hull", i.e. not form-closure, and never escapes these functions
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from formclosure_core.closure.wrench import checked_wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-from formclosure_core.wrench import checked_wrench_matrix
 
 WRENCH_DIM = 6
 # Rounding allowed in Qhull's plane equations when re-checking them (relative to max |W|).

@@ -1,0 +1,160 @@
+"""
+Solve a grasp-synthesis problem: run its method, confirm the answer, measure its quality.
+
+``solve`` dispatches on ``problem.method`` (``default``, ``search``: the paper's Method 1,
+``potential``: its Method 2), then confirms the method's candidates, best first, with the
+reference LP test (``closure.lp.reference_closure``) on a wrench matrix rebuilt from the contact
+positions (``SearchContext.rebuilt_wrenches``): nothing is called ``ok`` that this confirmation
+rejects. Infeasibility is claimed only with a proof (``context.infeasibility``). This is the
+only module of the wing that knows the methods; they import ``context``, never this one.
+"""
+
+import time
+
+import numpy as np
+
+from formclosure_core.closure.quality import centroid_index, epsilon_quality
+from formclosure_core.problem import Contact, Quality, Result, SearchStats, Status
+from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
+from formclosure_core.synthesis.context import objective_reference, prepare
+from formclosure_core.synthesis.default import default_method
+from formclosure_core.synthesis.potential import potential
+from formclosure_core.synthesis.search import search
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+# The methods by ``problem.method`` (``problem.METHODS``).
+METHODS = {'default': default_method, 'search': search, 'potential': potential}
+
+
+def confirm(ctx, candidates):
+    """
+    Return the first candidate the reference LP confirms, with its verdict, or (None, None).
+
+    Candidates outside the face polygons are never confirmed; a point on an edge (the clipped
+    start, say) counts as inside within ``tol.coplanar_distance * L`` (``PlanarFace.contains``
+    with a negative margin, as its rounding note advises). At most ``MAX_CONFIRMATIONS``
+    reference tests are run.
+    """
+    tried = 0
+    for lam in candidates:
+        lam = np.asarray(lam, dtype=float)
+        if not bool(ctx.fingers.contains(lam, ctx.face_slack)):
+            continue
+        verdict = ctx.reference(lam)
+        if verdict.form_closure:
+            return lam, verdict
+        tried += 1
+        if tried >= MAX_CONFIRMATIONS:
+            break
+    return None, None
+
+
+def free_contacts(fingers, lam):
+    """Return the free fingers at ``lam (2k,)`` as ``Contact`` objects, in finger order."""
+    per = fingers.split(lam)
+    positions = fingers.positions_reference(lam)
+    return tuple(Contact(position=positions[i], inward_normal=fingers.inward_normals[i],
+                         face=face.index, lam=per[i], first_tangent=fingers.first_tangents[i])
+                 for i, face in enumerate(fingers.faces))
+
+
+def quality_of(ctx, lam, verdict):
+    """
+    Return the ``Quality`` of a confirmed placement.
+
+    Epsilon (Qhull) is computed here and nowhere else, once per answer, on the W the reference
+    test confirmed (``SearchContext.rebuilt_wrenches``), started from that test's twist.
+    """
+    problem = ctx.problem
+    W = ctx.rebuilt_wrenches(lam)
+    positions, _, _ = fixed_arrays(problem)
+    everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
+    center = np.asarray(problem.obj.center_of_mass, dtype=float)
+    epsilon = epsilon_quality(W, verdict.dual)  # the LP's twist: where the weakest facet lies
+    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon),
+                   u=objective_reference(problem, ctx.fingers, lam), objective=problem.objective,
+                   u_centroid=float(centroid_index(everything, center)))
+
+
+def solve(problem, tol=DEFAULT_TOLERANCES):
+    """
+    Find a form-closure placement of the free fingers.
+
+    Parameters
+    ----------
+    problem : Problem
+    tol : Tolerances
+
+    Returns
+    -------
+    Result
+        ``ok`` only when the reference LP test confirms the placement; ``infeasible`` only with a
+        proof (see ``infeasibility``); otherwise ``no_solution`` with what was searched.
+        ``timings``: ``solve_s`` (the method), ``verify_s`` (the reference confirmation),
+        ``quality_s`` (epsilon and u, with ``ok``), ``total_s``, and ``reference_s``: the part
+        of ``solve_s + verify_s`` spent in reference LP tests (a method may run them itself,
+        e.g. on the u-optimal start).
+
+    """
+    run = METHODS[problem.method]
+    start = time.perf_counter()
+    ctx = prepare(problem, tol, start)
+    outcome = run(ctx)
+    solved = time.perf_counter()
+    lam, verdict = (None, None) if outcome.infeasible else confirm(ctx, outcome.candidates)
+    verified = time.perf_counter()
+    stats = SearchStats(problem.method, outcome.iterations, outcome.evaluations,
+                        outcome.searched)
+    timings = {'solve_s': solved - start, 'verify_s': verified - solved,
+               'reference_s': ctx.clock['reference_s']}
+    if lam is not None:
+        quality = quality_of(ctx, lam, verdict)
+        timings['quality_s'] = time.perf_counter() - verified
+        timings['total_s'] = time.perf_counter() - start
+        return Result(Status.OK, problem.fixed_contacts + free_contacts(ctx.fingers, lam),
+                      quality, stats, _ok_message(outcome, quality), timings,
+                      answer_warnings(ctx, lam, quality), len(problem.fixed_contacts))
+    reason = outcome.infeasible or infeasibility(ctx)
+    timings['total_s'] = time.perf_counter() - start
+    if reason is not None:
+        return Result(Status.INFEASIBLE, (), None, stats, f'infeasible: {reason}', timings, (),
+                      len(problem.fixed_contacts))
+    message = f'no form-closure placement found: {outcome.searched}'
+    if outcome.candidates:
+        message += (f'; {len(outcome.candidates)} candidate(s) passed the method\'s test but '
+                    'not the reference LP confirmation')
+    return Result(Status.NO_SOLUTION, (), None, stats, message, timings, (),
+                  len(problem.fixed_contacts))
+
+
+def answer_warnings(ctx, lam, quality):
+    """
+    Return warnings about a confirmed placement a hand controller should know of.
+
+    An epsilon below ``tol.on_surface_distance`` (closure rests on lever arms shorter than the
+    contact position tolerance, e.g. a finger a hair's breadth from a fixed one), a margin inside
+    ``tol.agreement_band`` (the placement is at the edge of closure: a small slip may break it)
+    and a free finger on an edge of its face (within
+    ``tol.coplanar_distance * L``: the clipped u-optimal start can be there).
+    """
+    warnings = []
+    if quality.epsilon < ctx.tol.on_surface_distance:
+        # epsilon ~ (weakest lever arm) / L: below the contact position tolerance (a fraction
+        # of L), a slip within that tolerance may break closure although the LP margin is large
+        warnings.append(f'epsilon {quality.epsilon:.3g} is below {ctx.tol.on_surface_distance:g}: '
+                        'closure rests on lever arms shorter than the contact position '
+                        'tolerance; a small slip may break it')
+    if quality.lp_margin <= ctx.tol.agreement_band:
+        warnings.append(f'LP margin {quality.lp_margin:.3g} is within {ctx.tol.agreement_band:g} '
+                        'of the closure boundary: a small slip may break form-closure')
+    edge = ctx.tol.coplanar_distance * float(ctx.problem.obj.characteristic_length)
+    per = ctx.fingers.split(lam)
+    for i, face in enumerate(ctx.fingers.faces):
+        if float(face.boundary_distance(per[i])) <= edge:
+            warnings.append(f'free finger {i} lies on an edge of face {face.index}')
+    return tuple(warnings)
+
+
+def _ok_message(outcome, quality):
+    return (f'form-closure placement found and confirmed by the reference LP (margin '
+            f'{quality.lp_margin:.3g}, u {quality.u:.4g}); {outcome.searched}')

@@ -1,0 +1,67 @@
+"""
+The layering contract (``.importlinter``) holds, and it fails on a back arrow with a message.
+
+import-linter builds the import graph of ``formclosure_core`` and ``formclosure_ros`` (lazy imports
+inside functions included) and checks every contract: the wings' layers, the base modules, the
+synthesis wing's layers, no import circle, no ROS in the core, and the ROS side's public face.
+"""
+
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+LINT = Path(sys.executable).parent / 'lint-imports'
+CONTRACTS = ('wings', 'base', 'synthesis', 'acyclic', 'no-ros', 'ros-face')
+
+
+def lint(tree):
+    """Run ``lint-imports`` on the packages below ``tree``; return the finished process."""
+    env = {'PATH': str(LINT.parent), 'PYTHONPATH': str(tree)}
+    return subprocess.run([str(LINT), '--no-cache', '--no-logo', str(tree / '.importlinter')],
+                          cwd=tree, env=env, capture_output=True, text=True, timeout=120)
+
+
+def copy_of_packages(tmp_path):
+    """Return a folder holding a copy of both packages and the contract file."""
+    for name in ('formclosure_core', 'formclosure_ros'):
+        shutil.copytree(ROOT / name, tmp_path / name,
+                        ignore=shutil.ignore_patterns('__pycache__'))
+    shutil.copy2(ROOT / '.importlinter', tmp_path / '.importlinter')
+    return tmp_path
+
+
+def test_layering_contracts_all_kept():
+    done = lint(ROOT)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert f'Contracts: {len(CONTRACTS)} kept, 0 broken.' in done.stdout
+
+
+def test_layering_back_arrow_from_geometry_to_synthesis_fails_with_message(tmp_path):
+    tree = copy_of_packages(tmp_path)
+    module = tree / 'formclosure_core' / 'geometry' / 'vectors.py'
+    module.write_text(module.read_text() + '\nfrom formclosure_core.synthesis import context\n')
+    done = lint(tree)
+    assert done.returncode != 0
+    assert 'BROKEN' in done.stdout
+    assert 'formclosure_core.geometry.vectors -> formclosure_core.synthesis.context' in done.stdout
+
+
+def test_layering_method_importing_solve_fails(tmp_path):
+    tree = copy_of_packages(tmp_path)
+    module = tree / 'formclosure_core' / 'synthesis' / 'search.py'
+    module.write_text(module.read_text() + '\nfrom formclosure_core.synthesis import solve\n')
+    done = lint(tree)
+    assert done.returncode != 0
+    assert 'Only synthesis.solve knows the methods' in done.stdout
+    assert 'BROKEN' in done.stdout
+
+
+def test_layering_ros_import_in_core_fails(tmp_path):
+    tree = copy_of_packages(tmp_path)
+    module = tree / 'formclosure_core' / 'closure' / 'quality.py'
+    module.write_text(module.read_text() + '\n\ndef _f():\n    import std_msgs.msg  # noqa\n')
+    done = lint(tree)
+    assert done.returncode != 0
+    assert 'formclosure_core never imports ROS BROKEN' in done.stdout

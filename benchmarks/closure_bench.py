@@ -5,10 +5,10 @@ Grasps: 4 contacts x 8 pyramid edges (N = 32), contacts at random points of rand
 and of a random convex polyhedron (half each), mu uniform in [0.3, 1.0], so that a good fraction
 is form-closure. Methods, all on the same wrench matrices:
 
-- batched: ``closure_batched.batched_closure`` on the whole stack in one call;
-- lp: ``closure_lp.reference_closure`` (HiGHS through highspy), one call per grasp;
+- batched: ``closure.batched.batched_closure`` on the whole stack in one call;
+- lp: ``closure.lp.reference_closure`` (HiGHS through highspy), one call per grasp;
 - hull: ``quality.hull_closure`` (scipy Qhull), one call per grasp;
-- paper: ``closure_paper.paper_closure`` (the paper's reduction), one call per grasp, when that
+- paper: ``closure.paper.paper_closure`` (the paper's reduction), one call per grasp, when that
   module exists.
 
 Each method runs once on a few grasps (warm-up), then in ``--repeats`` rounds on all of them,
@@ -101,7 +101,7 @@ def sample_grasps(count, seed):
 
 
 def load_paper_test():
-    """Return ``closure_paper.paper_closure``, or None when that module is not there yet."""
+    """Return ``closure.paper.paper_closure``, or None when that module is not there yet."""
     try:
         module = importlib.import_module('formclosure_core.closure.paper')
     except ImportError:

@@ -6,7 +6,7 @@ random points of random faces, area-weighted, confirmed by the reference LP) and
 its fingers (1 to 3) onto their faces: a placement is known to exist (the witness), any
 form-closure placement counts as a success. Meshes: the examples (a cube, a 16-sided cylinder, a
 non-convex L-block, an open (non-watertight) prism, a tetrahedron, a non-convex union of two
-boxes). Times are per problem with the mesh already loaded (``synthesis.solve``: search,
+boxes). Times are per problem with the mesh already loaded (``synthesis.solve.solve``: search,
 reference-LP confirmation and quality), by ``time.perf_counter``, after a warm-up.
 
 Prints, for each method, the success rate, the median and 95th-percentile time, the median u,
@@ -16,7 +16,7 @@ confirm (every reference LP test, ``timings['reference_s']``) and quality (epsil
 two measures timed alongside in the same loop: the case's time in reference LP tests (a yardstick
 for the machine's speed of the moment, which varies by 2x here) and the ratio to the default
 method without its boundary descent (sampling and refinement only), then
-the whole document path on ``examples/plan_cube.json`` (``planning.plan`` with a warm
+the whole document path on ``examples/plan_cube.json`` (``documents.plan.plan`` with a warm
 ``MeshCache``: validation, problem, solve, result document), and last one machine-readable line:
 ``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>
 paper_max_ms=<ms> plan_cube_ms=<ms>``.
@@ -195,7 +195,7 @@ def time_paper_case(problem, repeats):
 
 
 def time_plan_cube(repeats):
-    """Return (status, median ms) of ``planning.plan`` on ``examples/plan_cube.json``."""
+    """Return (status, median ms) of ``documents.plan.plan`` on ``examples/plan_cube.json``."""
     document = json.loads((ROOT / 'examples' / 'plan_cube.json').read_text())
     cache = MeshCache()
     here = os.getcwd()

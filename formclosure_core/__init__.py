@@ -9,8 +9,9 @@ quality) -> ``geometry`` (meshes, faces, the object); all of them use the base m
 
 The public names: ``check(document) -> dict`` (is this grasp form-closure?), ``plan(document)
 -> dict`` (find contacts on the free faces), ``list_faces(mesh_path)``, the errors' base
-``FormClosureError``, ``Tolerances`` and ``DEFAULT_TOLERANCES``, ``MeshCache`` (loaded objects
-by file) and ``pyramid_edges`` (the linearized friction cone). The documents are described in
+``FormClosureError``, ``Tolerances`` and ``DEFAULT_TOLERANCES``, ``FIELD_RANGES`` and ``Range``
+(the request fields' numeric ranges), ``MeshCache`` (loaded objects by file) and
+``pyramid_edges`` (the linearized friction cone). The documents are described in
 ``msg_schemas/``.
 """
 
@@ -18,6 +19,7 @@ import importlib
 
 from formclosure_core.documents.check import check, list_faces
 from formclosure_core.errors import FormClosureError
+from formclosure_core.limits import FIELD_RANGES, Range
 from formclosure_core.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 # Public names imported on first use (PEP 562): the synthesis and mesh loading cost a few hundred
@@ -38,5 +40,5 @@ def __getattr__(name):
     return value
 
 
-__all__ = ['check', 'DEFAULT_TOLERANCES', 'FormClosureError', 'list_faces', 'MeshCache', 'plan',
-           'pyramid_edges', 'Tolerances']
+__all__ = ['check', 'DEFAULT_TOLERANCES', 'FIELD_RANGES', 'FormClosureError', 'list_faces',
+           'MeshCache', 'plan', 'pyramid_edges', 'Range', 'Tolerances']

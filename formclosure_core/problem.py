@@ -19,12 +19,13 @@ from typing import Any, Mapping, Optional, Tuple
 import numpy as np
 
 from formclosure_core.errors import InvalidParameter
+from formclosure_core.limits import check_field, check_free_fingers, FIELD_RANGES
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 METHODS = ('default', 'search', 'potential')
 OBJECTIVES = ('centroid', 'com_projection')
-MAX_FREE_FINGERS = 4
-MAX_CONE_EDGES = 64
+MAX_FREE_FINGERS = FIELD_RANGES['free_fingers'].high
+MAX_CONE_EDGES = FIELD_RANGES['cone_edges'].high
 
 
 class Status(enum.Enum):
@@ -154,7 +155,7 @@ class Problem:
     free_faces : tuple of PlanarFace
         One face per free finger (1 to ``MAX_FREE_FINGERS``), in request order; may repeat.
     mu : float
-        Coulomb friction coefficient, >= 0.
+        Coulomb friction coefficient (``limits.FIELD_RANGES``: 0 <= mu <= 10).
     m : int
         Pyramid edges per contact, 3 <= m <= ``MAX_CONE_EDGES``.
     method : str
@@ -162,7 +163,7 @@ class Problem:
     objective : str
         One of ``OBJECTIVES``.
     time_budget_s : float
-        Seconds of search, > 0.
+        Seconds of search (``limits.FIELD_RANGES``: 0 < t <= 600).
     options : Mapping
         Method parameters (read-only), see ``msg_schemas/grasp_request.schema.json``.
     request_id : str
@@ -171,8 +172,8 @@ class Problem:
     Raises
     ------
     InvalidParameter
-        mu < 0 or not finite, m out of range, no or too many free fingers, unknown method or
-        objective, a non-positive time budget.
+        mu, m, the number of free fingers or the time budget outside ``limits.FIELD_RANGES``
+        or not finite, an unknown method or objective.
 
     """
 
@@ -196,22 +197,15 @@ class Problem:
         set_(self, 'options', types.MappingProxyType(dict(self.options)))
         set_(self, 'mu', _finite_number(self.mu, 'friction_coefficient'))
         set_(self, 'time_budget_s', _finite_number(self.time_budget_s, 'time_budget_s'))
-        if self.mu < 0.0:
-            raise InvalidParameter(f'friction_coefficient must be >= 0, got {self.mu}')
-        if int(self.m) != self.m or not 3 <= self.m <= MAX_CONE_EDGES:
-            raise InvalidParameter(f'cone_edges must be an integer in [3, {MAX_CONE_EDGES}], '
-                                   f'got {self.m}')
-        set_(self, 'm', int(self.m))
-        if not 1 <= len(self.free_faces) <= MAX_FREE_FINGERS:
-            raise InvalidParameter(f'free_faces must list 1 to {MAX_FREE_FINGERS} free fingers, '
-                                   f'got {len(self.free_faces)}')
+        check_field('friction_coefficient', self.mu)
+        set_(self, 'm', int(check_field('cone_edges', self.m)))
+        check_free_fingers(len(self.free_faces))
         if self.method not in METHODS:
             raise InvalidParameter(f'method must be one of {METHODS}, got {self.method!r}')
         if self.objective not in OBJECTIVES:
             raise InvalidParameter(f'objective must be one of {OBJECTIVES}, '
                                    f'got {self.objective!r}')
-        if not self.time_budget_s > 0.0:
-            raise InvalidParameter(f'time_budget_s must be > 0, got {self.time_budget_s}')
+        check_field('time_budget_s', self.time_budget_s)
 
     @property
     def n_free(self):

@@ -3,8 +3,9 @@ Every numerical tolerance of formclosure, in one documented dataclass.
 
 Geometric tolerances are relative: they are multiplied by the object's characteristic length L
 (mesh units) before use, so that a verdict does not change when a mesh is given in millimetres
-instead of metres. Wrench-space tolerances apply to wrenches whose torque part is divided by L, so they are
-dimensionless. Pass a ``Tolerances`` explicitly; ``DEFAULT_TOLERANCES`` is what the documents use.
+instead of metres. Wrench-space tolerances apply to wrenches whose torque part is divided by L, so
+they are dimensionless. Pass a ``Tolerances`` explicitly; ``DEFAULT_TOLERANCES`` is what the
+documents use.
 """
 
 from dataclasses import dataclass
@@ -25,12 +26,12 @@ class Tolerances:
         A singular value of the wrench matrix W counts towards rank(W) when it exceeds
         ``rank_relative`` times the largest one.
     closure_margin : float
-        A grasp is form-closure when the reference LP margin t* (see ``closure_lp``) exceeds this.
+        A grasp is form-closure when the reference LP margin t* (see ``closure.lp``) exceeds this.
         Strictly positive, so that grasps exactly on the boundary of closure (origin on a facet of
         the hull of the primitive wrenches) are not called form-closure.
     certificate_alpha_slack : float
-        Closure certificates (``closure_lp.verify_certificate`` and its vectorized copy
-        ``closure_batched.verify_certificates`` read the same three fields, so the two checks
+        Closure certificates (``lp.verify_certificate`` and its vectorized copy
+        ``batched.verify_certificates`` read the same three fields, so the two checks
         cannot drift): weights alpha (dimensionless, sum 1) with W alpha = 0 back a claimed LP
         margin t when min(alpha) >= t - ``certificate_alpha_slack`` (rounding in the solver's
         alpha; absolute).
@@ -41,7 +42,7 @@ class Tolerances:
         claimed margin t (the residual relative to the largest wrench coordinate, and small
         against the margin it supports).
     paper_margin : float
-        The paper's test (``inequality_systems.proposition3``, used by ``closure_paper``): the
+        The paper's test (``inequality_systems.proposition3``, used by ``closure.paper``): the
         origin must lie inside conv(Q) of the reduced points with a depth of at least about this
         times the point scale max_i |q_i| (relative; every inequality is relaxed by
         ``paper_margin`` times the scale). A different quantity from ``closure_margin`` (an LP

@@ -92,11 +92,12 @@ def descriptor(spec):
     """Return the ``ParameterDescriptor`` (type, description, range) of a ``ParameterSpec``."""
     desc = ParameterDescriptor(name=spec.name, type=_KIND_TO_TYPE[spec.kind],
                                description=spec.description)
-    if spec.kind == 'double' and spec.low is not None:
+    limits = spec.limits
+    if spec.kind == 'double' and limits is not None:
         desc.floating_point_range = [FloatingPointRange(
-            from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    if spec.kind == 'integer' and spec.low is not None:
-        desc.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+            from_value=float(limits.low), to_value=float(limits.high), step=0.0)]
+    if spec.kind == 'integer' and limits is not None:
+        desc.integer_range = [IntegerRange(from_value=int(limits.low), to_value=int(limits.high),
                                            step=1)]
     if spec.choices:
         desc.additional_constraints = 'one of: ' + ', '.join(spec.choices)

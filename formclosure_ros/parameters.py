@@ -15,6 +15,8 @@ import math
 from pathlib import Path
 from typing import Mapping, Optional, Tuple
 
+from formclosure_core import FIELD_RANGES, Range
+
 METHODS = ('default', 'search', 'potential')
 KINDS = ('double', 'integer', 'string', 'string_array', 'bool')
 
@@ -35,8 +37,10 @@ class ParameterSpec:
         ``default_allowed_dirs``).
     description : str
         Shown by ``ros2 param describe``.
-    low, high : float or int, optional
-        Inclusive range, also declared in the descriptor.
+    limits : formclosure_core.Range, optional
+        The range of a numeric parameter, also declared in the descriptor (closed there: an open
+        low bound is refused by ``check_parameter``). Request fields' ranges come from
+        ``formclosure_core.FIELD_RANGES``, the planner's own table.
     choices : tuple of str
         Allowed values of a string parameter (empty: any).
     read_only : bool
@@ -48,17 +52,17 @@ class ParameterSpec:
     kind: str
     default: object
     description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
+    limits: Optional[Range] = None
     choices: Tuple[str, ...] = ()
     read_only: bool = False
 
 
 SPECS = (
     ParameterSpec('friction_coefficient', 'double', 0.5,
-                  'Default Coulomb friction coefficient mu (dimensionless).', 0.0, 10.0),
+                  'Default Coulomb friction coefficient mu (dimensionless).',
+                  FIELD_RANGES['friction_coefficient']),
     ParameterSpec('cone_edges', 'integer', 8,
-                  'Default number m of friction pyramid edges.', 3, 64),
+                  'Default number m of friction pyramid edges.', FIELD_RANGES['cone_edges']),
     ParameterSpec('method', 'string', 'default',
                   'Default synthesis method: default | search | potential.', choices=METHODS),
     ParameterSpec('object_frame', 'string', 'object',
@@ -68,19 +72,22 @@ SPECS = (
                   'are taken against the working directory. Default: the working directory '
                   'and the bundled examples folder.'),
     ParameterSpec('max_mesh_bytes', 'integer', 64 * 1024 * 1024,
-                  'Mesh files larger than this (bytes) are refused before loading.', 1, 1 << 40),
+                  'Mesh files larger than this (bytes) are refused before loading.',
+                  Range(1, 1 << 40, integer=True)),
     ParameterSpec('max_mesh_faces', 'integer', 200_000,
-                  'Meshes with more triangles than this are refused.', 4, 100_000_000),
+                  'Meshes with more triangles than this are refused.',
+                  Range(4, 100_000_000, integer=True)),
     ParameterSpec('time_budget_s', 'double', 1.0,
-                  'Default time budget of one request, seconds.', 0.001, 600.0),
+                  'Default time budget of one request, seconds.', FIELD_RANGES['time_budget_s']),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
-                  'error code busy.', 1, 100_000),
+                  'error code busy.', Range(1, 100_000, integer=True)),
     ParameterSpec('publish_markers', 'bool', True,
                   'Publish grasp_markers (contacts, friction pyramids, free faces) for RViz.'),
     ParameterSpec('solver_processes', 'integer', 1,
                   'Requests solved at once: 1 solves on a thread of the node; n > 1 starts n '
-                  'solver child processes (use up to the number of cores). Read-only.', 1, 64,
+                  'solver child processes (use up to the number of cores). Read-only.',
+                  Range(1, 64, integer=True),
                   read_only=True),
 )
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
@@ -119,10 +126,10 @@ def _check_kind(spec, value):
 
 
 def _check_range(spec, value):
-    if spec.low is not None and value < spec.low:
-        return f'must be >= {spec.low} (got {value})'
-    if spec.high is not None and value > spec.high:
-        return f'must be <= {spec.high} (got {value})'
+    if spec.limits is not None:
+        reason = spec.limits.reason(value)
+        if reason is not None:
+            return reason
     if spec.choices and value not in spec.choices:
         return f'must be one of {", ".join(spec.choices)} (got {value!r})'
     return None

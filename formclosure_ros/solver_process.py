@@ -1,5 +1,6 @@
 """
-Solver processes: ``planning.plan`` in child processes, one request at a time each (plumbing).
+Solver processes: ``documents.plan.plan`` in child processes, one request at a time each
+(plumbing).
 
 Why: the planner is numpy-bound on small arrays and holds the GIL, so a second solver thread
 makes a burst slower (measured on examples/plan_cube.json: 98 requests/s with one thread, 83
@@ -67,7 +68,7 @@ def _serve(conn):
 
 class SolverProcess:
     """
-    One spawned child process serving ``planning.plan`` calls, one at a time.
+    One spawned child process serving ``documents.plan.plan`` calls, one at a time.
 
     ``plan`` is called from one thread at a time (the node gives each solver thread its own
     process); ``close`` may be called from any thread, and makes a waiting ``plan`` raise
@@ -108,7 +109,7 @@ class SolverProcess:
         document : object
             The parsed request (any JSON value).
         defaults : dict
-            ``planning.plan``'s defaults.
+            ``documents.plan.plan``'s defaults.
         limits : tuple
             ``(allowed_mesh_dirs tuple, max_mesh_bytes, max_mesh_faces)`` of the mesh cache.
 

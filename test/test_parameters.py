@@ -62,7 +62,7 @@ def test_default_allowed_dirs_only_bundled_examples():
     ('allowed_mesh_dirs', 'examples', 'list of strings'),
     ('max_mesh_bytes', 0, 'must be >= 1'),
     ('max_mesh_faces', 3, 'must be >= 4'),
-    ('time_budget_s', 0.0, 'must be >= 0.001'),
+    ('time_budget_s', 0.0, 'must be > 0.0'),
     ('time_budget_s', 601.0, 'must be <= 600.0'),
     ('max_queue', 0, 'must be >= 1'),
     ('publish_markers', 1, 'true or false'),

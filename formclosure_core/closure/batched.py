@@ -5,7 +5,7 @@ Data form: ``W`` is (B, 6, N) float, the batch axis first; each ``W[b]`` is a wr
 ``wrench`` (columns w = (f, (p - c) x f / L), dimensionless). From the row space on, the working
 arrays have the batch axis LAST ((k, N, B), (N, B)): reductions over a matrix's N columns then
 run along a leading axis, several times faster in numpy. Every batch element gets the SAME
-quantities as ``closure_lp.reference_closure``: rank(W) and the LP margin
+quantities as ``lp.reference_closure``: rank(W) and the LP margin
 
     t* = max t  s.t.  W alpha = 0,  sum(alpha) = 1,  alpha_i >= t,
 
@@ -27,7 +27,7 @@ Steps (exact reformulations, no approximation):
 
 1. Row space (``_row_space``): Cholesky QR (twice) gives orthonormal rows R spanning W's row
    space wherever it proves rank 6 (a bound on the condition number); everywhere else a stacked
-   SVD decides, with the rule of ``closure_lp.wrench_rank``, and rows of negligible singular
+   SVD decides, with the rule of ``lp.wrench_rank``, and rows of negligible singular
    values are zeroed. W alpha = 0 iff R alpha = 0, and R is far better conditioned than W.
 2. Feasibility (``_feasible``): the LP is feasible iff 1 is not in the row space of R (rank
    [W; 1^T] = rank W + 1). Otherwise all wrenches lie on an affine hyperplane off the origin (an
@@ -48,7 +48,7 @@ Steps (exact reformulations, no approximation):
    non-converged elements are reported.
 6. Trust, then verify: s is projected onto {A s = b}, which gives alpha with R alpha = 0 and
    1^T alpha = 1 (``_certificate``), margin = min(alpha), and a closure claim is re-checked
-   against the original W by the conditions of ``closure_lp.verify_certificate`` (vectorized,
+   against the original W by the conditions of ``lp.verify_certificate`` (vectorized,
    ``verify_certificates``). An element whose LP was not solved (neither path accepted it), or
    whose certificate fails, is reported with ``converged`` False and is never called
    form-closure.
@@ -83,7 +83,7 @@ BATCH_CHUNK = 2048
 
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
 # cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of
-# the cut-off; every other element is decided by the SVD, as in ``closure_lp.wrench_rank``.
+# the cut-off; every other element is decided by the SVD, as in ``lp.wrench_rank``.
 RANK_CERTAINTY = 1000.0
 
 # One Cholesky QR pass leaves rows orthonormal to about eps kappa^2; below this bound on kappa
@@ -132,7 +132,7 @@ class BatchVerdict:
         The LP margin t* (dimensionless): ``-inf`` when the LP is infeasible (all wrenches in an
         open half-space), ``nan`` when the element did not converge.
     rank : (B,) int
-        Numerical rank of each W (``closure_lp.wrench_rank``'s rule).
+        Numerical rank of each W (``lp.wrench_rank``'s rule).
     converged : (B,) bool
         False when the interior-point method hit its iteration limit, broke down, or produced a
         closure certificate that failed verification. Such elements are not form-closure.
@@ -176,7 +176,7 @@ def _row_space_svd(W, tol):
     Returns
     -------
     rank : (B,) int
-        ``closure_lp.wrench_rank``'s rule: singular values above ``tol.rank_relative`` times
+        ``lp.wrench_rank``'s rule: singular values above ``tol.rank_relative`` times
         the largest, and 0 when the largest is at most ``tol.zero``.
     rows : (B, k, N) float
         k = min(6, N); rows of singular values at or below the rank cut-off are zero.
@@ -885,7 +885,7 @@ def _certificate(A, b, s):
 
 def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
     """
-    Re-check closure certificates, vectorized ``closure_lp.verify_certificate``.
+    Re-check closure certificates, vectorized ``lp.verify_certificate``.
 
     Parameters
     ----------
@@ -895,7 +895,7 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
     margin : (B,) float
     tol : Tolerances
         ``closure_margin``, ``certificate_alpha_slack``, ``certificate_sum`` and
-        ``certificate_residual``: the fields ``closure_lp.verify_certificate`` reads.
+        ``certificate_residual``: the fields ``lp.verify_certificate`` reads.
 
     Returns
     -------
@@ -980,7 +980,7 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
     Returns
     -------
     BatchVerdict
-        Same verdict as ``closure_lp.reference_closure`` on each element wherever
+        Same verdict as ``lp.reference_closure`` on each element wherever
         |t*| > ``tol.agreement_band``; conservative (not closure) inside it and wherever the
         iteration did not converge.
 
@@ -1024,7 +1024,7 @@ def reference_batched_closure(W, tol=DEFAULT_TOLERANCES):
     """
     Decide form-closure of a stack of wrench matrices by looping over the reference LP.
 
-    The plain path beside ``batched_closure``: one ``closure_lp.reference_closure`` per element.
+    The plain path beside ``batched_closure``: one ``lp.reference_closure`` per element.
     ``converged`` is False where HiGHS reported a numerical failure.
 
     Parameters

@@ -275,7 +275,7 @@ def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):
         The LP margin t claimed for alpha.
     tol : Tolerances
         ``closure_margin``, ``certificate_alpha_slack``, ``certificate_sum`` and
-        ``certificate_residual`` (the same fields as ``closure_batched.verify_certificates``).
+        ``certificate_residual`` (the same fields as ``batched.verify_certificates``).
 
     Returns
     -------

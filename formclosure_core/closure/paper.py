@@ -4,7 +4,7 @@ The paper's form-closure test: Algorithm 1, then the two inequality systems (Pro
 Data forms: ``W`` (6, N) float wrench matrix (columns w = (f, (p - c) x f / L), see ``wrench``);
 ``Q`` (K, 3) float reduced points (see ``reduction``). Steps of ``paper_closure``:
 
-1. rank(W) = 6 (``closure_lp.wrench_rank``); otherwise not form-closure.
+1. rank(W) = 6 (``lp.wrench_rank``); otherwise not form-closure.
 2. Algorithm 1 on the force rows (``reduction.reduce_forces``, bit-identical columns merged); a
    group E+ or E- that is empty means the forces do not positively span R^3.
 3. Q = M @ W[3:6].T and the test of ``inequality_systems.proposition3``: (14) and (15) in their
@@ -19,7 +19,7 @@ any. ``'forces_not_spanning'`` does not depend on where the contacts sit on thei
 synthesis can report ``infeasible`` for it.
 
 Outside ``tol.agreement_band`` around LP margin zero the verdict equals that of
-``closure_lp.reference_closure`` (tested on thousands of random grasps).
+``lp.reference_closure`` (tested on thousands of random grasps).
 """
 
 from dataclasses import dataclass

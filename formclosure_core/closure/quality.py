@@ -176,7 +176,7 @@ def epsilon_quality(W, twist=None):
         Wrench matrix (dimensionless).
     twist : (6,) float, optional
         A twist along which the grasp is weak, e.g. the margin LP's dual
-        (``closure_lp.ClosureVerdict.dual``): it makes the subsets smaller, never the answer
+        (``lp.ClosureVerdict.dual``): it makes the subsets smaller, never the answer
         different.
 
     Returns

@@ -1,7 +1,7 @@
 """
 Margin screen: does the LP margin of a wrench matrix reach a target? One NNLS, no LP.
 
-W is (6, N) as in ``closure_lp`` (columns: primitive wrenches, torque divided by L), with the
+W is (6, N) as in ``closure.lp`` (columns: primitive wrenches, torque divided by L), with the
 LP margin ``t* = max t  s.t.  W alpha = 0, sum(alpha) = 1, alpha_i >= t``. Substituting
 alpha = target 1 + beta turns "t* >= target" into the feasibility of
 

@@ -18,6 +18,7 @@ from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
 from formclosure_core.documents import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
+from formclosure_core.problem import unit_vector
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)
@@ -114,13 +115,6 @@ def _finite(values, what):
     return array
 
 
-def _unit(vector, what, tol):
-    norm = float(np.linalg.norm(vector))
-    if abs(norm - 1.0) > tol.unit_normal:
-        raise InvalidParameter(f'{what} must be a unit vector (norm {norm:.6g})')
-    return vector / norm
-
-
 def _check(document, tol):
     start = time.perf_counter()
     schemas.validate(document, 'check_request')
@@ -191,7 +185,7 @@ def _contacts_without_mesh(document, positions, given, tol):
     from formclosure_core.closure.friction import tangent_basis
     contacts = []
     for i, normal in enumerate(given):
-        n = _unit(_finite(normal, f'contact {i} normal'), f'contact {i} normal', tol)
+        n = unit_vector(normal, f'contact {i} normal', tol)
         t1, _ = tangent_basis(-n)
         contacts.append({'normal': n, 'face': None, 'distance': None, 'tangent': t1})
     length = float(np.max(np.linalg.norm(positions - com, axis=1)))

@@ -14,7 +14,7 @@ import json
 import logging
 import sys
 
-from formclosure_core.documents import check as api
+from formclosure_core.documents.check import check, error_document, list_faces
 from formclosure_core.documents.schemas import parse_json
 from formclosure_core.errors import InvalidDocument
 
@@ -57,7 +57,7 @@ def _fmt(vector):
 
 
 def _command_faces(args):
-    document = api.list_faces(args.mesh, args.scale)
+    document = list_faces(args.mesh, args.scale)
     if 'error' in document or args.json:
         _print(document)
     else:
@@ -67,9 +67,9 @@ def _command_faces(args):
 
 def _command_check(args):
     try:
-        document = api.check(_read_document(args.document))
+        document = check(_read_document(args.document))
     except InvalidDocument as exc:
-        document = api.error_document(exc)
+        document = error_document(exc)
     _print(document)
     return EXIT_ERROR if 'error' in document else EXIT_OK
 
@@ -79,7 +79,7 @@ def _command_plan(args):
     try:
         result = plan(_read_document(args.document))
     except InvalidDocument as exc:
-        result = api.error_document(exc)
+        result = error_document(exc)
     _print(result)
     status = result.get('status', 'error')
     if status == 'error' or 'error' in result:
@@ -92,17 +92,18 @@ def build_parser():
     parser = argparse.ArgumentParser(prog='formclosure', description=__doc__.split('\n')[1])
     parser.add_argument('-v', '--verbose', action='store_true', help='log details to stderr')
     sub = parser.add_subparsers(dest='command', required=True)
-    faces = sub.add_parser('faces', help='list the planar faces of a mesh')
-    faces.add_argument('mesh')
-    faces.add_argument('--scale', type=float, default=1.0, help='mesh_scale (default 1)')
-    faces.add_argument('--json', action='store_true', help='print the faces_result document')
-    faces.set_defaults(run=_command_faces)
-    check = sub.add_parser('check', help='decide form-closure of a given grasp')
-    check.add_argument('document', help='check request (JSON file, or - for stdin)')
-    check.set_defaults(run=_command_check)
-    plan = sub.add_parser('plan', help='plan contacts on the free faces')
-    plan.add_argument('document', help='grasp request (JSON file, or - for stdin)')
-    plan.set_defaults(run=_command_plan)
+    faces_parser = sub.add_parser('faces', help='list the planar faces of a mesh')
+    faces_parser.add_argument('mesh')
+    faces_parser.add_argument('--scale', type=float, default=1.0, help='mesh_scale (default 1)')
+    faces_parser.add_argument('--json', action='store_true',
+                              help='print the faces_result document')
+    faces_parser.set_defaults(run=_command_faces)
+    check_parser = sub.add_parser('check', help='decide form-closure of a given grasp')
+    check_parser.add_argument('document', help='check request (JSON file, or - for stdin)')
+    check_parser.set_defaults(run=_command_check)
+    plan_parser = sub.add_parser('plan', help='plan contacts on the free faces')
+    plan_parser.add_argument('document', help='grasp request (JSON file, or - for stdin)')
+    plan_parser.set_defaults(run=_command_plan)
     return parser
 
 
@@ -115,7 +116,7 @@ def main(argv=None):
         return args.run(args)
     except Exception as exc:  # noqa: BLE001 - an error document, never a traceback
         logging.getLogger(__name__).debug('internal error', exc_info=True)
-        _print(api.error_document(exc))
+        _print(error_document(exc))
         return EXIT_ERROR
 
 

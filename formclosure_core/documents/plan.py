@@ -22,7 +22,8 @@ from formclosure_core.documents import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.errors import UnknownFace
 from formclosure_core.geometry.object_model import load_object
-from formclosure_core.problem import Contact, frozen_array, MAX_CONE_EDGES, MAX_FREE_FINGERS
+from formclosure_core.limits import check_field, check_free_fingers
+from formclosure_core.problem import Contact, frozen_array
 from formclosure_core.problem import Problem, unit_vector
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -34,7 +35,6 @@ UNITS = 'mesh units (after mesh_scale); object frame'
 DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s')
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0}
-MAX_TIME_BUDGET_S = 600.0
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
@@ -151,20 +151,14 @@ def check_parameters(request):
     Raises
     ------
     InvalidParameter
-        mu < 0, cone_edges outside [3, 64], no or more than 4 free fingers, more primitive
-        wrenches than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for
-        the paper's methods), a time budget outside (0, 600] s.
+        mu, cone_edges, the number of free fingers or the time budget outside
+        ``limits.FIELD_RANGES``; more primitive wrenches than ``wrench.MAX_WRENCH_COLUMNS`` (than
+        ``reduction.MAX_REQUEST_COLUMNS`` for the paper's methods).
 
     """
-    mu, m = float(request['friction_coefficient']), request['cone_edges']
-    if not mu >= 0.0:
-        raise InvalidParameter(f'friction_coefficient must be >= 0, got {mu}')
-    if not 3 <= m <= MAX_CONE_EDGES:
-        raise InvalidParameter(f'cone_edges must be in [3, {MAX_CONE_EDGES}], got {m}')
-    count = len(request['free_faces'])
-    if not 1 <= count <= MAX_FREE_FINGERS:
-        raise InvalidParameter(f'free_faces must list 1 to {MAX_FREE_FINGERS} free fingers, '
-                               f'got {count}')
+    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s'):
+        check_field(name, request[name])
+    m, count = request['cone_edges'], check_free_fingers(len(request['free_faces']))
     columns = (len(request.get('fixed_contacts', [])) + count) * m
     if columns > MAX_WRENCH_COLUMNS:
         raise InvalidParameter(f'{columns} primitive wrenches (contacts x cone_edges) exceed '
@@ -173,10 +167,6 @@ def check_parameters(request):
         raise InvalidParameter(f"method {request['method']!r} (the paper's reduction) handles at "
                                f'most {MAX_REQUEST_COLUMNS} primitive wrenches, got {columns}; '
                                "use method 'default'")
-    budget = float(request['time_budget_s'])
-    if not 0.0 < budget <= MAX_TIME_BUDGET_S:
-        raise InvalidParameter(f'time_budget_s must be in (0, {MAX_TIME_BUDGET_S:g}], '
-                               f'got {budget}')
 
 
 def _load(request, mesh_loader, tol, timings):
@@ -204,8 +194,7 @@ def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
     ContactOffSurface
         A fixed contact farther from the surface (or from its given face) than the tolerance.
     InvalidParameter
-        mu < 0, cone_edges out of range, 0 or more than 4 free fingers, a non-unit normal, a
-        time budget out of (0, 600] s.
+        A field outside ``limits.FIELD_RANGES`` (``check_parameters``), a non-unit normal.
 
     """
     check_parameters(request)

@@ -17,6 +17,7 @@ import sys
 import jsonschema
 
 from formclosure_core.errors import InvalidDocument
+from formclosure_core.limits import FIELD_RANGES
 
 PACKAGE = 'formclosure_ros'
 
@@ -52,7 +53,38 @@ def load_schema(name):
     with open(schema_dir() / f'{name}.schema.json', encoding='utf-8') as handle:
         schema = json.load(handle)
     jsonschema.Draft202012Validator.check_schema(schema)
+    check_field_ranges(schema, name)
     return schema
+
+
+RANGE_KEYWORDS = ('minimum', 'exclusiveMinimum', 'maximum', 'exclusiveMaximum')
+
+
+def check_field_ranges(schema, name):
+    """
+    Check that a schema states every range of ``limits.FIELD_RANGES`` as the table has it.
+
+    A property named in the table either carries the range as keywords (``minimum``,
+    ``maximum``: the validator enforces them) or, where the planner enforces it (answering
+    ``invalid_parameter``), names the range's formula (``Range.text``) in its description.
+
+    Raises
+    ------
+    ValueError
+        When a schema file and the table disagree (a broken edit, not a bad request).
+
+    """
+    for field, properties in schema.get('properties', {}).items():
+        limits = FIELD_RANGES.get(field)
+        if limits is None:
+            continue
+        keywords = {k: properties[k] for k in RANGE_KEYWORDS if k in properties}
+        if keywords:
+            if keywords != limits.schema_keywords():
+                raise ValueError(f'{name}.schema.json: {field} states {keywords}, the table '
+                                 f'{limits.schema_keywords()}')
+        elif limits.text(field) not in properties.get('description', ''):
+            raise ValueError(f'{name}.schema.json: {field} must state {limits.text(field)!r}')
 
 
 @functools.lru_cache(maxsize=None)

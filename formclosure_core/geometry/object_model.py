@@ -25,6 +25,7 @@ import trimesh
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
 from formclosure_core.geometry.faces import planar_faces
 from formclosure_core.geometry.mesh_io import load_mesh, prepare_mesh
+from formclosure_core.problem import unit_vector
 from formclosure_core.tolerances import DEFAULT_TOLERANCES, Tolerances
 
 # Point-triangle pairs handled per vectorized batch in ``closest_point`` (bounds memory to about
@@ -156,7 +157,7 @@ class ObjectModel:
         face = self.faces[int(face_index)]
         if given is None:
             return face.normal
-        normal = _unit_vector(given, self.tol)
+        normal = unit_vector(given, f'{what} normal', self.tol)
         point = _as_points(position)[0]
         limit = self.tol.on_surface_distance * self.characteristic_length
         near = [self.faces[i].normal for i in self.faces_near(point, limit)] or [face.normal]
@@ -267,7 +268,7 @@ class ObjectModel:
         if not isinstance(selector, dict) or not {'normal', 'point'} <= set(selector):
             raise InvalidParameter('a face selector is an index or {"normal": [x, y, z], '
                                    f'"point": [x, y, z]}}, got {selector!r}')
-        normal = _unit_vector(selector['normal'], self.tol)
+        normal = unit_vector(selector['normal'], 'face selector normal', self.tol)
         point = _as_points(selector['point'])[0]
         return self._face_by_normal_point(normal, point)
 
@@ -334,15 +335,6 @@ def _as_points(points):
     if not np.isfinite(array).all():
         raise InvalidParameter('points must be finite')
     return array
-
-
-def _unit_vector(vector, tol):
-    """Return ``vector`` normalized, refusing norms farther than ``tol.unit_normal`` from 1."""
-    v = _as_points(vector)[0]
-    norm = float(np.linalg.norm(v))
-    if abs(norm - 1.0) > tol.unit_normal:
-        raise InvalidParameter(f'normal {v.tolist()} must be a unit vector (norm {norm:.6g})')
-    return v / norm
 
 
 def is_closed(mesh):

@@ -1,9 +1,9 @@
 """
 Boundary descent: lower u by sequential linearization of the LP margin (an SQP-like local search).
 
-The reference LP's margin t*(lam) (``closure_lp``) is piecewise smooth in the free fingers'
+The reference LP's margin t*(lam) (``closure.lp``) is piecewise smooth in the free fingers'
 coordinates lam (2k,), and one LP gives both its value and its gradient: with alpha the optimal
-weights and d the LP's twist (``closure_lp.lp_margin_dual``), the envelope theorem gives
+weights and d the LP's twist (``lp.lp_margin_dual``), the envelope theorem gives
 ``d t* / d lam_j = d . (dW / d lam_j) alpha`` (``AffineWrenches.slopes``) wherever the optimal
 basis is unique. Each step minimizes ``u(lam') + rho |lam' - lam|^2`` subject to the linearized
 margin ``t* + grad . (lam' - lam) >= target`` (closed form: one constraint), then moves every
@@ -12,7 +12,7 @@ boundary; from inside they slide along it towards smaller u; a step from inside 
 outside (the margin bends) is followed by a secant step back along that segment. Every iterate
 costs one LP, but for a direction seed taken without its LP (below).
 
-Once a closure iterate is known, a step's point is first screened (``margin_screen``, one NNLS
+Once a closure iterate is known, a step's point is first screened (``closure.screen``, one NNLS
 at a tenth of an LP's cost): where the margin there does not reach the screen's target, the
 step is cut back by bisection towards the closure iterate, screens only, and the LP is paid for
 the point found. An LP then rarely lands outside; on Example 2 the descent from the direction
@@ -32,7 +32,7 @@ that passed the screen: those are expected to be closure, and their LP is the re
 itself (``SearchContext.reference``: the rebuilt W, rank and certificate; cached), so the
 closure iterate a descent ends with is usually confirmed already (on Example 1 Case II and
 Example 2 that spares one LP, 0.3-0.4 ms). Every candidate is confirmed by the reference test
-(``synthesis.confirm``) before anything is called ``ok``.
+(``solve.confirm``) before anything is called ``ok``.
 """
 
 from dataclasses import dataclass
@@ -109,7 +109,7 @@ class Descent:
     iterates : tuple of Iterate
         One per LP, in order (the first may be a seed taken without one: ``Iterate.lp``).
     screens : int
-        Placements screened (``margin_screen``): the steps' (``screened_point``), the stall
+        Placements screened (``closure.screen``): the steps' (``screened_point``), the stall
         rule's and a seed's.
 
     """
@@ -195,7 +195,7 @@ def descend(ctx, lam, steps, first=None, outside=None, seed_margin=None):
         Inside the faces.
     steps : int
         LPs allowed (the first may be given as ``first``).
-    first : closure_lp.ClosureVerdict, optional
+    first : lp.ClosureVerdict, optional
         The LP already solved at ``lam`` (its alpha and twist are used; no LP is run for it).
     outside : Iterate, optional
         A placement known not to be closure, with a smaller u (e.g. the start). When ``lam`` is
@@ -305,7 +305,7 @@ def screened_point(ctx, inside, candidate, target):
     """
     Return the point of the segment ``inside`` -> ``candidate`` where an LP is worth running.
 
-    ``candidate`` itself when its margin reaches ``target`` (``margin_screen``); otherwise the
+    ``candidate`` itself when its margin reaches ``target`` (``closure.screen``); otherwise the
     farthest point from ``inside`` that bisection (``SCREEN_HALVINGS`` screens) finds reaching
     it, or None when none does.
 
@@ -325,7 +325,7 @@ def screened_point(ctx, inside, candidate, target):
         Placements screened (a point off the faces counts, though no NNLS is solved for it).
 
     """
-    def passes(point):  # on the faces (as ``synthesis.confirm`` has it) and reaching target
+    def passes(point):  # on the faces (as ``solve.confirm`` has it) and reaching target
         return (bool(ctx.fingers.contains(point, ctx.face_slack))
                 and margin_reaches(ctx.wrenches.at(point), target).reached)
 

@@ -16,7 +16,7 @@ the centre of mass's projection onto the finger's face plane).
 ``SearchContext`` holds it all, with the reference LP verdicts (``closure.lp.reference_closure``
 on W rebuilt from the contact positions, cached by lam), the paper's reduction of the forces
 (``reduction_of``) and the infeasibility proofs (``infeasibility``). A method returns a
-``MethodOutcome``; ``synthesis.solve`` confirms it.
+``MethodOutcome``; ``solve.solve`` confirms it.
 """
 
 from dataclasses import dataclass, field

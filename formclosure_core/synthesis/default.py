@@ -3,10 +3,10 @@ The default synthesis method: boundary descent from the u-optimal start, else ba
 
 The paper's methods test one candidate at a time along a fixed pattern (Method 1) or a gradient
 path (Method 2). Here many joint candidates lam (B, 2k) are decided at once by the batched closure
-test (``closure_batched.batched_closure``, the same verdict as the reference LP), which costs
+test (``batched.batched_closure``, the same verdict as the reference LP), which costs
 about as much for 32 candidates as the reference LP for one. Stages:
 
-1. The u-optimal start (``synthesis.start_point``), tested by the reference LP: when it is
+1. The u-optimal start (``context.start_point``), tested by the reference LP: when it is
    form-closure it is the answer (no placement in the faces has a smaller u).
 2. Boundary descent from the start (``boundary_descent``): one LP a step, each giving the margin
    and its gradient; steps minimize u subject to the linearized margin. When an iterate is
@@ -21,7 +21,7 @@ about as much for 32 candidates as the reference LP for one. Stages:
    placements are seeded random combinations (every sample when k = 1), sorted by u and tested in
    chunks (a small first one, then the rest), smallest u first. The first closure placement
    found has the smallest u of the whole sample.
-4. When the sample holds none: ``synthesis.infeasibility`` looks for a proof; failing that, a
+4. When the sample holds none: ``context.infeasibility`` looks for a proof; failing that, a
    margin-guided local search (the candidates with the largest LP margin, negative but
    informative, are perturbed at shrinking radii) runs until a closure placement turns up or the
    budget is spent, with a fresh global sample whenever the radius collapses.
@@ -30,7 +30,7 @@ about as much for 32 candidates as the reference LP for one. Stages:
    batch per round; a candidate is accepted when it is closure and has a smaller u. Then a short
    boundary descent from the best placement (``POLISH_STEPS`` LPs).
 
-Candidates are returned best first; ``synthesis.solve`` confirms them with the reference LP.
+Candidates are returned best first; ``solve.solve`` confirms them with the reference LP.
 """
 
 import numpy as np
@@ -275,7 +275,7 @@ def _descents(ctx, verdict, steps):
     Parameters
     ----------
     ctx : synthesis.SearchContext
-    verdict : closure_lp.ClosureVerdict
+    verdict : lp.ClosureVerdict
         The reference test at the start (not closure).
     steps : int
         LPs of each descent (``descent_steps``); 0 runs neither, nor the seed.
@@ -330,7 +330,7 @@ def _confirmed(ctx, iterates):
     """
     Return the best closure iterate the reference test confirms, or None.
 
-    The reference test here is cached for ``synthesis.confirm``; should it reject every closure
+    The reference test here is cached for ``solve.confirm``; should it reject every closure
     iterate, the method goes on searching.
     """
     return next((lam for lam in closure_iterates(iterates) if ctx.reference(lam).form_closure),

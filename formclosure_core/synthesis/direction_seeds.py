@@ -10,17 +10,17 @@ their columns, and their columns span R^6, then -w_f(lam_i) is inside the cone K
 wrenches and the grasp is form-closure (for any wrench v, v - s w_f lies in K for s large enough).
 For a fixed f that set of lam_i is convex: the region P_f.
 
-Finding a point of P_f is one margin LP (``closure_lp``): a point of the face is a convex
+Finding a point of P_f is one margin LP (``closure.lp``): a point of the face is a convex
 combination lam_i = sum_j g_j v_j of the vertices v_j of its outer loop, and w_f is affine, so
 w_f(lam_i) = sum_j g_j w_f(v_j). The margin LP on the columns [other wrenches | w_f(v_1) ..
 w_f(v_q)] is positive exactly when weights beta > 0 and g > 0 exist with
 G beta + sum_j g_j w_f(v_j) = 0, i.e. when P_f meets the inside of the face's convex hull, and
 its weights give that point, lam_i = sum_j g_j v_j / sum_j g_j (deep inside P_f: every weight is
 at least the margin). Most of these corner matrices have no such weights (on Example 2, 8 of
-9), so each is first screened (``margin_screen``, one NNLS: does its margin reach
+9), so each is first screened (``closure.screen``, one NNLS: does its margin reach
 ``tol.agreement_band``?), and only those that pass are solved for their deep points: one by one
 with the reference LP when there are at most ``ONE_BY_ONE``, else by one batched test
-(``closure_batched``, whose verified weights give the points). On Example 2 that is 9 screens and
+(``closure.batched``, whose verified weights give the points). On Example 2 that is 9 screens and
 one LP where the batched test of all 9 took 1.1-1.5 ms.
 
 The regions P_f of the pyramid's edges and normal cover only part of the closure region (other
@@ -28,7 +28,7 @@ directions are mixtures, and the other fingers may move too), but where the clos
 away from the u-optimal start, out of reach of local steps from it (the paper's Example 2 as
 read in test/test_synthesis.py: a thin strip), a seed in it lets ``boundary_descent`` slide along
 its boundary towards small u. A seed is only a start: the descent decides every iterate with the
-LP on the whole grasp, and ``synthesis.confirm`` checks the answer with the reference test.
+LP on the whole grasp, and ``solve.confirm`` checks the answer with the reference test.
 """
 
 import numpy as np

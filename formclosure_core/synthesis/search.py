@@ -1,16 +1,16 @@
 """
 The paper's Method 1 (its section 3.4.2 and Algorithm 2): emptiness checks, searched in layers.
 
-Per problem, once: Algorithm 1 on the forces (``synthesis.reduction_of``), which do not depend on
+Per problem, once: Algorithm 1 on the forces (``context.reduction_of``), which do not depend on
 lam; its combinations M give the reduced 3-D points ``Q(lam) = Q0 + sum_j lam_j dQ_j`` (K, 3)
 (``reduction.reduced_points`` of the affine wrenches' base and slopes). Per candidate lam: the
-paper's Proposition 3 test (``closure_paper.paper_closure_reduced``): the two inequality systems
+paper's Proposition 3 test (``paper.paper_closure_reduced``): the two inequality systems
 (14) ``A z <= d`` and (15) ``A z <= -d`` with ``A = Q[:, :2]``, ``d = Q[:, 2]``, in their
 non-strict form (Proposition 4: the grasp is not form-closure iff either is consistent) and
 relaxed by a conservative margin, must both be empty, each decided by the emptiness check of the
 paper's section 3.4.2 (``emptiness.is_empty``), and the projections ``A`` must positively span
 R^2 (the case c3 = 0 that neither proposition states; see ``inequality_systems``). The reference
-LP confirms the answer afterwards (``synthesis.solve``).
+LP confirms the answer afterwards (``solve.solve``).
 
 Search (Algorithm 2): step 1 the start that minimizes u inside the faces; step 2 test it;
 step 3 layers r = 0..p: 8 * 2^r directions at radius (r + 1) * ``radius_step`` around the start
@@ -86,7 +86,7 @@ def systems_empty(Q, tol):
     Return whether reduced points Q (K, 3) pass the Proposition 3 test.
 
     Systems (14) and (15) (non-strict, relaxed by the conservative margin) both empty and the
-    2-D projection positively spanning R^2: ``closure_paper.paper_closure_reduced``.
+    2-D projection positively spanning R^2: ``paper.paper_closure_reduced``.
     """
     return bool(paper_closure_reduced(Q, tol).form_closure)
 

@@ -1,0 +1,107 @@
+"""
+The numeric ranges of the request fields: one table for the schemas, the planner and the node.
+
+``FIELD_RANGES`` is read by ``problem.Problem`` and ``documents.plan`` (requests, answered with
+``invalid_parameter``), by ``documents.schemas`` (every ``minimum``/``maximum`` keyword of a field
+named here in ``msg_schemas/`` must state this range, checked when a schema is loaded) and by
+``formclosure_ros.parameters`` (the node's parameters of the same names and their descriptors).
+Units: ``friction_coefficient`` is Coulomb's mu (dimensionless), ``cone_edges`` counts pyramid
+edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the entries of ``free_faces``.
+"""
+
+from dataclasses import dataclass
+import math
+import numbers
+from typing import Optional
+
+from formclosure_core.errors import InvalidParameter
+
+
+@dataclass(frozen=True)
+class Range:
+    """
+    A numeric range ``low <= x <= high`` (``low < x`` when ``low_open``).
+
+    Attributes
+    ----------
+    low, high : float or int
+        The bounds, finite.
+    low_open : bool
+        The low bound itself is outside (``time_budget_s > 0``).
+    integer : bool
+        Only integers are in the range.
+
+    Examples
+    --------
+    >>> Range(0.0, 600.0, low_open=True).reason(0.0)
+    'must be > 0.0 (got 0.0)'
+    >>> Range(3, 64, integer=True).reason(65)
+    'must be <= 64 (got 65)'
+    >>> Range(3, 64, integer=True).text('cone_edges')
+    '3 <= cone_edges <= 64'
+
+    """
+
+    low: float
+    high: float
+    low_open: bool = False
+    integer: bool = False
+
+    def reason(self, value) -> Optional[str]:
+        """Return why ``value`` is outside the range (or not a finite number), else None."""
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return f'must be a number (got {value!r})'
+        if not math.isfinite(value):
+            return f'must be finite (got {value})'
+        if self.integer and int(value) != value:
+            return f'must be an integer (got {value})'
+        if self.low_open and not value > self.low:
+            return f'must be > {self.low} (got {value})'
+        if not self.low_open and value < self.low:
+            return f'must be >= {self.low} (got {value})'
+        if value > self.high:
+            return f'must be <= {self.high} (got {value})'
+        return None
+
+    def check(self, name, value):
+        """
+        Return ``value`` when it is in the range.
+
+        Raises
+        ------
+        InvalidParameter
+            ``'<name> <reason>'`` otherwise.
+
+        """
+        reason = self.reason(value)
+        if reason is not None:
+            raise InvalidParameter(f'{name} {reason}')
+        return value
+
+    def text(self, name):
+        """Return the range as a formula in ``name``, e.g. ``'0 < time_budget_s <= 600'``."""
+        return f"{self.low:g} {'<' if self.low_open else '<='} {name} <= {self.high:g}"
+
+    def schema_keywords(self):
+        """Return the JSON Schema keywords that state this range (as ``msg_schemas/`` has them)."""
+        low = 'exclusiveMinimum' if self.low_open else 'minimum'
+        return {low: self.low, 'maximum': self.high}
+
+
+FIELD_RANGES = {
+    'friction_coefficient': Range(0.0, 10.0),
+    'cone_edges': Range(3, 64, integer=True),
+    'time_budget_s': Range(0.0, 600.0, low_open=True),
+    'free_fingers': Range(1, 4, integer=True),
+}
+
+
+def check_field(name, value):
+    """Return ``value`` when it lies in ``FIELD_RANGES[name]``, else raise ``InvalidParameter``."""
+    return FIELD_RANGES[name].check(name, value)
+
+
+def check_free_fingers(count):
+    """Return ``count`` (entries of ``free_faces``) when in range; raise ``InvalidParameter``."""
+    return FIELD_RANGES['free_fingers'].check('the number of free fingers (free_faces entries)',
+                                              count)

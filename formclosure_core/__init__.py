@@ -5,7 +5,8 @@ Pure Python (numpy, scipy, highspy, trimesh, manifold3d, jsonschema); no ROS imp
 below this package. Four wings, data flowing down: ``documents`` (JSON in and out, the command
 line) -> ``synthesis`` (placing the free fingers) -> ``closure`` (wrenches, closure tests,
 quality) -> ``geometry`` (meshes, faces, the object); all of them use the base modules
-``problem`` (typed data), ``errors`` and ``tolerances``. ``.importlinter`` states the layers.
+``problem`` (typed data), ``errors``, ``tolerances`` and ``limits`` (the request fields' ranges).
+``.importlinter`` states the layers.
 
 The public names: ``check(document) -> dict`` (is this grasp form-closure?), ``plan(document)
 -> dict`` (find contacts on the free faces), ``list_faces(mesh_path)``, the errors' base

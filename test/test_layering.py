@@ -11,6 +11,8 @@ import shutil
 import subprocess
 import sys
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 LINT = Path(sys.executable).parent / 'lint-imports'
 CONTRACTS = ('wings', 'base', 'synthesis', 'acyclic', 'no-ros', 'ros-face')
@@ -38,30 +40,24 @@ def test_layering_contracts_all_kept():
     assert f'Contracts: {len(CONTRACTS)} kept, 0 broken.' in done.stdout
 
 
-def test_layering_back_arrow_from_geometry_to_synthesis_fails_with_message(tmp_path):
+BACK_ARROWS = [
+    # (module changed, line appended, what the report must say)
+    ('geometry/vectors.py', 'from formclosure_core.synthesis import context',
+     'formclosure_core.geometry.vectors -> formclosure_core.synthesis.context'),
+    ('synthesis/search.py', 'from formclosure_core.synthesis import solve',
+     'Only synthesis.solve knows the methods'),
+    ('closure/quality.py', '\ndef _f():\n    import std_msgs.msg  # noqa',
+     'formclosure_core never imports ROS BROKEN'),
+    ('problem.py', 'from formclosure_core.closure import lp',
+     'The base modules (problem, errors, tolerances, limits) import no wing BROKEN'),
+]
+
+
+@pytest.mark.parametrize('module, line, message', BACK_ARROWS, ids=[b[0] for b in BACK_ARROWS])
+def test_layering_back_arrow_fails_with_message(tmp_path, module, line, message):
     tree = copy_of_packages(tmp_path)
-    module = tree / 'formclosure_core' / 'geometry' / 'vectors.py'
-    module.write_text(module.read_text() + '\nfrom formclosure_core.synthesis import context\n')
+    path = tree / 'formclosure_core' / module
+    path.write_text(path.read_text() + '\n' + line + '\n')
     done = lint(tree)
     assert done.returncode != 0
-    assert 'BROKEN' in done.stdout
-    assert 'formclosure_core.geometry.vectors -> formclosure_core.synthesis.context' in done.stdout
-
-
-def test_layering_method_importing_solve_fails(tmp_path):
-    tree = copy_of_packages(tmp_path)
-    module = tree / 'formclosure_core' / 'synthesis' / 'search.py'
-    module.write_text(module.read_text() + '\nfrom formclosure_core.synthesis import solve\n')
-    done = lint(tree)
-    assert done.returncode != 0
-    assert 'Only synthesis.solve knows the methods' in done.stdout
-    assert 'BROKEN' in done.stdout
-
-
-def test_layering_ros_import_in_core_fails(tmp_path):
-    tree = copy_of_packages(tmp_path)
-    module = tree / 'formclosure_core' / 'closure' / 'quality.py'
-    module.write_text(module.read_text() + '\n\ndef _f():\n    import std_msgs.msg  # noqa\n')
-    done = lint(tree)
-    assert done.returncode != 0
-    assert 'formclosure_core never imports ROS BROKEN' in done.stdout
+    assert 'BROKEN' in done.stdout and message in done.stdout

@@ -5,5 +5,5 @@ The object: mesh files loaded and cleaned, their planar faces and frames, the ob
 tests), ``face_sampling`` (quasi-random points in a face), ``object_model`` (the object: mesh,
 faces, centre of mass, characteristic length L), ``mesh_cache`` (loaded objects by file),
 ``vectors`` (small vector kernels). Imports only the base modules (``problem``, ``errors``,
-``tolerances``); no other wing.
+``tolerances``, ``limits``); no other wing.
 """

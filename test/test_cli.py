@@ -75,3 +75,22 @@ def test_cli_console_script_runs_as_module():
                                timeout=120)
     assert completed.returncode == 2 and 'Traceback' not in completed.stderr
     assert json.loads(completed.stdout)['error']['code'] == 'invalid_request'
+
+
+def test_cli_installed_console_script_plans_the_quick_start_request():
+    # the README's offline command, through the installed entry point (not python -m)
+    script = Path(sys.executable).parent / 'formclosure'
+    completed = subprocess.run([str(script), 'plan', str(ROOT / 'examples' / 'plan_cube.json')],
+                               capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert completed.returncode == 0, completed.stderr
+    result = json.loads(completed.stdout)
+    assert result['status'] == 'ok' and result['form_closure'] is True
+
+
+def test_cli_every_console_script_entry_point_loads():
+    from importlib.metadata import distribution
+    scripts = [ep for ep in distribution('formclosure_ros').entry_points
+               if ep.group == 'console_scripts']
+    assert {ep.name for ep in scripts} == {'formclosure', 'grasp_planner', 'grasp_client'}
+    for ep in scripts:
+        assert callable(ep.load()), ep.value

@@ -138,7 +138,7 @@ def test_mesh_cache_many_faces_refused_before_union(meshes, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError('union reached')
 
-    monkeypatch.setattr(mesh_io, '_unite', fail)
+    monkeypatch.setattr(mesh_io, 'body_from_pieces', fail)
     cache = MeshCache(max_faces=23)
     with pytest.raises(MeshTooLarge, match='24 triangles'):
         cache.load(meshes / 'two_boxes_overlap.obj')

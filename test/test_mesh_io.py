@@ -10,7 +10,9 @@ import trimesh
 
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
 from formclosure_core.geometry import mesh_io
-from formclosure_core.geometry.mesh_io import load_mesh, merge_vertices, prepare_mesh, read_mesh
+from formclosure_core.geometry.mesh_io import (load_body, load_mesh, merge_vertices, prepare_mesh,
+                                               read_mesh)
+from formclosure_core.geometry.pieces import PieceRules
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
 
@@ -138,35 +140,50 @@ def test_load_mesh_union_keeps_input_vertices_exact():
     assert exact == 12  # A's 8 corners and B's 4 outer corners survive bit for bit
 
 
-def test_load_mesh_disjoint_boxes_refused_with_count(tmp_path):
+def test_load_body_disjoint_boxes_two_shells_with_gap(tmp_path):
+    path = _boxes_obj(tmp_path / 'apart.obj', [([0, 0, 0], [1, 1, 1]), ([3, 0, 0], [4, 1, 1])])
+    body = load_body(path)
+    assert body.shells == 2 and body.shell_gap == pytest.approx(2.0, rel=1e-12)
+    np.testing.assert_allclose(body.solid.volume, 2.0, rtol=1e-12)
+    (warning,) = body.warnings(float(np.linalg.norm(np.ptp(body.mesh.vertices, axis=0))))
+    assert '2 separate shells' in warning and 'largest gap' in warning and '2 mesh units' in warning
+
+
+def test_load_body_disjoint_boxes_refused_when_connection_required(tmp_path):
     path = _boxes_obj(tmp_path / 'apart.obj', [([0, 0, 0], [1, 1, 1]), ([3, 0, 0], [4, 1, 1])])
     with pytest.raises(MeshError, match='2 pieces that stay disconnected'):
-        load_mesh(path)
+        load_body(path, rules=PieceRules(require_connected=True))
 
 
-def test_load_mesh_three_disjoint_boxes_refused_with_count(tmp_path):
+def test_load_body_three_shells_largest_gap_joins_them_all(tmp_path):
+    # gaps between neighbours: 3.5 (second box to the third) and 3.0 (third to the fourth)
     bounds = [([0, 0, 0], [1, 1, 1]), ([0.5, 0.5, 0.5], [1.5, 1.5, 1.5]), ([5, 0, 0], [6, 1, 1]),
               ([9, 0, 0], [10, 1, 1])]
-    path = _boxes_obj(tmp_path / 'apart3.obj', bounds)
+    body = load_body(_boxes_obj(tmp_path / 'apart3.obj', bounds))
+    assert body.shells == 3 and body.shell_gap == pytest.approx(3.5, rel=1e-12)
     with pytest.raises(MeshError, match='3 pieces that stay disconnected'):
-        load_mesh(path)
+        load_body(tmp_path / 'apart3.obj', rules=PieceRules(require_connected=True))
 
 
-def test_load_mesh_open_pieces_refused(tmp_path):
+def test_load_body_open_piece_beside_closed_one_kept_as_surface(tmp_path):
     box = trimesh.creation.box()
     faces = np.asarray(box.faces)
     other = faces[:-2] + 8  # a second box with one side missing
     vertices = np.vstack([box.vertices, np.asarray(box.vertices) + [3.0, 0.0, 0.0]])
     path = _write_obj(tmp_path / 'open_pieces.obj', vertices, None, objects=[faces, other])
-    with pytest.raises(MeshError, match='2 disconnected pieces and 1 of them are not closed'):
-        load_mesh(path)
+    body = load_body(path)
+    assert body.pieces == 2 and body.open_pieces == 1 and not body.closed
+    assert len(body.mesh.faces) == 12 + 10
+    np.testing.assert_allclose(body.solid.center_mass, [0.0, 0.0, 0.0], atol=1e-12)
+    (warning,) = body.warnings(1.0)
+    assert '1 of the 2 pieces are open' in warning and 'centre of mass' in warning
 
 
 def test_load_mesh_max_faces_refused_before_union(tmp_path, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError('union reached')
 
-    monkeypatch.setattr(mesh_io, '_unite', fail)
+    monkeypatch.setattr(mesh_io, 'body_from_pieces', fail)
     with pytest.raises(MeshTooLarge, match='24 triangles'):
         load_mesh(EXAMPLES / 'two_boxes_overlap.obj', max_faces=23)
 

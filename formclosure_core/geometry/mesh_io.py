@@ -8,15 +8,17 @@ units (file units times ``scale``). ``load_mesh`` reads STL, OBJ, PLY, OFF and G
 1. merges vertices by position only (texture coordinates and vertex normals are dropped: a textured
    OBJ splits vertices at UV seams, and a merge that keeps them leaves a cube open),
 2. drops zero-area triangles and repeated triangles,
-3. unites several closed, edge-disconnected pieces (a convex decomposition, a CAD export) into one
-   solid with manifold3d through ``trimesh.boolean.union``, so that faces are the real outer
-   surface and overlaps count once in the volume,
-4. orients the result so that triangle normals (right-hand rule on the vertex order) point out.
+3. orients every edge-connected piece so that its triangle normals (right-hand rule on the vertex
+   order) point out,
+4. makes one rigid body of several pieces (a convex decomposition, a CAD export; ``pieces``):
+   closed pieces are united, slits narrower than ``piece_gap`` closed, so that faces are the real
+   outer surface and overlaps count once in the volume; open pieces stay as surface.
 
 Bad input raises ``errors.MeshNotFound`` or ``errors.MeshError`` (``errors.MeshTooLarge`` for a
 triangle budget), never returns a half-valid mesh. Vertex order follows the file (first occurrence)
 wherever no union was needed, so rules that break ties by vertex index are invariant under rigid
-motions of the input.
+motions of the input. ``load_mesh`` and ``prepare_mesh`` return the outer surface;
+``load_body`` and ``prepare_body`` the whole ``pieces.Body`` (shells, open pieces, the solid).
 """
 
 import math
@@ -25,15 +27,11 @@ import os
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 import trimesh
 
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
+from formclosure_core.geometry.pieces import Body, body_from_pieces, PieceRules, zero_area
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
-
-# manifold3d computes in float32; an output vertex within this many float32 ulps (of the largest
-# coordinate) of an input vertex is snapped back to the exact float64 input vertex.
-SNAP_FLOAT32_ULPS = 8.0
 
 SUPPORTED_SUFFIXES = ('.stl', '.obj', '.ply', '.off', '.glb')
 
@@ -66,8 +64,7 @@ def load_mesh(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES):
     MeshTooLarge
         More than ``max_faces`` triangles.
     MeshError
-        Unreadable, not a mesh, no faces, non-finite coordinates, zero area, or pieces that stay
-        disconnected (not one rigid body).
+        Unreadable, not a mesh, no faces, non-finite coordinates, zero area.
     InvalidParameter
         ``scale`` is not finite and positive.
 
@@ -78,8 +75,21 @@ def load_mesh(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES):
     (8, True)
 
     """
+    return load_body(path, scale=scale, max_faces=max_faces, tol=tol).mesh
+
+
+def load_body(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES, rules=PieceRules()):
+    """
+    Load a mesh file as one rigid body (``pieces.Body``): ``read_mesh``, then ``prepare_body``.
+
+    Raises
+    ------
+    MeshNotFound, MeshTooLarge, MeshError, InvalidParameter
+        As ``load_mesh``.
+
+    """
     vertices, faces = read_mesh(path, scale=scale, max_faces=max_faces)
-    return prepare_mesh(vertices, faces, tol=tol)
+    return prepare_body(vertices, faces, tol=tol, rules=rules)
 
 
 def read_mesh(path, scale=1.0, max_faces=None):
@@ -193,8 +203,7 @@ def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
     Raises
     ------
     MeshError
-        No faces, bad indices, non-finite coordinates, zero total area, or pieces that cannot be
-        united into one connected body.
+        No faces, bad indices, non-finite coordinates, zero total area, or a union that fails.
 
     Examples
     --------
@@ -206,16 +215,41 @@ def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
     (8, True, 1.0)
 
     """
+    return prepare_body(vertices, faces, tol=tol).mesh
+
+
+def prepare_body(vertices, faces, tol=DEFAULT_TOLERANCES, rules=PieceRules()):
+    """
+    Merge and clean raw mesh arrays, then make one rigid body of their pieces.
+
+    Steps 1, 2 and 4 of the module docstring here; step 3 (several pieces) is
+    ``pieces.body_from_pieces`` with ``rules``.
+
+    Returns
+    -------
+    pieces.Body
+
+    Raises
+    ------
+    MeshError
+        As ``prepare_mesh``; a body in several shells with ``rules.require_connected``.
+
+    """
     vertices, faces = _validate_arrays(vertices, faces)
     vertices, faces = merge_vertices(vertices, faces, tol)
     faces = _drop_degenerate(vertices, faces, tol)
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     labels = face_components(mesh)
-    count = int(labels.max()) + 1
-    if count > 1:
-        mesh = _unite(mesh, labels, count)
-    orient_outward(mesh)
-    return mesh
+    if labels.max() == 0:
+        orient_outward(mesh)
+        closed = mesh.is_watertight
+        return Body(mesh=mesh, solid=mesh if closed else None, open_pieces=int(not closed),
+                    shells=int(closed))
+    pieces = [mesh.submesh([np.flatnonzero(labels == k)], append=True)
+              for k in range(int(labels.max()) + 1)]
+    for piece in pieces:
+        orient_outward(piece)
+    return body_from_pieces(pieces, rules, tol, source=mesh)
 
 
 def _validate_arrays(vertices, faces):
@@ -272,10 +306,7 @@ def merge_vertices(vertices, faces, tol=DEFAULT_TOLERANCES):
 
 def _drop_degenerate(vertices, faces, tol):
     """Drop zero-area and repeated triangles; refuse a mesh with no area left."""
-    tri = vertices[faces]
-    doubled = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
-    keep = doubled > 2.0 * tol.zero * diagonal ** 2
+    keep = ~zero_area(vertices, faces, tol)
     if not keep.any():
         raise MeshError(f'mesh has zero area ({len(faces)} triangles, all degenerate)')
     faces = faces[keep]
@@ -300,44 +331,6 @@ def face_components(mesh):
     _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
     rank = np.argsort(np.argsort(first))
     return rank[inverse.reshape(-1)]
-
-
-def _unite(mesh, labels, count):
-    """Unite ``count`` closed pieces with manifold3d; refuse open pieces or a split result."""
-    pieces = [mesh.submesh([np.flatnonzero(labels == k)], append=True) for k in range(count)]
-    open_count = sum(not piece.is_watertight for piece in pieces)
-    if open_count:
-        raise MeshError(f'mesh has {count} disconnected pieces and {open_count} of them are not '
-                        'closed, so they cannot be united into one rigid body')
-    for piece in pieces:
-        trimesh.repair.fix_normals(piece)
-    try:
-        united = trimesh.boolean.union(pieces, engine='manifold')
-    except Exception as exc:  # manifold3d reports bad input with several exception types
-        raise MeshError(f'union of {count} closed pieces failed: {exc}') from exc
-    _snap_to_input(united, mesh.vertices)
-    result = trimesh.Trimesh(united.vertices, united.faces, process=False)
-    remaining = int(face_components(result).max()) + 1 if len(result.faces) else 0
-    if remaining != 1:
-        raise MeshError(f'mesh has {remaining} pieces that stay disconnected after the union of '
-                        f'its {count} closed pieces; they are not one rigid body')
-    return result
-
-
-def _snap_to_input(united, original_vertices):
-    """
-    Replace float32-rounded output vertices by the input vertices they came from (in place).
-
-    manifold3d works in float32; snapping restores exact coordinates for every vertex that is an
-    input vertex, so planar faces stay exactly planar. New vertices (intersections) stay rounded.
-    """
-    original = np.asarray(original_vertices, dtype=float)
-    out = np.array(united.vertices, dtype=float)
-    radius = SNAP_FLOAT32_ULPS * np.finfo(np.float32).eps * max(np.abs(original).max(), 1e-300)
-    distance, index = cKDTree(original).query(out, distance_upper_bound=radius)
-    hit = np.isfinite(distance)
-    out[hit] = original[index[hit]]
-    united.vertices = out
 
 
 def orient_outward(mesh):

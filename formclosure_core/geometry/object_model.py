@@ -17,6 +17,7 @@ routine (one point at a time) and is the reference the fast path is tested again
 from dataclasses import dataclass, field, replace
 import math
 import numbers
+from typing import Optional
 
 import numpy as np
 from scipy.optimize import nnls
@@ -24,7 +25,8 @@ import trimesh
 
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
 from formclosure_core.geometry.faces import planar_faces
-from formclosure_core.geometry.mesh_io import load_mesh, prepare_mesh
+from formclosure_core.geometry.mesh_io import load_body, prepare_body
+from formclosure_core.geometry.pieces import Body, PieceRules
 from formclosure_core.problem import unit_vector
 from formclosure_core.tolerances import DEFAULT_TOLERANCES, Tolerances
 
@@ -64,6 +66,8 @@ class ObjectModel:
         ``select_face``.
     triangle_face : (t,) int
         Face index of each mesh triangle.
+    body : pieces.Body, optional
+        The rigid body the mesh came from (shells, open pieces, the pieces as given).
 
     """
 
@@ -76,6 +80,7 @@ class ObjectModel:
     source: str
     tol: Tolerances = DEFAULT_TOLERANCES
     triangle_face: np.ndarray = field(default=None, repr=False)
+    body: Optional[Body] = field(default=None, repr=False)
 
     def __post_init__(self):
         com = np.array(self.center_of_mass, dtype=float)
@@ -349,23 +354,25 @@ def surface_centroid(mesh):
     return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
 
 
-def _center_of_mass(mesh, closed, override):
+def _center_of_mass(body, closed, override):
     """Return the centre of mass and the warnings it brings (see the module docstring)."""
-    warnings = [] if closed else [OPEN_MESH_WARNING]
+    warnings = [] if closed or body.solid is not None else [OPEN_MESH_WARNING]
     if override is not None:
         com = _as_points(override)[0]
-    elif closed:
-        com = np.asarray(mesh.center_mass, dtype=float)
+    elif body.solid is not None and is_closed(body.solid):
+        com = np.asarray(body.solid.center_mass, dtype=float)
     else:
-        com = surface_centroid(mesh)
+        com = surface_centroid(body.mesh)
         warnings.append(SURFACE_COM_WARNING)
     return com, warnings
 
 
-def _build(mesh, center_of_mass, tol, source):
-    """Return the ObjectModel of a clean mesh."""
-    closed = is_closed(mesh)
-    com, warnings = _center_of_mass(mesh, closed, center_of_mass)
+def _build(body, center_of_mass, tol, source):
+    """Return the ObjectModel of a rigid body (``pieces.Body``)."""
+    mesh = body.mesh
+    closed = body.closed and is_closed(body.solid)
+    com, warnings = _center_of_mass(body, closed, center_of_mass)
+    warnings = list(body.warnings(float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))))) + warnings
     length = float(np.linalg.norm(np.asarray(mesh.vertices) - com, axis=1).max())
     if not length > 0.0:
         raise InvalidParameter('characteristic length is zero (every vertex at the centre of '
@@ -374,10 +381,12 @@ def _build(mesh, center_of_mass, tol, source):
     for array in (mesh.vertices, mesh.faces):
         array.setflags(write=False)
     return ObjectModel(mesh=mesh, faces=faces, center_of_mass=com, characteristic_length=length,
-                       watertight=closed, warnings=tuple(warnings), source=source, tol=tol)
+                       watertight=closed, warnings=tuple(warnings), source=source, tol=tol,
+                       body=body)
 
 
-def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='<memory>'):
+def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='<memory>',
+                     rules=PieceRules()):
     """
     Build the object model of an in-memory mesh (cleaned as ``mesh_io.prepare_mesh`` does).
 
@@ -408,11 +417,12 @@ def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='
     (6, True, 3.0)
 
     """
-    clean = prepare_mesh(mesh.vertices, mesh.faces, tol=tol)
-    return _build(clean, center_of_mass, tol, source)
+    return _build(prepare_body(mesh.vertices, mesh.faces, tol=tol, rules=rules), center_of_mass,
+                  tol, source)
 
 
-def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, max_faces=None):
+def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, max_faces=None,
+                rules=PieceRules()):
     """
     Load a mesh file and build its object model.
 
@@ -438,5 +448,5 @@ def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, ma
         See ``mesh_io.load_mesh``.
 
     """
-    mesh = load_mesh(path, scale=scale, max_faces=max_faces, tol=tol)
-    return _build(mesh, center_of_mass, tol, str(path))
+    body = load_body(path, scale=scale, max_faces=max_faces, tol=tol, rules=rules)
+    return _build(body, center_of_mass, tol, str(path))

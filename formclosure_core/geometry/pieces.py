@@ -1,0 +1,430 @@
+"""
+One rigid body from the pieces of a mesh file: closed pieces united, slits closed, shells kept.
+
+A mesh file (or a URDF link) is one rigid body. Its edge-connected pieces are sorted into closed
+ones (watertight) and open ones. Closed pieces are united (manifold3d) into the outer surface of
+one solid, after the slits between nearly touching pieces are closed:
+
+- Two closed pieces A and B *face each other* where a triangle of A and a triangle of B have
+  opposite outward normals (within ``tol.coplanar_angle``) and B's triangle lies in front of A's
+  plane by at most ``gap`` (``piece_gap`` times the bounding-box diagonal; a slight overlap
+  counts too). For every such pair, a *filler* prism is added to the union: the overlap of the
+  two triangles, projected onto A's plane, swept along A's outward normal from A's plane to B's,
+  reaching ``FILLER_DEPTH`` of the gap into each piece so that the union sees overlapping
+  volumes rather than touching ones. A filler lies in the slit, so every point of it is within
+  ``gap`` of both pieces: the outer surface moves by at most ``gap`` (the slit's side openings
+  are closed by the fillers' side walls), the slit is no surface, and its volume counts once.
+  Where the pieces' side faces are coplanar (a solid cut by planes), the walls lie in the same
+  planes, so the outer faces keep the file's planes.
+- Pieces that still do not touch stay separate *shells* of the same body; ``Body.shell_gap`` is
+  the largest gap one must cross to connect them all (the longest edge of the minimum spanning
+  tree of the shells' pairwise gaps, ``Manifold.min_gap``).
+
+Open pieces are no solid: they are kept as surface beside the union (their triangles are faces),
+and the centre of mass comes from the closed part alone. The union runs on manifold3d's
+double-precision meshes (``Mesh64``), not through ``trimesh.boolean.union``, whose float32
+meshes would move every new vertex (and so the planes of the faces through it) by about 1e-7 of
+the object's size.
+"""
+
+from dataclasses import dataclass
+from typing import Optional
+
+import manifold3d
+import numpy as np
+from scipy.sparse.csgraph import minimum_spanning_tree
+from scipy.spatial import ConvexHull
+import trimesh
+
+from formclosure_core.errors import MeshError
+from formclosure_core.geometry.faces import coplanar_groups, group_planes, triangle_normals
+
+# Default ``piece_gap``: slits narrower than this fraction of the bounding-box diagonal are
+# closed (decompositions of real assets: 90 % of their gaps are below 4e-4 of the diagonal).
+DEFAULT_PIECE_GAP = 1e-3
+# How far a filler reaches into each of the two pieces it joins, as a fraction of the gap: more
+# than a face's allowed non-planarity (``tol.coplanar_distance``, 1e-5 of L, against 5e-5 of the
+# diagonal at the default gap), so that the union sees overlapping volumes, and small enough to
+# stay inside the pieces next to their edges.
+FILLER_DEPTH = 0.05
+# A component of the union with less volume than this times the diagonal cubed is a sliver left
+# by rounding where fillers meet piece edges, not a shell: it is dropped.
+SLIVER_VOLUME = 1e-12
+
+
+@dataclass(frozen=True)
+class PieceRules:
+    """
+    How the pieces of a mesh file become one rigid body.
+
+    Attributes
+    ----------
+    piece_gap : float
+        Fraction of the bounding-box diagonal, >= 0: slits narrower than this are closed
+        (0 turns gap closing off: only overlapping or touching pieces are united).
+    require_connected : bool
+        Refuse a body that stays in several shells (``MeshError``) instead of warning.
+
+    """
+
+    piece_gap: float = DEFAULT_PIECE_GAP
+    require_connected: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Body:
+    """
+    The rigid body of a mesh file.
+
+    Attributes
+    ----------
+    mesh : trimesh.Trimesh
+        Its outer surface, mesh units: the united closed pieces, then the open pieces (the
+        union's zero-area needles left out, so it may not be watertight to the letter).
+    solid : trimesh.Trimesh or None
+        The united closed pieces (the volume: centre of mass), None when every piece is open.
+    pieces, open_pieces : int
+        Edge-connected pieces in the file, and how many of them are open.
+    shells : int
+        Separate shells of the solid (1 when connected; 0 without a closed piece).
+    shell_gap : float
+        Mesh units: the largest gap between neighbouring shells (0 with one shell).
+    slits : int
+        Filler prisms added to close slits.
+    source : trimesh.Trimesh or None
+        The pieces as given (before the union), for telling a point between pieces from a
+        point off the object; None when the file is one piece.
+
+    """
+
+    mesh: trimesh.Trimesh
+    solid: Optional[trimesh.Trimesh]
+    pieces: int = 1
+    open_pieces: int = 0
+    shells: int = 1
+    shell_gap: float = 0.0
+    slits: int = 0
+    source: Optional[trimesh.Trimesh] = None
+
+    @property
+    def closed(self):
+        """Return whether the body is a solid bounded by its surface (no open piece)."""
+        return self.solid is not None and self.open_pieces == 0
+
+    def warnings(self, diagonal):
+        """Return the warnings every result on this body carries (diagonal: mesh units)."""
+        notes = []
+        if self.shells > 1:
+            notes.append(f'the object is {self.shells} separate shells of one rigid body (the '
+                         f'largest gap between neighbouring shells is {self.shell_gap:.3g} mesh '
+                         f'units, {self.shell_gap / diagonal:.3g} of the bounding-box diagonal); '
+                         'set require_connected to refuse such files')
+        if self.open_pieces:
+            closed = self.pieces - self.open_pieces
+            notes.append(f'{self.open_pieces} of the {self.pieces} pieces are open (not '
+                         'watertight): they are planned on as surface, and the centre of mass is '
+                         f'that of the {closed} closed piece(s)')
+        return tuple(notes)
+
+
+def body_from_pieces(pieces, rules, tol, source):
+    """
+    Return the ``Body`` of a mesh file's pieces.
+
+    Parameters
+    ----------
+    pieces : list of trimesh.Trimesh
+        The edge-connected pieces, cleaned and oriented (``mesh_io``), mesh units.
+    rules : PieceRules
+    tol : Tolerances
+        ``coplanar_angle``: how parallel two facing triangles must be.
+    source : trimesh.Trimesh
+        All pieces in one mesh (``Body.source``).
+
+    Raises
+    ------
+    MeshError
+        ``rules.require_connected`` and the solid stays in several shells, or the union fails.
+
+    """
+    closed = [piece for piece in pieces if piece.is_watertight]
+    surfaces = [piece for piece in pieces if not piece.is_watertight]
+    diagonal = float(np.linalg.norm(np.ptp(source.vertices, axis=0)))
+    gap = float(rules.piece_gap) * diagonal
+    fillers = slit_fillers(closed, gap, tol, diagonal) if gap > 0.0 and len(closed) > 1 else []
+    solid, shells, shell_gap = None, 0, 0.0
+    if closed:
+        solid, shells, shell_gap = unite(closed + fillers, diagonal)
+    if shells > 1 and rules.require_connected:
+        raise MeshError(f'mesh has {shells} pieces that stay disconnected after the union of its '
+                        f'{len(closed)} closed pieces (largest gap {shell_gap:.3g} mesh units); '
+                        'they are not one rigid body (require_connected)')
+    outer = trimesh.util.concatenate([m for m in [solid] + surfaces if m is not None])
+    # needles of no area where fillers meet piece edges are no surface (no face, no contact)
+    keep = ~zero_area(outer.vertices, outer.faces, tol)
+    outer = trimesh.Trimesh(outer.vertices, outer.faces[keep], process=False)
+    return Body(mesh=outer, solid=solid, pieces=len(pieces), open_pieces=len(surfaces),
+                shells=shells, shell_gap=shell_gap, slits=len(fillers), source=source)
+
+
+def zero_area(vertices, faces, tol):
+    """
+    Return which triangles have zero area, (t,) bool.
+
+    Zero: at most ``tol.zero`` times the squared bounding-box diagonal of ``vertices``.
+    """
+    tri = np.asarray(vertices, dtype=float)[np.asarray(faces)]
+    doubled = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
+    return doubled <= 2.0 * tol.zero * diagonal ** 2
+
+
+def unite(meshes, diagonal):
+    """
+    Unite closed meshes in double precision; return (solid, shells, largest shell gap).
+
+    Returns
+    -------
+    solid : trimesh.Trimesh
+        Outward oriented, every shell of the union.
+    shells : int
+    shell_gap : float
+        Mesh units, see ``Body.shell_gap``.
+
+    Raises
+    ------
+    MeshError
+        manifold3d refuses a piece (not a closed manifold) or the union is empty.
+
+    """
+    solids = []
+    for mesh in meshes:
+        solid = manifold3d.Manifold(manifold3d.Mesh64(
+            vert_properties=np.asarray(mesh.vertices, dtype=float),
+            tri_verts=np.asarray(mesh.faces, dtype=np.uint64)))
+        if solid.status() != manifold3d.Error.NoError:
+            raise MeshError(f'a closed piece is not a manifold solid ({solid.status()})')
+        solids.append(solid)
+    union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
+    # the union can leave slivers of no volume where fillers meet piece edges: not shells
+    shells = [s for s in union.decompose() if s.volume() > SLIVER_VOLUME * diagonal ** 3]
+    if not shells:
+        raise MeshError(f'the union of {len(meshes)} closed pieces has no volume')
+    result = manifold3d.Manifold.compose(shells).to_mesh64()
+    solid = trimesh.Trimesh(np.asarray(result.vert_properties, dtype=float)[:, :3],
+                            np.asarray(result.tri_verts, dtype=np.int64), process=False)
+    return solid, len(shells), _shell_gap(shells, diagonal)
+
+
+def _shell_gap(shells, diagonal):
+    """Return the longest edge of the minimum spanning tree of the shells' pairwise gaps."""
+    if len(shells) < 2:
+        return 0.0
+    n = len(shells)
+    gaps = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            # min_gap answers at most its search length; the diagonal bounds every gap
+            gaps[i, j] = max(shells[i].min_gap(shells[j], diagonal), np.finfo(float).tiny)
+    return float(minimum_spanning_tree(gaps).max())
+
+
+def slit_fillers(pieces, gap, tol, length):
+    """
+    Return the filler prisms that close the slits between closed pieces (module docstring).
+
+    Parameters
+    ----------
+    pieces : list of trimesh.Trimesh
+        Closed, outward oriented, mesh units.
+    gap : float
+        Mesh units, > 0: the widest slit closed.
+    tol : Tolerances
+    length : float
+        Mesh units: the length the coplanarity tolerance is relative to.
+
+    Returns
+    -------
+    list of trimesh.Trimesh
+        Closed convex prisms, outward oriented.
+
+    """
+    boxes = np.array([piece.bounds for piece in pieces])
+    fillers = []
+    for i in range(len(pieces)):
+        for j in range(i + 1, len(pieces)):
+            if np.all(boxes[i, 0] - gap <= boxes[j, 1]) and np.all(boxes[j, 0] - gap <= boxes[i, 1]):
+                fillers.extend(_pair_fillers(pieces[i], pieces[j], gap, tol, length))
+    return fillers
+
+
+def _pair_fillers(a, b, gap, tol, length):
+    """Return the fillers between two pieces: one per pair of facing planar polygons."""
+    points_a, normals_a, starts_a = planar_polygons(a, tol, length)
+    points_b, normals_b, starts_b = planar_polygons(b, tol, length)
+    offsets = np.sum(normals_a * points_a[starts_a], axis=1)
+    # B's polygon j in front of A's polygon i: opposite normals, B's corners at heights in
+    # [-gap, gap] above A's plane, boxes within gap of each other
+    opposite = normals_a @ normals_b.T <= -np.cos(tol.coplanar_angle)
+    heights = normals_a @ points_b.T - offsets[:, None]
+    near = ((np.minimum.reduceat(heights, starts_b, axis=1) >= -gap)
+            & (np.maximum.reduceat(heights, starts_b, axis=1) <= gap))
+    low_a, high_a = (np.minimum.reduceat(points_a, starts_a), np.maximum.reduceat(points_a, starts_a))
+    low_b, high_b = (np.minimum.reduceat(points_b, starts_b), np.maximum.reduceat(points_b, starts_b))
+    boxes = np.all((low_a[:, None] - gap <= high_b[None]) & (low_b[None] - gap <= high_a[:, None]),
+                   axis=2)
+    ends_a, ends_b = np.append(starts_a[1:], len(points_a)), np.append(starts_b[1:], len(points_b))
+    fillers = []
+    for i, j in zip(*np.nonzero(opposite & near & boxes)):
+        prism = _filler(points_a[starts_a[i]:ends_a[i]], normals_a[i],
+                        points_b[starts_b[j]:ends_b[j]], normals_b[j], gap)
+        if prism is not None:
+            fillers.append(prism)
+    return fillers
+
+
+def planar_polygons(piece, tol, length):
+    """
+    Return a closed piece's surface as planar convex polygons, one after another.
+
+    Triangles are grouped into planar faces as the object's faces are (``faces.coplanar_groups``,
+    with ``tol.coplanar_angle`` and ``tol.coplanar_distance * length``); a group whose union is
+    convex becomes one polygon (its 2-D convex hull in the group's plane), every triangle of any
+    other group a polygon of its own. The convex pieces of a decomposition then give one polygon
+    per planar face.
+
+    Returns
+    -------
+    points : (p, 3) float
+        The polygons' corners, polygon after polygon, counter-clockwise about the normal (in the
+        polygon's plane: corners projected onto it).
+    normals : (q, 3) float
+        Outward unit normal of each polygon.
+    starts : (q,) int
+        Index in ``points`` of each polygon's first corner.
+
+    """
+    triangles = np.asarray(piece.triangles, dtype=float)
+    normals, areas = triangle_normals(piece, tol, length)
+    labels = coplanar_groups(piece, tol, length)
+    _, labels = np.unique(labels, return_inverse=True)
+    count = int(labels.max()) + 1
+    plane_normals, centres = group_planes(triangles, normals, areas, labels, count)
+    polygons, polygon_normals = [], []
+    for group in range(count):
+        members = np.flatnonzero(labels == group)
+        normal, centre = plane_normals[group], centres[group]
+        flat = triangles[members] - np.sum((triangles[members] - centre) * normal, axis=-1,
+                                           keepdims=True) * normal
+        outline = _convex_outline(flat, normal)
+        if outline is not None:
+            polygons.append(outline)
+            polygon_normals.append(normal)
+            continue
+        for k in members:
+            polygons.append(triangles[k])
+            polygon_normals.append(normals[k])
+    starts = np.cumsum([0] + [len(p) for p in polygons[:-1]])
+    return np.vstack(polygons), np.array(polygon_normals), starts
+
+
+def _convex_outline(triangles, normal):
+    """Return the convex outline of coplanar triangles (counter-clockwise), or None if not convex."""
+    if len(triangles) == 1:
+        return triangles[0]
+    u, v = _plane_axes(normal, triangles[0, 1] - triangles[0, 0])
+    flat = np.stack([triangles @ u, triangles @ v], axis=-1)  # (n, 3, 2)
+    hull = ConvexHull(flat.reshape(-1, 2))
+    edge1, edge2 = flat[:, 1] - flat[:, 0], flat[:, 2] - flat[:, 0]
+    area = 0.5 * np.abs(edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]).sum()
+    if not np.isclose(hull.volume, area, rtol=1e-9):
+        return None  # a non-convex face: its triangles stay polygons of their own
+    return triangles.reshape(-1, 3)[hull.vertices]  # Qhull lists 2-D hulls counter-clockwise
+
+
+def _plane_axes(normal, first):
+    """Return unit axes u, v of a plane (u along ``first``), u x v = normal."""
+    u = first - np.dot(first, normal) * normal
+    u /= np.linalg.norm(u)
+    return u, np.cross(normal, u)
+
+
+def _filler(polygon_a, normal_a, polygon_b, normal_b, gap):
+    """
+    Return the filler prism of two facing convex polygons, or None when they do not overlap.
+
+    The overlap of the polygons projected onto A's plane (2-D frame ``u``, ``v`` in the plane,
+    ``normal_a`` out of A) is swept along ``normal_a`` from FILLER_DEPTH * gap inside A to
+    FILLER_DEPTH * gap inside B (beyond B's plane).
+    """
+    u, v = _plane_axes(normal_a, polygon_a[1] - polygon_a[0])
+    origin = polygon_a[0]
+    frame = np.array([u, v])
+    overlap = convex_intersection((polygon_a - origin) @ frame.T, (polygon_b - origin) @ frame.T)
+    if overlap is None:
+        return None
+    base = origin + overlap @ frame
+    depth = FILLER_DEPTH * gap
+    # distance along normal_a from A's plane to B's plane at each base point (B's plane through
+    # polygon_b[0] with normal normal_b, nearly -normal_a)
+    reach = ((polygon_b[0] - base) @ normal_b) / (normal_a @ normal_b)
+    if reach.min() < -depth:
+        return None  # the pieces overlap there already: the union joins them
+    bottom = base - depth * normal_a
+    top = base + (reach + depth)[:, None] * normal_a
+    return _prism(bottom, top)
+
+
+def _prism(bottom, top):
+    """Return the closed prism over a convex polygon (counter-clockwise about its sweep)."""
+    n = len(bottom)
+    vertices = np.vstack([bottom, top])
+    caps = [[0, k + 1, k] for k in range(1, n - 1)] + [[n, n + k, n + k + 1]
+                                                       for k in range(1, n - 1)]
+    sides = []
+    for k in range(n):
+        nxt = (k + 1) % n
+        sides += [[k, nxt, n + nxt], [k, n + nxt, n + k]]
+    return trimesh.Trimesh(vertices, np.array(caps + sides), process=False)
+
+
+def convex_intersection(p, q):
+    """
+    Return the intersection of two convex polygons (2-D, (n, 2) float), or None when thin.
+
+    Sutherland-Hodgman clipping of ``p`` by every edge of ``q``, hand-written because none of
+    the core's dependencies clips polygons (trimesh's path module needs shapely). Both are
+    oriented counter-clockwise first; the result is counter-clockwise. Returns None when the
+    intersection has (nearly) no area: less than 1e-12 of the smaller polygon's.
+    """
+    p, q = _counter_clockwise(p), _counter_clockwise(q)
+    out = p
+    for k in range(len(q)):
+        if len(out) == 0:
+            return None
+        a, b = q[k], q[(k + 1) % len(q)]
+        edge = b - a
+        side = edge[0] * (out[:, 1] - a[1]) - edge[1] * (out[:, 0] - a[0])  # > 0: inside
+        points = []
+        for m in range(len(out)):
+            cur, nxt = out[m], out[(m + 1) % len(out)]
+            s_cur, s_nxt = side[m], side[(m + 1) % len(out)]
+            if s_cur >= 0.0:
+                points.append(cur)
+            if (s_cur >= 0.0) != (s_nxt >= 0.0):
+                points.append(cur + (nxt - cur) * (s_cur / (s_cur - s_nxt)))
+        out = np.array(points).reshape(-1, 2)
+    if len(out) < 3 or _area(out) <= 1e-12 * min(abs(_area(p)), abs(_area(q))):
+        return None
+    return out
+
+
+def _area(polygon):
+    """Return the signed area of a 2-D polygon (positive when counter-clockwise)."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _counter_clockwise(polygon):
+    polygon = np.asarray(polygon, dtype=float)
+    return polygon if _area(polygon) >= 0.0 else polygon[::-1]

@@ -6,7 +6,8 @@ The numeric ranges of the request fields: one table for the schemas, the planner
 named here in ``msg_schemas/`` must state this range, checked when a schema is loaded) and by
 ``formclosure_ros.parameters`` (the node's parameters of the same names and their descriptors).
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless), ``cone_edges`` counts pyramid
-edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the entries of ``free_faces``.
+edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the entries of ``free_faces``,
+``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``).
 """
 
 from dataclasses import dataclass
@@ -93,6 +94,7 @@ FIELD_RANGES = {
     'cone_edges': Range(3, 64, integer=True),
     'time_budget_s': Range(0.0, 600.0, low_open=True),
     'free_fingers': Range(1, 4, integer=True),
+    'piece_gap': Range(0.0, 0.1),
 }
 
 

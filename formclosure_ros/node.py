@@ -27,6 +27,7 @@ import time
 from typing import Optional
 
 from formclosure_core import DEFAULT_TOLERANCES, FormClosureError
+from formclosure_core.documents.objects import load_options
 from formclosure_core.documents.plan import error_result, plan
 from formclosure_core.documents.schemas import parse_json
 from formclosure_ros import conversions
@@ -381,7 +382,8 @@ def marker_geometry(result, document, cache):
     model = None
     if cache is not None and result.get('status') == 'ok' and 'mesh_path' in document:
         try:
-            model = cache.load(document['mesh_path'], document.get('mesh_scale', 1.0))
+            scale, options = load_options(document)
+            model = cache.load(document['mesh_path'], scale, **options)
         except Exception:  # noqa: B902 - markers are best effort; the result is already made
             model = None
     length = (result.get('characteristic_length')

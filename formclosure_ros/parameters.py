@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Tuple
 
 from formclosure_core import FIELD_RANGES, Range
+from formclosure_core.documents.plan import BUILTIN_DEFAULTS
 
 METHODS = ('default', 'search', 'potential')
 KINDS = ('double', 'integer', 'string', 'string_array', 'bool')
@@ -58,12 +59,12 @@ class ParameterSpec:
 
 
 SPECS = (
-    ParameterSpec('friction_coefficient', 'double', 0.5,
+    ParameterSpec('friction_coefficient', 'double', BUILTIN_DEFAULTS['friction_coefficient'],
                   'Default Coulomb friction coefficient mu (dimensionless).',
                   FIELD_RANGES['friction_coefficient']),
-    ParameterSpec('cone_edges', 'integer', 8,
+    ParameterSpec('cone_edges', 'integer', BUILTIN_DEFAULTS['cone_edges'],
                   'Default number m of friction pyramid edges.', FIELD_RANGES['cone_edges']),
-    ParameterSpec('method', 'string', 'default',
+    ParameterSpec('method', 'string', BUILTIN_DEFAULTS['method'],
                   'Default synthesis method: default | search | potential.', choices=METHODS),
     ParameterSpec('object_frame', 'string', 'object',
                   'header.frame_id of the outputs when a request has no frame_id.'),
@@ -77,8 +78,12 @@ SPECS = (
     ParameterSpec('max_mesh_faces', 'integer', 200_000,
                   'Meshes with more triangles than this are refused.',
                   Range(4, 100_000_000, integer=True)),
-    ParameterSpec('time_budget_s', 'double', 1.0,
+    ParameterSpec('time_budget_s', 'double', BUILTIN_DEFAULTS['time_budget_s'],
                   'Default time budget of one request, seconds.', FIELD_RANGES['time_budget_s']),
+    ParameterSpec('piece_gap', 'double', BUILTIN_DEFAULTS['piece_gap'],
+                  'Default piece_gap: slits between pieces of a mesh file narrower than this '
+                  'fraction of its bounding-box diagonal are closed (0: only overlapping or '
+                  'touching pieces are united).', FIELD_RANGES['piece_gap']),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
                   'error code busy.', Range(1, 100_000, integer=True)),
@@ -220,6 +225,7 @@ class PlannerSettings:
     max_mesh_bytes: int
     max_mesh_faces: int
     time_budget_s: float
+    piece_gap: float
     max_queue: int
     publish_markers: bool
     solver_processes: int
@@ -244,6 +250,7 @@ class PlannerSettings:
         fields = dict(values)
         fields['friction_coefficient'] = float(fields['friction_coefficient'])
         fields['time_budget_s'] = float(fields['time_budget_s'])
+        fields['piece_gap'] = float(fields['piece_gap'])
         fields['allowed_mesh_dirs'] = tuple(
             str(Path(d).expanduser().resolve()) for d in fields['allowed_mesh_dirs'])
         return cls(**fields)
@@ -257,4 +264,5 @@ class PlannerSettings:
         return {'friction_coefficient': self.friction_coefficient,
                 'cone_edges': self.cone_edges,
                 'method': self.method,
-                'time_budget_s': self.time_budget_s}
+                'time_budget_s': self.time_budget_s,
+                'piece_gap': self.piece_gap}

@@ -15,6 +15,7 @@ from formclosure_core.documents.plan import problem_from_request
 from formclosure_core.documents.schemas import load_schema, validate
 from formclosure_core.errors import InvalidDocument, MeshTooLarge, PathNotAllowed
 from formclosure_core.geometry.object_model import load_object
+from formclosure_core.geometry.pieces import PieceRules
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / 'examples').glob('plan_*.json'))
@@ -98,11 +99,12 @@ def test_plan_unknown_default_is_invalid_parameter():
 def test_plan_uses_given_mesh_loader_and_center_override():
     calls = []
 
-    def loader(path, scale):
-        calls.append((path, scale))
-        return load_object(path, scale)
-    result = plan(cube_request(center_of_mass=[0.1, 0.0, 0.0]), mesh_loader=loader)
-    assert calls == [('examples/cube.obj', 2.0)]
+    def loader(path, scale, *, rules, link):
+        calls.append((path, scale, rules, link))
+        return load_object(path, scale, rules=rules, link=link)
+    result = plan(cube_request(center_of_mass=[0.1, 0.0, 0.0], piece_gap=0.002),
+                  mesh_loader=loader)
+    assert calls == [('examples/cube.obj', 2.0, PieceRules(piece_gap=0.002), None)]
     assert result['center_of_mass'] == [0.1, 0.0, 0.0]
 
 
@@ -209,13 +211,13 @@ def test_plan_garbage_mesh_mesh_error(tmp_path):
 @pytest.mark.parametrize('error, code', [(PathNotAllowed('outside'), 'path_not_allowed'),
                                          (MeshTooLarge('too big'), 'mesh_too_large')])
 def test_plan_loader_errors_keep_their_codes(error, code):
-    def loader(path, scale):
+    def loader(path, scale, **options):
         raise error
     assert_error(plan(cube_request(), mesh_loader=loader), code)
 
 
 def test_plan_unexpected_exception_internal_error_logged(caplog):
-    def loader(path, scale):
+    def loader(path, scale, **options):
         raise RuntimeError('disk on fire')
     with caplog.at_level(logging.ERROR, logger='formclosure_core.documents.plan'):
         result = assert_error(plan(cube_request(), mesh_loader=loader), 'internal_error')

@@ -17,7 +17,10 @@ import numpy as np
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
 from formclosure_core.documents import schemas
+from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
+from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
+from formclosure_core.limits import check_field
 from formclosure_core.problem import unit_vector
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -75,17 +78,21 @@ def check(document, tol=DEFAULT_TOLERANCES):
     return _answer(lambda d: _check(d, tol), document)
 
 
-def list_faces(mesh_path, mesh_scale=1.0, tol=DEFAULT_TOLERANCES):
-    """Return the ``faces_result`` document of a mesh file, or an error document."""
-    return _answer(lambda d: _faces(d, tol), {'mesh_path': mesh_path, 'mesh_scale': mesh_scale})
+def list_faces(mesh_path, mesh_scale=1.0, tol=DEFAULT_TOLERANCES, piece_gap=DEFAULT_PIECE_GAP,
+               link=None):
+    """Return the ``faces_result`` document of a mesh or URDF file, or an error document."""
+    document = {'mesh_path': mesh_path, 'mesh_scale': mesh_scale, 'piece_gap': piece_gap}
+    if link is not None:
+        document['link'] = link
+    return _answer(lambda d: _faces(d, tol), document)
 
 
 def _faces(document, tol):
-    from formclosure_core.geometry.object_model import load_object
-    obj = load_object(document['mesh_path'], document['mesh_scale'], tol=tol)
+    check_field('piece_gap', document['piece_gap'])
+    obj = load_document_object(document, tol=tol)
     return {
-        'mesh_path': document['mesh_path'],
-        'mesh_scale': document['mesh_scale'],
+        **{k: document[k] for k in ('mesh_path', 'mesh_scale', 'piece_gap', 'link')
+           if k in document},
         'watertight': bool(obj.watertight),
         'center_of_mass': obj.center_of_mass.tolist(),
         'characteristic_length': float(obj.characteristic_length),
@@ -158,10 +165,9 @@ def _contact_entry(contact, position):
 
 
 def _contacts_on_mesh(document, positions, given, tol):
-    from formclosure_core.geometry.object_model import load_object
-    com = document.get('center_of_mass')
-    com = None if com is None else _finite(com, 'center_of_mass')
-    obj = load_object(document['mesh_path'], document.get('mesh_scale', 1.0), com, tol=tol)
+    obj = load_document_object(document, tol=tol)
+    if document.get('center_of_mass') is not None:
+        obj = obj.with_center_of_mass(_finite(document['center_of_mass'], 'center_of_mass'))
     length = obj.characteristic_length
     _, distance, face_index = obj.closest_point(positions)
     contacts = []

@@ -17,6 +17,7 @@ import sys
 from formclosure_core.documents.check import check, error_document, list_faces
 from formclosure_core.documents.schemas import parse_json
 from formclosure_core.errors import InvalidDocument
+from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 
 EXIT_OK, EXIT_NOT_FOUND, EXIT_ERROR = 0, 1, 2
 
@@ -57,7 +58,7 @@ def _fmt(vector):
 
 
 def _command_faces(args):
-    document = list_faces(args.mesh, args.scale)
+    document = list_faces(args.mesh, args.scale, piece_gap=args.piece_gap, link=args.link)
     if 'error' in document or args.json:
         _print(document)
     else:
@@ -92,9 +93,13 @@ def build_parser():
     parser = argparse.ArgumentParser(prog='formclosure', description=__doc__.split('\n')[1])
     parser.add_argument('-v', '--verbose', action='store_true', help='log details to stderr')
     sub = parser.add_subparsers(dest='command', required=True)
-    faces_parser = sub.add_parser('faces', help='list the planar faces of a mesh')
-    faces_parser.add_argument('mesh')
+    faces_parser = sub.add_parser('faces', help='list the planar faces of a mesh or URDF object')
+    faces_parser.add_argument('mesh', help='mesh file (STL, OBJ, PLY, OFF, GLB) or URDF file')
     faces_parser.add_argument('--scale', type=float, default=1.0, help='mesh_scale (default 1)')
+    faces_parser.add_argument('--piece-gap', type=float, default=DEFAULT_PIECE_GAP,
+                              help='piece_gap: slits narrower than this fraction of the '
+                              f'bounding-box diagonal are closed (default {DEFAULT_PIECE_GAP:g})')
+    faces_parser.add_argument('--link', help="URDF files: the object's link")
     faces_parser.add_argument('--json', action='store_true',
                               help='print the faces_result document')
     faces_parser.set_defaults(run=_command_faces)

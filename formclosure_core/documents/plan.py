@@ -21,7 +21,8 @@ from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
 from formclosure_core.documents import schemas
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.errors import UnknownFace
-from formclosure_core.geometry.object_model import load_object
+from formclosure_core.documents.objects import load_document_object
+from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 from formclosure_core.limits import check_field, check_free_fingers
 from formclosure_core.problem import Contact, frozen_array
 from formclosure_core.problem import Problem, unit_vector
@@ -32,9 +33,11 @@ LOGGER = logging.getLogger(__name__)
 
 UNITS = 'mesh units (after mesh_scale); object frame'
 # Request fields that a caller (the ROS node's parameters) may give defaults for.
-DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s')
+DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s',
+                  'piece_gap')
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
-                    'objective': 'centroid', 'time_budget_s': 1.0}
+                    'objective': 'centroid', 'time_budget_s': 1.0,
+                    'piece_gap': DEFAULT_PIECE_GAP}
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
@@ -46,8 +49,11 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
     document : dict
         A ``grasp_request`` document.
     mesh_loader : callable, optional
-        ``(path: str, scale: float) -> ObjectModel``; default ``object_model.load_object``. The
-        ROS node passes a cache that enforces allowed folders and size limits.
+        ``(path: str, scale: float, *, rules: PieceRules, link: str or None) -> ObjectModel``
+        (``objects.load_options``); default: a process-wide cache of loaded objects
+        (``mesh_cache.shared_loader``), so that a second request on an unchanged file does not
+        load it again. The ROS node passes a cache that enforces allowed folders and size
+        limits.
     defaults : dict, optional
         Defaults for the fields in ``DEFAULT_FIELDS``; the request's own fields override them.
     tol : Tolerances
@@ -156,7 +162,7 @@ def check_parameters(request):
         ``reduction.MAX_REQUEST_COLUMNS`` for the paper's methods).
 
     """
-    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s'):
+    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap'):
         check_field(name, request[name])
     m, count = request['cone_edges'], check_free_fingers(len(request['free_faces']))
     columns = (len(request.get('fixed_contacts', [])) + count) * m
@@ -172,11 +178,7 @@ def check_parameters(request):
 def _load(request, mesh_loader, tol, timings):
     """Load the object, apply the centre-of-mass override; record ``load_s``."""
     start = time.perf_counter()
-    scale = float(request.get('mesh_scale', 1.0))
-    if mesh_loader is None:
-        def mesh_loader(path, scale):
-            return load_object(path, scale, tol=tol)
-    obj = mesh_loader(request['mesh_path'], scale)
+    obj = load_document_object(request, mesh_loader, tol)
     if 'center_of_mass' in request:
         obj = obj.with_center_of_mass(request['center_of_mass'])
     timings['load_s'] = time.perf_counter() - start

@@ -21,6 +21,7 @@ motions of the input. ``load_mesh`` and ``prepare_mesh`` return the outer surfac
 ``load_body`` and ``prepare_body`` the whole ``pieces.Body`` (shells, open pieces, the solid).
 """
 
+import io
 import math
 import os
 
@@ -31,6 +32,7 @@ import trimesh
 
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
 from formclosure_core.geometry.pieces import Body, body_from_pieces, PieceRules, zero_area
+from formclosure_core.geometry.urdf import part_arrays, read_urdf
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 SUPPORTED_SUFFIXES = ('.stl', '.obj', '.ply', '.off', '.glb')
@@ -78,9 +80,10 @@ def load_mesh(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES):
     return load_body(path, scale=scale, max_faces=max_faces, tol=tol).mesh
 
 
-def load_body(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES, rules=PieceRules()):
+def load_body(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES, rules=PieceRules(),
+              link=None, opener=None):
     """
-    Load a mesh file as one rigid body (``pieces.Body``): ``read_mesh``, then ``prepare_body``.
+    Load a mesh or URDF file as one rigid body (``pieces.Body``): ``read_mesh``, ``prepare_body``.
 
     Raises
     ------
@@ -88,13 +91,28 @@ def load_body(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES, rules=Pie
         As ``load_mesh``.
 
     """
-    vertices, faces = read_mesh(path, scale=scale, max_faces=max_faces)
+    vertices, faces = read_mesh(path, scale=scale, max_faces=max_faces, link=link, opener=opener)
     return prepare_body(vertices, faces, tol=tol, rules=rules)
 
 
-def read_mesh(path, scale=1.0, max_faces=None):
+def read_mesh(path, scale=1.0, max_faces=None, link=None, opener=None):
     """
-    Read a mesh file into raw vertex and triangle arrays (scene transforms applied, scaled).
+    Read a mesh or URDF file into raw vertex and triangle arrays (transforms applied, scaled).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A mesh file (``SUPPORTED_SUFFIXES``) or a URDF (``.urdf``: its link's collision
+        geometry, ``urdf``).
+    scale : float
+        Factor from file units to mesh units, finite and > 0.
+    max_faces : int, optional
+        Refuse more triangles than this (all of a URDF's parts together).
+    link : str, optional
+        URDF files: the object's link.
+    opener : callable, optional
+        ``opener(path) -> binary file object``, used for every file read (the URDF and the meshes
+        it names); default ``open_file``. ``mesh_cache`` passes one that confines paths.
 
     Returns
     -------
@@ -110,27 +128,64 @@ def read_mesh(path, scale=1.0, max_faces=None):
     """
     scale = _check_scale(scale)
     path = os.fspath(path)
+    opener = open_file if opener is None else opener
+    if os.path.splitext(path)[1].lower() == '.urdf':
+        with opener(path) as handle:
+            parts = read_urdf(handle, path, link)
+        arrays = [part_arrays(part, lambda name: _read_scene(name, opener, max_faces))
+                  for part in parts]
+        offsets = np.cumsum([0] + [len(v) for v, _ in arrays[:-1]])
+        vertices = np.concatenate([v for v, _ in arrays])
+        faces = np.concatenate([f + o for (_, f), o in zip(arrays, offsets)])
+    else:
+        vertices, faces = _read_scene(path, opener, max_faces)
+    if max_faces is not None and len(faces) > max_faces:
+        raise MeshTooLarge(f'mesh {path!r} has {len(faces)} triangles, more than the '
+                           f'allowed {max_faces}')
+    return vertices * scale, faces
+
+
+def open_file(path):
+    """
+    Open a mesh or URDF file for reading, binary.
+
+    Raises
+    ------
+    MeshNotFound
+        No such file.
+    MeshError
+        Not a regular file.
+
+    """
     if not os.path.exists(path):
         raise MeshNotFound(f'mesh file not found: {path!r}')
     if not os.path.isfile(path):
         raise MeshError(f'mesh path is not a regular file: {path!r}')
+    return open(path, 'rb')
+
+
+def _read_scene(path, opener, max_faces):
+    """Read one mesh file (through ``opener``) into (vertices, faces), scene transforms applied."""
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise MeshError(f'unsupported mesh format {suffix!r} in {path!r}; '
-                        f'supported: {", ".join(SUPPORTED_SUFFIXES)}')
+                        f'supported: {", ".join(SUPPORTED_SUFFIXES + (".urdf",))}')
+    with opener(path) as handle:
+        data = io.BytesIO(handle.read())  # the bytes of the file opened: nothing is read twice
     try:
-        scene = trimesh.load_scene(path, process=False)
+        scene = trimesh.load_scene(data, file_type=suffix[1:], process=False)
     except ImportError as exc:  # e.g. text that is not UTF-8: trimesh's encoding guesser
-        raise MeshError(f'cannot read mesh file {path!r}: trimesh needs the optional package '
-                        f'{exc.name!r} for this file (is it a valid {suffix} file?)') from exc
+        raise MeshError(f'cannot read mesh file {path!r}: trimesh needs the optional '
+                        f'package {exc.name!r} for this file (is it a valid {suffix} '
+                        'file?)') from exc
     except Exception as exc:  # trimesh's parsers raise many types on bad bytes
-        raise MeshError(f'cannot read mesh file {path!r}: {type(exc).__name__}: {exc}') from exc
+        raise MeshError(f'cannot read mesh file {path!r}: {type(exc).__name__}: '
+                        f'{exc}') from exc
     triangles = _scene_triangle_count(scene)
     if max_faces is not None and triangles > max_faces:  # before instances are multiplied out
         raise MeshTooLarge(f'mesh {path!r} has {triangles} triangles, more than the '
                            f'allowed {max_faces}')
-    vertices, faces = _scene_arrays(scene, path)
-    return vertices * scale, faces
+    return _scene_arrays(scene, path)
 
 
 def _scene_triangle_count(scene):

@@ -422,14 +422,14 @@ def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='
 
 
 def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, max_faces=None,
-                rules=PieceRules()):
+                rules=PieceRules(), link=None, opener=None):
     """
     Load a mesh file and build its object model.
 
     Parameters
     ----------
     path : str or os.PathLike
-        STL, OBJ, PLY, OFF or GLB.
+        STL, OBJ, PLY, OFF or GLB, or URDF (``urdf``).
     scale : float
         File units to mesh units.
     center_of_mass : (3,) float, optional
@@ -437,6 +437,12 @@ def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, ma
     tol : Tolerances
     max_faces : int, optional
         Triangle budget, checked before the union and the faces (``MeshTooLarge``).
+    rules : PieceRules
+        How the file's pieces become one rigid body (``pieces``).
+    link : str, optional
+        URDF files: the object's link.
+    opener : callable, optional
+        Opens every file read (``mesh_io.read_mesh``).
 
     Returns
     -------
@@ -448,5 +454,6 @@ def load_object(path, scale=1.0, center_of_mass=None, tol=DEFAULT_TOLERANCES, ma
         See ``mesh_io.load_mesh``.
 
     """
-    body = load_body(path, scale=scale, max_faces=max_faces, tol=tol, rules=rules)
+    body = load_body(path, scale=scale, max_faces=max_faces, tol=tol, rules=rules, link=link,
+                     opener=opener)
     return _build(body, center_of_mass, tol, str(path))

@@ -17,8 +17,10 @@
   <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>python3-trimesh</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
-  <!-- manifold3d (trimesh's boolean engine, for uniting overlapping pieces) has no rosdep key:
-       pip install manifold3d (setup.py's install_requires lists it). -->
+  <exec_depend>python3-lxml</exec_depend>
+  <!-- manifold3d (the union of a mesh file's pieces, in double precision) has no rosdep key:
+       pip install manifold3d (setup.py's install_requires lists it). Nor has yourdfpy (URDF
+       objects): pip install yourdfpy. -->
   <!-- highspy (HiGHS's own binding, 4x faster reference LPs than scipy's linprog) has none either:
        pip install highspy. Without it the reference LP falls back to scipy's linprog. -->
 

@@ -19,7 +19,7 @@ setup(
     ],
     python_requires='>=3.10',
     install_requires=['numpy', 'scipy', 'highspy', 'trimesh', 'jsonschema', 'manifold3d',
-                      'networkx'],
+                      'networkx', 'yourdfpy'],
     extras_require={
         # ROS 2 Jazzy from wheels, for machines without a ROS distro; on a real Jazzy install
         # rclpy and the message packages come from the distro instead.

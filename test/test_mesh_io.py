@@ -294,5 +294,5 @@ def test_read_mesh_instanced_scene_counts_faces_before_expanding(tmp_path):
     scene.export(str(path))
     with pytest.raises(MeshTooLarge, match='600 triangles'):
         read_mesh(path, max_faces=599)
-    _, faces = read_mesh(path, max_faces=600)
+    _, faces, _ = read_mesh(path, max_faces=600)
     assert len(faces) == 600

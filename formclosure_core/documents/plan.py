@@ -224,6 +224,17 @@ def free_faces(obj, request, tol=DEFAULT_TOLERANCES):
     return tuple(faces)
 
 
+def _off_surface_message(obj, position, distance, entry, face, i, limit):
+    """Say where an off-surface contact is: inside the united body (between pieces), or off it."""
+    where = f'fixed_contacts[{i}] at {position.tolist()}'
+    if 'face' not in entry and float(obj.distance_to_pieces(position)[0]) <= limit:
+        return (f'{where} lies inside the united body: on a face of a piece of the mesh file '
+                'that the union of its pieces (or the closing of a slit between them) removed, '
+                f'{distance:.6g} mesh units from the outer surface (tolerance {limit:.6g})')
+    target = f'face {face.index}' if 'face' in entry else 'the surface'
+    return f'{where} is {distance:.6g} from {target} (tolerance {limit:.6g} mesh units)'
+
+
 def _check_index(obj, index, what):
     if not 0 <= int(index) < len(obj.faces):
         raise UnknownFace(f'{what}: face {index} does not exist (the mesh has '
@@ -273,10 +284,8 @@ def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
             nearest = int(indices[0]), float(distances[0])
         face, distance = obj.faces[nearest[0]], nearest[1]
     if distance > limit:
-        raise ContactOffSurface(
-            f'fixed_contacts[{i}] at {position.tolist()} is {distance:.6g} from '
-            f'{"face " + str(face.index) if "face" in entry else "the surface"} '
-            f'(tolerance {limit:.6g} mesh units)')
+        raise ContactOffSurface(_off_surface_message(obj, position, distance, entry, face, i,
+                                                     limit))
     normal = obj.contact_normal(position, face.index, entry.get('normal'),
                                 f'fixed_contacts[{i}]')
     return Contact(position=position, inward_normal=-np.asarray(normal), face=face.index,

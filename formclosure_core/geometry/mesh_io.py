@@ -91,8 +91,9 @@ def load_body(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES, rules=Pie
         As ``load_mesh``.
 
     """
-    vertices, faces = read_mesh(path, scale=scale, max_faces=max_faces, link=link, opener=opener)
-    return prepare_body(vertices, faces, tol=tol, rules=rules)
+    vertices, faces, groups = read_mesh(path, scale=scale, max_faces=max_faces, link=link,
+                                        opener=opener)
+    return prepare_body(vertices, faces, tol=tol, rules=rules, groups=groups)
 
 
 def read_mesh(path, scale=1.0, max_faces=None, link=None, opener=None):
@@ -119,6 +120,9 @@ def read_mesh(path, scale=1.0, max_faces=None, link=None, opener=None):
     vertices : (v, 3) float
         Mesh units, possibly with duplicates.
     faces : (t, 3) int
+    groups : (t,) int
+        The file's object of each triangle: a scene geometry (an OBJ ``o``, a GLB node), a
+        URDF collision's too. Pieces never span two objects (``face_components``).
 
     Raises
     ------
@@ -134,15 +138,17 @@ def read_mesh(path, scale=1.0, max_faces=None, link=None, opener=None):
             parts = read_urdf(handle, path, link)
         arrays = [part_arrays(part, lambda name: _read_scene(name, opener, max_faces))
                   for part in parts]
-        offsets = np.cumsum([0] + [len(v) for v, _ in arrays[:-1]])
-        vertices = np.concatenate([v for v, _ in arrays])
-        faces = np.concatenate([f + o for (_, f), o in zip(arrays, offsets)])
+        offsets = np.cumsum([0] + [len(v) for v, _, _ in arrays[:-1]])
+        group_offsets = np.cumsum([0] + [g.max() + 1 for _, _, g in arrays[:-1]])
+        vertices = np.concatenate([v for v, _, _ in arrays])
+        faces = np.concatenate([f + o for (_, f, _), o in zip(arrays, offsets)])
+        groups = np.concatenate([g + o for (_, _, g), o in zip(arrays, group_offsets)])
     else:
-        vertices, faces = _read_scene(path, opener, max_faces)
+        vertices, faces, groups = _read_scene(path, opener, max_faces)
     if max_faces is not None and len(faces) > max_faces:
         raise MeshTooLarge(f'mesh {path!r} has {len(faces)} triangles, more than the '
                            f'allowed {max_faces}')
-    return vertices * scale, faces
+    return vertices * scale, faces, groups
 
 
 def open_file(path):
@@ -165,7 +171,7 @@ def open_file(path):
 
 
 def _read_scene(path, opener, max_faces):
-    """Read one mesh file (through ``opener``) into (vertices, faces), scene transforms applied."""
+    """Read one mesh file (through ``opener``): (vertices, faces, groups), transforms applied."""
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise MeshError(f'unsupported mesh format {suffix!r} in {path!r}; '
@@ -173,7 +179,10 @@ def _read_scene(path, opener, max_faces):
     with opener(path) as handle:
         data = io.BytesIO(handle.read())  # the bytes of the file opened: nothing is read twice
     try:
-        scene = trimesh.load_scene(data, file_type=suffix[1:], process=False)
+        # an OBJ's objects ("o") and groups ("g") are its pieces; materials play no part
+        options = ({'split_objects': True, 'split_groups': True, 'group_material': False}
+                   if suffix == '.obj' else {})
+        scene = trimesh.load_scene(data, file_type=suffix[1:], process=False, **options)
     except ImportError as exc:  # e.g. text that is not UTF-8: trimesh's encoding guesser
         raise MeshError(f'cannot read mesh file {path!r}: trimesh needs the optional '
                         f'package {exc.name!r} for this file (is it a valid {suffix} '
@@ -216,7 +225,7 @@ def _scene_arrays(scene, path):
     Transforms are applied here rather than by ``Scene.dump``, which copies visuals (textures need
     Pillow, which the core does not require).
     """
-    vertices, faces, kinds, offset = [], [], set(), 0
+    vertices, faces, groups, kinds, offset = [], [], [], set(), 0
     for node in scene.graph.nodes_geometry:
         transform, name = scene.graph[node]
         geometry = scene.geometry[name]
@@ -226,6 +235,7 @@ def _scene_arrays(scene, path):
         points = np.asarray(geometry.vertices, dtype=float).reshape(-1, 3)
         vertices.append(trimesh.transformations.transform_points(points, transform))
         faces.append(np.asarray(geometry.faces, dtype=np.int64).reshape(-1, 3) + offset)
+        groups.append(np.full(len(faces[-1]), len(groups), dtype=np.int64))
         offset += len(points)
     if not vertices:
         found = ', '.join(sorted(kinds)) or 'nothing'
@@ -233,7 +243,7 @@ def _scene_arrays(scene, path):
     vertices, faces = np.concatenate(vertices), np.concatenate(faces)
     if len(faces) == 0:
         raise MeshError(f'mesh {path!r} has no faces')
-    return vertices, faces
+    return vertices, faces, np.concatenate(groups)
 
 
 def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
@@ -273,12 +283,13 @@ def prepare_mesh(vertices, faces, tol=DEFAULT_TOLERANCES):
     return prepare_body(vertices, faces, tol=tol).mesh
 
 
-def prepare_body(vertices, faces, tol=DEFAULT_TOLERANCES, rules=PieceRules()):
+def prepare_body(vertices, faces, tol=DEFAULT_TOLERANCES, rules=PieceRules(), groups=None):
     """
     Merge and clean raw mesh arrays, then make one rigid body of their pieces.
 
-    Steps 1, 2 and 4 of the module docstring here; step 3 (several pieces) is
-    ``pieces.body_from_pieces`` with ``rules``.
+    Steps 1 to 3 of the module docstring here; step 4 (several pieces) is
+    ``pieces.body_from_pieces`` with ``rules``. ``groups`` ((t,) int, optional) names the
+    file's object of each triangle (``read_mesh``): no piece spans two objects.
 
     Returns
     -------
@@ -291,10 +302,12 @@ def prepare_body(vertices, faces, tol=DEFAULT_TOLERANCES, rules=PieceRules()):
 
     """
     vertices, faces = _validate_arrays(vertices, faces)
+    groups = np.zeros(len(faces), np.int64) if groups is None else np.asarray(groups, np.int64)
     vertices, faces = merge_vertices(vertices, faces, tol)
-    faces = _drop_degenerate(vertices, faces, tol)
+    kept = _kept_triangles(vertices, faces, groups, tol)
+    faces, groups = faces[kept], groups[kept]
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    labels = face_components(mesh)
+    labels = face_components(mesh, groups)
     if labels.max() == 0:
         orient_outward(mesh)
         closed = mesh.is_watertight
@@ -359,19 +372,32 @@ def merge_vertices(vertices, faces, tol=DEFAULT_TOLERANCES):
     return vertices[first[order][kept]], renumber[new_faces]
 
 
-def _drop_degenerate(vertices, faces, tol):
-    """Drop zero-area and repeated triangles; refuse a mesh with no area left."""
-    keep = ~zero_area(vertices, faces, tol)
-    if not keep.any():
-        raise MeshError(f'mesh has zero area ({len(faces)} triangles, all degenerate)')
-    faces = faces[keep]
-    _, first = np.unique(np.sort(faces, axis=1), axis=0, return_index=True)
-    return faces[np.sort(first)]
-
-
-def face_components(mesh):
+def _kept_triangles(vertices, faces, groups, tol):
     """
-    Label the edge-connected components of a mesh's triangles.
+    Return the indices of the triangles kept: not of zero area, not repeated; refuse no area.
+
+    Repeated: the same corners, in the same object (``groups``) and cyclic order. Two objects'
+    triangles on the same corners are kept: two pieces of a decomposition that share a face
+    (each its own side of it).
+    """
+    keep = np.flatnonzero(~zero_area(vertices, faces, tol))
+    if not len(keep):
+        raise MeshError(f'mesh has zero area ({len(faces)} triangles, all degenerate)')
+    kept = faces[keep]
+    first = np.argmin(kept, axis=1)  # rotate each triangle to start at its smallest index
+    rotated = kept[np.arange(len(kept))[:, None], (first[:, None] + np.arange(3)) % 3]
+    keys = np.column_stack([groups[keep], rotated])
+    _, unique = np.unique(keys, axis=0, return_index=True)
+    return keep[np.sort(unique)]
+
+
+def face_components(mesh, groups=None):
+    """
+    Label the edge-connected components of a mesh's triangles (pieces).
+
+    Two triangles are connected through an edge that exactly these two share within one object
+    of the file (``groups``, (t,) int; default: one object): pieces of a decomposition stay
+    pieces of their own where they touch along an edge or share a face.
 
     Returns
     -------
@@ -379,8 +405,17 @@ def face_components(mesh):
         Component label per triangle, 0..k-1, numbered by first triangle.
 
     """
-    pairs = np.asarray(mesh.face_adjacency, dtype=np.int64).reshape(-1, 2)
-    n = len(mesh.faces)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    n = len(faces)
+    groups = np.zeros(n, np.int64) if groups is None else np.asarray(groups, np.int64)
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    edges = np.column_stack([np.repeat(groups, 3), edges])
+    _, inverse, counts = np.unique(edges, axis=0, return_inverse=True, return_counts=True)
+    inverse = inverse.reshape(-1)
+    manifold = counts[inverse] == 2
+    order = np.argsort(inverse[manifold], kind='stable')
+    owners = (np.flatnonzero(manifold) // 3)[order].reshape(-1, 2)  # the two triangles per edge
+    pairs = owners
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
     _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)

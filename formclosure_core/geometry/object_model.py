@@ -220,6 +220,34 @@ class ObjectModel:
                 triangles, points[block])
         return closest, distance, face_index
 
+    def distance_to_pieces(self, points):
+        """
+        Return the distance of each point to the file's pieces as given, before the union.
+
+        A point on a piece but off the outer surface lies inside the united body: on a face
+        that the union or the closing of a slit removed (``pieces``). For a file of one piece
+        this is the distance to the surface.
+
+        Returns
+        -------
+        (n,) float
+            Mesh units.
+
+        """
+        points = _as_points(points)
+        source = self.mesh if self.body is None or self.body.source is None else self.body.source
+        triangles = np.asarray(source.triangles, dtype=float)
+        step = max(1, CLOSEST_POINT_BATCH // len(triangles))
+        distance = np.empty(len(points))
+        for start in range(0, len(points), step):
+            block = points[start:start + step]
+            n, t = len(block), len(triangles)
+            feet = trimesh.triangles.closest_point(
+                np.broadcast_to(triangles, (n, t, 3, 3)).reshape(-1, 3, 3),
+                np.repeat(block, t, axis=0)).reshape(n, t, 3)
+            distance[start:start + step] = np.linalg.norm(feet - block[:, None], axis=-1).min(1)
+        return distance
+
     def _closest_block(self, triangles, points):
         """Return ``closest_point``'s outputs for one batch of points against all triangles."""
         n, t = len(points), len(triangles)

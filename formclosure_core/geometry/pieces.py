@@ -147,8 +147,8 @@ def body_from_pieces(pieces, rules, tol, source):
         ``rules.require_connected`` and the solid stays in several shells, or the union fails.
 
     """
-    closed = [piece for piece in pieces if piece.is_watertight]
-    surfaces = [piece for piece in pieces if not piece.is_watertight]
+    closed = [piece for piece in pieces if _solid(piece)]
+    surfaces = [piece for piece in pieces if not _solid(piece)]
     diagonal = float(np.linalg.norm(np.ptp(source.vertices, axis=0)))
     gap = float(rules.piece_gap) * diagonal
     fillers = slit_fillers(closed, gap, tol, diagonal) if gap > 0.0 and len(closed) > 1 else []
@@ -165,6 +165,11 @@ def body_from_pieces(pieces, rules, tol, source):
     outer = trimesh.Trimesh(outer.vertices, outer.faces[keep], process=False)
     return Body(mesh=outer, solid=solid, pieces=len(pieces), open_pieces=len(surfaces),
                 shells=shells, shell_gap=shell_gap, slits=len(fillers), source=source)
+
+
+def _solid(piece):
+    """Return whether a piece bounds a volume: watertight, consistently wound, volume > 0."""
+    return bool(piece.is_watertight and piece.is_winding_consistent and piece.volume > 0.0)
 
 
 def zero_area(vertices, faces, tol):
@@ -250,18 +255,22 @@ def slit_fillers(pieces, gap, tol, length):
 
     """
     boxes = np.array([piece.bounds for piece in pieces])
+    polygons = {}  # planar_polygons of each piece, computed once
     fillers = []
     for i in range(len(pieces)):
         for j in range(i + 1, len(pieces)):
             if np.all(boxes[i, 0] - gap <= boxes[j, 1]) and np.all(boxes[j, 0] - gap <= boxes[i, 1]):
-                fillers.extend(_pair_fillers(pieces[i], pieces[j], gap, tol, length))
+                for k in (i, j):
+                    if k not in polygons:
+                        polygons[k] = planar_polygons(pieces[k], tol, length)
+                fillers.extend(_pair_fillers(polygons[i], polygons[j], gap, tol))
     return fillers
 
 
-def _pair_fillers(a, b, gap, tol, length):
-    """Return the fillers between two pieces: one per pair of facing planar polygons."""
-    points_a, normals_a, starts_a = planar_polygons(a, tol, length)
-    points_b, normals_b, starts_b = planar_polygons(b, tol, length)
+def _pair_fillers(a, b, gap, tol):
+    """Return the fillers between two pieces (their ``planar_polygons``): one per facing pair."""
+    points_a, normals_a, starts_a = a
+    points_b, normals_b, starts_b = b
     offsets = np.sum(normals_a * points_a[starts_a], axis=1)
     # B's polygon j in front of A's polygon i: opposite normals, B's corners at heights in
     # [-gap, gap] above A's plane, boxes within gap of each other

@@ -171,13 +171,14 @@ def _find_package(root, package, depth):
 
 def part_arrays(part, read_mesh: Callable):
     """
-    Return one part's triangles in the link frame: ``(vertices (v, 3), faces (t, 3))``.
+    Return one part's triangles in the link frame: ``(vertices, faces, groups)``.
 
-    ``read_mesh(path) -> (vertices, faces)`` reads a mesh file (``mesh_io.read_mesh`` through
-    the caller's confinement rules).
+    ``read_mesh(path) -> (vertices, faces, groups)`` reads a mesh file (``mesh_io``, through
+    the caller's confinement rules); ``groups`` ((t,) int) are the file's objects (0 for a
+    primitive).
     """
     if part.kind == 'mesh':
-        vertices, faces = read_mesh(part.filename)
+        vertices, faces, groups = read_mesh(part.filename)
         vertices = np.asarray(vertices, dtype=float) * np.asarray(part.size)
     else:
         primitive = {'box': lambda: trimesh.creation.box(extents=part.size),
@@ -186,4 +187,5 @@ def part_arrays(part, read_mesh: Callable):
                      'sphere': lambda: trimesh.creation.icosphere(
                          subdivisions=SPHERE_SUBDIVISIONS, radius=part.size[0])}[part.kind]()
         vertices, faces = np.asarray(primitive.vertices), np.asarray(primitive.faces)
-    return trimesh.transformations.transform_points(vertices, part.transform), faces
+        groups = np.zeros(len(faces), dtype=np.int64)
+    return trimesh.transformations.transform_points(vertices, part.transform), faces, groups

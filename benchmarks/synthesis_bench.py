@@ -17,9 +17,12 @@ two measures timed alongside in the same loop: the case's time in reference LP t
 for the machine's speed of the moment, which varies by 2x here) and the ratio to the default
 method without its boundary descent (sampling and refinement only), then
 the whole document path on ``examples/plan_cube.json`` (``documents.plan.plan`` with a warm
-``MeshCache``: validation, problem, solve, result document), and last one machine-readable line:
-``RESULT default_success=<fraction> default_median_ms=<ms> default_p95_ms=<ms>
-paper_max_ms=<ms> plan_cube_ms=<ms>``.
+``MeshCache``: validation, problem, solve, result document), then the decomposition assets of
+``test/fixtures/assets`` (CoACD output, 2 to 40 pieces) side by side: load time (the first
+request on a file) and planning time (the same request with the object cached), and last one
+machine-readable line: ``RESULT default_success=<fraction> default_median_ms=<ms>
+default_p95_ms=<ms> paper_max_ms=<ms> plan_cube_ms=<ms> asset_load_median_ms=<ms>
+asset_load_<N>pieces_ms=<ms> asset_plan_median_ms=<ms>`` (N: the most pieces of a fixture).
 
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
                                          [--methods default,search,potential] [--repeats 20]
@@ -45,6 +48,7 @@ from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 ROOT = Path(__file__).resolve().parents[1]
+ASSETS = ROOT / 'test' / 'fixtures' / 'assets'  # CoACD decompositions (test/fixtures/make_assets.py)
 MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
           'two_boxes_overlap.obj')
 # Witness contacts keep this fraction of sqrt(face area) from the face's edges.
@@ -212,6 +216,45 @@ def time_plan_cube(repeats):
     return answer['status'], 1e3 * np.median(times)
 
 
+def asset_request(model, path):
+    """A request on a model's four largest faces: three fixed contacts, one free face."""
+    largest = sorted(model.faces, key=lambda f: -f.area)[:4]
+    points = [f.point(f.clip(f.lam(f.centroid))) for f in largest]
+    return {'request_id': path.stem, 'mesh_path': str(path),
+            'fixed_contacts': [{'position': p.tolist(), 'face': f.index}
+                               for f, p in zip(largest[:3], points)],
+            'free_faces': [largest[3].index], 'friction_coefficient': 0.8, 'time_budget_s': 1.0}
+
+
+def time_assets(repeats):
+    """
+    Return, per decomposition fixture, (name, pieces, triangles, load ms, plan ms, status).
+
+    Load: the first request on the file with a fresh ``MeshCache`` (its ``timings['load_s']``),
+    median of ``repeats`` fresh caches. Plan: the same request with the object cached (the whole
+    ``plan``, load included, which is then a cache lookup), median of ``repeats``.
+    """
+    rows = []
+    for path in sorted(ASSETS.glob('*_coacd.obj')):
+        request = asset_request(load_object(path), path)
+        loads = []
+        for _ in range(repeats):
+            answer = plan(request, mesh_loader=MeshCache().load)
+            loads.append(answer['timings']['load_s'])
+        cache = MeshCache()
+        plan(request, mesh_loader=cache.load)
+        plans = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            answer = plan(request, mesh_loader=cache.load)
+            plans.append(time.perf_counter() - start)
+        model = cache.load(path)
+        rows.append((path.stem, model.body.pieces, int(sum(1 for _ in open(path)
+                                                        if _.startswith('f '))),
+                     1e3 * np.median(loads), 1e3 * np.median(plans), answer['status']))
+    return rows
+
+
 def _row(name, ok, times, u):
     median_u = f'{np.median(u):10.4f}' if len(u) else f'{"-":>10}'
     return (f'{name:<12} {ok.mean():8.3f} {1e3 * np.median(times):11.2f} '
@@ -252,10 +295,20 @@ def main(argv=None):
     status, plan_ms = time_plan_cube(args.repeats)
     print(f'plan() on examples/plan_cube.json (warm mesh cache, median of {args.repeats}): '
           f'{status}, {plan_ms:.2f} ms = {1e3 / plan_ms:.0f} requests/s in-process')
+    assets = time_assets(max(3, args.repeats // 4))
+    print('decomposition assets (load = first request, fresh cache; plan = the same request, '
+          'object cached; medians):')
+    for name, pieces, triangles, load_ms, plan_ms_asset, status in assets:
+        print(f'  {name:<18} {pieces:3d} pieces {triangles:5d} triangles  load {load_ms:8.2f} ms  '
+              f'plan {plan_ms_asset:7.2f} ms  {status}')
+    largest = max(assets, key=lambda row: row[1])
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
           f'default_p95_ms={1e3 * np.percentile(times, 95):.2f} '
-          f'paper_max_ms={max(paper_ms):.2f} plan_cube_ms={plan_ms:.2f}')
+          f'paper_max_ms={max(paper_ms):.2f} plan_cube_ms={plan_ms:.2f} '
+          f'asset_load_median_ms={np.median([row[3] for row in assets]):.2f} '
+          f'asset_load_{largest[1]}pieces_ms={largest[3]:.2f} '
+          f'asset_plan_median_ms={np.median([row[4] for row in assets]):.2f}')
 
 
 if __name__ == '__main__':

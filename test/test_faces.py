@@ -13,7 +13,7 @@ import trimesh
 from formclosure_core.errors import MeshError
 from formclosure_core.geometry.faces import (boundary_loops, clip_to_polygon, coplanar_groups,
                                              coplanar_groups_reference, even_odd,
-                                             even_odd_reference, planar_faces)
+                                             even_odd_reference, hull_constraints, planar_faces)
 from formclosure_core.geometry.mesh_io import load_mesh
 from formclosure_core.geometry.object_model import object_from_mesh
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
@@ -420,3 +420,41 @@ def test_planar_faces_noise_below_tolerance_same_faces(seed):
     faces = planar_faces(noisy, TOL, length)
     assert len(faces) == 8
     np.testing.assert_allclose(sorted(f.area for f in faces), [1, 1, 1, 1, 2, 2, 3, 3], rtol=1e-5)
+
+
+def _qhull_constraints(points_2d):
+    """G, h by Qhull alone (the plain path the convex-outline shortcut must agree with)."""
+    from scipy.spatial import ConvexHull
+    ring = points_2d[ConvexHull(points_2d).vertices]
+    ring = np.roll(ring, -int(np.argmin(np.linalg.norm(ring, axis=1))), axis=0)
+    d = np.roll(ring, -1, axis=0) - ring
+    G = np.stack([d[:, 1], -d[:, 0]], axis=1) / np.linalg.norm(d, axis=1)[:, None]
+    return G, np.einsum('ij,ij->i', G, ring)
+
+
+@pytest.mark.parametrize('seed', range(20))
+def test_hull_constraints_convex_outline_shortcut_matches_qhull(seed):
+    rng = np.random.default_rng(seed)
+    from scipy.spatial import ConvexHull
+    points = rng.normal(size=(12, 2))
+    ring = points[ConvexHull(points).vertices]  # a convex outline, counter-clockwise
+    with_straight = []
+    for a, b in zip(ring, np.roll(ring, -1, axis=0)):  # straight vertices on some edges
+        with_straight.append(a)
+        if rng.random() < 0.5:
+            with_straight.append(a + rng.uniform(0.2, 0.8) * (b - a))
+    outline = np.roll(np.array(with_straight), int(rng.integers(len(with_straight))), axis=0)
+    for candidate in (outline, outline[::-1]):
+        G, h = hull_constraints(candidate)
+        G_ref, h_ref = _qhull_constraints(candidate)
+        np.testing.assert_allclose(G, G_ref, atol=1e-12)
+        np.testing.assert_allclose(h, h_ref, atol=1e-12)
+
+
+def test_hull_constraints_non_convex_outline_takes_qhull():
+    notch = np.array([[0, 0], [2, 0], [2, 2], [1, 1], [0, 2]], dtype=float)
+    G, h = hull_constraints(notch)
+    G_ref, h_ref = _qhull_constraints(notch)
+    np.testing.assert_allclose(G, G_ref, atol=1e-12)
+    np.testing.assert_allclose(h, h_ref, atol=1e-12)
+    assert len(G) == 4  # the notch vertex is inside the hull

@@ -46,6 +46,12 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.errors import MeshError
+from formclosure_core.geometry.vectors import cross
+
+# ``hull_constraints``: a vertex of a convex outline whose turn's sine is at most this is straight
+# (on a hull edge; dropped, as Qhull drops collinear points). A hull edge then differs from
+# Qhull's by at most this angle, far below the coplanarity tolerances.
+CONVEX_TURN = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -341,13 +347,13 @@ def triangle_normals(mesh, tol, length):
 
     """
     tri = np.asarray(mesh.triangles, dtype=float)
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    doubled = np.linalg.norm(cross, axis=1)
+    product = cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    doubled = np.linalg.norm(product, axis=1)
     bad = doubled <= 2.0 * tol.zero * length ** 2
     if bad.any():
         raise MeshError(f'{int(bad.sum())} degenerate triangles (first: {int(np.argmax(bad))}); '
                         'clean the mesh with mesh_io.prepare_mesh')
-    return cross / doubled[:, None], 0.5 * doubled
+    return product / doubled[:, None], 0.5 * doubled
 
 
 def _seed_order(areas):
@@ -615,7 +621,7 @@ def _build_face(index, mesh, members, normals, areas, tol, length):
     eps = tol.coplanar_distance * length
     outer, holes = _classify_loops(loops, vertices, normal)
     origin_vertex, axis1 = _frame_edge(outer, vertices, normal, eps)
-    axes = np.stack([axis1, np.cross(normal, axis1), normal])
+    axes = np.stack([axis1, cross(normal, axis1), normal])
     origin = vertices[origin_vertex]
     ordered = [outer] + holes
     loops_3d = [vertices[lp] for lp in ordered]
@@ -673,9 +679,9 @@ def _signed_area(points_2d):
 def _classify_loops(loops, vertices, normal):
     """Split loops into the outer one (largest signed area about ``normal``) and holes."""
     helper = np.eye(3)[int(np.argmin(np.abs(normal)))]
-    u = np.cross(normal, helper)
+    u = cross(normal, helper)
     u /= np.linalg.norm(u)
-    basis = np.stack([u, np.cross(normal, u)])
+    basis = np.stack([u, cross(normal, u)])
     signed = [_signed_area(vertices[lp] @ basis.T) for lp in loops]
     k = int(np.argmax(signed))
     holes = [lp for i, lp in enumerate(loops) if i != k]
@@ -714,6 +720,30 @@ def _frame_edge(outer, vertices, normal, eps):
     return int(corners[k]), direction[k] / lengths[k]
 
 
+def _convex_corners(points_2d):
+    """
+    Return a closed 2-D outline's corners when it is convex, else None.
+
+    Hand-written beside Qhull because a face outline is usually convex already, and Qhull's set-up
+    costs more than the rest of a face. Corners: the vertices whose turn's sine (cross product
+    over the product of the two edges' lengths) exceeds ``CONVEX_TURN`` in size; straighter
+    vertices lie on an edge of the hull, where Qhull drops them too. Convex: every corner turns
+    the same way, and the outline goes round once (total turning 2 pi).
+    """
+    points = np.asarray(points_2d, dtype=float)
+    incoming = points - _cyclic(points, -1)
+    outgoing = _cyclic(points, 1) - points
+    turns = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
+    scale = np.linalg.norm(incoming, axis=1) * np.linalg.norm(outgoing, axis=1)
+    corner = np.abs(turns) > CONVEX_TURN * scale
+    if corner.sum() < 3 or not (np.all(turns[corner] > 0) or np.all(turns[corner] < 0)):
+        return None
+    dots = np.einsum('ij,ij->i', incoming, outgoing)
+    if abs(abs(np.arctan2(turns, dots).sum()) - 2.0 * np.pi) > 1e-6:
+        return None  # a star-shaped or self-overlapping outline: not its own hull
+    return points[corner]
+
+
 def hull_constraints(points_2d):
     """
     Return the convex hull of 2-D points as ``G @ lam <= h``.
@@ -732,6 +762,8 @@ def hull_constraints(points_2d):
     """
     if len(points_2d) == 3:  # a triangle is its own hull (and Qhull refuses thin ones)
         ring = np.asarray(points_2d, dtype=float)
+    elif (corners := _convex_corners(points_2d)) is not None:
+        ring = corners  # the outline is its own hull, without its straight vertices: no Qhull
     else:
         try:
             ring = points_2d[ConvexHull(points_2d).vertices]  # counter-clockwise in 2-D
@@ -778,7 +810,7 @@ def triangle_faces(indices, members, mesh, normals, areas, tol, length):
     k = np.argmin(np.where(tied, loops, np.iinfo(np.int64).max), axis=1)
     rows = np.arange(len(members))
     axis1 = direction[rows, k] / lengths[rows, k][:, None]
-    axes = np.stack([axis1, np.cross(n, axis1), n], axis=1)
+    axes = np.stack([axis1, cross(n, axis1), n], axis=1)
     origin = points[rows, k]
     lam = np.einsum('kqj,kaj->kqa', points - origin[:, None, :], axes[:, :2])
     ring = lam[rows[:, None], (k[:, None] + np.arange(3)) % 3]

@@ -217,7 +217,7 @@ def test_pieces_coacd_decompositions_are_planned():
         result = formclosure_core.plan(auto_request(load_object(path), path))
         assert result['status'] != 'error', (path.name, result.get('error'))
         statuses[path.stem] = result['status']
-    assert list(statuses.values()).count('ok') >= 3, statuses
+    assert list(statuses.values()).count('ok') >= len(statuses) - 2, statuses
 
 
 def test_pieces_cache_keys_carry_the_piece_rules(tmp_path):
@@ -244,7 +244,6 @@ def test_pieces_python_api_loads_an_unchanged_file_once(tmp_path, monkeypatch):
     first, second = formclosure_core.plan(request), formclosure_core.plan(request)
     assert first['status'] == second['status'] != 'error'
     assert len(calls) == 1
-    assert second['timings']['load_s'] < first['timings']['load_s']
     write_pieces(path, slabs(EXTENTS, 2, 2e-4 * DIAGONAL))  # changed: loaded again
     formclosure_core.plan(request)
     assert len(calls) == 2

@@ -1,10 +1,10 @@
 """
 The object model: a clean mesh with its planar faces, centre of mass and characteristic length.
 
-Everything is in the object frame (the mesh's own frame), mesh units. The centre of mass is the
-solid's (uniform density) when the mesh is closed (watertight, consistently wound, positive
-volume); otherwise it is the area-weighted centroid of the surface and a warning says so. A caller
-may override it. The characteristic length L is the radius of the smallest sphere about the centre
+Everything is in the object frame (the mesh's own frame), mesh units. The object is the rigid
+body of a mesh file (``pieces.Body``). The centre of mass is that of its solid (uniform density:
+the united closed pieces) when it has one; otherwise it is the area-weighted centroid of the
+surface and a warning says so. A caller may override it. The characteristic length L is the radius of the smallest sphere about the centre
 of mass that contains every vertex (the largest vertex distance from it); it divides torques in
 wrenches and scales the geometric tolerances.
 
@@ -382,9 +382,9 @@ def surface_centroid(mesh):
     return (area[:, None] * tri.mean(axis=1)).sum(axis=0) / area.sum()
 
 
-def _center_of_mass(body, closed, override):
+def _center_of_mass(body, override):
     """Return the centre of mass and the warnings it brings (see the module docstring)."""
-    warnings = [] if closed or body.solid is not None else [OPEN_MESH_WARNING]
+    warnings = [OPEN_MESH_WARNING] if body.open_pieces else []
     if override is not None:
         com = _as_points(override)[0]
     elif body.solid is not None and is_closed(body.solid):
@@ -399,7 +399,7 @@ def _build(body, center_of_mass, tol, source):
     """Return the ObjectModel of a rigid body (``pieces.Body``)."""
     mesh = body.mesh
     closed = body.closed and is_closed(body.solid)
-    com, warnings = _center_of_mass(body, closed, center_of_mass)
+    com, warnings = _center_of_mass(body, center_of_mass)
     warnings = list(body.warnings(float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))))) + warnings
     length = float(np.linalg.norm(np.asarray(mesh.vertices) - com, axis=1).max())
     if not length > 0.0:
@@ -426,6 +426,8 @@ def object_from_mesh(mesh, center_of_mass=None, tol=DEFAULT_TOLERANCES, source='
         Override, object frame.
     tol : Tolerances
     source : str
+    rules : PieceRules
+        How the mesh's pieces become one rigid body (``pieces``).
 
     Returns
     -------

@@ -294,6 +294,46 @@ def test_node_symlink_escaping_allowed_dir_refused(harness_factory, tmp_path):
     assert_error(result, 'path_not_allowed', 'link-1')
 
 
+def test_node_urdf_object_planned(harness):
+    request = json.loads((EXAMPLES / 'plan_urdf.json').read_text())
+    request['mesh_path'] = str(EXAMPLES / 'block_with_handle.urdf')
+    result, poses, flag, _ = harness.answer(request)
+    validate(result, 'grasp_result')
+    assert result['status'] == 'ok' and flag.data is True and len(poses.poses) == 4
+
+
+def test_node_urdf_naming_a_mesh_outside_allowed_dirs_refused(harness_factory, tmp_path):
+    (tmp_path / 'object.urdf').write_text(
+        '<robot name="r"><link name="o"><collision><geometry>'
+        f'<mesh filename="{CUBE}"/></geometry></collision></link></robot>')
+    harness = harness_factory({'allowed_mesh_dirs': [str(tmp_path)]})
+    result, *_ = harness.answer(solvable_request('urdf-out', mesh=tmp_path / 'object.urdf'))
+    assert_error(result, 'path_not_allowed', 'urdf-out')
+
+
+def test_node_piece_gap_parameter_is_the_requests_default(harness_factory, tmp_path):
+    # two unit boxes 0.004 apart (about 1.8e-3 of the diagonal): shells at the default 1e-3
+    lines = []
+    for k, x in enumerate((0.0, 1.004)):
+        box = np.array([[x + i, j, m] for i in (0, 1) for j in (0, 1) for m in (0, 1)], float)
+        lines.append(f'o box{k}')
+        lines += [f'v {a} {b} {c}' for a, b, c in box]
+        quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4),
+                 (1, 5, 7, 3)]
+        lines += [f'f {a + 8 * k + 1} {b + 8 * k + 1} {c + 8 * k + 1} {d + 8 * k + 1}'
+                  for a, b, c, d in quads]
+    (tmp_path / 'apart.obj').write_text('\n'.join(lines) + '\n')
+    request = {'request_id': 'gap', 'mesh_path': str(tmp_path / 'apart.obj'),
+               'fixed_contacts': [{'position': [0.0, 0.5, 0.5]}], 'free_faces': [0]}
+    harness = harness_factory({'allowed_mesh_dirs': [str(tmp_path)]})
+    default, *_ = harness.answer(request)
+    assert any('2 separate shells' in w for w in default['warnings']), default
+    assert harness.node.set_parameters([Parameter('piece_gap', value=3e-3)])[0].successful
+    joined, *_ = harness.answer({**request, 'request_id': 'gap-wider'})
+    assert joined['status'] != 'error', joined
+    assert not any('shells' in w for w in joined['warnings']), joined['warnings']
+
+
 def test_node_mesh_too_large_refused(harness_factory):
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_bytes': 100})
     result, *_ = harness.answer(solvable_request('big-1'))

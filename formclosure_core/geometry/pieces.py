@@ -1,17 +1,19 @@
 """
 One rigid body from the pieces of a mesh file: closed pieces united, slits closed, shells kept.
 
-A mesh file (or a URDF link) is one rigid body. Its edge-connected pieces are sorted into closed
-ones (watertight) and open ones. Closed pieces are united (manifold3d) into the outer surface of
-one solid, after the slits between nearly touching pieces are closed:
+A mesh file (or a URDF link) is one rigid body. Its pieces (``mesh_io``: the file's objects,
+split where they share no edge) are sorted into closed ones (watertight, positive volume) and
+open ones. Closed pieces are united (manifold3d) into the outer surface of one solid, after the
+slits between nearly touching pieces are closed:
 
-- Two closed pieces A and B *face each other* where a triangle of A and a triangle of B have
-  opposite outward normals (within ``tol.coplanar_angle``) and B's triangle lies in front of A's
-  plane by at most ``gap`` (``piece_gap`` times the bounding-box diagonal; a slight overlap
-  counts too). For every such pair, a *filler* prism is added to the union: the overlap of the
-  two triangles, projected onto A's plane, swept along A's outward normal from A's plane to B's,
-  reaching ``FILLER_DEPTH`` of the gap into each piece so that the union sees overlapping
-  volumes rather than touching ones. A filler lies in the slit, so every point of it is within
+- Each closed piece's surface is cut into planar convex polygons (``planar_polygons``: its planar
+  faces, as the object's faces are grouped). Two closed pieces A and B *face each other* where a
+  polygon of A and a polygon of B have opposite outward normals (within ``tol.coplanar_angle``)
+  and B's polygon lies in front of A's plane by at most ``gap`` (``piece_gap`` times the
+  bounding-box diagonal; a slight overlap counts too). For every such pair, a *filler* prism is
+  added to the union: the overlap of the two polygons, projected onto A's plane, swept along A's
+  outward normal from A's plane to B's, reaching ``FILLER_DEPTH`` of the gap into each piece so
+  that the union sees overlapping volumes rather than touching ones. A filler lies in the slit, so every point of it is within
   ``gap`` of both pieces: the outer surface moves by at most ``gap`` (the slit's side openings
   are closed by the fillers' side walls), the slit is no surface, and its volume counts once.
   Where the pieces' side faces are coplanar (a solid cut by planes), the walls lie in the same
@@ -137,7 +139,8 @@ def body_from_pieces(pieces, rules, tol, source):
         The edge-connected pieces, cleaned and oriented (``mesh_io``), mesh units.
     rules : PieceRules
     tol : Tolerances
-        ``coplanar_angle``: how parallel two facing triangles must be.
+        ``coplanar_angle``, ``coplanar_distance``: the planar polygons and how parallel two facing
+        ones must be; ``zero``: the union's needles of no area left out.
     source : trimesh.Trimesh
         All pieces in one mesh (``Body.source``).
 

@@ -33,6 +33,7 @@ from dataclasses import replace
 import json
 import os
 from pathlib import Path
+import sys
 import time
 
 import numpy as np
@@ -47,8 +48,13 @@ from formclosure_core.synthesis.context import prepare
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
+# the decomposition fixtures and the request built on them are the tests' (one definition)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
+from asset_cases import largest_faces_request  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
-ASSETS = ROOT / 'test' / 'fixtures' / 'assets'  # CoACD decompositions (test/fixtures/make_assets.py)
+# CoACD decompositions (test/fixtures/make_assets.py makes them)
+ASSETS = ROOT / 'test' / 'fixtures' / 'assets'
 MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahedron.off',
           'two_boxes_overlap.obj')
 # Witness contacts keep this fraction of sqrt(face area) from the face's edges.
@@ -216,16 +222,6 @@ def time_plan_cube(repeats):
     return answer['status'], 1e3 * np.median(times)
 
 
-def asset_request(model, path):
-    """A request on a model's four largest faces: three fixed contacts, one free face."""
-    largest = sorted(model.faces, key=lambda f: -f.area)[:4]
-    points = [f.point(f.clip(f.lam(f.centroid))) for f in largest]
-    return {'request_id': path.stem, 'mesh_path': str(path),
-            'fixed_contacts': [{'position': p.tolist(), 'face': f.index}
-                               for f, p in zip(largest[:3], points)],
-            'free_faces': [largest[3].index], 'friction_coefficient': 0.8, 'time_budget_s': 1.0}
-
-
 def time_assets(repeats):
     """
     Return, per decomposition fixture, (name, pieces, triangles, load ms, plan ms, status).
@@ -236,7 +232,7 @@ def time_assets(repeats):
     """
     rows = []
     for path in sorted(ASSETS.glob('*_coacd.obj')):
-        request = asset_request(load_object(path), path)
+        request = largest_faces_request(load_object(path), path)
         loads = []
         for _ in range(repeats):
             answer = plan(request, mesh_loader=MeshCache().load)

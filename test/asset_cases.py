@@ -104,6 +104,22 @@ def l_block():
     return trimesh.load(EXAMPLES / 'l_block.obj', force='mesh')
 
 
+def largest_faces_request(model, path, time_budget_s=1.0):
+    """
+    Return a grasp request on a model's four largest faces: three fixed contacts, one free face.
+
+    The fixed contacts lie at the faces' centroids (clipped into non-convex faces). Used by the
+    decomposition tests and by benchmarks/synthesis_bench.py (which imports this module).
+    """
+    largest = sorted(model.faces, key=lambda f: -f.area)[:4]
+    points = [f.point(f.clip(f.lam(f.centroid))) for f in largest]
+    return {'request_id': Path(path).stem, 'mesh_path': str(path),
+            'fixed_contacts': [{'position': p.tolist(), 'face': f.index}
+                               for f, p in zip(largest[:3], points)],
+            'free_faces': [largest[3].index], 'friction_coefficient': 0.8,
+            'time_budget_s': time_budget_s}
+
+
 def matched_faces(a, b):
     """
     Pair the planar faces of two object models (same normal, nearest centroid).

@@ -146,7 +146,8 @@ def test_load_body_disjoint_boxes_two_shells_with_gap(tmp_path):
     assert body.shells == 2 and body.shell_gap == pytest.approx(2.0, rel=1e-12)
     np.testing.assert_allclose(body.solid.volume, 2.0, rtol=1e-12)
     (warning,) = body.warnings(float(np.linalg.norm(np.ptp(body.mesh.vertices, axis=0))))
-    assert '2 separate shells' in warning and 'largest gap' in warning and '2 mesh units' in warning
+    assert '2 separate shells' in warning and 'largest gap' in warning
+    assert '2 mesh units' in warning
 
 
 def test_load_body_disjoint_boxes_refused_when_connection_required(tmp_path):

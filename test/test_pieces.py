@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from asset_cases import (box, cut_apart, EXAMPLES, FIXTURES, l_block, matched_faces, slabs,
-                         stretched, stretched_points, write_pieces)
+from asset_cases import (box, cut_apart, EXAMPLES, FIXTURES, l_block, largest_faces_request,
+                         matched_faces, slabs, stretched, stretched_points, write_pieces)
 import formclosure_core
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object, object_from_mesh
@@ -200,21 +200,10 @@ def test_pieces_coacd_decomposition_is_one_closed_body(path):
     assert model.body.solid.volume > 0.0
 
 
-def auto_request(model, path):
-    """A request on the model's four largest faces: three fixed contacts and one free face."""
-    largest = sorted(model.faces, key=lambda f: -f.area)[:4]
-    points = [f.point(f.clip(f.lam(f.centroid))) for f in largest]
-    return {'request_id': path.stem, 'mesh_path': str(path),
-            'fixed_contacts': [{'position': p.tolist(), 'face': f.index}
-                               for f, p in zip(largest[:3], points)],
-            'free_faces': [largest[3].index], 'friction_coefficient': 0.8,
-            'time_budget_s': 2.0}
-
-
 def test_pieces_coacd_decompositions_are_planned():
     statuses = {}
     for path in FIXTURE_FILES:
-        result = formclosure_core.plan(auto_request(load_object(path), path))
+        result = formclosure_core.plan(largest_faces_request(load_object(path), path, 2.0))
         assert result['status'] != 'error', (path.name, result.get('error'))
         statuses[path.stem] = result['status']
     assert list(statuses.values()).count('ok') >= len(statuses) - 2, statuses

@@ -8,7 +8,6 @@ by 0.5) and a 0.2 x 0.4 x 0.6 box centred at z = 0.75, overlapping the block by 
 
 import json
 import os
-from pathlib import Path
 import subprocess
 import sys
 

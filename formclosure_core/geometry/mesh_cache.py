@@ -214,7 +214,7 @@ class MeshCache:
 
     def load(self, path, scale=1.0, rules=PieceRules(), link=None):
         """
-        Return the object model of a mesh or URDF file, from the cache when its files are unchanged.
+        Return the object model of a mesh or URDF file, cached while its files are unchanged.
 
         Parameters
         ----------

@@ -1,12 +1,12 @@
 """
 The object model: a clean mesh with its planar faces, centre of mass and characteristic length.
 
-Everything is in the object frame (the mesh's own frame), mesh units. The object is the rigid
-body of a mesh file (``pieces.Body``). The centre of mass is that of its solid (uniform density:
-the united closed pieces) when it has one; otherwise it is the area-weighted centroid of the
-surface and a warning says so. A caller may override it. The characteristic length L is the radius of the smallest sphere about the centre
-of mass that contains every vertex (the largest vertex distance from it); it divides torques in
-wrenches and scales the geometric tolerances.
+Everything is in the object frame (the mesh's own frame), mesh units. The object is the rigid body
+of a mesh file (``pieces.Body``). The centre of mass is that of its solid (uniform density: the
+united closed pieces) when it has one; otherwise it is the area-weighted centroid of the surface
+and a warning says so. A caller may override it. The characteristic length L is the radius of the
+smallest sphere about the centre of mass that contains every vertex (the largest vertex distance
+from it); it divides torques in wrenches and scales the geometric tolerances.
 
 Closest points are computed against every triangle with trimesh's vectorized point-triangle routine
 (``trimesh.triangles.closest_point``); ``trimesh.proximity.closest_point`` needs rtree, which is

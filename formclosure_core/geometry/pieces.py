@@ -8,16 +8,16 @@ slits between nearly touching pieces are closed:
 
 - Each closed piece's surface is cut into planar convex polygons (``planar_polygons``: its planar
   faces, as the object's faces are grouped). Two closed pieces A and B *face each other* where a
-  polygon of A and a polygon of B have opposite outward normals (within ``tol.coplanar_angle``)
-  and B's polygon lies in front of A's plane by at most ``gap`` (``piece_gap`` times the
-  bounding-box diagonal; a slight overlap counts too). For every such pair, a *filler* prism is
-  added to the union: the overlap of the two polygons, projected onto A's plane, swept along A's
-  outward normal from A's plane to B's, reaching ``FILLER_DEPTH`` of the gap into each piece so
-  that the union sees overlapping volumes rather than touching ones. A filler lies in the slit, so every point of it is within
-  ``gap`` of both pieces: the outer surface moves by at most ``gap`` (the slit's side openings
-  are closed by the fillers' side walls), the slit is no surface, and its volume counts once.
-  Where the pieces' side faces are coplanar (a solid cut by planes), the walls lie in the same
-  planes, so the outer faces keep the file's planes.
+  polygon of A and a polygon of B have opposite outward normals (within ``tol.coplanar_angle``) and
+  B's polygon lies in front of A's plane by at most ``gap`` (``piece_gap`` times the bounding-box
+  diagonal; a slight overlap counts too). For every such pair, a *filler* prism is added to the
+  union: the overlap of the two polygons, projected onto A's plane, swept along A's outward normal
+  from A's plane to B's, reaching ``FILLER_DEPTH`` of the gap into each piece so that the union
+  sees overlapping volumes rather than touching ones. A filler lies in the slit, so every point of
+  it is within ``gap`` of both pieces: the outer surface moves by at most ``gap`` (the slit's side
+  openings are closed by the fillers' side walls), the slit is no surface, and its volume counts
+  once. Where the pieces' side faces are coplanar (a solid cut by planes), the walls lie in the
+  same planes, so the outer faces keep the file's planes.
 - Pieces that still do not touch stay separate *shells* of the same body; ``Body.shell_gap`` is
   the largest gap one must cross to connect them all (the longest edge of the minimum spanning
   tree of the shells' pairwise gaps, ``Manifold.min_gap``).
@@ -262,7 +262,9 @@ def slit_fillers(pieces, gap, tol, length):
     fillers = []
     for i in range(len(pieces)):
         for j in range(i + 1, len(pieces)):
-            if np.all(boxes[i, 0] - gap <= boxes[j, 1]) and np.all(boxes[j, 0] - gap <= boxes[i, 1]):
+            near = (np.all(boxes[i, 0] - gap <= boxes[j, 1])
+                    and np.all(boxes[j, 0] - gap <= boxes[i, 1]))
+            if near:
                 for k in (i, j):
                     if k not in polygons:
                         polygons[k] = planar_polygons(pieces[k], tol, length)
@@ -281,8 +283,10 @@ def _pair_fillers(a, b, gap, tol):
     heights = normals_a @ points_b.T - offsets[:, None]
     near = ((np.minimum.reduceat(heights, starts_b, axis=1) >= -gap)
             & (np.maximum.reduceat(heights, starts_b, axis=1) <= gap))
-    low_a, high_a = (np.minimum.reduceat(points_a, starts_a), np.maximum.reduceat(points_a, starts_a))
-    low_b, high_b = (np.minimum.reduceat(points_b, starts_b), np.maximum.reduceat(points_b, starts_b))
+    low_a = np.minimum.reduceat(points_a, starts_a)
+    high_a = np.maximum.reduceat(points_a, starts_a)
+    low_b = np.minimum.reduceat(points_b, starts_b)
+    high_b = np.maximum.reduceat(points_b, starts_b)
     boxes = np.all((low_a[:, None] - gap <= high_b[None]) & (low_b[None] - gap <= high_a[:, None]),
                    axis=2)
     ends_a, ends_b = np.append(starts_a[1:], len(points_a)), np.append(starts_b[1:], len(points_b))
@@ -341,7 +345,7 @@ def planar_polygons(piece, tol, length):
 
 
 def _convex_outline(triangles, normal):
-    """Return the convex outline of coplanar triangles (counter-clockwise), or None if not convex."""
+    """Return the convex outline of coplanar triangles (counter-clockwise), or None if not."""
     if len(triangles) == 1:
         return triangles[0]
     u, v = _plane_axes(normal, triangles[0, 1] - triangles[0, 0])

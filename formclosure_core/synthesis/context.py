@@ -33,6 +33,7 @@ from formclosure_core.closure.quality import centroid_index, com_projection_inde
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS, reduce_forces
 from formclosure_core.closure.wrench import wrench_matrix, wrenches_from_edges
 from formclosure_core.geometry.vectors import cross
+from formclosure_core.synthesis.prover import branch_and_prune
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 # Projected-gradient iterations that move the start from the unconstrained minimizer of u into
@@ -40,6 +41,9 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 START_ITERATIONS = 60
 # Candidates confirmed by the reference LP, best first, before giving up on a method's list.
 MAX_CONFIRMATIONS = 8
+# Share of the time left that branch and prune may take (``infeasibility``); the default method's
+# margin-guided local search has the rest when it proves nothing and finds no placement.
+PROVER_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -536,11 +540,15 @@ def infeasibility(ctx):
     """
     Return a proof that no placement of the free fingers is form-closure, or None.
 
-    Two proofs, cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2 exit: the contact
-    forces (constant in lam) leave E+ or E- empty at some force coordinate, so they cannot
-    positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2) the vertex
-    relaxation (``relaxed_wrenches``) has rank below 6 or a reference LP margin below
-    ``-tol.agreement_band`` (robustly not positively spanning).
+    Three proofs, tried in turn and cached in ``ctx.cache``: (1) the paper's Algorithm 1 step-2
+    exit: the contact forces (constant in lam) leave E+ or E- empty at some force coordinate, so
+    they cannot positively span R^3 (tried up to ``reduction.MAX_REQUEST_COLUMNS`` wrenches); (2)
+    the vertex relaxation of the whole faces (``relaxed_wrenches``) has rank below 6 or a
+    reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning); (3)
+    branch and prune over the faces (``prover.branch_and_prune``), for ``PROVER_SHARE`` of the
+    time left, which refutes every cell's vertex relaxation. Its ``Proof`` is kept in
+    ``ctx.cache['proof']``: a witness it found (a closure placement) or, when the budget ended
+    it, how much it pruned.
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']
@@ -558,5 +566,10 @@ def infeasibility(ctx):
         elif verdict.margin < -ctx.tol.agreement_band:
             reason = ('no form-closure even with each free finger at every vertex of its face at '
                       f'once (reference LP margin {verdict.margin:.3g} < 0)')
+        else:
+            now = time.perf_counter()
+            deadline = now + PROVER_SHARE * max(0.0, ctx.deadline - now)
+            proof = ctx.cache['proof'] = branch_and_prune(ctx, deadline)
+            reason = proof.reason() if proof.status == 'infeasible' else None
     ctx.cache['infeasible'] = reason
     return reason

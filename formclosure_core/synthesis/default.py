@@ -250,8 +250,14 @@ def default_method(ctx):
         reason = None if ctx.expired() else infeasibility(ctx)
         if reason is not None:
             return MethodOutcome((), 1, tally.evaluations + 1, stage, reason)
-        found = climb(tally, pool, margins)
-        stage += ', then a margin-guided local search'
+        proof = ctx.cache.get('proof')
+        if proof is not None and proof.witness is not None:
+            found = proof.witness  # confirmed by the reference test at the cell's centre
+            tally.found.append(found)
+            stage += f', then branch and prune ({proof.boxes} cells) found a placement'
+        else:
+            found = climb(tally, pool, margins)
+            stage += ', then a margin-guided local search'
         if found is None:
             return _outcome(tally, 1, stage + ' until the time budget ran out')
         best = found

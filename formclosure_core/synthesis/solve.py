@@ -120,6 +120,11 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         return Result(Status.INFEASIBLE, (), None, stats, f'infeasible: {reason}', timings, (),
                       len(problem.fixed_contacts))
     message = f'no form-closure placement found: {outcome.searched}'
+    proof = ctx.cache.get('proof')
+    if proof is not None and proof.status == 'open':
+        message += (f'; branch and prune over the free faces refuted {proof.pruned} of '
+                    f'{proof.boxes} cells ({100.0 * proof.pruned_fraction:.1f} % of the '
+                    'placements) before the time budget ran out')
     if outcome.candidates:
         message += (f'; {len(outcome.candidates)} candidate(s) passed the method\'s test but '
                     'not the reference LP confirmation')

@@ -21,9 +21,15 @@ gave ratios from 90 to 160). The
 median wall time (``time.perf_counter``) of each method gives tests per second. Prints the
 rates, their ratios
 to the LP, the agreement counts against the LP, the largest difference between the batched and
-the LP margins, the load averages (``os.getloadavg``) before and after (the ratios depend on
-what else the machine runs), and last a machine-readable line
-``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>``.
+the LP margins; then the mixed stacks (``mixed_stacks``: every shape of 3 to 6 contacts x 4 to 8
+edges, 150 grasps each, one batched call per stack) against the peers a user would pick, run in
+turn in the same rounds: the reference LP, a per-grasp ``scipy.optimize.linprog`` (HiGHS, the
+margin LP in its plainest form: ``linprog_closure``) and a per-grasp ``scipy.spatial.ConvexHull``
+test (``qhull_closure``), with their agreement counts; the load averages
+(``os.getloadavg``) before and after (the ratios depend on what else the machine runs), and last
+a machine-readable line ``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>
+batched_vs_linprog=<ratio> batched_vs_qhull=<ratio> mixed_batched_vs_lp=<ratio>`` (the last
+three on the mixed stacks).
 
 Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--seed S]``.
 """
@@ -34,7 +40,8 @@ import os
 import time
 
 import numpy as np
-from scipy.spatial import ConvexHull
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.closure.batched import batched_closure
 from formclosure_core.closure.lp import reference_closure
@@ -49,6 +56,10 @@ WARMUP_GRASPS = 10
 BATCHED_REPEAT_FACTOR = 10
 BOX_HALF_EXTENTS = np.array([1.0, 0.6, 0.4])
 POLYHEDRON_POINTS = 14
+# The mixed stacks: every shape of 3 to 6 contacts x 4 to 8 edges, this many grasps each.
+MIXED_CONTACTS = (3, 4, 5, 6)
+MIXED_EDGES = (4, 5, 6, 7, 8)
+MIXED_PER_SHAPE = 150
 
 
 def parse_args(argv=None):
@@ -66,9 +77,9 @@ def box_vertices():
     return signs * BOX_HALF_EXTENTS
 
 
-def random_grasps(rng, vertices, count):
+def random_grasps(rng, vertices, count, contacts=CONTACTS, edges=EDGES):
     """
-    Return wrench matrices (count, 6, 32) of random grasps on the convex hull of ``vertices``.
+    Return wrench matrices (count, 6, contacts * edges) of random grasps on a convex hull.
 
     Each contact picks a hull triangle with probability proportional to its area and a uniform
     point in it; its inward normal is minus the facet's outward normal. Centre of mass: the mean
@@ -77,8 +88,8 @@ def random_grasps(rng, vertices, count):
     hull = ConvexHull(vertices)
     tri = vertices[hull.simplices]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    pick = rng.choice(len(tri), size=(count, CONTACTS), p=area / area.sum())
-    u = rng.random((count, CONTACTS, 2))
+    pick = rng.choice(len(tri), size=(count, contacts), p=area / area.sum())
+    u = rng.random((count, contacts, 2))
     u = np.where(u.sum(axis=-1, keepdims=True) > 1.0, 1.0 - u, u)
     t = tri[pick]
     positions = (t[..., 0, :] + u[..., :1] * (t[..., 1, :] - t[..., 0, :])
@@ -87,7 +98,7 @@ def random_grasps(rng, vertices, count):
     center = vertices.mean(axis=0)
     length = float(np.max(np.linalg.norm(vertices - center, axis=1)))
     mus = rng.uniform(*MU_RANGE, size=count)
-    return np.stack([wrench_matrix(p, n, mu, EDGES, center, length)
+    return np.stack([wrench_matrix(p, n, mu, edges, center, length)
                      for p, n, mu in zip(positions, normals, mus)])
 
 
@@ -98,6 +109,54 @@ def sample_grasps(count, seed):
     half = count // 2
     return np.concatenate([random_grasps(rng, box_vertices(), half),
                            random_grasps(rng, polyhedron, count - half)])
+
+
+def mixed_stacks(seed, per_shape=MIXED_PER_SHAPE):
+    """
+    Return stacks of wrench matrices, one per grasp shape (contacts x edges), ``per_shape`` each.
+
+    Shapes: 3 to 6 contacts x 4 to 8 pyramid edges; grasps half on the box, half on a random
+    polyhedron, as ``sample_grasps``.
+    """
+    rng = np.random.default_rng(seed)
+    polyhedron = rng.normal(size=(POLYHEDRON_POINTS, 3)) * BOX_HALF_EXTENTS
+    half = per_shape // 2
+    return [np.concatenate([random_grasps(rng, box_vertices(), half, c, m),
+                            random_grasps(rng, polyhedron, per_shape - half, c, m)])
+            for c in MIXED_CONTACTS for m in MIXED_EDGES]
+
+
+def linprog_closure(W, tol):
+    """
+    The peer a user would write first: the margin LP in its plainest form, by scipy's linprog.
+
+    max t subject to W alpha = 0, sum(alpha) = 1, alpha_i >= t (HiGHS through
+    ``scipy.optimize.linprog``), plus rank(W) = 6 (numpy); closure when t > tol.closure_margin.
+    """
+    n = W.shape[1]
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0  # maximize t
+    equalities = np.vstack([np.hstack([W, np.zeros((6, 1))]), np.append(np.ones(n), 0.0)])
+    inequalities = np.hstack([-np.eye(n), np.ones((n, 1))])  # t - alpha_i <= 0
+    result = linprog(cost, A_ub=inequalities, b_ub=np.zeros(n), A_eq=equalities,
+                     b_eq=np.append(np.zeros(6), 1.0), bounds=[(None, None)] * (n + 1),
+                     method='highs')
+    return bool(result.status == 0 and -result.fun > tol.closure_margin
+                and np.linalg.matrix_rank(W) == 6)
+
+
+def qhull_closure(W, tol):
+    """
+    The other first peer: the origin strictly inside scipy's ConvexHull of the columns.
+
+    Closure when every facet plane lies farther than ``tol.hull_margin`` from the origin on the
+    outer side; a flat or degenerate hull (QhullError) is not closure.
+    """
+    try:
+        hull = ConvexHull(W.T)
+    except QhullError:
+        return False
+    return bool(np.all(hull.equations[:, -1] < -tol.hull_margin))
 
 
 def load_paper_test():
@@ -202,9 +261,48 @@ def main(argv=None):
     ratio = {name: seconds['lp'] / seconds[name] for name in seconds}
     print('ratios to lp (tests/s): ' + ', '.join(f'{n} {r:.2f}' for n, r in ratio.items()))
     report_agreement(outputs, tol)
+    mixed = run_mixed(args, tol)
     print(load_line('after'))
     print(f'RESULT batched_vs_lp={ratio["batched"]:.2f} '
-          f'paper_vs_lp={ratio.get("paper", np.nan):.2f}')
+          f'paper_vs_lp={ratio.get("paper", np.nan):.2f} '
+          f'batched_vs_linprog={mixed["linprog"]:.2f} batched_vs_qhull={mixed["qhull"]:.2f} '
+          f'mixed_batched_vs_lp={mixed["lp"]:.2f}')
+
+
+def run_mixed(args, tol):
+    """Time the mixed stacks (one batched call per stack); print and return batched's ratios."""
+    stacks = mixed_stacks(args.seed)
+    grasps = [w for stack in stacks for w in stack]
+    print(f'mixed stacks: {len(stacks)} shapes (3-6 contacts x 4-8 edges) x {MIXED_PER_SHAPE} '
+          f'grasps = {len(grasps)}')
+    methods = {'batched': lambda _: [batched_closure(s, tol) for s in stacks],
+               'lp': lambda _: [reference_closure(w, tol) for w in grasps],
+               'linprog': lambda _: [linprog_closure(w, tol) for w in grasps],
+               'qhull': lambda _: [qhull_closure(w, tol) for w in grasps]}
+    for run in methods.values():  # warm-up
+        run(None)
+    times = {name: [] for name in methods}
+    outputs = {}
+    for _ in range(args.repeats):
+        for name, run in methods.items():
+            start = time.perf_counter()
+            outputs[name] = run(None)
+            times[name].append(time.perf_counter() - start)
+    seconds = {name: float(np.median(t)) for name, t in times.items()}
+    for name in methods:
+        per_grasp_us = 1e6 * seconds[name] / len(grasps)
+        print(f'  {name:8s}: {len(grasps) / seconds[name]:12.1f} tests/s  '
+              f'(median {seconds[name]:.4f} s; {per_grasp_us:.1f} us a grasp)')
+    margin = np.array([v.margin for v in outputs['lp']])
+    lp = np.array([v.form_closure for v in outputs['lp']])
+    verdicts = {'batched': np.concatenate([v.form_closure for v in outputs['batched']]),
+                'linprog': np.array(outputs['linprog']), 'qhull': np.array(outputs['qhull'])}
+    print(f'  closure by lp: {np.count_nonzero(lp)} of {len(lp)}')
+    for name, verdict in verdicts.items():
+        print(agreement_line(name, verdict, lp, margin, tol.agreement_band))
+    ratios = {name: seconds[name] / seconds['batched'] for name in ('lp', 'linprog', 'qhull')}
+    print('  batched is ' + ', '.join(f'{r:.1f}x {n}' for n, r in ratios.items()))
+    return ratios
 
 
 if __name__ == '__main__':

@@ -22,7 +22,10 @@ the whole document path on ``examples/plan_cube.json`` (``documents.plan.plan`` 
 request on a file) and planning time (the same request with the object cached), and last one
 machine-readable line: ``RESULT default_success=<fraction> default_median_ms=<ms>
 default_p95_ms=<ms> paper_max_ms=<ms> plan_cube_ms=<ms> asset_load_median_ms=<ms>
-asset_load_<N>pieces_ms=<ms> asset_plan_median_ms=<ms>`` (N: the most pieces of a fixture).
+asset_load_<N>pieces_ms=<ms> asset_plan_median_ms=<ms> hard_success=<fraction>
+hard_median_ms=<ms> hard_p95_ms=<ms>`` (N: the most pieces of a fixture; ``hard_*``: the harder
+problems, ``generate_hard``, on the fixtures with 1 to 3 free fingers, 4 to 8 edges, mu 0.2 to
+1.0, reported by number of free fingers).
 
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
                                          [--methods default,search,potential] [--repeats 20]
@@ -92,7 +95,8 @@ def witness_grasp(obj, rng, n, mu, m, tol=DEFAULT_TOLERANCES):
     return None
 
 
-def witness_problem(obj, rng, k, method, budget, tol=DEFAULT_TOLERANCES):
+def witness_problem(obj, rng, k, method, budget, tol=DEFAULT_TOLERANCES, mu_range=(0.3, 0.8),
+                    edges=(4, 6, 8)):
     """
     Return a generated ``Problem`` with k free fingers and a known witness, or None.
 
@@ -102,8 +106,8 @@ def witness_problem(obj, rng, k, method, budget, tol=DEFAULT_TOLERANCES):
 
     """
     n = k + int(rng.integers(1, 4))
-    mu = float(rng.uniform(0.3, 0.8))
-    m = int(rng.choice([4, 6, 8]))
+    mu = float(rng.uniform(*mu_range))
+    m = int(rng.choice(edges))
     contacts = witness_grasp(obj, rng, max(n, 3), mu, m, tol)
     if contacts is None:
         return None
@@ -123,6 +127,26 @@ def generate(count, seed, budget):
     while len(problems) < count:
         name = MESHES[len(problems) % len(MESHES)]
         made = witness_problem(objects[name], rng, 1 + len(problems) % 3, 'default', budget)
+        if made is not None:
+            problems.append((name, made[0]))
+    return problems
+
+
+def generate_hard(count, seed, budget):
+    """
+    Return ``count`` (asset name, Problem) pairs on the decomposition fixtures (``ASSETS``).
+
+    The harder set: real-object meshes with tens to thousands of faces, 1 to 3 free fingers,
+    4 to 8 pyramid edges, mu uniform in [0.2, 1.0]; every problem has a witness.
+    """
+    rng = np.random.default_rng(seed)
+    objects = {path.stem: load_object(path) for path in sorted(ASSETS.glob('*_coacd.obj'))}
+    names = sorted(objects)
+    problems = []
+    while len(problems) < count:
+        name = names[len(problems) % len(names)]
+        made = witness_problem(objects[name], rng, 1 + len(problems) % 3, 'default', budget,
+                               mu_range=(0.2, 1.0), edges=(4, 5, 6, 7, 8))
         if made is not None:
             problems.append((name, made[0]))
     return problems
@@ -261,6 +285,8 @@ def main(argv=None):
     """Run the benchmark and print the table and the RESULT line."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     parser.add_argument('--problems', type=int, default=240)
+    parser.add_argument('--hard', type=int, default=120,
+                        help='problems on the decomposition fixtures (the harder set)')
     parser.add_argument('--seed', type=int, default=7)
     parser.add_argument('--budget', type=float, default=1.0, help='time_budget_s per problem')
     parser.add_argument('--methods', default='default,search,potential')
@@ -298,13 +324,24 @@ def main(argv=None):
         print(f'  {name:<18} {pieces:3d} pieces {triangles:5d} triangles  load {load_ms:8.2f} ms  '
               f'plan {plan_ms_asset:7.2f} ms  {status}')
     largest = max(assets, key=lambda row: row[1])
+    hard = generate_hard(args.hard, args.seed, args.budget)
+    hard_ok, hard_times, _ = run(hard, 'default')
+    print(f'harder problems ({len(hard)} on the decomposition fixtures, mesh cached, default '
+          'method; 1-3 free fingers, 4-8 edges, mu 0.2-1.0):')
+    for k in (1, 2, 3):
+        mine = np.array([problem.n_free == k for _, problem in hard])
+        print(f'  k={k}: {np.count_nonzero(mine)} problems, success {hard_ok[mine].mean():.3f}, '
+              f'median {1e3 * np.median(hard_times[mine]):.2f} ms, '
+              f'p95 {1e3 * np.percentile(hard_times[mine], 95):.2f} ms')
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
           f'default_p95_ms={1e3 * np.percentile(times, 95):.2f} '
           f'paper_max_ms={max(paper_ms):.2f} plan_cube_ms={plan_ms:.2f} '
           f'asset_load_median_ms={np.median([row[3] for row in assets]):.2f} '
           f'asset_load_{largest[1]}pieces_ms={largest[3]:.2f} '
-          f'asset_plan_median_ms={np.median([row[4] for row in assets]):.2f}')
+          f'asset_plan_median_ms={np.median([row[4] for row in assets]):.2f} '
+          f'hard_success={hard_ok.mean():.4f} hard_median_ms={1e3 * np.median(hard_times):.2f} '
+          f'hard_p95_ms={1e3 * np.percentile(hard_times, 95):.2f}')
 
 
 if __name__ == '__main__':

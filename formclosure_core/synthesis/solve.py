@@ -121,7 +121,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
                       len(problem.fixed_contacts))
     message = f'no form-closure placement found: {outcome.searched}'
     proof = ctx.cache.get('proof')
-    if proof is not None and proof.status == 'open':
+    if proof is not None and proof.status == 'open' and proof.boxes:
         message += (f'; branch and prune over the free faces refuted {proof.pruned} of '
                     f'{proof.boxes} cells ({100.0 * proof.pruned_fraction:.1f} % of the '
                     'placements) before the time budget ran out')

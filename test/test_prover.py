@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 
+from formclosure_core.geometry.faces import signed_area
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.synthesis import prover
 from formclosure_core.synthesis.context import prepare
@@ -28,7 +29,7 @@ def random_cell(face, mesh, rng):
     """A random triangle inside a face's first initial cell (so inside the face)."""
     cell = prover.initial_cells(face, mesh)[0]
     tri = rng.dirichlet(np.ones(len(cell)), size=3) @ cell
-    return tri if prover._area(tri) > 0 else tri[::-1]
+    return tri if signed_area(tri) > 0 else tri[::-1]
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -38,8 +39,8 @@ def test_prover_split_halves_are_convex_and_cover_the_cell(seed):
     cell = np.stack([np.cos(angles), np.sin(angles)], axis=1) * rng.uniform(0.5, 2.0)
     for edge in range(len(cell)):
         left, right = prover.split(cell, edge)
-        assert prover._area(left) > 0 and prover._area(right) > 0
-        assert prover._area(left) + prover._area(right) == pytest.approx(prover._area(cell),
+        assert signed_area(left) > 0 and signed_area(right) > 0
+        assert signed_area(left) + signed_area(right) == pytest.approx(signed_area(cell),
                                                                           rel=1e-12)
         a, b = cell[edge], cell[(edge + 1) % len(cell)]
         for half in (left, right):  # both hold one half of the cut edge

@@ -670,7 +670,7 @@ def boundary_loops(faces):
     return loops
 
 
-def _signed_area(points_2d):
+def signed_area(points_2d):
     """Return the shoelace signed area of a closed 2-D polygon (CCW positive)."""
     x, y = points_2d[:, 0], points_2d[:, 1]
     return 0.5 * float(np.sum(x * _cyclic(y, 1) - _cyclic(x, 1) * y))
@@ -682,7 +682,7 @@ def _classify_loops(loops, vertices, normal):
     u = cross(normal, helper)
     u /= np.linalg.norm(u)
     basis = np.stack([u, cross(normal, u)])
-    signed = [_signed_area(vertices[lp] @ basis.T) for lp in loops]
+    signed = [signed_area(vertices[lp] @ basis.T) for lp in loops]
     k = int(np.argmax(signed))
     holes = [lp for i, lp in enumerate(loops) if i != k]
     holes.sort(key=lambda lp: int(lp.min()))
@@ -769,7 +769,7 @@ def hull_constraints(points_2d):
             ring = points_2d[ConvexHull(points_2d).vertices]  # counter-clockwise in 2-D
         except QhullError:  # nearly collinear outline: joggled input, exact points kept
             ring = points_2d[ConvexHull(points_2d, qhull_options='QJ').vertices]
-    if _signed_area(ring) < 0.0:
+    if signed_area(ring) < 0.0:
         ring = ring[::-1]
     ring = _cyclic(ring, int(np.argmin(np.linalg.norm(ring, axis=1))))
     d = _cyclic(ring, 1) - ring

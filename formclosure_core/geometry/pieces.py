@@ -39,7 +39,8 @@ from scipy.spatial import ConvexHull
 import trimesh
 
 from formclosure_core.errors import MeshError
-from formclosure_core.geometry.faces import coplanar_groups, group_planes, triangle_normals
+from formclosure_core.geometry.faces import (coplanar_groups, group_planes, signed_area,
+                                             triangle_normals)
 
 # Default ``piece_gap``: slits narrower than this fraction of the bounding-box diagonal are
 # closed (decompositions of real assets: 90 % of their gaps are below 4e-4 of the diagonal).
@@ -430,17 +431,11 @@ def convex_intersection(p, q):
             if (s_cur >= 0.0) != (s_nxt >= 0.0):
                 points.append(cur + (nxt - cur) * (s_cur / (s_cur - s_nxt)))
         out = np.array(points).reshape(-1, 2)
-    if len(out) < 3 or _area(out) <= 1e-12 * min(abs(_area(p)), abs(_area(q))):
+    if len(out) < 3 or signed_area(out) <= 1e-12 * min(abs(signed_area(p)), abs(signed_area(q))):
         return None
     return out
 
 
-def _area(polygon):
-    """Return the signed area of a 2-D polygon (positive when counter-clockwise)."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
 def _counter_clockwise(polygon):
     polygon = np.asarray(polygon, dtype=float)
-    return polygon if _area(polygon) >= 0.0 else polygon[::-1]
+    return polygon if signed_area(polygon) >= 0.0 else polygon[::-1]

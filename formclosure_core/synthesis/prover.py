@@ -32,6 +32,7 @@ import numpy as np
 
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.wrench import wrenches_from_edges
+from formclosure_core.geometry.faces import signed_area
 
 # Cells whose longest edge is below this fraction of L are not split further: the box stays open.
 MIN_EDGE_FRACTION = 1e-4
@@ -78,10 +79,10 @@ def initial_cells(face, mesh):
     """Return a face's initial cells: (q, 2) float polygons, counter-clockwise, lam frame."""
     if face.is_convex:
         outline = np.asarray(face.loops_2d[0], dtype=float)
-        return [outline if _area(outline) > 0.0 else outline[::-1]]
+        return [outline if signed_area(outline) > 0.0 else outline[::-1]]
     triangles = np.asarray(mesh.triangles, dtype=float)[face.triangles]
     cells = [face.lam(tri) for tri in triangles]
-    return [cell if _area(cell) > 0.0 else cell[::-1] for cell in cells]
+    return [cell if signed_area(cell) > 0.0 else cell[::-1] for cell in cells]
 
 
 def branch_and_prune(ctx, deadline):
@@ -133,7 +134,7 @@ def branch_and_prune(ctx, deadline):
 
 def _push(queue, box):
     """Queue a box by decreasing measure (the product of its cells' areas)."""
-    measure = float(np.prod([_area(cell) for cell in box]))
+    measure = float(np.prod([signed_area(cell) for cell in box]))
     heapq.heappush(queue, (-measure, next(_ORDER), box))
 
 
@@ -193,8 +194,3 @@ def _clip(cell, side):
             points.append(cell[i] + (cell[j] - cell[i]) * (side[i] / (side[i] - side[j])))
     return np.array(points)
 
-
-def _area(polygon):
-    """Return the signed area of a 2-D polygon (positive when counter-clockwise)."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

@@ -19,11 +19,15 @@ setup(
     ],
     python_requires='>=3.10',
     install_requires=['numpy', 'scipy', 'highspy', 'trimesh', 'jsonschema', 'manifold3d',
-                      'networkx', 'yourdfpy'],
+                      'networkx', 'yourdfpy', 'tqdm'],
     extras_require={
         # ROS 2 Jazzy from wheels, for machines without a ROS distro; on a real Jazzy install
         # rclpy and the message packages come from the distro instead.
         'ros': ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-common-interfaces'],
+        # closure maps (``formclosure map``)
+        'plot': ['matplotlib'],
+        # the distributed batch engine (``formclosure batch --engine ray``)
+        'ray': ['ray'],
         'test': ['pytest', 'hypothesis', 'import-linter'],
         'colcon': ['colcon-common-extensions'],
     },

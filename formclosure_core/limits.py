@@ -7,7 +7,10 @@ named here in ``msg_schemas/`` must state this range, checked when a schema is l
 ``formclosure_ros.parameters`` (the node's parameters of the same names and their descriptors).
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless), ``cone_edges`` counts pyramid
 edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the entries of ``free_faces``,
-``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``).
+``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``),
+``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``mesh_scale`` is the
+factor from file units to mesh units, ``coordinate`` bounds every entry of a request's 3-vectors
+(positions, normals, centres of mass; the schemas' ``vector3``).
 """
 
 from dataclasses import dataclass
@@ -95,6 +98,11 @@ FIELD_RANGES = {
     'time_budget_s': Range(0.0, 600.0, low_open=True),
     'free_fingers': Range(1, 4, integer=True),
     'piece_gap': Range(0.0, 0.1),
+    'slip_tolerance': Range(0.0, 1e9),
+    'mesh_scale': Range(0.0, 1e6, low_open=True),
+    # every coordinate of a request's points and vectors (mesh units): far beyond any object,
+    # and small enough that squared distances and torques stay finite
+    'coordinate': Range(-1e9, 1e9),
 }
 
 

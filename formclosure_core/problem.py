@@ -23,7 +23,7 @@ from formclosure_core.limits import check_field, check_free_fingers, FIELD_RANGE
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 METHODS = ('default', 'search', 'potential')
-OBJECTIVES = ('centroid', 'com_projection')
+OBJECTIVES = ('centroid', 'com_projection', 'robust')
 MAX_FREE_FINGERS = FIELD_RANGES['free_fingers'].high
 MAX_CONE_EDGES = FIELD_RANGES['cone_edges'].high
 
@@ -161,13 +161,16 @@ class Problem:
     method : str
         One of ``METHODS``.
     objective : str
-        One of ``OBJECTIVES``.
+        One of ``OBJECTIVES``. ``robust``: the largest smallest free-finger slip radius
+        (``Regions``), ties broken by the ``centroid`` index.
     time_budget_s : float
         Seconds of search (``limits.FIELD_RANGES``: 0 < t <= 600).
     options : Mapping
         Method parameters (read-only), see ``msg_schemas/grasp_request.schema.json``.
     request_id : str
     frame_id : str or None
+    slip_tolerance : float
+        Mesh units, >= 0: every free finger's slip radius must be at least this.
 
     Raises
     ------
@@ -188,6 +191,7 @@ class Problem:
     options: Mapping[str, Any] = field(default_factory=dict)
     request_id: str = ''
     frame_id: Optional[str] = None
+    slip_tolerance: float = 0.0
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
@@ -206,6 +210,8 @@ class Problem:
             raise InvalidParameter(f'objective must be one of {OBJECTIVES}, '
                                    f'got {self.objective!r}')
         check_field('time_budget_s', self.time_budget_s)
+        set_(self, 'slip_tolerance', _finite_number(self.slip_tolerance, 'slip_tolerance'))
+        check_field('slip_tolerance', self.slip_tolerance)
 
     @property
     def n_free(self):
@@ -230,7 +236,8 @@ class Quality:
     epsilon : float
         Ferrari-Canny epsilon of the primitive wrenches (torque divided by L).
     u : float
-        The minimized index (``objective``), mesh units squared.
+        The minimized index (``objective``; the ``centroid`` one for ``robust``), mesh units
+        squared.
     objective : str
         One of ``OBJECTIVES``.
     u_centroid : float
@@ -243,6 +250,70 @@ class Quality:
     u: float
     objective: str
     u_centroid: float
+
+
+@dataclass(frozen=True)
+class ContactRegion:
+    """
+    A contact's certified region: a convex polygon on its face (see ``Regions``).
+
+    Attributes
+    ----------
+    lam : (q, 2) float
+        Corners in the face's (lambda1, lambda2) frame, counter-clockwise seen from outside,
+        mesh units (one corner, the contact, when the certificate gives no room).
+    points : (q, 3) float
+        The same corners in the object frame, in the plane through the contact parallel to the
+        face.
+    slip_radius : float
+        Mesh units: the largest disk about the contact inside the polygon (and the face).
+
+    """
+
+    lam: np.ndarray
+    points: np.ndarray
+    slip_radius: float
+
+    def __post_init__(self):
+        """Freeze the arrays."""
+        lam = np.array(self.lam, dtype=float).reshape(-1, 2)
+        points = np.array(self.points, dtype=float).reshape(-1, 3)
+        for array in (lam, points):
+            array.setflags(write=False)
+        object.__setattr__(self, 'lam', lam)
+        object.__setattr__(self, 'points', points)
+        object.__setattr__(self, 'slip_radius', float(self.slip_radius))
+
+
+@dataclass(frozen=True)
+class Regions:
+    """
+    Independent contact regions of an answer: every grasp with each contact anywhere in its own
+    region is form-closure, with epsilon at least ``certified_epsilon``.
+
+    Attributes
+    ----------
+    certificate : str
+        The proof that gave them: ``wrench_hull_facets``, ``wrench_ball`` or ``contact_points``
+        (``closure.regions``).
+    certified_epsilon : float
+        Dimensionless (torque divided by L).
+    ball_radius : float
+        Mesh units: the slip radius the wrench-space ball bound alone gives every contact (before
+        clipping to the faces), for comparison.
+    contacts : tuple of ContactRegion
+        In the order of ``Result.contacts``.
+
+    """
+
+    certificate: str
+    certified_epsilon: float
+    ball_radius: float
+    contacts: Tuple[ContactRegion, ...]
+
+    def slip_radii(self, start=0):
+        """Return the slip radii of the contacts from ``start`` on, (n - start,) float."""
+        return np.array([c.slip_radius for c in self.contacts[start:]], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -290,6 +361,8 @@ class Result:
     warnings : tuple of str
     fixed_count : int
         How many of ``contacts`` are fixed (the first ones).
+    regions : Regions or None
+        Present exactly when ``status`` is ``Status.OK``.
 
     Raises
     ------
@@ -306,6 +379,7 @@ class Result:
     timings: Mapping[str, float]
     warnings: Tuple[str, ...] = ()
     fixed_count: int = 0
+    regions: Optional[Regions] = None
 
     def __post_init__(self):
         """Check consistency and freeze the containers."""
@@ -316,9 +390,10 @@ class Result:
         set_(self, 'timings', types.MappingProxyType({k: float(v)
                                                      for k, v in self.timings.items()}))
         ok = self.status is Status.OK
-        if ok != (self.quality is not None) or ok != bool(self.contacts):
-            raise ValueError(f'a {self.status.value} result must have contacts and quality '
-                             f'exactly when ok')
+        if ok != (self.quality is not None) or ok != bool(self.contacts) or \
+                ok != (self.regions is not None):
+            raise ValueError(f'a {self.status.value} result must have contacts, quality and '
+                             'regions exactly when ok')
         if 'total_s' not in self.timings:
             raise ValueError('timings must include total_s')
 

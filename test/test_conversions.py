@@ -24,10 +24,18 @@ def rotate(q, v):
     return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
 
 
-def contact(role, finger, face, position, inward, axis):
+def contact(role, finger, face, position, inward, axis, half=0.1):
+    """A contact at lambda (0.5, 0.5) with the square region of ``half`` side about it."""
+    second = np.cross(-np.asarray(inward, float), axis)  # lambda2 axis: outward normal x lambda1
+    corners = [(-1, -1), (1, -1), (1, 1), (-1, 1)]  # counter-clockwise seen from outside
+    points = [(np.asarray(position) + half * (a * np.asarray(axis) + b * second)).tolist()
+              for a, b in corners]
     return {'role': role, 'finger': finger, 'face': face, 'position': list(position),
             'normal': [-c for c in inward], 'inward_normal': list(inward),
-            'lambda1_axis': list(axis), 'lambda': [0.5, 0.5]}
+            'lambda1_axis': list(axis), 'lambda': [0.5, 0.5],
+            'region': {'points': points,
+                       'lambda': [[0.5 + half * a, 0.5 + half * b] for a, b in corners]},
+            'slip_radius': half}
 
 
 def cube_result():
@@ -38,6 +46,8 @@ def cube_result():
             'contacts': [contact('fixed', 0, 0, (1.0, 0.2, 0.0), (-1.0, 0.0, 0.0), (0, 1, 0)),
                          contact('free', 1, 3, (0.0, -1.0, 0.1), (0.0, 1.0, 0.0), (0, 0, 1))],
             'quality': {'lp_margin': 0.01, 'epsilon': 0.1, 'u': 0.2, 'objective': 'centroid'},
+            'region_certificate': {'kind': 'wrench_hull_facets', 'certified_epsilon': 0.025,
+                                   'ball_radius': 0.15},
             'search': {'method': 'default', 'iterations': 1, 'closure_evaluations': 2,
                        'searched': 'hand'},
             'timings': {'total_s': 0.001}, 'warnings': []}

@@ -9,7 +9,7 @@ from formclosure_core.documents.schemas import load_schema
 from formclosure_core.errors import InvalidParameter
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, MAX_FREE_FINGERS, Problem, Quality, Result
-from formclosure_core.problem import SearchStats, Status
+from formclosure_core.problem import ContactRegion, Regions, SearchStats, Status
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,13 +96,19 @@ def test_status_values_are_the_result_schema_words():
     assert sorted(s.value for s in Status) == sorted(words)
 
 
-def test_result_ok_requires_quality_and_contacts():
+def test_result_ok_requires_quality_contacts_and_regions():
     stats = SearchStats('default')
     quality = Quality(0.01, 0.02, 0.5, 'centroid', 0.5)
-    ok = Result(Status.OK, (contact(),), quality, stats, 'found', {'total_s': 0.1})
+    c = contact()
+    regions = Regions('contact_points', 0.02, 0.0,
+                      (ContactRegion([[0.0, 0.0]], [c.position], 0.0),))
+    ok = Result(Status.OK, (c,), quality, stats, 'found', {'total_s': 0.1}, regions=regions)
     assert ok.form_closure and ok.timings['total_s'] == 0.1
+    assert ok.regions.slip_radii().tolist() == [0.0]
     with pytest.raises(ValueError):
-        Result(Status.OK, (contact(),), None, stats, 'found', {'total_s': 0.1})
+        Result(Status.OK, (c,), quality, stats, 'found', {'total_s': 0.1})
+    with pytest.raises(ValueError):
+        Result(Status.OK, (c,), None, stats, 'found', {'total_s': 0.1}, regions=regions)
     with pytest.raises(ValueError):
         Result(Status.NO_SOLUTION, (), quality, stats, 'none', {'total_s': 0.1})
     with pytest.raises(ValueError):

@@ -32,6 +32,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from formclosure_core.closure import quality
+from formclosure_core.closure import regions as regions_module
 from formclosure_core.closure.lp import ClosureVerdict, reference_closure
 from formclosure_core.closure.quality import centroid_index, com_projection_index
 from formclosure_core.closure.wrench import wrench_matrix
@@ -40,6 +41,7 @@ from formclosure_core.problem import Problem, Quality, Status
 from formclosure_core.synthesis.context import affine_wrenches, com_projections, FreeFingers
 from formclosure_core.synthesis.context import grasp_wrenches, objective_of, prepare
 from formclosure_core.synthesis.context import start_point
+from formclosure_core.synthesis import robust as robust_module
 from formclosure_core.synthesis import solve as solve_module
 from formclosure_core.synthesis.solve import answer_warnings, confirm, solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
@@ -378,13 +380,17 @@ def test_solve_warning_on_edge_matches_answer(cube4):
 
 @pytest.mark.parametrize('method', METHODS)
 @pytest.mark.parametrize('case', [1, 2])
-def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatch, method, case):
+def test_solve_epsilon_is_the_regions_hull_of_the_confirmed_matrix(cube4, monkeypatch, method,
+                                                                   case):
+    # one hull per answer: the regions' (on the reference test's W); epsilon is its nearest
+    # facet, equal to the plain epsilon_quality of that W, which is not run again
     seen = []
 
-    def counting(W, twist=None):
+    def counting(W, *args, **kw):
         seen.append(np.array(W))
-        return quality.epsilon_quality(W, twist)
-    monkeypatch.setattr(solve_module, 'epsilon_quality', counting)
+        return regions_module.contact_regions(W, *args, **kw)
+    monkeypatch.setattr(robust_module, 'contact_regions', counting)
+    monkeypatch.setattr(solve_module, 'epsilon_quality', None)  # a call would raise
     problem = example1(cube4, case, method)
     result = solve(problem)
     recheck(problem, result)
@@ -394,6 +400,7 @@ def test_solve_epsilon_once_per_answer_on_the_confirmed_matrix(cube4, monkeypatc
                       problem.mu, problem.m, cube4.center_of_mass, cube4.characteristic_length,
                       [c.first_tangent for c in contacts])
     np.testing.assert_allclose(seen[0], W, atol=1e-14)
+    assert result.regions.certificate == regions_module.FACETS
     assert result.quality.epsilon == pytest.approx(quality.epsilon_quality(W), abs=1e-15)
 
 

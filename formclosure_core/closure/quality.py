@@ -60,11 +60,11 @@ def _hull_planes(points):
     Return the facet planes (F, 7) of the hull of ``points`` (P, 6), or None when it is flat.
 
     Qhull without facet merging ('Q0') first, kept only when every plane re-checks
-    (``_planes_support``); after precision trouble there, Qhull's default options decide.
+    (``planes_support``); after precision trouble there, Qhull's default options decide.
     """
     try:
         equations = ConvexHull(points, qhull_options='Q0').equations
-        if _planes_support(points, equations):
+        if planes_support(points, equations):
             return equations
     except QhullError:
         pass
@@ -74,7 +74,7 @@ def _hull_planes(points):
         return None
 
 
-def _planes_support(points, equations):
+def planes_support(points, equations):
     """
     Return whether every plane ``n . x + offset = 0`` has all points on its inner side.
 
@@ -129,7 +129,7 @@ def _inscribed_radius(W, twist=None):
     float or None
         e (negative when the origin is outside the hull). None when the first subset has at
         most 6 points, Qhull reports precision trouble or a plane that cuts off a point
-        (``_planes_support``), or after ``SUBSET_ROUNDS`` planes: the whole hull decides then.
+        (``planes_support``), or after ``SUBSET_ROUNDS`` planes: the whole hull decides then.
 
     """
     points = W.T
@@ -144,7 +144,7 @@ def _inscribed_radius(W, twist=None):
     try:
         for _ in range(SUBSET_ROUNDS):
             planes = hull.equations
-            if not _planes_support(points[chosen], planes):
+            if not planes_support(points[chosen], planes):
                 return None
             nearest = planes[np.argmax(planes[:, -1])]  # the largest offset: the nearest plane
             beyond = points @ nearest[:-1] + nearest[-1] > slack

@@ -9,6 +9,7 @@ passes its own, confined one.
 
 from formclosure_core.geometry.mesh_cache import shared_loader
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP, PieceRules
+from formclosure_core.limits import check_field
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 
@@ -17,11 +18,13 @@ def load_options(document):
     Return how a document's object file is loaded: ``(scale, {'rules': ..., 'link': ...})``.
 
     The arguments every mesh loader takes after the path (``mesh_cache.MeshCache.load``,
-    ``object_model.load_object``).
+    ``object_model.load_object``). A ``mesh_scale`` outside ``limits.FIELD_RANGES`` (the CLI's
+    ``--scale``, which no schema checks first) raises ``InvalidParameter``.
     """
     rules = PieceRules(piece_gap=float(document.get('piece_gap', DEFAULT_PIECE_GAP)),
                        require_connected=bool(document.get('require_connected', False)))
-    return float(document.get('mesh_scale', 1.0)), {'rules': rules, 'link': document.get('link')}
+    scale = float(check_field('mesh_scale', document.get('mesh_scale', 1.0)))
+    return scale, {'rules': rules, 'link': document.get('link')}
 
 
 def load_document_object(document, mesh_loader=None, tol=DEFAULT_TOLERANCES):

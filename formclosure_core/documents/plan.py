@@ -34,10 +34,10 @@ LOGGER = logging.getLogger(__name__)
 UNITS = 'mesh units (after mesh_scale); object frame'
 # Request fields that a caller (the ROS node's parameters) may give defaults for.
 DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s',
-                  'piece_gap')
+                  'piece_gap', 'slip_tolerance')
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0,
-                    'piece_gap': DEFAULT_PIECE_GAP}
+                    'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0}
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
@@ -86,7 +86,22 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
         answer = error_result(request_id, 'internal_error', f'{type(exc).__name__}: {exc}',
                               frame_id)
     answer['timings']['total_s'] = time.perf_counter() - start
-    return answer
+    return finite_answer(answer, request_id, frame_id)
+
+
+def finite_answer(answer, request_id, frame_id=None):
+    """
+    Return ``answer``, or an ``internal_error`` one when it holds a non-finite number.
+
+    The request schemas bound every magnitude (``limits.FIELD_RANGES``), so this should never
+    fire; it keeps a result that JSON cannot carry from ever leaving the planner.
+    """
+    where = schemas.non_finite_path(answer)
+    if where is None:
+        return answer
+    LOGGER.error('request %r: non-finite number at %s in the result', request_id, where)
+    return error_result(request_id, 'internal_error',
+                        f'the result held a non-finite number at {where}', frame_id)
 
 
 def plan_text(text, **kw):
@@ -162,7 +177,8 @@ def check_parameters(request):
         ``reduction.MAX_REQUEST_COLUMNS`` for the paper's methods).
 
     """
-    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap'):
+    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
+                 'slip_tolerance'):
         check_field(name, request[name])
     m, count = request['cone_edges'], check_free_fingers(len(request['free_faces']))
     columns = (len(request.get('fixed_contacts', [])) + count) * m
@@ -207,7 +223,8 @@ def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
     return Problem(obj=obj, fixed_contacts=fixed, free_faces=free_faces(obj, request, tol),
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
-                   time_budget_s=request['time_budget_s'], options=request.get('options', {}),
+                   time_budget_s=request['time_budget_s'],
+                   slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
                    request_id=request['request_id'], frame_id=request.get('frame_id'))
 
 
@@ -292,11 +309,20 @@ def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
                    lam=face.lam(position), first_tangent=face.axes[0])
 
 
-def _contact_entry(contact, role, finger):
-    return {'role': role, 'finger': finger, 'face': int(contact.face),
-            'position': contact.position.tolist(), 'normal': contact.normal.tolist(),
-            'inward_normal': contact.inward_normal.tolist(),
-            'lambda1_axis': contact.first_tangent.tolist(), 'lambda': contact.lam.tolist()}
+def _contact_entry(contact, role, finger, region=None):
+    entry = {'role': role, 'finger': finger, 'face': int(contact.face),
+             'position': contact.position.tolist(), 'normal': contact.normal.tolist(),
+             'inward_normal': contact.inward_normal.tolist(),
+             'lambda1_axis': contact.first_tangent.tolist(), 'lambda': contact.lam.tolist()}
+    if region is not None:
+        entry['region'] = {'points': region.points.tolist(), 'lambda': region.lam.tolist()}
+        entry['slip_radius'] = region.slip_radius
+    return entry
+
+
+def _certificate_entry(regions):
+    return {'kind': regions.certificate, 'certified_epsilon': regions.certified_epsilon,
+            'ball_radius': regions.ball_radius}
 
 
 def result_document(result, problem):
@@ -321,7 +347,8 @@ def result_document(result, problem):
         'center_of_mass': np.asarray(obj.center_of_mass, dtype=float).tolist(),
         'characteristic_length': float(obj.characteristic_length),
         'friction_coefficient': problem.mu, 'cone_edges': problem.m,
-        'contacts': [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i)
+        'contacts': [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i,
+                                    result.regions.contacts[i] if result.regions else None)
                      for i, c in enumerate(result.contacts)],
         'search': {'method': result.search.method, 'iterations': result.search.iterations,
                    'closure_evaluations': result.search.closure_evaluations,
@@ -333,4 +360,6 @@ def result_document(result, problem):
         answer['frame_id'] = problem.frame_id
     if result.quality is not None:
         answer['quality'] = dataclasses.asdict(result.quality)
+    if result.regions is not None:
+        answer['region_certificate'] = _certificate_entry(result.regions)
     return answer

@@ -64,7 +64,8 @@ def check_field_ranges(schema, name):
     """
     Check that a schema states every range of ``limits.FIELD_RANGES`` as the table has it.
 
-    A property named in the table either carries the range as keywords (``minimum``,
+    A property named in the table (and, in a request schema, the items of ``$defs/vector3`` as
+    ``coordinate``) either carries the range as keywords (``minimum``,
     ``maximum``: the validator enforces them) or, where the planner enforces it (answering
     ``invalid_parameter``), names the range's formula (``Range.text``) in its description.
 
@@ -74,7 +75,11 @@ def check_field_ranges(schema, name):
         When a schema file and the table disagree (a broken edit, not a bad request).
 
     """
-    for field, properties in schema.get('properties', {}).items():
+    named = list(schema.get('properties', {}).items())
+    vector = schema.get('$defs', {}).get('vector3')
+    if vector is not None and 'request' in name:  # the coordinates a caller sends
+        named.append(('coordinate', vector['items']))
+    for field, properties in named:
         limits = FIELD_RANGES.get(field)
         if limits is None:
             continue
@@ -107,6 +112,28 @@ def validate(document, name):
         first = errors[0]
         where = '/'.join(str(p) for p in first.absolute_path) or '(document)'
         raise InvalidDocument(f'{name}: at {where}: {first.message}')
+
+
+def non_finite_path(document, where='(document)'):
+    """
+    Return the path of the first non-finite number in a JSON-like document, or None.
+
+    ``json.dumps(..., allow_nan=False)`` refuses such a document; the planner never answers one
+    (``plan.plan`` turns it into ``internal_error``).
+    """
+    if isinstance(document, float):
+        return None if math.isfinite(document) else where
+    if isinstance(document, dict):
+        items = document.items()
+    elif isinstance(document, (list, tuple)):
+        items = enumerate(document)
+    else:
+        return None
+    for key, value in items:
+        found = non_finite_path(value, f'{where}/{key}')
+        if found is not None:
+            return found
+    return None
 
 
 def parse_json(text):

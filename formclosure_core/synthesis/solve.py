@@ -5,20 +5,27 @@ Solve a grasp-synthesis problem: run its method, confirm the answer, measure its
 ``potential``: its Method 2), then confirms the method's candidates, best first, with the
 reference LP test (``closure.lp.reference_closure``) on a wrench matrix rebuilt from the contact
 positions (``SearchContext.rebuilt_wrenches``): nothing is called ``ok`` that this confirmation
-rejects. Infeasibility is claimed only with a proof (``context.infeasibility``). This is the
-only module of the wing that knows the methods; they import ``context``, never this one.
+rejects. The confirmed answer is then settled (``robust.settle``): its certified contact
+regions are computed, and the free fingers moved deeper into them when the objective is
+``robust`` or a ``slip_tolerance`` asks for more room. Infeasibility is claimed only with a proof
+(``context.infeasibility``). This is the only module of the wing that knows the methods; they
+import ``context``, never this one.
 """
 
+from dataclasses import replace
 import time
 
 import numpy as np
 
 from formclosure_core.closure.quality import centroid_index, epsilon_quality
-from formclosure_core.problem import Contact, Quality, Result, SearchStats, Status
+from formclosure_core.closure.regions import POINT
+from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
+from formclosure_core.problem import SearchStats, Status
 from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
 from formclosure_core.synthesis.context import objective_reference, prepare
 from formclosure_core.synthesis.default import default_method
 from formclosure_core.synthesis.potential import potential
+from formclosure_core.synthesis.robust import settle
 from formclosure_core.synthesis.search import search
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -58,22 +65,36 @@ def free_contacts(fingers, lam):
                  for i, face in enumerate(fingers.faces))
 
 
-def quality_of(ctx, lam, verdict):
+def quality_of(ctx, chosen, objective):
     """
-    Return the ``Quality`` of a confirmed placement.
+    Return the ``Quality`` of a settled placement (``robust.Placement``).
 
-    Epsilon (Qhull) is computed here and nowhere else, once per answer, on the W the reference
-    test confirmed (``SearchContext.rebuilt_wrenches``), started from that test's twist.
+    Epsilon is the nearest facet of the wrench hull the regions were cut from (the same W the
+    reference test confirmed, ``SearchContext.rebuilt_wrenches``); when that hull could not be
+    used (regions ``contact_points``), Qhull again through ``epsilon_quality``, started from the
+    reference test's twist.
     """
-    problem = ctx.problem
-    W = ctx.rebuilt_wrenches(lam)
+    problem, lam, verdict = ctx.problem, chosen.lam, chosen.verdict
     positions, _, _ = fixed_arrays(problem)
     everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
-    epsilon = epsilon_quality(W, verdict.dual)  # the LP's twist: where the weakest facet lies
-    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon),
-                   u=objective_reference(problem, ctx.fingers, lam), objective=problem.objective,
-                   u_centroid=float(centroid_index(everything, center)))
+    epsilon = chosen.regions.epsilon
+    if chosen.regions.certificate == POINT:
+        epsilon = epsilon_quality(ctx.rebuilt_wrenches(lam), verdict.dual)
+    return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon), u=float(chosen.u),
+                   objective=objective, u_centroid=float(centroid_index(everything, center)))
+
+
+def regions_of(ctx, contacts, chosen):
+    """Return the ``Regions`` document of a settled placement, corners in 3-D as well."""
+    found = chosen.regions
+    regions = []
+    for contact, polygon, radius in zip(contacts, found.polygons, found.slip_radii):
+        face = ctx.problem.obj.faces[contact.face]
+        points = contact.position + (polygon - contact.lam) @ np.asarray(face.axes)[:2]
+        regions.append(ContactRegion(polygon, points, radius))
+    return Regions(found.certificate, found.certified_epsilon, found.ball_radius,
+                   tuple(regions))
 
 
 def solve(problem, tol=DEFAULT_TOLERANCES):
@@ -98,7 +119,9 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     """
     run = METHODS[problem.method]
     start = time.perf_counter()
-    ctx = prepare(problem, tol, start)
+    # the methods minimize a paper index; ``robust`` starts from the centroid one's answer
+    searched = replace(problem, objective='centroid') if problem.objective == 'robust' else problem
+    ctx = prepare(searched, tol, start)
     outcome = run(ctx)
     solved = time.perf_counter()
     lam, verdict = (None, None) if outcome.infeasible else confirm(ctx, outcome.candidates)
@@ -108,12 +131,13 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     timings = {'solve_s': solved - start, 'verify_s': verified - solved,
                'reference_s': ctx.clock['reference_s']}
     if lam is not None:
-        quality = quality_of(ctx, lam, verdict)
-        timings['quality_s'] = time.perf_counter() - verified
+        settled = settle(ctx, lam, verdict, problem.objective, problem.slip_tolerance)
+        timings['regions_s'] = time.perf_counter() - verified
+        if settled.meets_tolerance:
+            return _ok_result(ctx, problem, outcome, settled, stats, timings, start)
         timings['total_s'] = time.perf_counter() - start
-        return Result(Status.OK, problem.fixed_contacts + free_contacts(ctx.fingers, lam),
-                      quality, stats, _ok_message(outcome, quality), timings,
-                      answer_warnings(ctx, lam, quality), len(problem.fixed_contacts))
+        return Result(Status.NO_SOLUTION, (), None, stats, _short_message(problem, settled),
+                      timings, (), len(problem.fixed_contacts))
     reason = outcome.infeasible or infeasibility(ctx)
     timings['total_s'] = time.perf_counter() - start
     if reason is not None:
@@ -130,6 +154,28 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
                     'not the reference LP confirmation')
     return Result(Status.NO_SOLUTION, (), None, stats, message, timings, (),
                   len(problem.fixed_contacts))
+
+
+def _ok_result(ctx, problem, outcome, settled, stats, timings, start):
+    """Return the ``ok`` Result of a settled placement (quality, regions, warnings, timings)."""
+    chosen = settled.placement
+    contacts = problem.fixed_contacts + free_contacts(ctx.fingers, chosen.lam)
+    begin = time.perf_counter()
+    quality = quality_of(ctx, chosen, problem.objective)
+    regions = regions_of(ctx, contacts, chosen)
+    timings['quality_s'] = time.perf_counter() - begin
+    timings['total_s'] = time.perf_counter() - start
+    return Result(Status.OK, contacts, quality, stats, _ok_message(outcome, quality, settled),
+                  timings, answer_warnings(ctx, chosen.lam, quality), len(problem.fixed_contacts),
+                  regions)
+
+
+def _short_message(problem, settled):
+    """The no_solution message when closure was found but no placement tolerates the slip."""
+    return (f'form-closure placements exist, but none found lets every free finger slip '
+            f'{problem.slip_tolerance:g} mesh units (slip_tolerance): the best smallest '
+            f'free-finger slip radius found is {settled.placement.slip:.6g} mesh units, over '
+            f'{settled.tried} certified placement(s)')
 
 
 def answer_warnings(ctx, lam, quality):
@@ -160,6 +206,8 @@ def answer_warnings(ctx, lam, quality):
     return tuple(warnings)
 
 
-def _ok_message(outcome, quality):
+def _ok_message(outcome, quality, settled):
+    moved = '' if settled.tried == 1 else (f'; settled among {settled.tried} certified '
+                                           'placements for slip room')
     return (f'form-closure placement found and confirmed by the reference LP (margin '
-            f'{quality.lp_margin:.3g}, u {quality.u:.4g}); {outcome.searched}')
+            f'{quality.lp_margin:.3g}, u {quality.u:.4g}); {outcome.searched}{moved}')

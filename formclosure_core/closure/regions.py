@@ -1,0 +1,434 @@
+"""
+Certified independent contact regions: how far each contact may slip on its face.
+
+A grasp's contacts i = 1..n sit on planar faces; contact i at face coordinates ``lam_i`` (its
+face's ``(lambda1, lambda2)`` frame, mesh units) pushes along fixed unit pyramid edges s_ij, so
+its primitive wrenches ``w_ij(lam_i) = (s_ij, (p_i(lam_i) - c) x s_ij / L)`` (``wrench``) are
+affine in ``lam_i``, with the force part constant. A *region* R_i is a convex polygon on contact
+i's face containing it; the regions are *independent* when every grasp with each contact
+anywhere in its own region is form-closure, whatever the others do.
+
+Two certificates, both proofs; the facet one always contains the ball one.
+
+**Wrench-hull facets** (``FACETS``; in the manner of Roa and Suarez, "Computation of independent
+contact regions for grasping 3-D objects", IEEE T-RO 25(4), 2009, but with the hyperplanes
+through the origin and a floor delta). Let P be the convex hull of the primitive wrenches, with
+the origin strictly inside, facets k with unit outward normals a_k and offsets b_k > 0
+(``a_k . w <= b_k`` on P), and V its vertices. The normal cone of a vertex v of P is
+``N_v = cone{a_k : v in facet k}``, and the N_v cover R^6 (every direction d has a maximizer v
+of ``d . w`` over P, and then d is in N_v). Now move every contact; call the moved wrenches w'.
+If ``a_k . w'_v >= delta`` for every facet k and every vertex v of it, then for any unit d, with
+v such that ``d = sum_k beta_k a_k`` (beta >= 0, k over v's facets),
+``max_w' d . w' >= d . w'_v = sum_k beta_k a_k . w'_v >= delta sum_k beta_k >= delta``
+(``sum beta_k >= |d| = 1`` since every ``|a_k| = 1``). So the moved wrenches contain the ball
+of radius delta about the origin: the grasp is form-closure with epsilon >= delta. Each condition
+names one vertex, i.e. one contact, and is linear in that contact's ``lam``: contact i's region is
+the intersection of its half-planes ``a_k . w_ij(lam) >= delta`` (over the vertices w_ij of P
+and their facets), of its face's convex hull, and, on a non-convex face, of the lines of the
+face edges that cross it (``_inside_face``), so that it lies in the face. A contact with no
+vertex of P gets its whole face (convex part): its wrenches only add to a hull that already
+holds the ball. The current grasp is inside every region with slack ``b_k - delta``.
+
+The facet list is Qhull's (``scipy.spatial.ConvexHull``); the proof takes it as the whole
+boundary of P, which ``supporting_facets`` checks before use: every plane has every wrench on
+its inner side, every facet's vertices lie on its plane, every ridge (5 of a simplex facet's 6
+vertices) is shared by exactly two facets, i.e. the simplices close up around the origin, so their
+cones from the origin cover R^6. When a check fails, the ball certificate is used.
+
+**Wrench-space ball** (``BALL``, the bound the issue asks for at least): if the hull contains the
+ball of radius epsilon, a grasp whose every wrench moved by less than ``epsilon - delta`` contains
+the ball of radius delta. Moving a contact by d on its face moves each of its wrenches by
+``|d x s| / L <= |d| / L`` (unit edges). So the disk of radius ``(epsilon - delta) L`` about each
+contact, clipped to the face, is a region. Since ``a_k . w_v >= b_k >= epsilon`` for every
+vertex, the disk satisfies every facet condition too: the facet region contains it.
+
+delta, the certified epsilon, is ``CERTIFIED_SHARE`` of the grasp's epsilon, raised where needed
+to the *reference floor*: a grasp whose hull holds the ball of radius delta has the LP margin
+(``lp``) ``t* >= delta / (N max_j |w_j| (1 + delta))`` (write ``-delta w_j / |w_j|`` as a
+convex combination of the columns, add ``delta / |w_j|`` of column j, sum over j), so with
+``delta >= 2 tol.closure_margin N max|w| (1 + delta)`` every grasp in the regions also passes the
+reference test. Where the floor reaches epsilon itself the regions are the contacts alone
+(``POINT``).
+"""
+
+from dataclasses import dataclass
+from typing import Tuple
+
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from formclosure_core.closure.quality import planes_support, SUPPORT_SLACK, WRENCH_DIM
+from formclosure_core.closure.wrench import checked_wrench_matrix
+from formclosure_core.geometry.vectors import cross
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+FACETS = 'wrench_hull_facets'
+BALL = 'wrench_ball'
+POINT = 'contact_points'
+# delta = CERTIFIED_SHARE * epsilon (unless the reference floor is larger): every grasp in the
+# regions keeps at least this share of the answer's epsilon. Smaller shares give larger regions
+# (the half-planes move out by (b_k - delta)); a quarter keeps three quarters of the ball bound.
+CERTIFIED_SHARE = 0.25
+# Polygon vertices may violate a half-plane by this much (relative to L) and count as inside.
+CLIP_SLACK = 1e-12
+
+
+@dataclass(frozen=True)
+class ContactRegions:
+    """
+    Independent contact regions of a form-closure grasp.
+
+    Attributes
+    ----------
+    certificate : str
+        ``FACETS``, ``BALL`` or ``POINT`` (see the module docstring).
+    epsilon : float
+        The grasp's epsilon (dimensionless, torque divided by L): the hull's nearest facet.
+    certified_epsilon : float
+        delta: every grasp with each contact in its region has at least this epsilon.
+    ball_radius : float
+        The ball bound's slip radius ``(epsilon - delta) L``, mesh units (before clipping to the
+        faces).
+    polygons : tuple of (q, 2) float
+        Per contact, its region in its face's (lambda1, lambda2) frame, counter-clockwise seen
+        from outside the object (the frame is right-handed with the outward normal), mesh units.
+        One vertex (the contact) for ``POINT``.
+    slip_radii : (n,) float
+        Per contact, the radius of the largest disk about it inside its region (hence inside its
+        face), mesh units.
+
+    """
+
+    certificate: str
+    epsilon: float
+    certified_epsilon: float
+    ball_radius: float
+    polygons: Tuple[np.ndarray, ...]
+    slip_radii: np.ndarray
+
+
+def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES):
+    """
+    Return certified independent contact regions of a form-closure grasp.
+
+    Parameters
+    ----------
+    W : (6, n*m) float
+        The grasp's wrench matrix (``wrench``), column ``i*m + j`` of contact i, edge j.
+    m : int
+        Pyramid edges per contact.
+    faces : sequence of PlanarFace
+        Contact i's face (its frame ``axes``, polygon and convex hull ``G``, ``h``).
+    lams : (n, 2) float
+        Contact i's position in its face frame, mesh units (the projection of the contact point
+        onto the face plane).
+    length : float
+        L, the characteristic length that divides the torques, mesh units.
+    tol : Tolerances
+
+    Returns
+    -------
+    ContactRegions
+        ``POINT`` regions when the grasp is not form-closure with room to spare (epsilon at most
+        the reference floor), including a flat hull.
+
+    """
+    W = checked_wrench_matrix(W)
+    lams = np.asarray(lams, dtype=float).reshape(-1, 2)
+    hull = supporting_facets(W.T)
+    if hull is None:
+        return _point_regions(lams, 0.0)
+    equations, simplices, closed = hull
+    epsilon = float(np.min(-equations[:, -1]))
+    delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
+    if not delta < epsilon:
+        return _point_regions(lams, max(epsilon, 0.0))
+    slack = CLIP_SLACK * float(length)
+    if closed:
+        rows = facet_half_planes(W, m, faces, equations, simplices, length, delta)
+        polygons = tuple(_region(face, lam, *rows[i], slack)
+                         for i, (face, lam) in enumerate(zip(faces, lams)))
+        certificate = FACETS
+    else:
+        radius = (epsilon - delta) * float(length)
+        polygons = tuple(_region(face, lam, *disk_half_planes(radius), slack)
+                         for face, lam in zip(faces, lams))
+        certificate = BALL
+    radii = np.array([slip_radius(p - lam) for p, lam in zip(polygons, lams)])
+    return ContactRegions(certificate, epsilon, delta, (epsilon - delta) * float(length),
+                          polygons, radii)
+
+
+def reference_floor(W, tol=DEFAULT_TOLERANCES):
+    """
+    Return the smallest delta whose ball guarantees the reference LP a margin of 2 closure_margin.
+
+    ``t* >= delta / (N max|w| (1 + delta))`` (module docstring), solved for
+    ``t* = 2 tol.closure_margin`` (dimensionless).
+    """
+    scale = W.shape[1] * float(np.max(np.linalg.norm(W, axis=0)))
+    target = 2.0 * tol.closure_margin * scale
+    return target / (1.0 - target) if target < 1.0 else np.inf
+
+
+def supporting_facets(points):
+    """
+    Return Qhull's facets of the hull of ``points`` (P, 6), checked, or None.
+
+    Qhull without merging ('Q0') first, then with its defaults (merged facets, triangulated):
+    the first whose planes all support the points (``quality.planes_support``) and whose facets'
+    vertices lie on their planes is used.
+
+    Returns
+    -------
+    (equations (F, 7), simplices (F, 6) int, closed bool) or None
+        ``normal . x + offset <= 0`` inside, unit outward normals; ``closed``: every ridge is
+        shared by exactly two facets (``ridges_closed``). None for a flat hull, fewer than 7
+        points, or a hull that fails the checks with both options.
+
+    """
+    if len(points) <= WRENCH_DIM:
+        return None
+    slack = SUPPORT_SLACK * max(1.0, float(np.max(np.abs(points))))
+    for options in ('Q0', None):
+        try:
+            hull = ConvexHull(points, qhull_options=options)
+        except QhullError:
+            continue
+        equations, simplices = hull.equations, hull.simplices
+        on_plane = np.einsum('fvd,fd->fv', points[simplices], equations[:, :-1])
+        if planes_support(points, equations) and \
+                np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
+            return equations, simplices, ridges_closed(simplices)
+    return None
+
+
+def ridges_closed(simplices):
+    """
+    Return whether every ridge (facet minus one vertex) of ``simplices (F, d)`` is in two facets.
+
+    Each ridge's sorted vertex indices are packed into one integer (base: the largest index + 1;
+    at most 256 wrenches of 6 coordinates make 5 digits below 2^41), so one 1-D sort counts them.
+    """
+    count, d = simplices.shape
+    base = int(simplices.max()) + 1
+    ordered = np.sort(simplices, axis=1)
+    keys = np.zeros((count, d), dtype=np.int64)
+    for r in range(d):  # ridge r drops vertex r of the sorted facet
+        for c in np.delete(np.arange(d), r):
+            keys[:, r] = keys[:, r] * base + ordered[:, c]
+    _, seen = np.unique(keys.reshape(-1), return_counts=True)
+    return bool(np.all(seen == 2))
+
+
+def facet_half_planes(W, m, faces, equations, simplices, length, delta):
+    """
+    Return each contact's half-planes ``A x <= b`` in ``x = lam - lam_i`` (face frame offsets).
+
+    The condition ``a_k . w_v(lam) >= delta`` for every facet k and vertex v of it: with
+    ``w_v = (s, (p - c) x s / L)`` and ``p = p_i + x @ axes[:2]``, ``a_k . w_v`` changes by
+    ``x @ axes[:2] . (s x tau_k) / L`` (tau_k: a_k's torque part), so
+    ``A = -axes[:2] @ (s x tau_k) / L`` and ``b = a_k . w_v - delta``.
+
+    Returns
+    -------
+    list of (A (r, 2), b (r,)) per contact
+
+    """
+    facet = np.repeat(np.arange(len(simplices)), simplices.shape[1])
+    vertex = simplices.reshape(-1)
+    normals = equations[facet, :-1]
+    values = np.einsum('rd,dr->r', normals, W[:, vertex]) - delta
+    turn = cross(W[:3, vertex].T, normals[:, 3:]) / float(length)  # s x tau_k, (r, 3)
+    contact = vertex // m
+    rows = []
+    for i, face in enumerate(faces):
+        mine = contact == i
+        A = -turn[mine] @ np.asarray(face.axes, dtype=float)[:2].T
+        rows.append((A, values[mine]))
+    return rows
+
+
+def disk_half_planes(radius, sides=32):
+    """Return ``A x <= b`` of the regular ``sides``-gon inscribed in the disk of ``radius``."""
+    angles = 2.0 * np.pi * (np.arange(sides) + 0.5) / sides
+    A = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    return A, np.full(sides, radius * np.cos(np.pi / sides))
+
+
+def _region(face, lam, A, b, slack):
+    """
+    Return the region (q, 2) in face coordinates: the half-planes, the face's hull, the face.
+
+    ``A x <= b`` in offsets ``x = lam' - lam`` from the contact, every ``b > 0`` (the contact
+    satisfies each with room): their intersection, bounded by a box around the face, comes from
+    Qhull (``intersect_half_planes``); the face's convex hull cuts it (``clip_polygon``, a few
+    edges), and a non-convex face's crossing edges after that (``_inside_face``).
+    """
+    outline = _convex_outline(face) - lam
+    polygon = intersect_half_planes(A, b, outline)
+    polygon = clip_polygon(polygon, *edge_half_planes(outline), slack)
+    if len(polygon) and not face.is_convex:
+        polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
+    return polygon + lam if len(polygon) else lam[None, :].copy()
+
+
+def intersect_half_planes(A, b, outline):
+    """
+    Return the polygon ``{x : A x <= b}`` within a box around ``outline``, counter-clockwise.
+
+    x = 0 must satisfy every half-plane strictly (``b > 0``): it is the interior point Qhull's
+    half-space intersection (``scipy.spatial.HalfspaceIntersection``, through the dual hull)
+    needs. The box (the outline's bounding box grown by its size, plus the origin) keeps the
+    intersection bounded; the caller cuts it down to the face.
+
+    Parameters
+    ----------
+    A : (r, 2) float
+    b : (r,) float, all > 0
+    outline : (q, 2) float
+        The face's convex outline in the same offsets.
+
+    Returns
+    -------
+    (p, 2) float
+
+    """
+    low = np.minimum(outline.min(axis=0), 0.0)
+    high = np.maximum(outline.max(axis=0), 0.0)
+    size = float(np.max(high - low)) or 1.0
+    box_A = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    box_b = np.concatenate([high + size, -(low - size)])
+    useful = np.linalg.norm(A, axis=1) > 0.0  # a zero row holds everywhere (b > 0)
+    halfspaces = np.column_stack([np.vstack([A[useful], box_A]),
+                                  -np.concatenate([b[useful], box_b])])
+    corners = HalfspaceIntersection(halfspaces, np.zeros(2)).intersections
+    # convex around the interior point x = 0: the angle orders the corners counter-clockwise
+    order = np.argsort(np.arctan2(corners[:, 1], corners[:, 0]))
+    return corners[order]
+
+
+def edge_half_planes(polygon):
+    """Return ``A x <= b`` of a convex counter-clockwise polygon's edges (zero edges dropped)."""
+    along = np.concatenate([polygon[1:], polygon[:1]]) - polygon
+    normal = np.stack([along[:, 1], -along[:, 0]], axis=1)  # right of the edge: outside
+    length = np.linalg.norm(normal, axis=1)
+    good = length > 0.0
+    normal = normal[good] / length[good, None]
+    return normal, np.einsum('qd,qd->q', normal, polygon[good])
+
+
+def _convex_outline(face):
+    """Return the convex hull of the face's outer loop, counter-clockwise, (q, 2)."""
+    outer = np.asarray(face.loops_2d[0], dtype=float)
+    if face.is_convex:
+        return outer
+    return outer[ConvexHull(outer).vertices]  # Qhull's 2-D vertices are counter-clockwise
+
+
+def clip_polygon(polygon, A, b, slack=0.0):
+    """
+    Return the convex polygon cut by every half-plane ``A x <= b`` (counter-clockwise kept).
+
+    Cuts by the most violated half-plane first, until no vertex violates any by more than
+    ``slack``: of thousands of half-planes (a hull's facets) only a few touch the polygon, and one
+    (q, r) evaluation a cut finds them. Hand-written because the library route
+    (``scipy.spatial.HalfspaceIntersection``) needs a strictly interior point, i.e. another LP,
+    which a contact on its face's edge does not give.
+
+    Parameters
+    ----------
+    polygon : (q, 2) float
+        Convex, counter-clockwise.
+    A : (r, 2) float
+    b : (r,) float
+    slack : float
+
+    Returns
+    -------
+    (q', 2) float
+        Empty (0, 2) when nothing is left.
+
+    """
+    while len(polygon) >= 3 and len(b):
+        worst = np.max(polygon @ A.T - b, axis=0)
+        # a half-plane the polygon satisfies stays satisfied: cuts only shrink the polygon
+        live = worst > slack
+        if not live.any():
+            break
+        A, b, worst = A[live], b[live], worst[live]
+        k = int(np.argmax(worst))
+        polygon = cut(polygon, A[k], b[k])
+    return polygon if len(polygon) >= 3 else np.zeros((0, 2))
+
+
+def cut(polygon, a, b):
+    """Return the convex polygon ``(q, 2)`` intersected with ``a . x <= b`` (Sutherland-Hodgman)."""
+    value = polygon @ a - b
+    after = np.concatenate([polygon[1:], polygon[:1]])
+    value_after = np.concatenate([value[1:], value[:1]])
+    crossing = ((value < 0.0) & (value_after > 0.0)) | ((value > 0.0) & (value_after < 0.0))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        share = np.where(crossing, value / (value - value_after), 0.0)
+    entry = polygon + share[:, None] * (after - polygon)
+    # each vertex when kept, then the crossing on the edge that leaves it, in order
+    points = np.stack([polygon, entry], axis=1).reshape(-1, 2)
+    keep = np.stack([value <= 0.0, crossing], axis=1).reshape(-1)
+    return points[keep]
+
+
+def _inside_face(polygon, edges, slack):
+    """
+    Cut a convex region (around x = 0) by the lines of face edges crossing it, nearest first.
+
+    When no edge of a simple polygon (with holes) crosses a convex region's interior and the
+    region holds a point of the face (the contact, x = 0), the region lies in the face. Each cut
+    keeps the side of x = 0 (the face's inner side when x = 0 is on the edge's line).
+    """
+    while True:
+        crossing = _crossing_edges(polygon, edges, slack)
+        if not crossing.any():
+            return polygon
+        start, end = edges[crossing, 0], edges[crossing, 1]
+        along = end - start
+        normal = np.stack([along[:, 1], -along[:, 0]], axis=1)  # right of the edge: outside
+        normal /= np.linalg.norm(normal, axis=1)[:, None]
+        offset = np.einsum('ed,ed->e', normal, start)  # normal . x <= offset is the inner side
+        k = int(np.argmin(np.abs(offset)))  # the line nearest the contact
+        a, b = (normal[k], offset[k]) if offset[k] >= -slack else (-normal[k], -offset[k])
+        polygon = cut(polygon, a, max(b, 0.0))
+        if len(polygon) < 3:
+            return np.zeros((0, 2))
+
+
+def _crossing_edges(polygon, edges, slack):
+    """Return which edges (E, 2, 2) meet the interior of the convex polygon, (E,) bool."""
+    normal, offset = edge_half_planes(polygon)  # inside: normal . x <= offset
+    start, step = edges[:, 0], edges[:, 1] - edges[:, 0]
+    at_start = start @ normal.T - offset  # (E, q)
+    rate = step @ normal.T
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t = -at_start / rate
+    enter = np.where(rate < 0.0, t, -np.inf).max(axis=1, initial=0.0)
+    leave = np.where(rate > 0.0, t, np.inf).min(axis=1, initial=1.0)
+    parallel_out = np.any((rate == 0.0) & (at_start >= -slack), axis=1)
+    middle = start + 0.5 * (enter + leave)[:, None] * step
+    deep = np.max(middle @ normal.T - offset, axis=1) < -slack
+    return (leave - enter > 0.0) & ~parallel_out & deep
+
+
+def slip_radius(polygon):
+    """Return the distance from x = 0 to the boundary of a convex polygon (q, 2), 0 outside."""
+    if len(polygon) < 3:
+        return 0.0
+    along = np.roll(polygon, -1, axis=0) - polygon
+    length = np.linalg.norm(along, axis=1)
+    good = length > 0.0
+    # counter-clockwise: the inner side of edge (p, q) is on its left; distance of 0 from it
+    inside = (polygon[good, 0] * along[good, 1] - polygon[good, 1] * along[good, 0]) / length[good]
+    return float(max(0.0, np.min(inside)))
+
+
+def _point_regions(lams, epsilon):
+    return ContactRegions(POINT, float(epsilon), float(epsilon), 0.0,
+                          tuple(lam[None, :].copy() for lam in lams), np.zeros(len(lams)))

@@ -546,9 +546,13 @@ def infeasibility(ctx):
     the vertex relaxation of the whole faces (``relaxed_wrenches``) has rank below 6 or a
     reference LP margin below ``-tol.agreement_band`` (robustly not positively spanning); (3)
     branch and prune over the faces (``prover.branch_and_prune``), for ``PROVER_SHARE`` of the
-    time left, which refutes every cell's vertex relaxation. Its ``Proof`` is kept in
-    ``ctx.cache['proof']``: a witness it found (a closure placement) or, when the budget ended
-    it, how much it pruned.
+    time left, which prunes every cell by a certificate: a twist separating its vertex relaxation
+    (its parent's or the reference LP's), a twist affine in a finger's position separating every
+    placement of the cell, or such a twist under which the reference test can accept no placement
+    of the cell (zero-margin regions; the proof is in ``prover``'s docstring). The cells cover
+    the faces grown by ``face_slack``, so the proof holds for every placement ``solve.confirm``
+    would count as on the faces. Its ``Proof`` is kept in ``ctx.cache['proof']``: a witness it
+    found (a closure placement) or, when the budget ended it, how much it pruned.
     """
     if 'infeasible' in ctx.cache:
         return ctx.cache['infeasible']

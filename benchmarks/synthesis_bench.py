@@ -23,9 +23,13 @@ request on a file) and planning time (the same request with the object cached), 
 machine-readable line: ``RESULT default_success=<fraction> default_median_ms=<ms>
 default_p95_ms=<ms> paper_max_ms=<ms> plan_cube_ms=<ms> asset_load_median_ms=<ms>
 asset_load_<N>pieces_ms=<ms> asset_plan_median_ms=<ms> hard_success=<fraction>
-hard_median_ms=<ms> hard_p95_ms=<ms>`` (N: the most pieces of a fixture; ``hard_*``: the harder
-problems, ``generate_hard``, on the fixtures with 1 to 3 free fingers, 4 to 8 edges, mu 0.2 to
-1.0, reported by number of free fingers).
+hard_median_ms=<ms> hard_p95_ms=<ms> regions_median_ms=<ms> no_regions_median_ms=<ms>
+regions_added_ms=<ms> robust_success=<fraction> robust_median_ms=<ms>`` (N: the most pieces of a
+fixture; ``hard_*``: the harder problems, ``generate_hard``, on the fixtures with 1 to 3 free
+fingers, 4 to 8 edges, mu 0.2 to 1.0, reported by number of free fingers; ``regions_*``: the
+default method on the generated problems with contact regions and, alternately, without them,
+``regions_added_ms`` the median of the per-problem differences; ``robust_*``: the same problems
+with the robust objective).
 
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
                                          [--methods default,search,potential] [--repeats 20]
@@ -42,11 +46,13 @@ import time
 import numpy as np
 
 from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.regions import contact_regions, point_regions
 from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents.plan import plan
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.synthesis import robust
 from formclosure_core.synthesis.context import prepare
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -165,6 +171,48 @@ def run(problems, method):
         if result.status is Status.OK:
             u.append(result.quality.u)
     return np.array(ok), np.array(times), np.array(u)
+
+
+def _no_regions(W, m, faces, lams, length, tol):
+    """The baseline without regions: every region a point, epsilon by ``epsilon_quality``."""
+    return point_regions(np.asarray(lams, dtype=float).reshape(-1, 2), 0.0)
+
+
+def run_regions_pair(problems):
+    """
+    Solve every problem with and without contact regions, alternately; return both time arrays.
+
+    Without: ``robust.contact_regions`` replaced by ``_no_regions``, so that the answer's quality
+    takes the path it took before regions existed (Qhull through ``epsilon_quality``).
+    """
+    solve(problems[0][1])
+    with_regions, without = [], []
+    for _, problem in problems:
+        for timed, patched in ((with_regions, False), (without, True)):
+            if patched:
+                robust.contact_regions = _no_regions
+            try:
+                start = time.perf_counter()
+                solve(problem)
+                timed.append(time.perf_counter() - start)
+            finally:
+                robust.contact_regions = contact_regions
+    return np.array(with_regions), np.array(without)
+
+
+def run_robust(problems):
+    """Solve every problem with the robust objective; return (ok, times, smallest free slip / L)."""
+    ok, times, slip = [], [], []
+    for _, problem in problems:
+        problem = replace(problem, objective='robust')
+        start = time.perf_counter()
+        result = solve(problem)
+        times.append(time.perf_counter() - start)
+        ok.append(result.status is Status.OK)
+        if result.status is Status.OK:
+            radii = result.regions.slip_radii(result.fixed_count)
+            slip.append(float(np.min(radii)) / float(problem.obj.characteristic_length))
+    return np.array(ok), np.array(times), np.array(slip)
 
 
 def paper_cases():
@@ -333,6 +381,15 @@ def main(argv=None):
         print(f'  k={k}: {np.count_nonzero(mine)} problems, success {hard_ok[mine].mean():.3f}, '
               f'median {1e3 * np.median(hard_times[mine]):.2f} ms, '
               f'p95 {1e3 * np.percentile(hard_times[mine], 95):.2f} ms')
+    timed_with, timed_without = run_regions_pair(problems)
+    added = timed_with - timed_without
+    print(f'contact regions (default method, the same problems with and without, alternately): '
+          f'median {1e3 * np.median(timed_with):.2f} ms with, {1e3 * np.median(timed_without):.2f} '
+          f'ms without; median difference per problem {1e3 * np.median(added):.2f} ms')
+    robust_ok, robust_times, robust_slip = run_robust(problems)
+    print(f'objective robust: success {robust_ok.mean():.3f}, median '
+          f'{1e3 * np.median(robust_times):.2f} ms, p95 {1e3 * np.percentile(robust_times, 95):.2f} '
+          f'ms; smallest free slip radius / L: median {np.median(robust_slip):.4f}')
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
           f'default_p95_ms={1e3 * np.percentile(times, 95):.2f} '
@@ -341,7 +398,12 @@ def main(argv=None):
           f'asset_load_{largest[1]}pieces_ms={largest[3]:.2f} '
           f'asset_plan_median_ms={np.median([row[4] for row in assets]):.2f} '
           f'hard_success={hard_ok.mean():.4f} hard_median_ms={1e3 * np.median(hard_times):.2f} '
-          f'hard_p95_ms={1e3 * np.percentile(hard_times, 95):.2f}')
+          f'hard_p95_ms={1e3 * np.percentile(hard_times, 95):.2f} '
+          f'regions_median_ms={1e3 * np.median(timed_with):.2f} '
+          f'no_regions_median_ms={1e3 * np.median(timed_without):.2f} '
+          f'regions_added_ms={1e3 * np.median(added):.2f} '
+          f'robust_success={robust_ok.mean():.4f} '
+          f'robust_median_ms={1e3 * np.median(robust_times):.2f}')
 
 
 if __name__ == '__main__':

@@ -274,6 +274,27 @@ def pyramid_segments(positions, inward_normals, lambda1_axes, mu, m, length):
     return np.concatenate([spokes, rim], axis=1).reshape(-1, 2, 3)
 
 
+def region_strips(header, contacts, width):
+    """
+    Return a closed LINE_STRIP marker per contact region (ns ``contact_regions``, id = index).
+
+    Corners from ``region.points`` (object frame), moved ``width`` along the contact's outward
+    normal; regions of fewer than three corners (the contact alone) are not drawn.
+    """
+    strips = []
+    for index, contact in enumerate(contacts):
+        corners = np.asarray((contact.get('region') or {}).get('points', []), dtype=float)
+        if len(corners) < 3:
+            continue
+        lifted = corners + width * np.asarray(contact['normal'], dtype=float)
+        strip = _marker(header, 'contact_regions', Marker.LINE_STRIP, width)
+        strip.id = index
+        strip.color = _color('free' if contact.get('role') == 'free' else 'fixed')
+        strip.points = _points(np.vstack([lifted, lifted[:1]]))
+        strips.append(strip)
+    return strips
+
+
 def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=None):
     """
     Return RViz markers for a result: contacts, friction pyramids and free faces.
@@ -297,8 +318,11 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     -------
     MarkerArray
         First a DELETEALL marker (clears the previous request's markers), then namespaces
-        ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST) and
-        ``free_faces`` (TRIANGLE_LIST), each present only when there is something to draw.
+        ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST),
+        ``contact_regions`` (one closed LINE_STRIP per contact with a region of several corners,
+        id = the contact's index, coloured by role, lifted by one line width along the outward
+        normal so that it shows above the face) and ``free_faces`` (TRIANGLE_LIST), each
+        present only when there is something to draw.
 
     """
     markers = [Marker(header=header, action=Marker.DELETEALL)]
@@ -315,7 +339,7 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
             [c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
             [c['lambda1_axis'] for c in contacts], mu, cone_edges,
             PYRAMID_LENGTH_FRACTION * size))
-        markers += [spheres, lines]
+        markers += [spheres, lines] + region_strips(header, contacts, LINE_WIDTH_FRACTION * size)
     faces = sorted({c['face'] for c in contacts if c.get('role') == 'free' and 'face' in c})
     if face_triangles and faces:
         tris = [np.asarray(face_triangles[f]) for f in faces if f in face_triangles]

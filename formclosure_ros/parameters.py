@@ -84,6 +84,10 @@ SPECS = (
                   'Default piece_gap: slits between pieces of a mesh file narrower than this '
                   'fraction of its bounding-box diagonal are closed (0: only overlapping or '
                   'touching pieces are united).', FIELD_RANGES['piece_gap']),
+    ParameterSpec('slip_tolerance', 'double', BUILTIN_DEFAULTS['slip_tolerance'],
+                  'Default slip_tolerance, mesh units: every free finger of an answer must have '
+                  'a certified slip radius of at least this (0: no constraint).',
+                  FIELD_RANGES['slip_tolerance']),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
                   'error code busy.', Range(1, 100_000, integer=True)),
@@ -226,6 +230,7 @@ class PlannerSettings:
     max_mesh_faces: int
     time_budget_s: float
     piece_gap: float
+    slip_tolerance: float
     max_queue: int
     publish_markers: bool
     solver_processes: int
@@ -251,6 +256,7 @@ class PlannerSettings:
         fields['friction_coefficient'] = float(fields['friction_coefficient'])
         fields['time_budget_s'] = float(fields['time_budget_s'])
         fields['piece_gap'] = float(fields['piece_gap'])
+        fields['slip_tolerance'] = float(fields['slip_tolerance'])
         fields['allowed_mesh_dirs'] = tuple(
             str(Path(d).expanduser().resolve()) for d in fields['allowed_mesh_dirs'])
         return cls(**fields)
@@ -265,4 +271,5 @@ class PlannerSettings:
                 'cone_edges': self.cone_edges,
                 'method': self.method,
                 'time_budget_s': self.time_budget_s,
-                'piece_gap': self.piece_gap}
+                'piece_gap': self.piece_gap,
+                'slip_tolerance': self.slip_tolerance}

@@ -194,7 +194,14 @@ def test_result_to_markers_ok_result_all_namespaces():
     markers = msg.markers
     assert markers[0].action == Marker.DELETEALL
     by_ns = {m.ns: m for m in markers[1:]}
-    assert set(by_ns) == {'contacts', 'friction_pyramids', 'free_faces'}
+    assert set(by_ns) == {'contacts', 'friction_pyramids', 'contact_regions', 'free_faces'}
+    strips = [m for m in markers if m.ns == 'contact_regions']
+    assert [m.id for m in strips] == [0, 1] and all(m.type == Marker.LINE_STRIP for m in strips)
+    for strip, entry in zip(strips, result['contacts']):
+        ends = np.array([[p.x, p.y, p.z] for p in strip.points])
+        assert len(ends) == 5 and np.allclose(ends[0], ends[-1])  # the square, closed
+        lift = (ends[:4] - np.array(entry['region']['points'])) @ np.array(entry['normal'])
+        np.testing.assert_allclose(lift, strip.scale.x)  # above the face, outward
     spheres = by_ns['contacts']
     assert spheres.type == Marker.SPHERE_LIST and len(spheres.points) == 2
     assert spheres.colors[0] != spheres.colors[1]  # fixed and free differ

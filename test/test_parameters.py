@@ -13,7 +13,8 @@ ISSUE_NAMES = {'friction_coefficient', 'cone_edges', 'method', 'object_frame',
                'allowed_mesh_dirs', 'max_mesh_bytes', 'max_mesh_faces', 'time_budget_s',
                'max_queue', 'publish_markers'}
 EXTRA_NAMES = {'solver_processes',  # beyond the issue's list: burst throughput on several cores
-               'piece_gap'}  # the assets issue (#12): default slit width joined
+               'piece_gap',  # the assets issue (#12): default slit width joined
+               'slip_tolerance'}  # the contact-regions issue (#13)
 
 
 def complete(tmp_path, **changes):
@@ -117,7 +118,7 @@ def test_settings_from_mapping_resolves_dirs_and_defaults(tmp_path):
     assert isinstance(s.friction_coefficient, float) and s.friction_coefficient == 1.0
     assert s.planner_defaults() == {'friction_coefficient': 1.0, 'cone_edges': 8,
                                     'method': 'default', 'time_budget_s': 2.0,
-                                    'piece_gap': 1e-3}
+                                    'piece_gap': 1e-3, 'slip_tolerance': 0.0}
 
 
 def test_settings_from_mapping_invalid_raises_with_reason(tmp_path):

@@ -33,7 +33,9 @@ The facet list is Qhull's (``scipy.spatial.ConvexHull``); the proof takes it as 
 boundary of P, which ``supporting_facets`` checks before use: every plane has every wrench on
 its inner side, every facet's vertices lie on its plane, every ridge (5 of a simplex facet's 6
 vertices) is shared by exactly two facets, i.e. the simplices close up around the origin, so their
-cones from the origin cover R^6. When a check fails, the ball certificate is used.
+cones from the origin cover R^6. When Qhull reports precision trouble or a check fails, the ball
+certificate is used, with a radius proved from the reference LP's weights (``lp_ball_radius``)
+instead of Qhull's epsilon.
 
 **Wrench-space ball** (``BALL``, the bound the issue asks for at least): if the hull contains the
 ball of radius epsilon, a grasp whose every wrench moved by less than ``epsilon - delta`` contains
@@ -55,7 +57,7 @@ from dataclasses import dataclass
 from typing import Tuple
 
 import numpy as np
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.closure.quality import planes_support, SUPPORT_SLACK, WRENCH_DIM
 from formclosure_core.closure.wrench import checked_wrench_matrix
@@ -71,6 +73,9 @@ POINT = 'contact_points'
 CERTIFIED_SHARE = 0.25
 # Polygon vertices may violate a half-plane by this much (relative to L) and count as inside.
 CLIP_SLACK = 1e-12
+# The dual hull of a contact's half-planes is built from this many nearest ones
+# (``intersect_half_planes``); the rest are checked against its corners.
+NEAREST_PLANES = 48
 
 
 @dataclass(frozen=True)
@@ -107,7 +112,7 @@ class ContactRegions:
     slip_radii: np.ndarray
 
 
-def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES):
+def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=None):
     """
     Return certified independent contact regions of a form-closure grasp.
 
@@ -125,31 +130,36 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES):
     length : float
         L, the characteristic length that divides the torques, mesh units.
     tol : Tolerances
+    alpha : (n*m,) float, optional
+        Strictly positive weights with ``W alpha ~ 0`` (the reference LP's), for the ball bound
+        when Qhull's facets fail their checks (``lp_ball_radius``).
 
     Returns
     -------
     ContactRegions
-        ``POINT`` regions when the grasp is not form-closure with room to spare (epsilon at most
-        the reference floor), including a flat hull.
+        ``FACETS`` regions from a checked hull; else ``BALL`` regions from ``lp_ball_radius``;
+        ``POINT`` regions when neither leaves room above the reference floor.
 
     """
     W = checked_wrench_matrix(W)
     lams = np.asarray(lams, dtype=float).reshape(-1, 2)
     hull = supporting_facets(W.T)
-    if hull is None:
-        return _point_regions(lams, 0.0)
-    equations, simplices, closed = hull
-    epsilon = float(np.min(-equations[:, -1]))
-    delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
-    if not delta < epsilon:
-        return _point_regions(lams, max(epsilon, 0.0))
     slack = CLIP_SLACK * float(length)
-    if closed:
+    if hull is not None:
+        equations, simplices = hull
+        epsilon = float(np.min(-equations[:, -1]))
+        delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
+        if not delta < epsilon:
+            return point_regions(lams, max(epsilon, 0.0))
         rows = facet_half_planes(W, m, faces, equations, simplices, length, delta)
         polygons = tuple(_region(face, lam, *rows[i], slack)
                          for i, (face, lam) in enumerate(zip(faces, lams)))
         certificate = FACETS
     else:
+        epsilon = lp_ball_radius(W, alpha)
+        delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
+        if not delta < epsilon:
+            return point_regions(lams, max(epsilon, 0.0))
         radius = (epsilon - delta) * float(length)
         polygons = tuple(_region(face, lam, *disk_half_planes(radius), slack)
                          for face, lam in zip(faces, lams))
@@ -157,6 +167,34 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES):
     radii = np.array([slip_radius(p - lam) for p, lam in zip(polygons, lams)])
     return ContactRegions(certificate, epsilon, delta, (epsilon - delta) * float(length),
                           polygons, radii)
+
+
+def lp_ball_radius(W, alpha):
+    """
+    Return a radius r such that the hull of W's columns surely holds the ball of radius r about 0.
+
+    From weights ``alpha > 0`` with ``sum(alpha) = 1`` and a residual ``rho = W alpha`` (the
+    reference LP's, re-checked here): leaving out column k, ``(rho - alpha_k w_k) / (1 -
+    alpha_k)`` is in the hull, and so, with ``c = t / (1 - t)`` (t = min alpha), are points
+    within ``eta = |rho| / (1 - max alpha)`` of ``c w_k`` and of ``-c w_k`` (the hull holds
+    rho and every w_k). Their hull, ``c conv(+-W)``, holds the ball of radius
+    ``c min_|d|=1 |W^T d|_inf >= c sigma_6(W) / sqrt(N)``; hence ``r = c sigma_6 / sqrt(N) -
+    eta``. No hull is built: it stands where Qhull's facets cannot be trusted, much smaller than
+    epsilon but a proof. 0 without usable weights.
+    """
+    if alpha is None:
+        return 0.0
+    alpha = np.asarray(alpha, dtype=float)
+    total = float(np.sum(alpha))
+    if alpha.shape != (W.shape[1],) or not total > 0.0 or not np.min(alpha) > 0.0:
+        return 0.0
+    alpha = alpha / total
+    t, top = float(np.min(alpha)), float(np.max(alpha))
+    if top >= 1.0:
+        return 0.0
+    sigma = float(np.linalg.svd(W, compute_uv=False)[WRENCH_DIM - 1])
+    eta = float(np.linalg.norm(W @ alpha)) / (1.0 - top)
+    return max(0.0, t / (1.0 - t) * sigma / np.sqrt(W.shape[1]) - eta)
 
 
 def reference_floor(W, tol=DEFAULT_TOLERANCES):
@@ -175,31 +213,31 @@ def supporting_facets(points):
     """
     Return Qhull's facets of the hull of ``points`` (P, 6), checked, or None.
 
-    Qhull without merging ('Q0') first, then with its defaults (merged facets, triangulated):
-    the first whose planes all support the points (``quality.planes_support``) and whose facets'
-    vertices lie on their planes is used.
+    Qhull without facet merging ('Q0', triangulated by scipy), kept only when every plane
+    supports the points (``quality.planes_support``), every facet's vertices lie on its plane and
+    the facets close up (``ridges_closed``). Merged facets (Qhull's defaults, used after precision
+    trouble without merging) are not used: their triangulation does not close up, so the facet
+    list could not be checked.
 
     Returns
     -------
-    (equations (F, 7), simplices (F, 6) int, closed bool) or None
-        ``normal . x + offset <= 0`` inside, unit outward normals; ``closed``: every ridge is
-        shared by exactly two facets (``ridges_closed``). None for a flat hull, fewer than 7
-        points, or a hull that fails the checks with both options.
+    (equations (F, 7), simplices (F, 6) int) or None
+        ``normal . x + offset <= 0`` inside, unit outward normals. None for a flat hull, fewer
+        than 7 points, Qhull's precision trouble or a failed check.
 
     """
     if len(points) <= WRENCH_DIM:
         return None
     slack = SUPPORT_SLACK * max(1.0, float(np.max(np.abs(points))))
-    for options in ('Q0', None):
-        try:
-            hull = ConvexHull(points, qhull_options=options)
-        except QhullError:
-            continue
-        equations, simplices = hull.equations, hull.simplices
-        on_plane = np.einsum('fvd,fd->fv', points[simplices], equations[:, :-1])
-        if planes_support(points, equations) and \
-                np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
-            return equations, simplices, ridges_closed(simplices)
+    try:
+        hull = ConvexHull(points, qhull_options='Q0')
+    except QhullError:
+        return None
+    equations, simplices = hull.equations, hull.simplices
+    on_plane = np.einsum('fvd,fd->fv', points[simplices], equations[:, :-1])
+    if planes_support(points, equations) and ridges_closed(simplices) and \
+            np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
+        return equations, simplices
     return None
 
 
@@ -212,11 +250,9 @@ def ridges_closed(simplices):
     """
     count, d = simplices.shape
     base = int(simplices.max()) + 1
-    ordered = np.sort(simplices, axis=1)
-    keys = np.zeros((count, d), dtype=np.int64)
-    for r in range(d):  # ridge r drops vertex r of the sorted facet
-        for c in np.delete(np.arange(d), r):
-            keys[:, r] = keys[:, r] * base + ordered[:, c]
+    kept = np.array([np.delete(np.arange(d), r) for r in range(d)])  # ridge r drops vertex r
+    digits = np.sort(simplices, axis=1)[:, kept]  # (F, d, d - 1), each ridge sorted
+    keys = digits @ (base ** np.arange(d - 2, -1, -1, dtype=np.int64))
     _, seen = np.unique(keys.reshape(-1), return_counts=True)
     return bool(np.all(seen == 2))
 
@@ -262,25 +298,29 @@ def _region(face, lam, A, b, slack):
 
     ``A x <= b`` in offsets ``x = lam' - lam`` from the contact, every ``b > 0`` (the contact
     satisfies each with room): their intersection, bounded by a box around the face, comes from
-    Qhull (``intersect_half_planes``); the face's convex hull cuts it (``clip_polygon``, a few
-    edges), and a non-convex face's crossing edges after that (``_inside_face``).
+    a dual hull (``intersect_half_planes``); the face's convex hull cuts it (``clip_polygon``, a
+    few edges), and a non-convex face's crossing edges after that (``_inside_face``).
     """
     outline = _convex_outline(face) - lam
-    polygon = intersect_half_planes(A, b, outline)
+    polygon = intersect_half_planes(A, b, outline, slack)
     polygon = clip_polygon(polygon, *edge_half_planes(outline), slack)
     if len(polygon) and not face.is_convex:
         polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
     return polygon + lam if len(polygon) else lam[None, :].copy()
 
 
-def intersect_half_planes(A, b, outline):
+def intersect_half_planes(A, b, outline, slack=0.0):
     """
     Return the polygon ``{x : A x <= b}`` within a box around ``outline``, counter-clockwise.
 
-    x = 0 must satisfy every half-plane strictly (``b > 0``): it is the interior point Qhull's
-    half-space intersection (``scipy.spatial.HalfspaceIntersection``, through the dual hull)
-    needs. The box (the outline's bounding box grown by its size, plus the origin) keeps the
-    intersection bounded; the caller cuts it down to the face.
+    Every ``b > 0``: x = 0 satisfies each half-plane strictly, so the polygon is the polar dual
+    of the points ``A_r / b_r``: its edges lie on the lines of the dual hull's vertices, in the
+    same counter-clockwise order, and its corners are where consecutive ones meet. The hull
+    (Qhull, ``scipy.spatial.ConvexHull``) is taken of the ``NEAREST_PLANES`` half-planes nearest
+    to x = 0 (the largest ``|A_r| / b_r``) and the box's; every other half-plane then cuts the
+    polygon where it reaches a corner (``clip_polygon``), so the result is exact whichever were
+    left out. The box (the outline's bounding box grown by its size, plus the origin) keeps the
+    polygon bounded; the caller cuts it down to the face.
 
     Parameters
     ----------
@@ -288,6 +328,8 @@ def intersect_half_planes(A, b, outline):
     b : (r,) float, all > 0
     outline : (q, 2) float
         The face's convex outline in the same offsets.
+    slack : float
+        Corners may violate a half-plane by this much.
 
     Returns
     -------
@@ -299,13 +341,22 @@ def intersect_half_planes(A, b, outline):
     size = float(np.max(high - low)) or 1.0
     box_A = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
     box_b = np.concatenate([high + size, -(low - size)])
-    useful = np.linalg.norm(A, axis=1) > 0.0  # a zero row holds everywhere (b > 0)
-    halfspaces = np.column_stack([np.vstack([A[useful], box_A]),
-                                  -np.concatenate([b[useful], box_b])])
-    corners = HalfspaceIntersection(halfspaces, np.zeros(2)).intersections
-    # convex around the interior point x = 0: the angle orders the corners counter-clockwise
-    order = np.argsort(np.arctan2(corners[:, 1], corners[:, 0]))
-    return corners[order]
+    dual = A / b[:, None]
+    reach = np.einsum('rd,rd->r', dual, dual)
+    nearest = np.argsort(-reach)[:NEAREST_PLANES] if len(b) > NEAREST_PLANES else \
+        np.flatnonzero(reach > 0.0)
+    points = np.vstack([dual[nearest], box_A / box_b[:, None]])
+    try:
+        order = ConvexHull(points).vertices  # counter-clockwise in 2-D
+    except QhullError:  # flat dual points: cut the box by every half-plane instead
+        a, c = low - size, high + size
+        box = np.array([[a[0], a[1]], [c[0], a[1]], [c[0], c[1]], [a[0], c[1]]])
+        return clip_polygon(box, A, b, slack)
+    lines = points[order]
+    following = np.roll(lines, -1, axis=0)
+    corners = np.linalg.solve(np.stack([lines, following], axis=1),
+                              np.ones((len(lines), 2, 1)))[..., 0]
+    return clip_polygon(corners, A, b, slack)
 
 
 def edge_half_planes(polygon):
@@ -352,13 +403,15 @@ def clip_polygon(polygon, A, b, slack=0.0):
     """
     while len(polygon) >= 3 and len(b):
         worst = np.max(polygon @ A.T - b, axis=0)
-        # a half-plane the polygon satisfies stays satisfied: cuts only shrink the polygon
+        # a half-plane the polygon satisfies stays satisfied: cuts only shrink the polygon; one
+        # that has cut is satisfied too, but for rounding, which must not make it cut again
         live = worst > slack
         if not live.any():
             break
         A, b, worst = A[live], b[live], worst[live]
         k = int(np.argmax(worst))
         polygon = cut(polygon, A[k], b[k])
+        A, b = np.delete(A, k, axis=0), np.delete(b, k)
     return polygon if len(polygon) >= 3 else np.zeros((0, 2))
 
 
@@ -385,10 +438,10 @@ def _inside_face(polygon, edges, slack):
     region holds a point of the face (the contact, x = 0), the region lies in the face. Each cut
     keeps the side of x = 0 (the face's inner side when x = 0 is on the edge's line).
     """
-    while True:
+    for _ in range(len(edges)):  # each edge's line cuts at most once
         crossing = _crossing_edges(polygon, edges, slack)
         if not crossing.any():
-            return polygon
+            break
         start, end = edges[crossing, 0], edges[crossing, 1]
         along = end - start
         normal = np.stack([along[:, 1], -along[:, 0]], axis=1)  # right of the edge: outside
@@ -397,8 +450,10 @@ def _inside_face(polygon, edges, slack):
         k = int(np.argmin(np.abs(offset)))  # the line nearest the contact
         a, b = (normal[k], offset[k]) if offset[k] >= -slack else (-normal[k], -offset[k])
         polygon = cut(polygon, a, max(b, 0.0))
+        edges = np.delete(edges, np.flatnonzero(crossing)[k], axis=0)
         if len(polygon) < 3:
             return np.zeros((0, 2))
+    return polygon
 
 
 def _crossing_edges(polygon, edges, slack):
@@ -429,6 +484,7 @@ def slip_radius(polygon):
     return float(max(0.0, np.min(inside)))
 
 
-def _point_regions(lams, epsilon):
+def point_regions(lams, epsilon):
+    """Return the ``POINT`` regions: each contact's region is the contact itself."""
     return ContactRegions(POINT, float(epsilon), float(epsilon), 0.0,
                           tuple(lam[None, :].copy() for lam in lams), np.zeros(len(lams)))

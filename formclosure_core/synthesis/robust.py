@@ -94,7 +94,8 @@ def placement_regions(ctx, lam):
                                         dtype=float).reshape(-1, 2),
                                ctx.fingers.split(lam)])
         ctx.cache[key] = contact_regions(ctx.rebuilt_wrenches(lam), problem.m, faces, lams,
-                                         problem.obj.characteristic_length, ctx.tol)
+                                         problem.obj.characteristic_length, ctx.tol,
+                                         ctx.reference(lam).alpha)
     return ctx.cache[key]
 
 

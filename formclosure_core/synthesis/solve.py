@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from formclosure_core.closure.quality import centroid_index, epsilon_quality
-from formclosure_core.closure.regions import POINT
+from formclosure_core.closure.regions import FACETS
 from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
 from formclosure_core.problem import SearchStats, Status
 from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
@@ -71,15 +71,15 @@ def quality_of(ctx, chosen, objective):
 
     Epsilon is the nearest facet of the wrench hull the regions were cut from (the same W the
     reference test confirmed, ``SearchContext.rebuilt_wrenches``); when that hull could not be
-    used (regions ``contact_points``), Qhull again through ``epsilon_quality``, started from the
-    reference test's twist.
+    used (regions ``wrench_ball`` or ``contact_points``), Qhull again through
+    ``epsilon_quality`` (merged facets allowed), started from the reference test's twist.
     """
     problem, lam, verdict = ctx.problem, chosen.lam, chosen.verdict
     positions, _, _ = fixed_arrays(problem)
     everything = np.vstack([positions, ctx.fingers.positions_reference(lam)])
     center = np.asarray(problem.obj.center_of_mass, dtype=float)
     epsilon = chosen.regions.epsilon
-    if chosen.regions.certificate == POINT:
+    if chosen.regions.certificate != FACETS:  # regions' epsilon is the LP bound, or none
         epsilon = epsilon_quality(ctx.rebuilt_wrenches(lam), verdict.dual)
     return Quality(lp_margin=float(verdict.margin), epsilon=float(epsilon), u=float(chosen.u),
                    objective=objective, u_centroid=float(centroid_index(everything, center)))

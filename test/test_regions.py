@@ -1,0 +1,249 @@
+"""
+Certified independent contact regions (closure.regions) and the slip-tolerant answers they give.
+
+The specification: every grasp with each contact anywhere in its own region is form-closure (by
+the reference LP, sampled thousands of times on varied meshes and faces, corners included); the
+facet regions contain the ball bound's disks and are much larger on the whole; the polygons lie
+on their faces, non-convex ones included; the dual-hull intersection agrees with plain clipping;
+the regions move with the object; slip_tolerance and the robust objective work through the
+Python API.
+"""
+
+from pathlib import Path
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from formclosure_core import plan
+from formclosure_core.closure import regions
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.quality import epsilon_quality
+from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.geometry.object_model import load_object, object_from_mesh
+from formclosure_core.problem import Status
+from formclosure_core.synthesis.solve import solve
+from generated_cases import MESHES, witness_problem
+
+EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
+SAMPLES_PER_ANSWER = 300
+
+
+def answers(count=12, seed=5):
+    """Return ok results of witness problems on every example mesh, with their problems."""
+    rng = np.random.default_rng(seed)
+    found = []
+    for name in MESHES:
+        obj = load_object(str(EXAMPLES / name))
+        for k in (1, 2):
+            problem, _ = witness_problem(obj, rng, k)
+            result = solve(problem)
+            assert result.status is Status.OK
+            found.append((problem, result))
+    return found[:count]
+
+
+@pytest.fixture(scope='module')
+def solved():
+    return answers()
+
+
+def wrenches(problem, positions, contacts):
+    return wrench_matrix(positions, [c.inward_normal for c in contacts], problem.mu, problem.m,
+                         problem.obj.center_of_mass, problem.obj.characteristic_length,
+                         [c.first_tangent for c in contacts])
+
+
+def sample_in_region(rng, region, contact, face):
+    """A point of the region: a random convex combination of its corners, often near one."""
+    corners = region.lam
+    weights = rng.dirichlet(np.full(len(corners), 0.2))
+    lam = weights @ corners
+    return contact.position + (lam - contact.lam) @ np.asarray(face.axes)[:2]
+
+
+def test_every_grasp_inside_the_regions_is_form_closure(solved):
+    rng = np.random.default_rng(0)
+    violations, tested = [], 0
+    for problem, result in solved:
+        faces = [problem.obj.faces[c.face] for c in result.contacts]
+        pairs = list(zip(result.regions.contacts, result.contacts, faces))
+        for s in range(SAMPLES_PER_ANSWER):
+            if s < 8:  # corners: every contact at one of its region's corners
+                positions = [r.points[s % len(r.points)] for r, _, _ in pairs]
+            else:
+                positions = [sample_in_region(rng, r, c, f) for r, c, f in pairs]
+            verdict = reference_closure(wrenches(problem, positions, result.contacts))
+            tested += 1
+            if not verdict.form_closure:
+                violations.append((problem.obj, positions, verdict.margin))
+    assert tested == len(solved) * SAMPLES_PER_ANSWER >= 3000
+    assert violations == []
+
+
+def test_regions_certify_their_epsilon(solved):
+    # the hull of the moved wrenches holds the ball of certified_epsilon: a grasp at the corners
+    rng = np.random.default_rng(1)
+    for problem, result in solved:
+        faces = [problem.obj.faces[c.face] for c in result.contacts]
+        for _ in range(20):
+            positions = [sample_in_region(rng, r, c, f)
+                         for r, c, f in zip(result.regions.contacts, result.contacts, faces)]
+            W = wrenches(problem, positions, result.contacts)
+            assert epsilon_quality(W) >= result.regions.certified_epsilon * (1 - 1e-9)
+
+
+def test_regions_contain_the_contact_and_lie_on_their_faces(solved):
+    for problem, result in solved:
+        for region, contact in zip(result.regions.contacts, result.contacts):
+            face = problem.obj.faces[contact.face]
+            slack = -1e-9 * problem.obj.characteristic_length
+            assert np.all(face.contains(region.lam, slack))
+            inside = region.lam.mean(axis=0) * 0.5 + contact.lam * 0.5
+            assert face.contains(inside, slack)
+            assert regions.slip_radius(region.lam - contact.lam) == pytest.approx(
+                region.slip_radius, abs=1e-12)
+            assert region.slip_radius <= float(face.boundary_distance(contact.lam)) + 1e-12
+
+
+def test_facet_regions_hold_the_ball_disks_and_are_larger(solved):
+    ratios = []
+    for problem, result in solved:
+        assert result.regions.certificate == regions.FACETS
+        ball = result.regions.ball_radius
+        for region, contact in zip(result.regions.contacts, result.contacts):
+            face = problem.obj.faces[contact.face]
+            disk = min(ball, float(face.boundary_distance(contact.lam)))
+            assert region.slip_radius >= disk - 1e-9 * problem.obj.characteristic_length
+            if disk > 0:
+                ratios.append(region.slip_radius / disk)
+    # not trivially small: measured on these answers, the median facet region reaches well
+    # beyond the ball bound's disk
+    assert np.median(ratios) > 1.2 and max(ratios) > 3.0
+
+
+def test_non_convex_face_region_stays_in_the_face():
+    obj = load_object(str(EXAMPLES / 'l_block.obj'))
+    face = next(f for f in obj.faces if not f.is_convex)
+    rng = np.random.default_rng(3)
+    hits = 0
+    for _ in range(200):
+        problem, _ = witness_problem(obj, rng, 1)
+        if problem.free_faces[0].index != face.index:
+            continue
+        result = solve(problem)
+        region = result.regions.contacts[-1]
+        lam = rng.dirichlet(np.ones(len(region.lam)), size=400) @ region.lam
+        assert np.all(face.contains(lam, -1e-9))
+        hits += 1
+        if hits == 3:
+            break
+    assert hits == 3
+
+
+def test_dual_hull_intersection_equals_plain_clipping():
+    rng = np.random.default_rng(4)
+    outline = np.array([[-1.0, -1.0], [2.0, -1.0], [2.0, 1.5], [-1.0, 1.5]])
+    for _ in range(40):
+        count = int(rng.integers(5, 400))
+        A = rng.normal(size=(count, 2))
+        b = rng.uniform(0.05, 2.0, size=count)
+        fast = regions.intersect_half_planes(A, b, outline)
+        box = np.array([[-4.0, -4.0], [5.0, -4.0], [5.0, 4.0], [-4.0, 4.0]])
+        plain = regions.clip_polygon(box, A, b)
+        assert polygon_area(fast) == pytest.approx(polygon_area(plain), rel=1e-9)
+        assert np.max(fast @ A.T - b) <= 1e-9
+
+
+def polygon_area(points):
+    x, y = points[:, 0], points[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def test_ridges_closed_sees_a_missing_facet():
+    points = np.vstack([np.eye(6), -np.ones((1, 6))])
+    from scipy.spatial import ConvexHull
+    simplices = ConvexHull(points).simplices
+    assert regions.ridges_closed(simplices)
+    assert not regions.ridges_closed(simplices[1:])
+
+
+def test_lp_ball_radius_is_a_lower_bound_of_epsilon(solved):
+    for problem, result in solved:
+        positions = [c.position for c in result.contacts]
+        W = wrenches(problem, positions, result.contacts)
+        verdict = reference_closure(W)
+        bound = regions.lp_ball_radius(W, verdict.alpha)
+        assert 0.0 < bound <= epsilon_quality(W)
+
+
+@settings(max_examples=6, deadline=None)
+@given(st.integers(0, 10_000))
+def test_regions_move_with_the_object(seed):
+    rng = np.random.default_rng(seed)
+    base = load_object(str(EXAMPLES / 'cube.obj'))
+    problem, _ = witness_problem(base, rng, 1)
+    result = solve(problem)
+    rotation = Rotation.random(random_state=seed).as_matrix()
+    shift = rng.normal(size=3)
+    moved_mesh = base.mesh.copy()
+    moved_mesh.apply_transform(np.block([[rotation, shift[:, None]], [np.zeros((1, 3)), 1.0]]))
+    moved = object_from_mesh(moved_mesh)
+    contacts = result.contacts
+    points = np.array([rotation @ c.position + shift for c in contacts])
+    faces = [moved.faces[int(i)] for i in moved.closest_point(points)[2]]  # face order may move
+    W = wrench_matrix(points,
+                      [rotation @ c.inward_normal for c in contacts], problem.mu, problem.m,
+                      moved.center_of_mass, moved.characteristic_length,
+                      [rotation @ c.first_tangent for c in contacts])
+    lams = [f.lam(p) for f, p in zip(faces, points)]
+    again = regions.contact_regions(W, problem.m, faces, lams, moved.characteristic_length)
+    np.testing.assert_allclose(again.slip_radii, result.regions.slip_radii(), rtol=1e-6,
+                               atol=1e-9)
+
+
+def request(**changes):
+    document = {'request_id': 'regions', 'mesh_path': str(EXAMPLES / 'cube.obj'),
+                'mesh_scale': 2.0, 'center_of_mass': [0.0, 0.0, 0.0],
+                'fixed_contacts': [{'position': [2.0, 1.5, 1.5]}, {'position': [0.2, 2.0, -1.5]},
+                                   {'position': [-0.5, -0.5, 2.0]}],
+                'free_faces': [{'normal': [0.0, -1.0, 0.0], 'point': [0.0, -2.0, 0.0]}],
+                'friction_coefficient': 0.3, 'cone_edges': 8, 'objective': 'com_projection'}
+    document.update(changes)
+    return document
+
+
+def free_slip(answer):
+    return min(c['slip_radius'] for c in answer['contacts'] if c['role'] == 'free')
+
+
+def test_slip_tolerance_is_met_and_costs_u():
+    plain = plan(request())
+    asked = 0.1
+    tolerant = plan(request(slip_tolerance=asked))
+    assert plain['status'] == tolerant['status'] == 'ok'
+    assert free_slip(plain) < asked <= free_slip(tolerant)
+    assert tolerant['quality']['u'] >= plain['quality']['u']
+    assert 'settled among' in tolerant['message']
+
+
+def test_robust_objective_beats_the_paper_objectives_on_slip():
+    paper = plan(request())
+    robust = plan(request(objective='robust'))
+    assert robust['status'] == 'ok' and robust['quality']['objective'] == 'robust'
+    assert free_slip(robust) > 10 * free_slip(paper)
+    assert robust['quality']['u'] == pytest.approx(robust['quality']['u_centroid'])
+
+
+def test_unreachable_slip_tolerance_is_no_solution_with_the_best_radius():
+    answer = plan(request(slip_tolerance=50.0))  # beyond the 4 x 4 face
+    assert answer['status'] == 'no_solution' and not answer['contacts']
+    assert 'slip_tolerance' in answer['message'] and 'best smallest' in answer['message']
+
+
+def test_default_answers_are_unchanged_by_regions():
+    # the paper's behaviour: slip_tolerance 0 keeps the method's answer itself
+    answer = plan(request())
+    assert 'settled among' not in answer['message']
+    assert answer['region_certificate']['kind'] == regions.FACETS

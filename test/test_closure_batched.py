@@ -497,3 +497,68 @@ def test_verify_certificates_matches_plain_check():
 def test_batched_docstring_examples_run():
     result = doctest.testmod(closure_batched)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_centred_form_same_lp_as_plain_form_and_unsure_where_infeasible():
+    # The fast path's A, b span the same constraint set as the plain path's (equal projectors
+    # A^T A and equal A^T b: the same affine set {A s = b}), and it declines exactly the elements
+    # whose certainty it cannot prove: here the infeasible ones among random grasps (columns
+    # that are all unit vectors: y = 1 gives y^T W = 1^T, so sum(alpha) = 0 where W alpha = 0).
+    rng = np.random.default_rng(23)
+    W = random_grasps(rng, random_polyhedron_vertices(rng), 60, 4, 8)
+    cycle = np.eye(6)[:, np.arange(W.shape[2]) % 6]
+    W = np.concatenate([W, np.stack([cycle, 2.0 * cycle[:, ::-1]])])
+    A, b, sure = closure_batched._centred_form(W, TOL)
+    rank, feasible, removed, A_plain, b_plain = closure_batched._plain_form(W, TOL)
+    assert not sure[-2:].any() and not feasible[-2:].any()
+    # where sure, the plain path agrees: rank 6, feasible, no row removed; most are sure
+    assert np.all(feasible[sure] & (rank[sure] == 6) & ~removed[sure].any(axis=1))
+    assert np.count_nonzero(sure) >= 0.8 * len(W)
+    assert np.count_nonzero(sure) == np.count_nonzero(feasible & (rank == 6))
+    A, b, A_plain, b_plain = A[..., sure], b[:, sure], A_plain[..., sure], b_plain[:, sure]
+    assert np.allclose(np.einsum('knb,kmb->bnm', A, A), np.einsum('knb,kmb->bnm', A_plain, A_plain),
+                       atol=1e-10)
+    assert np.allclose(np.einsum('knb,kb->bn', A, b), np.einsum('knb,kb->bn', A_plain, b_plain),
+                       atol=1e-10)
+    assert np.allclose(np.einsum('knb,mnb->bkm', A, A), np.eye(6)[None], atol=1e-10)
+    assert np.allclose(A.sum(axis=1), 0.0, atol=1e-12)
+
+
+def test_centred_form_ill_conditioned_takes_second_pass_or_declines(monkeypatch):
+    # Squeezed torques make the centred wrenches ill-conditioned: a second Cholesky QR pass
+    # restores orthonormal rows, or certainty is declined; the verdicts are the plain path's.
+    rng = np.random.default_rng(24)
+    W = random_grasps(rng, box_vertices(), 40, 4, 8, (0.2, 1.0))
+    W[:, 3:] *= 1e-3
+    A, b, sure = closure_batched._centred_form(W, TOL)
+    assert sure.any()
+    gram = np.einsum('knb,mnb->bkm', A[..., sure], A[..., sure])
+    assert np.allclose(gram, np.eye(6)[None], atol=1e-10)
+    fast = batched_closure(W, TOL)
+    monkeypatch.setattr(closure_batched, '_centred_form',
+                        lambda W, tol: (None, None, np.zeros(W.shape[0], dtype=bool)))
+    monkeypatch.setattr(closure_batched, '_lp_form', closure_batched._plain_form)
+    plain = batched_closure(W, TOL)
+    assert np.array_equal(fast.form_closure, plain.form_closure)
+    assert np.array_equal(fast.rank, plain.rank)
+    assert np.allclose(fast.margin, plain.margin, atol=1e-9, rtol=0.0)
+
+
+@pytest.mark.parametrize('batch', [3, 40, 300])
+def test_inverse_cholesky_routes_agree_including_replaced_pivots(batch):
+    # LAPACK's route (small batches) and the column loop give the same inverse factor and flag
+    # the same numerically singular matrices (pivot replaced), which the LAPACK route hands on.
+    rng = np.random.default_rng(25)
+    X = rng.normal(size=(batch, 6, 9))
+    X[::3, 5] = X[::3, 4]                      # every third Gram matrix singular
+    M = np.matmul(X, np.swapaxes(X, 1, 2))
+    inv, replaced = closure_batched._inverse_cholesky(M)
+    inv_loop, replaced_loop = closure_batched._inverse_cholesky_by_columns(M)
+    assert np.array_equal(replaced, replaced_loop)
+    assert np.array_equal(replaced, np.arange(batch) % 3 == 0)
+    ok = ~replaced
+    assert np.allclose(inv[..., ok], inv_loop[..., ok], rtol=1e-9, atol=1e-12)
+    L = np.linalg.inv(np.moveaxis(inv[..., ok], -1, 0))
+    assert np.allclose(L @ np.swapaxes(L, 1, 2), M[ok], rtol=1e-9, atol=1e-9)
+    L_lapack = np.linalg.cholesky(M[ok][:2])
+    assert np.allclose(np.moveaxis(inv[..., ok][..., :2], -1, 0) @ L_lapack, np.eye(6), atol=1e-9)

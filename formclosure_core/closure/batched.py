@@ -23,7 +23,10 @@ Cholesky factorization, two solves and a few (B, 6, N) products) takes the rest.
 4 x 8 grasps the whole test takes about 10 us per grasp this way, against about 25 us with the
 interior-point method alone (same machine, interleaved runs).
 
-Steps (exact reformulations, no approximation):
+Steps (exact reformulations, no approximation). Steps 1 to 3 are taken in one for every element
+where that is certain (``_centred_form``: one Cholesky QR of the wrenches about their mean gives
+the standard form of step 3 directly, with the rank and feasibility tests of steps 1 and 2); the
+others (rank deficient, infeasible or nearly so) take them one after another (``_plain_form``):
 
 1. Row space (``_row_space``): Cholesky QR (twice) gives orthonormal rows R spanning W's row
    space wherever it proves rank 6 (a bound on the condition number); everywhere else a stacked
@@ -90,6 +93,11 @@ RANK_CERTAINTY = 1000.0
 # (1e-10 then) the second pass is skipped. Typical grasps have kappa around 10 to 100.
 CHOLESKY_QR_ONE_PASS = 1e3
 
+# Fewer elements than this that the centred form is not sure of take the stacked SVD straight
+# away (``_plain_form``): about 10 us an element, against a fixed cost of about 0.2 ms for the
+# Cholesky QR route at any size (measured on 150 grasps of 4 x 8 edges).
+PLAIN_SVD_BELOW = 16
+
 # Interior-point settings. These are solver internals, not grasp tolerances: the stopping test
 # makes the relative residuals and duality gap far smaller than ``agreement_band`` (1e-5), so the
 # verdict is decided by the LP margin, not by when the iteration stopped.
@@ -107,6 +115,13 @@ IPM_STEP_TO_BOUNDARY = 0.9995
 CHOLESKY_PIVOT_FLOOR = 1e-14
 # ... and replaced by this, so the corresponding solution component becomes negligible.
 CHOLESKY_HUGE_PIVOT = 1e128
+# Stacked 6 x 6 Cholesky factorizations of fewer matrices than this go to LAPACK (one call per
+# matrix), and their triangular inverses too below the second bound; larger batches take the
+# column loop. Measured (us, 6 x 6, B matrices): B = 4: loop 94, LAPACK 23; B = 64: loop 96,
+# LAPACK and the row loop for the inverse 64 (LAPACK's inverse 91); B = 150: loop 117 against
+# 96, not worth a failed attempt where some matrix is singular (LAPACK raises for the stack).
+LAPACK_CHOLESKY_BELOW = 64
+LAPACK_INVERSE_BELOW = 32
 
 
 @dataclass(frozen=True)
@@ -162,7 +177,7 @@ class BatchVerdict:
 def _check_batch(W):
     """Return W as a float (B, 6, N) array, or raise ValueError."""
     W = np.asarray(W, dtype=float)
-    if W.ndim != 3 or W.shape[1] != 6 or not np.all(np.isfinite(W)):
+    if W.ndim != 3 or W.shape[1] != 6 or not np.isfinite(W).all():
         raise ValueError('W must be a finite (B, 6, N) array')
     return W
 
@@ -277,7 +292,7 @@ def _row_space(W, tol):
         sure = _surely_full_rank(W, inv_t, tol) & ~singular
     rank = np.full(batch, k)
     removed = np.zeros((batch, k), dtype=bool)
-    if not np.all(sure):
+    if not sure.all():
         unsure = np.flatnonzero(~sure)
         rank[unsure], rows_svd, removed[unsure] = _row_space_svd(W[unsure], tol)
         rows[..., unsure] = np.moveaxis(rows_svd, 0, -1)
@@ -347,17 +362,109 @@ def _standard_form(rows, r, ones_out):
     return rows, -r / (n * sigma)
 
 
+def _centred_form(W, tol):
+    """
+    Return the standard form of ``_standard_form`` straight from W, and where it is certain.
+
+    The fast path of steps 1 to 3. With alpha = t 1 + s and c = W 1 / N (the wrenches' mean),
+    W alpha = 0 and 1^T alpha = 1 read (W - c 1^T) s = -c, t = (1 - 1^T s) / N. One Cholesky
+    QR of the centred wrenches, W - c 1^T = T A, gives A with orthonormal rows and A 1 = 0 (its
+    rows are orthogonal to 1), and b = -T^-1 c: the same constraint set as ``_standard_form``'s
+    (A and b differ from its by a rotation of the k rows), without the row space of W, the
+    rank-one update and their passes over (k, N, B) arrays. The Gram matrix of the centred
+    wrenches is W W^T - N c c^T and A = T^-1 W + b 1^T, so the centred matrix is never formed.
+
+    Certainty, checked per element (elsewhere ``_plain_form`` decides):
+
+    - rank 6: W^T y = (W - c 1^T)^T y + (c . y) 1 with orthogonal parts, so s_min(W) is at
+      least s_min(T) >= 1 / ||T^-1||_F, and ``_surely_full_rank``'s test applies with this T.
+    - feasible: the part q of 1 outside W's row space has |q|^2 / N = 1 / (1 + N |b|^2) (the
+      minimum over y of |1 - W^T y|^2, written in z = T^T y: |z|^2 + N (1 + b . z)^2), so
+      ``_feasible``'s rule is sqrt of that > ``tol.rank_relative``.
+    - the Gram matrix came out positive definite (no pivot replaced).
+
+    One pass is taken where the orthonormality bound ||W||_F ||T^-1||_F is at most
+    ``CHOLESKY_QR_ONE_PASS`` (the Gram matrix's rounding is relative to ||W||_F^2, not to the
+    centred matrix's norm, which the bound therefore uses), two elsewhere, as ``_cholesky_qr``.
+
+    Parameters
+    ----------
+    W : (B, 6, N) float
+        N > 6.
+    tol : Tolerances
+
+    Returns
+    -------
+    A : (6, N, B) float
+        Batch axis last; meaningful where ``sure``.
+    b : (6, B) float
+    sure : (B,) bool
+
+    """
+    batch, k, n = W.shape
+    A = np.empty((k, n, batch))
+    total = np.matmul(W, np.ones(n))                                  # N c
+    gram = np.matmul(W, np.swapaxes(W, 1, 2))
+    fro = np.sqrt(np.einsum('bii->b', gram))                          # ||W||_F
+    gram -= total[:, :, None] * (total[:, None, :] / n)
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
+        inv, singular = _inverse_cholesky(gram)
+        b = np.einsum('ijb,bj->ib', inv, total) / -n
+        inv = np.ascontiguousarray(np.moveaxis(inv, -1, 0))
+        np.matmul(inv, W, out=np.moveaxis(A, -1, 0))
+        A += b[:, None, :]
+        bound = fro * _frobenius(inv)
+        # no second pass where the first already rules certainty out: ``bound`` is accurate to
+        # about eps ||W||_F^2 / s_min^2 (1e-4 at the certainty limit); in practice these are
+        # the elements with an infeasible LP (rank 5 once centred)
+        again = np.flatnonzero(~(bound <= CHOLESKY_QR_ONE_PASS) & ~singular
+                               & (bound * (RANK_CERTAINTY * tol.rank_relative) < 2.0))
+        if again.size:
+            rows_2, inv_2, replaced = _cholesky_qr_pass(np.moveaxis(A[..., again], -1, 0))
+            A[..., again] = np.moveaxis(rows_2, 0, -1)
+            b[:, again] = np.einsum('bij,jb->ib', inv_2, b[:, again])
+            bound[again] = fro[again] * _frobenius(np.matmul(inv_2, inv[again]))
+            singular[again] |= replaced
+        feasible = 1.0 / np.sqrt(1.0 + n * np.einsum('kb,kb->b', b, b)) > tol.rank_relative
+        sure = ((fro / np.sqrt(k) > tol.zero) & (bound * (RANK_CERTAINTY * tol.rank_relative) < 1.0)
+                & feasible & ~singular)
+    return A, b, sure
+
+
+def _plain_form(W, tol):
+    """
+    Return (rank, feasible, removed, A, b) by steps 1 to 3 one after another (the plain path).
+
+    For the elements ``_centred_form`` is not sure of: rank deficient or nearly so, nearly or
+    wholly infeasible, or N <= 6. Below ``PLAIN_SVD_BELOW`` elements the stacked SVD takes the
+    row space directly (the Cholesky QR's fixed cost exceeds it there; both give the same rank
+    and row space). A and b (k, N, B), (k, B) are batch-last and meaningless where not feasible.
+    """
+    if W.shape[0] < PLAIN_SVD_BELOW:
+        rank, rows, removed = _row_space_svd(W, tol)
+        rows = np.ascontiguousarray(np.moveaxis(rows, 0, -1))
+    else:
+        rank, rows, removed = _row_space(W, tol)
+    r, ones_out = _ones_outside(rows)
+    feasible = _feasible(ones_out, tol)
+    if not feasible.any():   # the usual case: all wrenches in an open half-space
+        return rank, feasible, removed, rows, r
+    with np.errstate(divide='ignore', invalid='ignore'):
+        A, b = _standard_form(rows, r, ones_out)
+    return rank, feasible, removed, A, b
+
+
 def _inverse_cholesky(M):
     """
     Return the inverses of the lower Cholesky factors of stacked positive semi-definite matrices.
 
-    Hand-written because numpy's stacked ``linalg.solve``/``cholesky`` call LAPACK once per 6 x 6
-    matrix, and that per-call overhead dominates; this loops over the k columns instead, each
-    step a numpy operation over the whole batch (batch axis last, contiguous). With the inverse
-    factor, each later solve is two stacked products. A pivot that cancels to below
-    ``CHOLESKY_PIVOT_FLOOR`` of its diagonal entry (a direction the iterate has made singular) is
-    replaced by ``CHOLESKY_HUGE_PIVOT``, which zeroes that component of the solution instead of
-    dividing by rounding noise (the safeguard of LIPSOL and PCx). Never raises.
+    A pivot that cancels to below ``CHOLESKY_PIVOT_FLOOR`` of its diagonal entry (a direction
+    the iterate has made singular) is replaced by ``CHOLESKY_HUGE_PIVOT``, which zeroes that
+    component of the solution instead of dividing by rounding noise (the safeguard of LIPSOL and
+    PCx). Never raises. Two routes give the same factor (up to rounding), chosen by batch size:
+    ``_inverse_cholesky_by_columns`` (numpy operations over the whole batch, a fixed cost of
+    about 0.1 ms) and, below ``LAPACK_CHOLESKY_BELOW`` elements, LAPACK's per-matrix Cholesky
+    (``_inverse_cholesky_lapack``), which hands the elements with a replaced pivot to the first.
 
     Parameters
     ----------
@@ -371,6 +478,42 @@ def _inverse_cholesky(M):
         Where a pivot was replaced (M numerically singular).
 
     """
+    if M.shape[0] >= LAPACK_CHOLESKY_BELOW:
+        return _inverse_cholesky_by_columns(M)
+    try:
+        L = np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:   # some M not positive definite: pivots to replace
+        return _inverse_cholesky_by_columns(M)
+    return _inverse_cholesky_lapack(M, L)
+
+
+def _inverse_cholesky_lapack(M, L):
+    """
+    Return ``_inverse_cholesky(M)`` given LAPACK's Cholesky factors L (B, k, k) of M.
+
+    Elements whose pivot L_jj^2 is below ``CHOLESKY_PIVOT_FLOOR`` M_jj (or nan) are redone by
+    ``_inverse_cholesky_by_columns``, which replaces it. Below ``LAPACK_INVERSE_BELOW``
+    elements L is inverted by LAPACK too (per matrix), above by ``_lower_inverse``.
+    """
+    pivots = np.einsum('bii->bi', L)
+    replaced = (~(pivots * pivots > CHOLESKY_PIVOT_FLOOR * np.einsum('bii->bi', M))).any(axis=1)
+    if M.shape[0] < LAPACK_INVERSE_BELOW:
+        inv = np.ascontiguousarray(np.moveaxis(np.tril(np.linalg.inv(L)), 0, -1))
+    else:
+        inv = _lower_inverse(np.ascontiguousarray(np.moveaxis(L, 0, -1)))
+    if replaced.any():
+        inv[..., replaced], replaced[replaced] = _inverse_cholesky_by_columns(M[replaced])
+    return inv, replaced
+
+
+def _inverse_cholesky_by_columns(M):
+    """
+    Return ``_inverse_cholesky(M)`` by a loop over the k columns.
+
+    Hand-written because numpy's stacked ``linalg.cholesky``/``solve`` call LAPACK once per 6 x 6
+    matrix, and that per-call overhead dominates on large batches; each step here is a numpy
+    operation over the whole batch (batch axis last, contiguous).
+    """
     k = M.shape[1]
     M = np.ascontiguousarray(np.moveaxis(M, 0, -1))
     L = np.zeros_like(M)
@@ -382,11 +525,16 @@ def _inverse_cholesky(M):
         root = np.sqrt(np.where(small, CHOLESKY_HUGE_PIVOT, col[0]))
         L[j + 1:, j] = col[1:] / root
         L[j, j] = root
+    return _lower_inverse(L), replaced
+
+
+def _lower_inverse(L):
+    """Return the inverses of stacked lower-triangular matrices L (k, k, B) (row by row)."""
     inv = np.zeros_like(L)
-    for i in range(k):
+    for i in range(L.shape[0]):
         inv[i, i] = 1.0 / L[i, i]
         inv[i, :i] = -np.einsum('pb,pjb->jb', L[i, :i], inv[:i, :i]) * inv[i, i]
-    return inv, replaced
+    return inv
 
 
 def _inverse_cholesky_solve(inv, rhs):
@@ -563,11 +711,11 @@ def solve_standard_lps(A, b, removed):
         stall = np.where(improved, 0, stall + 1)
         done = measure <= IPM_STOP
         stop = done | (stall >= IPM_STALL) | (it == IPM_MAX_ITERATIONS)
-        if np.any(stop):
+        if stop.any():
             where = idx[stop]
             out.x[where], out.converged[where] = state[0][stop], done[stop]
             out.iterations[where] = it
-            if np.all(stop):
+            if stop.all():
                 break
             go = ~stop
             A, b, removed, rp, rd, idx, best, stall = (
@@ -611,8 +759,8 @@ class _Vertex:
     Attributes
     ----------
     slack : (N, B) float
-        1 - A^T y of the current dual point y, kept >= 0 (rounding clipped); exactly zero on
-        the basis.
+        1 - A^T y of the current dual point y, kept >= 0 (rounding clipped); inf on the basis
+        (where it is zero), which keeps those rows out of the ratio tests.
     basis : (k, B) int
         The basis's columns, in the order of the rows of ``inverse``.
     inverse : (k, k, B) float
@@ -626,7 +774,7 @@ class _Vertex:
 
     def take(self, keep):
         """Return the state of the columns where ``keep`` (B,) bool is True."""
-        return _Vertex(*(np.compress(keep, v, axis=-1) for v in
+        return _Vertex(*(v.compress(keep, axis=-1) for v in
                          (self.slack, self.basis, self.inverse)))
 
 
@@ -643,7 +791,7 @@ def _first_minimum(v):
     and ``np.argmax`` of the booleans (measured: 108 us against 35 us on (32, 1024)).
     """
     low = np.fmin.reduce(v, axis=0)
-    return np.argmax(v == low, axis=0), low
+    return (v == low).argmax(axis=0), low
 
 
 def _ratio_test(slack, rate, scale):
@@ -654,13 +802,14 @@ def _ratio_test(slack, rate, scale):
     ``SIMPLEX_PIVOT`` ``scale`` (|p|) bound the step theta = min slack_j / rate_j, computed as
     1 / max rate_j / slack_j: the other rows' rates are zeroed, which gives them 0 (or nan for
     0 / 0, which ``np.fmax`` skips), and a row met at once (slack 0) gives inf, theta 0. theta
-    is inf (or -inf, or nan) where no row bounds the step. Rows in the basis have slack 0 and
-    rate 0 up to rounding (far below the threshold), so they are left out. (This order of
-    operations measured 5 to 10% faster for the whole test than a ``np.where`` and a minimum.)
+    is inf (or -inf, or nan) where no row bounds the step. Rows in the basis have slack inf
+    (``_Vertex``), which gives them 0: they are left out. (This order of operations measured 5
+    to 10% faster for the whole test than a ``np.where`` and a minimum; a masked
+    ``np.divide(..., where=)`` is three times slower than the product and the division.)
     """
     inverse = rate * (rate > SIMPLEX_PIVOT * scale) / slack
     high = np.fmax.reduce(inverse, axis=0)
-    return np.argmax(inverse == high, axis=0), 1.0 / high
+    return (inverse == high).argmax(axis=0), 1.0 / high
 
 
 def _outside_span(Q, v):
@@ -670,18 +819,23 @@ def _outside_span(Q, v):
     return v
 
 
-def _crash_direction(Q, b):
+def _crash_direction(Q, p, floor):
     """
-    Return the objective b projected off the active rows' span Q (k, j, B), and its norm.
+    Return (p, |p|): the direction p (k, B), b projected off the active rows' span Q (k, j, B).
 
-    Where that projection vanishes (b in the span: the objective is constant on the face), a
-    fixed generic vector projected the same way is used instead, which keeps the objective.
+    ``p`` comes from the previous step, already projected off all but Q's last column, so one
+    projection on that column suffices. Rows in the basis are left out of the ratio tests
+    (``_crash``), so p need not be orthogonal to them beyond rounding. Where
+    p vanishes (|p| <= ``floor``: b in the span, the objective constant on the face), a fixed
+    generic vector projected off Q is used instead, which keeps the objective.
     """
-    p = _outside_span(Q, b)
+    if Q.shape[1]:
+        last = Q[:, -1]
+        p = p - last * np.einsum('kb,kb->b', last, p)
     norm = np.sqrt(np.einsum('kb,kb->b', p, p))
-    flat = norm <= SIMPLEX_PIVOT * np.sqrt(np.einsum('kb,kb->b', b, b))
-    if np.any(flat):
-        generic = np.broadcast_to(np.linspace(1.0, 2.0, b.shape[0])[:, None], b.shape)
+    flat = norm <= floor
+    if flat.any():
+        generic = np.broadcast_to(np.linspace(1.0, 2.0, p.shape[0])[:, None], p.shape)
         p = np.where(flat, _outside_span(Q, generic), p)
         norm = np.sqrt(np.einsum('kb,kb->b', p, p))
     return p, norm
@@ -702,37 +856,48 @@ def _crash(A, b):
     Walk from y = 0 to a vertex of {A^T y <= 1} in k steps; return (_Vertex, failed (B,) bool).
 
     Step j moves along the objective projected off the j rows met so far (Gram-Schmidt basis
-    Q, with A_B = Q R) to the first row met, which joins the basis. A_B^-1 = R^-1 Q^T at the
-    end. ``failed`` marks elements where no row bounded a step (rounding only).
+    Q, with A_B = Q R) to the first row met, which joins the basis: its slack is set to inf,
+    which leaves it out of later ratio tests whatever rounding does to its rate. A_B^-1 =
+    R^-1 Q^T at the end. ``failed`` marks elements where no row bounded a step (rounding only).
     """
     k, n, batch = A.shape
     slack, basis = np.ones((n, batch)), np.zeros((k, batch), dtype=int)
     Q, R = np.zeros((k, k, batch)), np.zeros((k, k, batch))
     failed = np.zeros(batch, dtype=bool)
     elements = np.arange(batch)
+    p, floor = b, SIMPLEX_PIVOT * np.sqrt(np.einsum('kb,kb->b', b, b))
     for j in range(k):
-        p, norm = _crash_direction(Q[:, :j], b)
+        p, norm = _crash_direction(Q[:, :j], p, floor)
         rate = np.einsum('knb,kb->nb', A, p)
         q, theta = _ratio_test(slack, rate, norm)
-        failed |= ~np.isfinite(theta)
-        theta = np.where(np.isfinite(theta), theta, 0.0)
-        np.maximum(slack - theta * rate, 0.0, out=slack)
-        slack[q, elements] = 0.0
+        bounded = np.isfinite(theta)
+        failed |= ~bounded
+        slack -= np.where(bounded, theta, 0.0) * rate
+        np.maximum(slack, 0.0, out=slack)
+        slack[q, elements] = np.inf
         basis[j] = q
-        column = _columns_at(A, q)
-        v = _outside_span(Q[:, :j], column)
-        R[:j, j] = np.einsum('kib,kb->ib', Q[:, :j], column - v)
-        R[j, j] = np.sqrt(np.einsum('kb,kb->b', v, v))
-        Q[:, j] = v / R[j, j]
+        _add_column(Q, R, j, _columns_at(A, q))
     inverse = np.einsum('ijb,kjb->ikb', _upper_inverse(R), Q)
     return _Vertex(slack, basis, inverse), failed
+
+
+def _add_column(Q, R, j, column):
+    """Append ``column`` (k, B) as column j of A_B = Q R (Gram-Schmidt twice), in place."""
+    if j:
+        v = _outside_span(Q[:, :j], column)
+        R[:j, j] = np.einsum('kib,kb->ib', Q[:, :j], column - v)
+    else:
+        v = column
+    R[j, j] = np.sqrt(np.einsum('kb,kb->b', v, v))
+    Q[:, j] = v / R[j, j]
 
 
 def _leaving(b, vertex):
     """Return (r, optimal): the basis row with the most negative x_B, and whether x_B >= 0."""
     x_basic = np.einsum('ijb,jb->ib', vertex.inverse, b)
     r, lowest = _first_minimum(x_basic)
-    top = np.maximum(1.0, np.max(np.abs(x_basic), axis=0))
+    # max(1, max x_B) in place of max(1, max |x_B|): where they differ, lowest <= -1 fails both
+    top = np.maximum(1.0, x_basic.max(axis=0))
     return r, lowest >= -SIMPLEX_FEASIBLE * top
 
 
@@ -747,12 +912,17 @@ def _pivot(A, vertex, r):
     # arrays in Python on every call (about 10 us each, several per pivot)
     elements = np.arange(r.size)
     rho = vertex.inverse[r, :, elements].T
-    rate = -np.einsum('knb,kb->nb', A, rho)
+    rate = np.einsum('knb,kb->nb', A, -rho)     # negated on (k, B), not on (N, B)
     q, theta = _ratio_test(vertex.slack, rate, np.sqrt(np.einsum('kb,kb->b', rho, rho)))
     unbounded = ~np.isfinite(theta)
     theta = np.where(unbounded, 0.0, theta)
-    np.maximum(vertex.slack - theta * rate, 0.0, out=vertex.slack)
-    vertex.slack[q, elements] = 0.0
+    slack = vertex.slack
+    slack -= theta * rate
+    np.maximum(slack, 0.0, out=slack)
+    # the leaving row's rate is -1 (rho . a_r = 1): its slack is theta; the entering row's is
+    # inf (out of the ratio tests, as in ``_crash``)
+    vertex.slack[vertex.basis[r, elements], elements] = theta
+    vertex.slack[q, elements] = np.inf
     vertex.basis[r, elements] = q
     w = np.einsum('ijb,jb->ib', vertex.inverse, _columns_at(A, q))
     row = rho / w[r, elements]
@@ -775,17 +945,17 @@ def _dual_simplex(A, b, vertex):
     for pivots in range(SIMPLEX_MAX_PIVOTS + 1):
         r, done = _leaving(b, vertex)
         stop = done | (pivots == SIMPLEX_MAX_PIVOTS)
-        if np.any(stop):
+        if stop.any():
             where = index[stop]
             basis[:, where], inverse[..., where] = vertex.basis[:, stop], vertex.inverse[..., stop]
             optimal[where] = done[stop]
-            if np.all(stop):
+            if stop.all():
                 break
             go = ~stop
-            A, b, vertex, r, index = (np.compress(go, A, axis=-1), b[:, go], vertex.take(go),
+            A, b, vertex, r, index = (A.compress(go, axis=-1), b[:, go], vertex.take(go),
                                       r[go], index[go])
         stuck = _pivot(A, vertex, r)
-        if np.any(stuck):
+        if stuck.any():
             index, vertex, A, b = index[~stuck], vertex.take(~stuck), A[..., ~stuck], b[:, ~stuck]
     return basis, inverse, optimal
 
@@ -856,17 +1026,17 @@ def _solve_lps(A, b, removed):
     k rows (rank 6) go to the vertex path (``solve_vertex_lps``); those it does not accept, and
     those with removed rows, are solved by ``solve_standard_lps``.
     """
-    full = ~np.any(removed, axis=1)
+    full = ~removed.any(axis=1)
     x = np.full(A.shape[1:], np.nan)
     converged = np.zeros(A.shape[-1], dtype=bool)
-    if np.all(full):
+    if full.all():
         x, converged = _vertex_lps(A, b)
-    elif np.any(full):
-        x[:, full], converged[full] = _vertex_lps(np.compress(full, A, axis=-1), b[:, full])
+    elif full.any():
+        x[:, full], converged[full] = _vertex_lps(A.compress(full, axis=-1), b[:, full])
     rest = ~converged
-    if np.any(rest):
+    if rest.any():
         x_rest, converged[rest], _ = solve_standard_lps(
-            np.moveaxis(np.compress(rest, A, axis=-1), -1, 0), b[:, rest].T, removed[rest])
+            np.moveaxis(A.compress(rest, axis=-1), -1, 0), b[:, rest].T, removed[rest])
         x[:, rest] = x_rest.T
     return x, converged
 
@@ -916,28 +1086,25 @@ def verify_certificates(W, alpha, margin, tol=DEFAULT_TOLERANCES):
                 & (residual <= tol.certificate_residual * margin))
 
 
-def _solve_margins(W, rows, removed, rank, tol):
+def _solve_margins(W, A, b, removed, feasible, rank, tol):
     """
     Return margin, converged, form_closure and failed (certificate), all (B,), and alpha (N, B).
 
-    Infeasible elements get margin -inf (converged). A closure claim (rank 6, converged,
-    margin > ``tol.closure_margin``) stands only if its certificate verifies against W; if it
-    does not, the element is reported as not converged with margin nan. ``rows`` (k, N, B) is
-    overwritten.
+    A (k, N, B) and b (k, B) are the standard form (batch axis last; overwritten where not
+    feasible). Infeasible elements get margin -inf (converged). A closure claim (rank 6,
+    converged, margin > ``tol.closure_margin``) stands only if its certificate verifies against
+    W; if it does not, the element is reported as not converged with margin nan.
     """
     batch = W.shape[0]
-    r, ones_out = _ones_outside(rows)
-    feasible = _feasible(ones_out, tol)
-    if not np.any(feasible):
+    if not feasible.any():
         return (np.full(batch, -np.inf), np.ones(batch, dtype=bool),
                 np.zeros(batch, dtype=bool), np.zeros(batch, dtype=bool),
                 np.full((W.shape[2], batch), np.nan))
-    removed = _stand_in_for_infeasible(feasible, rows, r, ones_out, removed)
-    A, b = _standard_form(rows, r, ones_out)
+    removed = _stand_in_for_infeasible(feasible, A, b, removed)
     s, ok = _solve_lps(A, b, removed)
     with np.errstate(invalid='ignore'):
         alpha = _certificate(A, b, s)
-        t = np.where(ok, np.min(alpha, axis=0), np.nan)
+        t = np.where(ok, alpha.min(axis=0), np.nan)
     claim = feasible & (rank == 6) & ok & (t > tol.closure_margin)
     closure = np.zeros(batch, dtype=bool)
     closure[claim] = verify_certificates(W[claim], alpha[:, claim].T, t[claim], tol)
@@ -947,9 +1114,9 @@ def _solve_margins(W, rows, removed, rank, tol):
     return margin, ~feasible | (ok & ~failed), closure, failed, alpha
 
 
-def _stand_in_for_infeasible(feasible, rows, r, ones_out, removed):
+def _stand_in_for_infeasible(feasible, A, b, removed):
     """
-    Give every infeasible element a copy of a feasible element's data, in place.
+    Give every infeasible element a copy of a feasible element's standard form, in place.
 
     Their verdict is already known (margin -inf); a stand-in LP keeps them in the arrays at the
     cost of solving it, where dropping them would copy the largest array (and page-fault it
@@ -959,7 +1126,7 @@ def _stand_in_for_infeasible(feasible, rows, r, ones_out, removed):
     if stand_in.size == 0:
         return removed
     donor = int(np.flatnonzero(feasible)[0])
-    for v in (rows, r, ones_out):
+    for v in (A, b):
         v[..., stand_in] = v[..., donor:donor + 1]
     removed = removed.copy()
     removed[stand_in] = removed[donor]
@@ -1006,7 +1173,7 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
                             np.ones(batch, dtype=bool), np.full((batch, n), np.nan))
     parts = [_decide_chunk(W[i:i + BATCH_CHUNK], tol) for i in range(0, batch, BATCH_CHUNK)]
     closure, margin, rank, converged, failed, alpha = (np.concatenate(f) for f in zip(*parts))
-    if not np.all(converged):
+    if not converged.all():
         LOGGER.debug('batched_closure: %d of %d elements did not converge (%d failed the '
                      'certificate check)', np.count_nonzero(~converged), batch,
                      np.count_nonzero(failed))
@@ -1015,9 +1182,30 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
 
 def _decide_chunk(W, tol):
     """Return (form_closure, margin, rank, converged, failed, alpha (B, N)) for one chunk of W."""
-    rank, rows, removed = _row_space(W, tol)
-    margin, converged, closure, failed, alpha = _solve_margins(W, rows, removed, rank, tol)
+    rank, feasible, removed, A, b = _lp_form(W, tol)
+    margin, converged, closure, failed, alpha = _solve_margins(W, A, b, removed, feasible, rank,
+                                                               tol)
     return closure, margin, rank, converged, failed, alpha.T
+
+
+def _lp_form(W, tol):
+    """
+    Return (rank, feasible, removed, A, b): steps 1 to 3, by the centred form where it is sure.
+
+    The elements ``_centred_form`` is not sure of are decided by ``_plain_form``; A (k, N, B)
+    and b (k, B) are batch-last.
+    """
+    batch, k, n = W.shape
+    if n <= k:
+        return _plain_form(W, tol)
+    A, b, sure = _centred_form(W, tol)
+    rank, feasible = np.full(batch, k), np.ones(batch, dtype=bool)
+    removed = np.zeros((batch, k), dtype=bool)
+    unsure = np.flatnonzero(~sure)
+    if unsure.size:
+        rank[unsure], feasible[unsure], removed[unsure], A[..., unsure], b[:, unsure] = (
+            _plain_form(W[unsure], tol))
+    return rank, feasible, removed, A, b
 
 
 def reference_batched_closure(W, tol=DEFAULT_TOLERANCES):

@@ -11,6 +11,8 @@ imported first), so it covers the core tests and every subprocess too:
 """
 
 import fcntl
+import functools
+import json
 import os
 from pathlib import Path
 import signal
@@ -45,6 +47,41 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_LOG_DIR'] = tempfile.mkdtemp(prefix='formclosure_roslog_')
 DOMAIN_ID, _DOMAIN_LOCK = _claim_domain()  # the lock lives as long as this process
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN_ID)
+
+
+def validating(function, schema):
+    """
+    Wrap a document function so that every document it returns is checked, then returned.
+
+    The check: ``json.dumps(..., allow_nan=False)`` (no NaN or infinity, which JSON cannot
+    carry) and the schema ``schema`` (``error`` for a check's error document: check results
+    and errors are separate documents, a grasp_result carries its error). Installed on ``plan`` and ``check`` for the whole run
+    (``_validate_every_result``), so that every result the suite produces in this process is
+    checked, whatever the test asserts of it.
+    """
+    from formclosure_core.documents import schemas
+
+    @functools.wraps(function)
+    def validated(*args, **kwargs):
+        answer = function(*args, **kwargs)
+        json.dumps(answer, allow_nan=False)
+        schemas.validate(answer, 'error' if schema == 'check_result' and 'error' in answer
+                         else schema)
+        return answer
+    validated.validates = schema
+    return validated
+
+
+def _validate_every_result():
+    import formclosure_core
+    from formclosure_core.documents import check, plan
+    plan.plan = validating(plan.plan, 'grasp_result')
+    check.check = validating(check.check, 'check_result')
+    formclosure_core.check = check.check
+    formclosure_core.__dict__.pop('plan', None)  # resolved again, lazily, to the wrapper
+
+
+_validate_every_result()
 
 
 @pytest.fixture

@@ -33,7 +33,11 @@ The facet list is Qhull's (``scipy.spatial.ConvexHull``); the proof takes it as 
 boundary of P, which ``supporting_facets`` checks before use: every plane has every wrench on
 its inner side, every facet's vertices lie on its plane, every ridge (5 of a simplex facet's 6
 vertices) is shared by exactly two facets, i.e. the simplices close up around the origin, so their
-cones from the origin cover R^6. When Qhull reports precision trouble or a check fails, the ball
+cones from the origin cover R^6. When Qhull reports precision trouble, the hull of the wrenches
+joggled by at most ``shift`` each (a fixed seed) is used instead: if every moved wrench w'_v
+satisfies ``a_k . (w'_v + e_v) >= delta + shift`` with the joggle e_v of vertex v
+(``|e_v| <= shift``), the joggled moved wrenches hold the ball of radius ``delta + shift``, so the
+moved wrenches themselves hold the ball of radius delta. When that fails too, the ball
 certificate is used, with a radius proved from the reference LP's weights (``lp_ball_radius``)
 instead of Qhull's epsilon.
 
@@ -71,6 +75,9 @@ POINT = 'contact_points'
 # regions keeps at least this share of the answer's epsilon. Smaller shares give larger regions
 # (the half-planes move out by (b_k - delta)); a quarter keeps three quarters of the ball bound.
 CERTIFIED_SHARE = 0.25
+# Joggle of the wrenches (relative to their largest coordinate) when Qhull cannot build their
+# hull without merging facets (``supporting_facets``).
+JOGGLE = 1e-9
 # Polygon vertices may violate a half-plane by this much (relative to L) and count as inside.
 CLIP_SLACK = 1e-12
 # The dual hull of a contact's half-planes is built from this many nearest ones
@@ -146,12 +153,13 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
     hull = supporting_facets(W.T)
     slack = CLIP_SLACK * float(length)
     if hull is not None:
-        equations, simplices = hull
-        epsilon = float(np.min(-equations[:, -1]))
+        equations, simplices, used, shift = hull
+        epsilon = float(np.min(-equations[:, -1])) - shift  # of W itself, joggled or not
         delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
         if not delta < epsilon:
             return point_regions(lams, max(epsilon, 0.0))
-        rows = facet_half_planes(W, m, faces, equations, simplices, length, delta)
+        rows = facet_half_planes(W, used.T, m, faces, equations, simplices, length,
+                                 delta + shift)
         polygons = tuple(_region(face, lam, *rows[i], slack)
                          for i, (face, lam) in enumerate(zip(faces, lams)))
         certificate = FACETS
@@ -215,29 +223,38 @@ def supporting_facets(points):
 
     Qhull without facet merging ('Q0', triangulated by scipy), kept only when every plane
     supports the points (``quality.planes_support``), every facet's vertices lie on its plane and
-    the facets close up (``ridges_closed``). Merged facets (Qhull's defaults, used after precision
-    trouble without merging) are not used: their triangulation does not close up, so the facet
-    list could not be checked.
+    the facets close up (``ridges_closed``). When Qhull meets precision trouble (points on a
+    common facet plane, as symmetric grasps give), the points are joggled by at most
+    ``JOGGLE`` of their size in each coordinate (a fixed seed: answers stay reproducible) and
+    the joggled hull is used with the same checks; ``contact_regions`` then asks every
+    half-plane for ``shift`` more, the most a joggle moves a point (see the module docstring).
+    Qhull's merged facets are never used: their triangulation does not close up, so the list
+    could not be checked.
 
     Returns
     -------
-    (equations (F, 7), simplices (F, 6) int) or None
-        ``normal . x + offset <= 0`` inside, unit outward normals. None for a flat hull, fewer
-        than 7 points, Qhull's precision trouble or a failed check.
+    (equations (F, 7), simplices (F, 6) int, used (P, 6), shift float) or None
+        ``normal . x + offset <= 0`` inside ``used`` (the points, or the joggled ones), unit
+        outward normals; ``shift`` bounds ``|used - points|`` per point (0 without a joggle).
+        None for a flat hull, fewer than 7 points, or both tries failing.
 
     """
     if len(points) <= WRENCH_DIM:
         return None
-    slack = SUPPORT_SLACK * max(1.0, float(np.max(np.abs(points))))
-    try:
-        hull = ConvexHull(points, qhull_options='Q0')
-    except QhullError:
-        return None
-    equations, simplices = hull.equations, hull.simplices
-    on_plane = np.einsum('fvd,fd->fv', points[simplices], equations[:, :-1])
-    if planes_support(points, equations) and ridges_closed(simplices) and \
-            np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
-        return equations, simplices
+    size = max(1.0, float(np.max(np.abs(points))))
+    slack = SUPPORT_SLACK * size
+    for joggle in (0.0, JOGGLE * size):
+        used = points if joggle == 0.0 else points + np.random.default_rng(0).uniform(
+            -joggle, joggle, size=points.shape)
+        try:
+            hull = ConvexHull(used, qhull_options='Q0')
+        except QhullError:
+            continue
+        equations, simplices = hull.equations, hull.simplices
+        on_plane = np.einsum('fvd,fd->fv', used[simplices], equations[:, :-1])
+        if planes_support(used, equations) and ridges_closed(simplices) and \
+                np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
+            return equations, simplices, used, joggle * np.sqrt(WRENCH_DIM)
     return None
 
 
@@ -257,14 +274,15 @@ def ridges_closed(simplices):
     return bool(np.all(seen == 2))
 
 
-def facet_half_planes(W, m, faces, equations, simplices, length, delta):
+def facet_half_planes(W, hulled, m, faces, equations, simplices, length, floor):
     """
     Return each contact's half-planes ``A x <= b`` in ``x = lam - lam_i`` (face frame offsets).
 
-    The condition ``a_k . w_v(lam) >= delta`` for every facet k and vertex v of it: with
-    ``w_v = (s, (p - c) x s / L)`` and ``p = p_i + x @ axes[:2]``, ``a_k . w_v`` changes by
+    The condition ``a_k . w_v(lam) >= floor`` for every facet k and vertex v of it, with the
+    values at x = 0 taken on the hulled points (``hulled``: W, or W joggled) and the slopes on W:
+    with ``w_v = (s, (p - c) x s / L)`` and ``p = p_i + x @ axes[:2]``, ``a_k . w_v`` changes by
     ``x @ axes[:2] . (s x tau_k) / L`` (tau_k: a_k's torque part), so
-    ``A = -axes[:2] @ (s x tau_k) / L`` and ``b = a_k . w_v - delta``.
+    ``A = -axes[:2] @ (s x tau_k) / L`` and ``b = a_k . hulled_v - floor``.
 
     Returns
     -------
@@ -274,7 +292,7 @@ def facet_half_planes(W, m, faces, equations, simplices, length, delta):
     facet = np.repeat(np.arange(len(simplices)), simplices.shape[1])
     vertex = simplices.reshape(-1)
     normals = equations[facet, :-1]
-    values = np.einsum('rd,dr->r', normals, W[:, vertex]) - delta
+    values = np.einsum('rd,dr->r', normals, hulled[:, vertex]) - floor
     turn = cross(W[:3, vertex].T, normals[:, 3:]) / float(length)  # s x tau_k, (r, 3)
     contact = vertex // m
     rows = []

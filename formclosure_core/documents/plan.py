@@ -74,7 +74,7 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
     timings = {}
     try:
         request = merged_request(document, defaults)
-        obj = _load(request, mesh_loader, tol, timings)
+        obj = load_request_object(request, mesh_loader, tol, timings)
         problem = problem_from_request(request, obj, tol)
         result = solve(problem, tol)
         answer = result_document(result, problem)
@@ -191,7 +191,7 @@ def check_parameters(request):
                                "use method 'default'")
 
 
-def _load(request, mesh_loader, tol, timings):
+def load_request_object(request, mesh_loader, tol, timings):
     """Load the object, apply the centre-of-mass override; record ``load_s``."""
     start = time.perf_counter()
     obj = load_document_object(request, mesh_loader, tol)

@@ -22,7 +22,7 @@ from formclosure_core.closure.regions import FACETS
 from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
 from formclosure_core.problem import SearchStats, Status
 from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
-from formclosure_core.synthesis.context import objective_reference, prepare
+from formclosure_core.synthesis.context import prepare
 from formclosure_core.synthesis.default import default_method
 from formclosure_core.synthesis.potential import potential
 from formclosure_core.synthesis.robust import settle
@@ -141,6 +141,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     reason = outcome.infeasible or infeasibility(ctx)
     timings['total_s'] = time.perf_counter() - start
     if reason is not None:
+        stats = replace(stats, searched=stats.searched + _proof_note(ctx.cache.get('proof')))
         return Result(Status.INFEASIBLE, (), None, stats, f'infeasible: {reason}', timings, (),
                       len(problem.fixed_contacts))
     message = f'no form-closure placement found: {outcome.searched}'
@@ -168,6 +169,14 @@ def _ok_result(ctx, problem, outcome, settled, stats, timings, start):
     return Result(Status.OK, contacts, quality, stats, _ok_message(outcome, quality, settled),
                   timings, answer_warnings(ctx, chosen.lam, quality), len(problem.fixed_contacts),
                   regions)
+
+
+def _proof_note(proof):
+    """The ``search`` note of a branch-and-prune proof: its cells and certificate kinds."""
+    if proof is None or proof.status != 'infeasible':
+        return ''
+    kinds = ', '.join(f'{count} by {kind}' for kind, count in proof.kinds.items() if count)
+    return f'; branch and prune: {proof.boxes} cells, pruned {kinds}'
 
 
 def _short_message(problem, settled):

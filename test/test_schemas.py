@@ -8,6 +8,7 @@ import pytest
 from formclosure_core.documents import schemas
 from formclosure_core.errors import InvalidDocument
 
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -45,3 +46,41 @@ def test_example_documents_valid():
         schemas.validate(json.loads(path.read_text()), 'grasp_request')
     schemas.validate(json.loads((ROOT / 'examples' / 'check_cube.json').read_text()),
                      'check_request')
+
+
+def test_every_in_process_result_of_the_suite_is_validated():
+    # conftest wraps the document functions: a result that is not valid JSON for its schema
+    # fails the test that produced it, whatever that test asserts
+    from formclosure_core.documents import check as check_module, plan as plan_module
+    import formclosure_core
+    assert plan_module.plan.validates == 'grasp_result'
+    assert check_module.check.validates == 'check_result'
+    assert formclosure_core.plan is plan_module.plan and formclosure_core.check is check_module.check
+
+
+@pytest.mark.parametrize('field, value', [('center_of_mass', [1e300, 0.0, 0.0]),
+                                          ('center_of_mass', [0.0, -2e9, 0.0]),
+                                          ('mesh_scale', 1e300)])
+def test_huge_magnitudes_are_invalid_requests(field, value):
+    from formclosure_core import plan
+    request = {'request_id': 'huge', 'mesh_path': str(ROOT / 'examples' / 'cube.obj'),
+               'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}], 'free_faces': [0, 1, 2],
+               field: value}
+    answer = plan(request)
+    assert answer['status'] == 'error' and answer['error']['code'] == 'invalid_request'
+    json.dumps(answer, allow_nan=False)
+
+
+def test_check_without_mesh_refuses_huge_centre_of_mass():
+    from formclosure_core import check
+    answer = check({'contacts': [{'position': [1.0, 0.0, 0.0], 'normal': [1.0, 0.0, 0.0]}],
+                    'center_of_mass': [1e300, 0.0, 0.0]})
+    assert answer['error']['code'] == 'invalid_request'
+
+
+def test_a_non_finite_result_becomes_internal_error():
+    from formclosure_core.documents.plan import finite_answer
+    answer = finite_answer({'request_id': 'r', 'status': 'ok', 'quality': {'u': float('inf')}},
+                           'r')
+    assert answer['status'] == 'error' and answer['error']['code'] == 'internal_error'
+    assert '/quality/u' in answer['error']['message']

@@ -173,7 +173,7 @@ def run(problems, method):
     return np.array(ok), np.array(times), np.array(u)
 
 
-def _no_regions(W, m, faces, lams, length, tol):
+def _no_regions(W, m, faces, lams, length, tol, alpha=None):
     """The baseline without regions: every region a point, epsilon by ``epsilon_quality``."""
     return point_regions(np.asarray(lams, dtype=float).reshape(-1, 2), 0.0)
 

@@ -335,9 +335,9 @@ def intersect_half_planes(A, b, outline, slack=0.0):
     of the points ``A_r / b_r``: its edges lie on the lines of the dual hull's vertices, in the
     same counter-clockwise order, and its corners are where consecutive ones meet. The hull
     (Qhull, ``scipy.spatial.ConvexHull``) is taken of the ``NEAREST_PLANES`` half-planes nearest
-    to x = 0 (the largest ``|A_r| / b_r``) and the box's; every other half-plane then cuts the
-    polygon where it reaches a corner (``clip_polygon``), so the result is exact whichever were
-    left out. The box (the outline's bounding box grown by its size, plus the origin) keeps the
+    to x = 0 (the largest ``|A_r| / b_r``) and the box's; the half-planes that cut off one of its
+    corners join them and the hull is built again, until none does: the result is exact
+    whichever were left out at first. The box (the outline's bounding box grown by its size, plus the origin) keeps the
     polygon bounded; the caller cuts it down to the face.
 
     Parameters
@@ -361,20 +361,37 @@ def intersect_half_planes(A, b, outline, slack=0.0):
     box_b = np.concatenate([high + size, -(low - size)])
     dual = A / b[:, None]
     reach = np.einsum('rd,rd->r', dual, dual)
-    nearest = np.argsort(-reach)[:NEAREST_PLANES] if len(b) > NEAREST_PLANES else \
-        np.flatnonzero(reach > 0.0)
-    points = np.vstack([dual[nearest], box_A / box_b[:, None]])
+    chosen = np.zeros(len(b), dtype=bool)
+    chosen[np.argsort(-reach)[:NEAREST_PLANES]] = True
+    chosen &= reach > 0.0  # a zero row holds everywhere
+    box_dual = box_A / box_b[:, None]
+    while True:
+        corners = _dual_polygon(np.vstack([dual[chosen], box_dual]))
+        if corners is None:  # flat dual points: cut the box by every half-plane instead
+            a, c = low - size, high + size
+            box = np.array([[a[0], a[1]], [c[0], a[1]], [c[0], c[1]], [a[0], c[1]]])
+            return clip_polygon(box, A, b, slack)
+        missed = ~chosen & np.any(corners @ A.T - b > slack, axis=0)
+        if not missed.any():
+            return corners
+        chosen |= missed  # the corners they cut off: add them, build the dual hull again
+
+
+def _dual_polygon(points):
+    """
+    Return ``{x : points_r . x <= 1}`` (counter-clockwise corners), or None for flat points.
+
+    The corners are where the lines of consecutive vertices of the points' hull meet (Qhull's
+    2-D vertices come counter-clockwise); x = 0 must lie strictly inside.
+    """
     try:
-        order = ConvexHull(points).vertices  # counter-clockwise in 2-D
-    except QhullError:  # flat dual points: cut the box by every half-plane instead
-        a, c = low - size, high + size
-        box = np.array([[a[0], a[1]], [c[0], a[1]], [c[0], c[1]], [a[0], c[1]]])
-        return clip_polygon(box, A, b, slack)
+        order = ConvexHull(points).vertices
+    except QhullError:
+        return None
     lines = points[order]
     following = np.roll(lines, -1, axis=0)
-    corners = np.linalg.solve(np.stack([lines, following], axis=1),
-                              np.ones((len(lines), 2, 1)))[..., 0]
-    return clip_polygon(corners, A, b, slack)
+    return np.linalg.solve(np.stack([lines, following], axis=1),
+                           np.ones((len(lines), 2, 1)))[..., 0]
 
 
 def edge_half_planes(polygon):

@@ -94,3 +94,19 @@ def test_cli_every_console_script_entry_point_loads():
     assert {ep.name for ep in scripts} == {'formclosure', 'grasp_planner', 'grasp_client'}
     for ep in scripts:
         assert callable(ep.load()), ep.value
+
+
+def test_cli_plan_robust_and_slip_tolerance(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    request = json.loads((ROOT / 'examples' / 'plan_cube.json').read_text())
+    answers = {}
+    for name, changes in (('plain', {}), ('robust', {'objective': 'robust'}),
+                          ('tolerant', {'slip_tolerance': 0.1})):
+        path = tmp_path / f'{name}.json'
+        path.write_text(json.dumps({**request, **changes}))
+        status, out = run_cli(capsys, 'plan', str(path))
+        assert status == 0
+        answers[name] = json.loads(out)
+    slip = {name: min(c['slip_radius'] for c in answer['contacts'] if c['role'] == 'free')
+            for name, answer in answers.items()}
+    assert slip['plain'] < 0.1 <= slip['tolerant'] <= slip['robust'] * (1 + 1e-9)

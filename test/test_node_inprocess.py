@@ -334,6 +334,24 @@ def test_node_piece_gap_parameter_is_the_requests_default(harness_factory, tmp_p
     assert not any('shells' in w for w in joined['warnings']), joined['warnings']
 
 
+def free_slip(result):
+    return min(c['slip_radius'] for c in result['contacts'] if c['role'] == 'free')
+
+
+def test_node_slip_tolerance_parameter_and_robust_objective(harness):
+    plain, *_ = harness.answer(solvable_request('slip-0'))
+    assert plain['status'] == 'ok' and plain['region_certificate']['kind'] == 'wrench_hull_facets'
+    robust, *_ = harness.answer({**solvable_request('slip-1'), 'objective': 'robust'})
+    assert robust['status'] == 'ok' and robust['quality']['objective'] == 'robust'
+    assert free_slip(robust) > free_slip(plain)
+    wanted = 0.5 * (free_slip(plain) + free_slip(robust))
+    assert harness.node.set_parameters([Parameter('slip_tolerance', value=wanted)])[0].successful
+    tolerant, *_ = harness.answer(solvable_request('slip-2'))
+    assert tolerant['status'] == 'ok' and free_slip(tolerant) >= wanted
+    again, *_ = harness.answer({**solvable_request('slip-3'), 'slip_tolerance': 0.0})
+    assert free_slip(again) == free_slip(plain)  # the request's own field wins
+
+
 def test_node_mesh_too_large_refused(harness_factory):
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_bytes': 100})
     result, *_ = harness.answer(solvable_request('big-1'))

@@ -4,14 +4,26 @@ The ``formclosure`` command line: the same documents as the Python API and the R
     formclosure faces MESH [--scale S] [--json]   planar faces (a table, or faces_result)
     formclosure check DOC.json                    is this grasp form-closure? (check_result)
     formclosure plan REQUEST.json                 contacts on the free faces (grasp_result)
+    formclosure batch REQUESTS.jsonl|DIR... --out RESULTS.jsonl [--workers N] [--engine ray]
+                      [--address A] [--resume] [--order input]
+                                                  many requests, one JSON line per item
+                                                  (``batch``; the engines in ``engines``)
 
 Documents go to stdout as JSON. Bad input prints an error document and exits with status 2; a
 plan whose status is not ``ok`` exits with status 1; never a traceback. ``-`` reads standard input.
+``batch`` writes its lines to ``--out`` and a summary line to stderr, and exits with 0 once
+every item has its line (failed items included), 130 when interrupted (Ctrl-C, SIGINT or
+SIGTERM; the finished items are kept, ``--resume`` plans the rest), 2 on bad arguments or an unusable output file.
+Each subcommand is one ``_add_<name>`` function in ``SUBCOMMANDS``; ``add_engine_options`` and
+``add_output_options`` give another batch-like command the same options.
 """
 
 import argparse
+import contextlib
 import json
 import logging
+import os
+import signal
 import sys
 
 from formclosure_core.documents.check import check, error_document, list_faces
@@ -20,6 +32,7 @@ from formclosure_core.errors import InvalidDocument
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 
 EXIT_OK, EXIT_NOT_FOUND, EXIT_ERROR = 0, 1, 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it
 
 
 def _read_document(path):
@@ -88,27 +101,158 @@ def _command_plan(args):
     return EXIT_OK if status == 'ok' else EXIT_NOT_FOUND
 
 
+def _batch_workers():
+    """Return the default ``--workers``: the cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _interrupts_stop_the_batch():
+    """
+    Make SIGINT and SIGTERM raise ``KeyboardInterrupt`` (the batch's clean stop) meanwhile.
+
+    Set explicitly because a process started in the background by a script inherits SIGINT
+    ignored, and ``ray.init`` replaces the SIGTERM handler with an exit; so it is entered after
+    the engine. The previous handlers come back on exit.
+    """
+    previous = {sig: signal.signal(sig, handler) for sig, handler in (
+        (signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, _raise_keyboard_interrupt))}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _open_batch(args):
+    """
+    Return the batch's (engine, items, output), checked before anything runs.
+
+    Raises
+    ------
+    InvalidDocument
+        An input that does not exist, an unusable ``--out``, ``--address`` without Ray.
+
+    """
+    from formclosure_core.documents import batch
+    from formclosure_core.documents.engines import make_engine
+    try:
+        engine = make_engine(args.engine, args.workers, args.address)
+    except ValueError as exc:
+        raise InvalidDocument(str(exc)) from None
+    items = batch.read_items(args.inputs, exclude=[args.out])
+    try:
+        output = batch.Output(args.out, resume=args.resume, overwrite=args.overwrite)
+    except OSError as exc:
+        raise InvalidDocument(f'cannot open {args.out}: {exc.strerror}') from None
+    return engine, items, output
+
+
+def _command_batch(args):
+    from formclosure_core.documents import batch
+    try:
+        engine, items, output = _open_batch(args)
+    except InvalidDocument as exc:
+        _print(error_document(exc))
+        return EXIT_ERROR
+    try:
+        with engine, _interrupts_stop_the_batch():
+            summary = batch.run_batch(items, output, engine, progress=args.progress)
+    except ImportError as exc:  # --engine ray without the extra
+        _print(error_document(InvalidDocument(str(exc))))
+        return EXIT_ERROR
+    finally:
+        output.close()
+    if args.order == 'input' and not summary.interrupted:
+        batch.sort_output(args.out)
+    print(summary.line(), file=sys.stderr)
+    return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK
+
+
+def _add_faces(sub):
+    parser = sub.add_parser('faces', help='list the planar faces of a mesh or URDF object')
+    parser.add_argument('mesh', help='mesh file (STL, OBJ, PLY, OFF, GLB) or URDF file')
+    parser.add_argument('--scale', type=float, default=1.0, help='mesh_scale (default 1)')
+    parser.add_argument('--piece-gap', type=float, default=DEFAULT_PIECE_GAP,
+                        help='piece_gap: slits narrower than this fraction of the '
+                        f'bounding-box diagonal are closed (default {DEFAULT_PIECE_GAP:g})')
+    parser.add_argument('--link', help="URDF files: the object's link")
+    parser.add_argument('--json', action='store_true', help='print the faces_result document')
+    parser.set_defaults(run=_command_faces)
+
+
+def _add_check(sub):
+    parser = sub.add_parser('check', help='decide form-closure of a given grasp')
+    parser.add_argument('document', help='check request (JSON file, or - for stdin)')
+    parser.set_defaults(run=_command_check)
+
+
+def _add_plan(sub):
+    parser = sub.add_parser('plan', help='plan contacts on the free faces')
+    parser.add_argument('document', help='grasp request (JSON file, or - for stdin)')
+    parser.set_defaults(run=_command_plan)
+
+
+def add_engine_options(parser):
+    """Add the engine options (``--workers``, ``--engine``, ``--address``) to a parser."""
+    parser.add_argument('--workers', type=_positive_int, default=_batch_workers(),
+                        help='worker processes (default: the number of cores); with --engine '
+                        "ray, the local Ray's CPUs")
+    parser.add_argument('--engine', choices=('process', 'ray'), default='process',
+                        help='process: a local process pool (default); ray: Ray tasks (the '
+                        'extra [ray])')
+    parser.add_argument('--address', help='--engine ray: the address of a running Ray cluster '
+                        '(default: a local Ray, started and stopped here)')
+
+
+def add_output_options(parser):
+    """Add the JSON-lines output options (``--out``, ``--resume``, ...) to a parser."""
+    parser.add_argument('--out', required=True, help='JSON-lines output, one line per item, '
+                        'appended as each finishes')
+    parser.add_argument('--resume', action='store_true',
+                        help='keep the lines in --out and skip their items')
+    parser.add_argument('--overwrite', action='store_true', help='start --out again')
+    parser.add_argument('--order', choices=('completion', 'input'), default='completion',
+                        help='completion: lines as items finish (default); input: sorted into '
+                        'input order once the batch is complete')
+    parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
+                        help='progress bar on stderr (default: when stderr is a terminal)')
+
+
+def _add_batch(sub):
+    parser = sub.add_parser('batch', help='plan many grasp requests into a JSON-lines file')
+    parser.add_argument('inputs', nargs='+', metavar='REQUESTS.jsonl|DIR',
+                        help='JSON-lines files of requests, folders of *.json / *.jsonl files')
+    add_output_options(parser)
+    add_engine_options(parser)
+    parser.set_defaults(run=_command_batch)
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
+    return value
+
+
+# One function per subcommand adds its parser (and sets ``run``); a new subcommand is one more.
+SUBCOMMANDS = (_add_faces, _add_check, _add_plan, _add_batch)
+
+
 def build_parser():
     """Return the argument parser of ``formclosure``."""
     parser = argparse.ArgumentParser(prog='formclosure', description=__doc__.split('\n')[1])
     parser.add_argument('-v', '--verbose', action='store_true', help='log details to stderr')
     sub = parser.add_subparsers(dest='command', required=True)
-    faces_parser = sub.add_parser('faces', help='list the planar faces of a mesh or URDF object')
-    faces_parser.add_argument('mesh', help='mesh file (STL, OBJ, PLY, OFF, GLB) or URDF file')
-    faces_parser.add_argument('--scale', type=float, default=1.0, help='mesh_scale (default 1)')
-    faces_parser.add_argument('--piece-gap', type=float, default=DEFAULT_PIECE_GAP,
-                              help='piece_gap: slits narrower than this fraction of the '
-                              f'bounding-box diagonal are closed (default {DEFAULT_PIECE_GAP:g})')
-    faces_parser.add_argument('--link', help="URDF files: the object's link")
-    faces_parser.add_argument('--json', action='store_true',
-                              help='print the faces_result document')
-    faces_parser.set_defaults(run=_command_faces)
-    check_parser = sub.add_parser('check', help='decide form-closure of a given grasp')
-    check_parser.add_argument('document', help='check request (JSON file, or - for stdin)')
-    check_parser.set_defaults(run=_command_check)
-    plan_parser = sub.add_parser('plan', help='plan contacts on the free faces')
-    plan_parser.add_argument('document', help='grasp request (JSON file, or - for stdin)')
-    plan_parser.set_defaults(run=_command_plan)
+    for add in SUBCOMMANDS:
+        add(sub)
     return parser
 
 
@@ -119,6 +263,8 @@ def main(argv=None):
                         format='%(levelname)s %(name)s: %(message)s', stream=sys.stderr)
     try:
         return args.run(args)
+    except KeyboardInterrupt:  # outside a batch's own handling (e.g. while reading its input)
+        return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - an error document, never a traceback
         logging.getLogger(__name__).debug('internal error', exc_info=True)
         _print(error_document(exc))

@@ -156,6 +156,25 @@ def test_dual_hull_intersection_equals_plain_clipping():
         assert np.max(fast @ A.T - b) <= 1e-9
 
 
+def test_inscribed_polygon_lies_inside_the_exact_intersection_and_nearly_fills_it():
+    # the fast path (rays) against the plain one (Qhull's dual hull)
+    rng = np.random.default_rng(6)
+    outline = np.array([[-1.0, -1.0], [2.0, -1.0], [2.0, 1.5], [-1.0, 1.5]])
+    for _ in range(40):
+        count = int(rng.integers(5, 400))
+        A = rng.normal(size=(count, 2))
+        b = rng.uniform(0.05, 2.0, size=count)
+        exact = regions.clip_polygon(regions.intersect_half_planes(A, b, outline),
+                                     *regions.edge_half_planes(outline))
+        inner = regions.clip_polygon(regions.inscribed_polygon(A, b, outline),
+                                     *regions.edge_half_planes(outline))
+        assert np.max(inner @ A.T - b) <= 1e-9
+        # what a hand controller reads, the slip radius, is kept to cos(pi / 64); the area loses
+        # most at far corners of long regions (measured on these: at least 0.96, median 0.996)
+        assert regions.slip_radius(inner) >= np.cos(np.pi / 64) * regions.slip_radius(exact)
+        assert 0.95 * polygon_area(exact) <= polygon_area(inner) <= polygon_area(exact) + 1e-9
+
+
 def polygon_area(points):
     x, y = points[:, 0], points[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))

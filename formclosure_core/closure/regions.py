@@ -23,11 +23,12 @@ v such that ``d = sum_k beta_k a_k`` (beta >= 0, k over v's facets),
 (``sum beta_k >= |d| = 1`` since every ``|a_k| = 1``). So the moved wrenches contain the ball
 of radius delta about the origin: the grasp is form-closure with epsilon >= delta. Each condition
 names one vertex, i.e. one contact, and is linear in that contact's ``lam``: contact i's region is
-the intersection of its half-planes ``a_k . w_ij(lam) >= delta`` (over the vertices w_ij of P
-and their facets), of its face's convex hull, and, on a non-convex face, of the lines of the
-face edges that cross it (``_inside_face``), so that it lies in the face. A contact with no
-vertex of P gets its whole face (convex part): its wrenches only add to a hull that already
-holds the ball. The current grasp is inside every region with slack ``b_k - delta``.
+a polygon inside the intersection of its half-planes ``a_k . w_ij(lam) >= delta`` (over the
+vertices w_ij of P and their facets; ``inscribed_polygon``, within 0.12 % of the exact
+intersection's slip radius), cut by its face's convex hull and, on a non-convex face, by the
+lines of the face edges that cross it (``_inside_face``), so that it lies in the face. A contact
+with no vertex of P gets its whole face (convex part): its wrenches only add to a hull that
+already holds the ball. The current grasp is inside every region with slack ``b_k - delta``.
 
 The facet list is Qhull's (``scipy.spatial.ConvexHull``); the proof takes it as the whole
 boundary of P, which ``supporting_facets`` checks before use: every plane has every wrench on

@@ -213,7 +213,7 @@ def test_node_solvable_request_poses_match_document(harness):
     assert markers.markers[0].action == Marker.DELETEALL
     assert markers.markers[0].header.stamp == poses.header.stamp  # one shared stamp
     by_ns = {m.ns: m for m in markers.markers[1:]}
-    assert set(by_ns) == {'contacts', 'friction_pyramids', 'free_faces'}
+    assert set(by_ns) == {'contacts', 'friction_pyramids', 'contact_regions', 'free_faces'}
     assert len(by_ns['contacts'].points) == 4
     assert len(by_ns['free_faces'].points) == 6  # the +y face of the cube: two triangles
     assert all(p.y == pytest.approx(1.0) for p in by_ns['free_faces'].points)

@@ -246,3 +246,15 @@ def test_pieces_convex_intersection_of_squares():
     np.testing.assert_allclose(sorted(map(tuple, overlap)), [(1, 1), (1, 2), (2, 1), (2, 2)])
     assert convex_intersection(square, square + 3.0) is None
     assert convex_intersection(square, square + [2.0, 0.0]) is None  # touching: no area
+
+
+@pytest.mark.xfail(strict=True, reason='known: this cut leaves a 1.3e-8 sliver triangle on the '
+                   'x = 2 plane that no edge joins to its face (a T-junction of the union), so '
+                   'the united object has one planar face more than the whole (found by '
+                   'hypothesis in test_pieces_cut_solid_keeps_faces_and_closure_verdicts)')
+def test_pieces_cut_at_an_eighth_of_the_height_keeps_the_face_count(tmp_path):
+    mesh, axis, at = l_block(), 2, 0.125
+    shift = 1e-4 * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    united = load_object(write_pieces(tmp_path / 'pieces.obj', cut_apart(mesh, axis, at, shift)))
+    whole = load_object(write_pieces(tmp_path / 'whole.obj', [stretched(mesh, axis, at, shift)]))
+    assert len(united.faces) == len(whole.faces)

@@ -142,13 +142,20 @@ def test_non_convex_face_region_stays_in_the_face():
     assert hits == 3
 
 
-def test_dual_hull_intersection_equals_plain_clipping():
-    rng = np.random.default_rng(4)
-    outline = np.array([[-1.0, -1.0], [2.0, -1.0], [2.0, 1.5], [-1.0, 1.5]])
-    for _ in range(40):
+OUTLINE = np.array([[-1.0, -1.0], [2.0, -1.0], [2.0, 1.5], [-1.0, 1.5]])
+
+
+def random_half_planes(seed, cases=40):
+    """Yield (A, b): 5 to 400 random half-planes ``A x <= b`` that x = 0 satisfies (b > 0)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(cases):
         count = int(rng.integers(5, 400))
-        A = rng.normal(size=(count, 2))
-        b = rng.uniform(0.05, 2.0, size=count)
+        yield rng.normal(size=(count, 2)), rng.uniform(0.05, 2.0, size=count)
+
+
+def test_dual_hull_intersection_equals_plain_clipping():
+    outline = OUTLINE
+    for A, b in random_half_planes(4):
         fast = regions.intersect_half_planes(A, b, outline)
         box = np.array([[-4.0, -4.0], [5.0, -4.0], [5.0, 4.0], [-4.0, 4.0]])
         plain = regions.clip_polygon(box, A, b)
@@ -158,12 +165,8 @@ def test_dual_hull_intersection_equals_plain_clipping():
 
 def test_inscribed_polygon_lies_inside_the_exact_intersection_and_nearly_fills_it():
     # the fast path (rays) against the plain one (Qhull's dual hull)
-    rng = np.random.default_rng(6)
-    outline = np.array([[-1.0, -1.0], [2.0, -1.0], [2.0, 1.5], [-1.0, 1.5]])
-    for _ in range(40):
-        count = int(rng.integers(5, 400))
-        A = rng.normal(size=(count, 2))
-        b = rng.uniform(0.05, 2.0, size=count)
+    outline = OUTLINE
+    for A, b in random_half_planes(6):
         exact = regions.clip_polygon(regions.intersect_half_planes(A, b, outline),
                                      *regions.edge_half_planes(outline))
         inner = regions.clip_polygon(regions.inscribed_polygon(A, b, outline),

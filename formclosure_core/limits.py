@@ -6,7 +6,9 @@ The numeric ranges of the request fields: one table for the schemas, the planner
 named here in ``msg_schemas/`` must state this range, checked when a schema is loaded) and by
 ``formclosure_ros.parameters`` (the node's parameters of the same names and their descriptors).
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless), ``cone_edges`` counts pyramid
-edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the entries of ``free_faces``,
+edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the free fingers (the entries of
+``free_faces``, or the request's ``free_fingers`` with ``free_faces: "auto"``), ``max_grasps``
+counts the answers an ``auto`` request asks for, ``approach_cone`` is an angle in radians,
 ``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``),
 ``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``mesh_scale`` is the
 factor from file units to mesh units, ``coordinate`` bounds every entry of a request's 3-vectors
@@ -97,6 +99,8 @@ FIELD_RANGES = {
     'cone_edges': Range(3, 64, integer=True),
     'time_budget_s': Range(0.0, 600.0, low_open=True),
     'free_fingers': Range(1, 4, integer=True),
+    'max_grasps': Range(1, 64, integer=True),
+    'approach_cone': Range(0.0, math.pi),
     'piece_gap': Range(0.0, 0.1),
     'slip_tolerance': Range(0.0, 1e9),
     'mesh_scale': Range(0.0, 1e6, low_open=True),

@@ -8,6 +8,11 @@ frame, in mesh units (after ``mesh_scale``); ``normal`` is the OUTWARD surface n
 ``inward_normal`` the direction a fingertip pushes. ``plan`` never raises for bad input: every
 ``errors.FormClosureError`` becomes a result with ``status: "error"`` and ``error: {code,
 message}``, and an unexpected exception becomes code ``internal_error`` (logged with traceback).
+
+A request with ``free_faces: "auto"`` has the planner choose the faces too
+(``synthesis.face_choice``): ``auto_request`` turns it into a ``FaceChoiceRequest``, and
+``choice_document`` its ``FaceChoice`` into a result whose own contacts are the best grasp's,
+with every grasp in ``grasps`` and the search's counts in ``face_choice``.
 """
 
 import dataclasses
@@ -19,13 +24,15 @@ import numpy as np
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
 from formclosure_core.documents import schemas
-from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
-from formclosure_core.errors import UnknownFace
+from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidDocument
+from formclosure_core.errors import InvalidParameter, UnknownFace
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 from formclosure_core.limits import check_field, check_free_fingers
-from formclosure_core.problem import Contact, frozen_array
+from formclosure_core.problem import Contact, frozen_array, Result, SearchStats, Status
 from formclosure_core.problem import Problem, unit_vector
+from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces, choose_faces
+from formclosure_core.synthesis.face_choice import FaceChoiceRequest, FORCES, RELAXATION
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -38,6 +45,13 @@ DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', '
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0,
                     'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0}
+AUTO = 'auto'  # free_faces: the planner chooses the faces
+# Fields of ``auto`` requests only (refused in others, so those behave exactly as before).
+AUTO_FIELDS = ('free_fingers', 'max_grasps', 'exclude_faces', 'approach_direction',
+               'approach_cone')
+# Two point contacts cannot resist a torque about the line through them (each force passes
+# through a point of it), so no grasp of fewer than three contacts is form-closure.
+MIN_CONTACTS = 3
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
@@ -75,9 +89,11 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
     try:
         request = merged_request(document, defaults)
         obj = load_request_object(request, mesh_loader, tol, timings)
-        problem = problem_from_request(request, obj, tol)
-        result = solve(problem, tol)
-        answer = result_document(result, problem)
+        if is_auto(request):
+            answer = choice_document(choose_faces(auto_request(request, obj, tol), tol))
+        else:
+            problem = problem_from_request(request, obj, tol)
+            answer = result_document(solve(problem, tol), problem)
         answer['timings'].update(timings)
     except FormClosureError as exc:
         answer = error_result(request_id, exc.code, exc.message, frame_id)
@@ -169,18 +185,26 @@ def check_parameters(request):
     """
     Check the numeric ranges of a request (before any mesh is loaded).
 
+    Returns
+    -------
+    int
+        The number of free fingers.
+
     Raises
     ------
     InvalidParameter
-        mu, cone_edges, the number of free fingers or the time budget outside
-        ``limits.FIELD_RANGES``; more primitive wrenches than ``wrench.MAX_WRENCH_COLUMNS`` (than
-        ``reduction.MAX_REQUEST_COLUMNS`` for the paper's methods).
+        mu, cone_edges, the number of free fingers, the time budget (or an ``auto`` request's
+        max_grasps, approach_cone) outside ``limits.FIELD_RANGES``; more primitive wrenches
+        than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for the
+        paper's methods).
+    InvalidDocument
+        An ``auto`` request's fields misused (``free_finger_count``).
 
     """
     for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
                  'slip_tolerance'):
         check_field(name, request[name])
-    m, count = request['cone_edges'], check_free_fingers(len(request['free_faces']))
+    m, count = request['cone_edges'], free_finger_count(request)
     columns = (len(request.get('fixed_contacts', [])) + count) * m
     if columns > MAX_WRENCH_COLUMNS:
         raise InvalidParameter(f'{columns} primitive wrenches (contacts x cone_edges) exceed '
@@ -189,6 +213,50 @@ def check_parameters(request):
         raise InvalidParameter(f"method {request['method']!r} (the paper's reduction) handles at "
                                f'most {MAX_REQUEST_COLUMNS} primitive wrenches, got {columns}; '
                                "use method 'default'")
+    return count
+
+
+def is_auto(request):
+    """Return whether a request leaves the choice of faces to the planner."""
+    return request.get('free_faces') == AUTO
+
+
+def free_finger_count(request):
+    """
+    Return the number of free fingers of a request, after checking its ``auto`` fields.
+
+    Raises
+    ------
+    InvalidDocument
+        ``AUTO_FIELDS`` without ``free_faces: "auto"``, ``auto`` without ``free_fingers``,
+        ``approach_direction`` without ``approach_cone`` or the other way round, fewer than
+        ``MIN_CONTACTS`` contacts in all.
+    InvalidParameter
+        ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``.
+
+    """
+    if not is_auto(request):
+        given = [name for name in AUTO_FIELDS if name in request]
+        if given:
+            raise InvalidDocument(f'{", ".join(given)}: only with free_faces "auto"')
+        return check_free_fingers(len(request['free_faces']))
+    if 'free_fingers' not in request:
+        raise InvalidDocument('free_faces "auto" needs free_fingers: how many free fingers the '
+                              'planner places (1 to 4)')
+    count = check_field('free_fingers', request['free_fingers'])
+    check_field('max_grasps', request.get('max_grasps', 1))
+    if ('approach_direction' in request) != ('approach_cone' in request):
+        raise InvalidDocument('approach_direction and approach_cone go together: the cone of '
+                              'allowed inward face normals about the direction')
+    if 'approach_cone' in request:
+        check_field('approach_cone', request['approach_cone'])
+    fixed = len(request.get('fixed_contacts', []))
+    if fixed + count < MIN_CONTACTS:
+        raise InvalidDocument(f'{fixed} fixed contact(s) and {count} free finger(s) make '
+                              f'{fixed + count} contact(s): form-closure needs at least '
+                              f'{MIN_CONTACTS}, since two point contacts cannot resist a torque '
+                              'about the line through them')
+    return count
 
 
 def load_request_object(request, mesh_loader, tol, timings):
@@ -216,16 +284,57 @@ def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
 
     """
     check_parameters(request)
+    return _problem(request, obj, fixed_contacts(obj, request, tol), free_faces(obj, request, tol))
+
+
+def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES):
+    """Return the ``Contact`` of every ``fixed_contacts`` entry, in request order."""
     entries = request.get('fixed_contacts', [])
     nearest = _nearest_faces(obj, entries)
-    fixed = tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
-                  for i, entry in enumerate(entries))
-    return Problem(obj=obj, fixed_contacts=fixed, free_faces=free_faces(obj, request, tol),
+    return tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
+                 for i, entry in enumerate(entries))
+
+
+def _problem(request, obj, fixed, faces):
+    return Problem(obj=obj, fixed_contacts=fixed, free_faces=faces,
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
                    time_budget_s=request['time_budget_s'],
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
                    request_id=request['request_id'], frame_id=request.get('frame_id'))
+
+
+def auto_request(request, obj, tol=DEFAULT_TOLERANCES):
+    """
+    Turn a validated ``free_faces: "auto"`` request and its object into a ``FaceChoiceRequest``.
+
+    The template problem carries the request's settings and fixed contacts, with the first
+    candidate face for every free finger (``choose_faces`` replaces them by each tuple's).
+
+    Raises
+    ------
+    UnknownFace
+        An ``exclude_faces`` index that names no face.
+    InvalidParameter
+        A non-unit ``approach_direction``; no face left once ``exclude_faces`` and the approach
+        cone have been applied; the errors of ``problem_from_request``.
+
+    """
+    count = check_parameters(request)
+    for i, index in enumerate(request.get('exclude_faces', [])):
+        _check_index(obj, index, f'exclude_faces[{i}]')
+    approach = None
+    if 'approach_direction' in request:
+        approach = unit_vector(request['approach_direction'], 'approach_direction', tol)
+    allowed = allowed_faces(obj, request.get('exclude_faces', []), approach,
+                            request.get('approach_cone'), tol)
+    if not allowed:
+        raise InvalidParameter(f'no face is left for the free fingers: exclude_faces and the '
+                               f'approach cone rule out all {len(obj.faces)} planar faces')
+    candidates, left_out = candidate_faces(allowed, count)
+    template = _problem(request, obj, fixed_contacts(obj, request, tol),
+                        (obj.faces[candidates[0]],) * count)
+    return FaceChoiceRequest(template, candidates, count, request.get('max_grasps', 1), left_out)
 
 
 def free_faces(obj, request, tol=DEFAULT_TOLERANCES):
@@ -309,6 +418,13 @@ def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
                    lam=face.lam(position), first_tangent=face.axes[0])
 
 
+def _contact_entries(result):
+    """Return the result's contacts as documents, each with its region when there are any."""
+    return [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i,
+                           result.regions.contacts[i] if result.regions else None)
+            for i, c in enumerate(result.contacts)]
+
+
 def _contact_entry(contact, role, finger, region=None):
     entry = {'role': role, 'finger': finger, 'face': int(contact.face),
              'position': contact.position.tolist(), 'normal': contact.normal.tolist(),
@@ -347,9 +463,7 @@ def result_document(result, problem):
         'center_of_mass': np.asarray(obj.center_of_mass, dtype=float).tolist(),
         'characteristic_length': float(obj.characteristic_length),
         'friction_coefficient': problem.mu, 'cone_edges': problem.m,
-        'contacts': [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i,
-                                    result.regions.contacts[i] if result.regions else None)
-                     for i, c in enumerate(result.contacts)],
+        'contacts': _contact_entries(result),
         'search': {'method': result.search.method, 'iterations': result.search.iterations,
                    'closure_evaluations': result.search.closure_evaluations,
                    'searched': result.search.searched},
@@ -362,4 +476,57 @@ def result_document(result, problem):
         answer['quality'] = dataclasses.asdict(result.quality)
     if result.regions is not None:
         answer['region_certificate'] = _certificate_entry(result.regions)
+    return answer
+
+
+def grasp_entry(grasp):
+    """Return one entry of an ``auto`` result's ``grasps`` (a ``face_choice.Grasp``)."""
+    result = grasp.result
+    return {'faces': list(grasp.faces), 'contacts': _contact_entries(result),
+            'quality': dataclasses.asdict(result.quality),
+            'region_certificate': _certificate_entry(result.regions),
+            'slip_radius': grasp.slip_radius}
+
+
+def face_choice_entry(choice, left_out):
+    """Return the ``face_choice`` summary of an ``auto`` result."""
+    counts = choice.counts
+    return {'faces': counts.faces, 'tuples': counts.tuples, 'considered': counts.considered,
+            'pruned': counts.total_pruned,
+            'pruned_by': {'forces': counts.pruned[FORCES],
+                          'relaxation': counts.pruned[RELAXATION]},
+            'solved': counts.solved, 'ok': counts.ok, 'proved_infeasible': counts.infeasible,
+            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted}
+
+
+def choice_document(choice):
+    """
+    Return the ``grasp_result`` document of a face choice (``face_choice.FaceChoice``).
+
+    With answers, the result is the best grasp's (its contacts, quality, regions, search and
+    warnings), its message prefixed by the choice's, with every grasp in ``grasps``; without,
+    a ``no_solution`` or ``infeasible`` result saying what was considered. ``timings`` are the
+    choice's (``prune_s``, ``solve_s``, ``choice_s``); ``face_choice`` has its counts.
+    """
+    request = choice.request
+    if choice.grasps:
+        best = choice.grasps[0]
+        answer = result_document(best.result, best.problem)
+        answer['message'] = (f'{choice.message}; best faces {list(best.faces)}: '
+                             f'{best.result.message}')
+    else:
+        template = request.template
+        stats = SearchStats(template.method, 0, 0, choice.message)
+        message = choice.message if choice.status is Status.INFEASIBLE else (
+            f'no form-closure grasp found: {choice.message}')
+        result = Result(choice.status, (), None, stats, message, {'total_s': 0.0}, (),
+                        len(template.fixed_contacts))
+        answer = result_document(result, template)
+    answer['grasps'] = [grasp_entry(grasp) for grasp in choice.grasps]
+    answer['face_choice'] = face_choice_entry(choice, request.left_out)
+    answer['timings'] = dict(choice.timings)
+    if request.left_out:
+        answer['warnings'].append(f'face choice: {request.left_out} of the smallest allowed faces '
+                                  'were left out (too many face tuples); exclude_faces or an '
+                                  'approach cone narrows the choice')
     return answer

@@ -13,7 +13,8 @@ Documents go to stdout as JSON. Bad input prints an error document and exits wit
 plan whose status is not ``ok`` exits with status 1; never a traceback. ``-`` reads standard input.
 ``batch`` writes its lines to ``--out`` and a summary line to stderr, and exits with 0 once
 every item has its line (failed items included), 130 when interrupted (Ctrl-C, SIGINT or
-SIGTERM; the finished items are kept, ``--resume`` plans the rest), 2 on bad arguments or an unusable output file.
+SIGTERM; the finished items are kept, ``--resume`` plans the rest), 2 on bad arguments or an
+unusable output file.
 Each subcommand is one ``_add_<name>`` function in ``SUBCOMMANDS``; ``add_engine_options`` and
 ``add_output_options`` give another batch-like command the same options.
 """

@@ -83,3 +83,15 @@ def test_without_matplotlib_a_clear_message(cube_map, tmp_path, monkeypatch):
     with pytest.raises(PlotUnavailable, match='plot extra'):
         render(cube_map, tmp_path / 'never.png')
     assert closure_map_module.PlotUnavailable.code == 'internal_error'
+
+
+def test_cli_map_writes_the_picture(tmp_path, capsys):
+    from formclosure_core.documents.cli import main
+    request = tmp_path / 'cube.json'
+    request.write_text(json.dumps(cube_request()))
+    assert main(['map', str(request), '--finger', '0', '-o', str(tmp_path / 'map.png'),
+                 '--resolution', '12']) == 0
+    assert (tmp_path / 'map.png').stat().st_size > 10_000
+    assert 'grid points form-closure' in capsys.readouterr().err
+    assert main(['map', str(request), '--finger', '3', '-o', str(tmp_path / 'x.png')]) == 2
+    assert json.loads(capsys.readouterr().out)['error']['code'] == 'invalid_parameter'

@@ -4,6 +4,8 @@ The ``formclosure`` command line: the same documents as the Python API and the R
     formclosure faces MESH [--scale S] [--json]   planar faces (a table, or faces_result)
     formclosure check DOC.json                    is this grasp form-closure? (check_result)
     formclosure plan REQUEST.json                 contacts on the free faces (grasp_result)
+    formclosure map REQUEST.json --finger I -o MAP.png [--resolution N]
+                                                  closure map of free finger I's face
     formclosure batch REQUESTS.jsonl|DIR... --out RESULTS.jsonl [--workers N] [--engine ray]
                       [--address A] [--resume] [--order input]
                                                   many requests, one JSON line per item
@@ -100,6 +102,22 @@ def _command_plan(args):
     if status == 'error' or 'error' in result:
         return EXIT_ERROR
     return EXIT_OK if status == 'ok' else EXIT_NOT_FOUND
+
+
+def _command_map(args):
+    from formclosure_core.documents import closure_map
+    from formclosure_core.errors import FormClosureError
+    try:
+        cmap = closure_map.closure_map(_read_document(args.document), finger=args.finger,
+                                       resolution=args.resolution)
+        closure_map.render(cmap, args.out)
+    except FormClosureError as exc:
+        _print(error_document(exc))
+        return EXIT_ERROR
+    print(f'{args.out}: free finger {args.finger} on face {cmap.face.index}, '
+          f'{int(cmap.closure.sum())} of {int(cmap.inside.sum())} grid points form-closure, '
+          f'answer {cmap.status}', file=sys.stderr)
+    return EXIT_OK
 
 
 def _batch_workers():
@@ -201,6 +219,18 @@ def _add_plan(sub):
     parser.set_defaults(run=_command_plan)
 
 
+def _add_map(sub):
+    parser = sub.add_parser('map', help="draw a free finger's closure map (the plot extra)")
+    parser.add_argument('document', help='grasp request (JSON file, or - for stdin)')
+    parser.add_argument('--finger', type=int, default=0,
+                        help='free finger index, 0 = the first free_faces entry (default 0)')
+    parser.add_argument('-o', '--out', required=True, help='image file (PNG, SVG, PDF ...)')
+    parser.add_argument('--resolution', type=_positive_int, default=120,
+                        help='grid points along the longer side of the face (default 120; '
+                        'one reference LP each)')
+    parser.set_defaults(run=_command_map)
+
+
 def add_engine_options(parser):
     """Add the engine options (``--workers``, ``--engine``, ``--address``) to a parser."""
     parser.add_argument('--workers', type=_positive_int, default=_batch_workers(),
@@ -244,7 +274,7 @@ def _positive_int(text):
 
 
 # One function per subcommand adds its parser (and sets ``run``); a new subcommand is one more.
-SUBCOMMANDS = (_add_faces, _add_check, _add_plan, _add_batch)
+SUBCOMMANDS = (_add_faces, _add_check, _add_plan, _add_map, _add_batch)
 
 
 def build_parser():

@@ -28,11 +28,14 @@ with the number of items and an interrupt loses at most that many running items.
 """
 
 import collections
+import contextlib
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 import logging
 import multiprocessing
+import multiprocessing.forkserver
+import os
 import signal
 
 LOGGER = logging.getLogger(__name__)
@@ -60,6 +63,24 @@ class Failure:
 
     kind: str
     message: str
+
+
+# The maths libraries' thread pools, one thread each in the workers unless the caller chose: the
+# workers are the parallelism, and a pool of every core's threads in each of them oversubscribes
+# the cores (Ray does the same for its workers, OMP_NUM_THREADS=1).
+MATHS_THREAD_VARIABLES = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+@contextlib.contextmanager
+def _one_maths_thread():
+    """Set the unset ``MATHS_THREAD_VARIABLES`` to 1 meanwhile (for a process started now)."""
+    unset = [name for name in MATHS_THREAD_VARIABLES if name not in os.environ]
+    os.environ.update({name: '1' for name in unset})
+    try:
+        yield
+    finally:
+        for name in unset:
+            os.environ.pop(name, None)
 
 
 def _ignore_sigint():
@@ -108,11 +129,13 @@ class ProcessEngine:
                                    initializer=_ignore_sigint)
 
     def _preload(self, task):
-        """Have the fork server import the task's module once, before it starts."""
+        """Have the fork server import the task's module once, and start it single-threaded."""
         if self._context.get_start_method() == 'forkserver':
             # A process-wide setting, read when the fork server first starts (later calls are
             # no-ops); without it every new worker pays the imports (about 1 s here).
             self._context.set_forkserver_preload([task.__module__])
+            with _one_maths_thread():
+                multiprocessing.forkserver.ensure_running()
 
     def close(self):
         """Shut the pool down (waiting for running items)."""

@@ -99,3 +99,24 @@ def test_generate_examples_process_engine_one_line_per_object(tmp_path):
 
 def test_docstring_examples_run():
     assert doctest.testmod(generate).failed == 0
+
+
+def test_cli_generate_plans_the_examples_and_a_urdf_object(tmp_path, capsys):
+    from formclosure_core.documents.cli import main
+    examples = Path(__file__).resolve().parents[1] / 'examples'
+    objects = [str(examples / 'cube.obj'), str(examples / 'block_with_handle.urdf'),
+               str(tmp_path / 'missing.stl')]
+    out = tmp_path / 'grasps.jsonl'
+    status = main(['generate', *objects, '--fingers', '3', '--grasps', '2', '--out', str(out),
+                   '--workers', '1', '--order', 'input', '--no-progress',
+                   '--fields', '{"friction_coefficient": 0.6}'])
+    assert status == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [line['key'] for line in lines] == objects
+    for line in lines[:2]:
+        assert line['result']['status'] == 'ok' and len(line['result']['grasps']) == 2
+        assert line['result']['friction_coefficient'] == 0.6
+    assert lines[2]['result']['error']['code'] == 'mesh_not_found'
+    assert main(['generate', objects[0], '--fingers', '3', '--out', str(tmp_path / 'x.jsonl'),
+                 '--fields', '[1]']) == 2
+    capsys.readouterr()

@@ -10,6 +10,10 @@ The ``formclosure`` command line: the same documents as the Python API and the R
                       [--address A] [--resume] [--order input]
                                                   many requests, one JSON line per item
                                                   (``batch``; the engines in ``engines``)
+    formclosure generate MESH_OR_URDF... --fingers K [--grasps G] [--fields JSON]
+                      --out GRASPS.jsonl [engine and output options as batch]
+                                                  grasps of whole objects, the faces chosen by
+                                                  the planner, one JSON line per object
 
 Documents go to stdout as JSON. Bad input prints an error document and exits with status 2; a
 plan whose status is not ``ok`` exits with status 1; never a traceback. ``-`` reads standard input.
@@ -150,14 +154,15 @@ def _interrupts_stop_the_batch():
             signal.signal(sig, handler)
 
 
-def _open_batch(args):
+def _open_batch(args, make_items):
     """
     Return the batch's (engine, items, output), checked before anything runs.
 
     Raises
     ------
     InvalidDocument
-        An input that does not exist, an unusable ``--out``, ``--address`` without Ray.
+        An input that does not exist, an unusable ``--out``, ``--address`` without Ray, bad
+        ``--fields``.
 
     """
     from formclosure_core.documents import batch
@@ -166,7 +171,7 @@ def _open_batch(args):
         engine = make_engine(args.engine, args.workers, args.address)
     except ValueError as exc:
         raise InvalidDocument(str(exc)) from None
-    items = batch.read_items(args.inputs, exclude=[args.out])
+    items = make_items()
     try:
         output = batch.Output(args.out, resume=args.resume, overwrite=args.overwrite)
     except OSError as exc:
@@ -174,16 +179,17 @@ def _open_batch(args):
     return engine, items, output
 
 
-def _command_batch(args):
+def _run_lines(args, make_items, task):
+    """Run ``task`` on every item into ``--out`` (``batch.run_batch``); return the exit status."""
     from formclosure_core.documents import batch
     try:
-        engine, items, output = _open_batch(args)
+        engine, items, output = _open_batch(args, make_items)
     except InvalidDocument as exc:
         _print(error_document(exc))
         return EXIT_ERROR
     try:
         with engine, _interrupts_stop_the_batch():
-            summary = batch.run_batch(items, output, engine, progress=args.progress)
+            summary = batch.run_batch(items, output, engine, task=task, progress=args.progress)
     except ImportError as exc:  # --engine ray without the extra
         _print(error_document(InvalidDocument(str(exc))))
         return EXIT_ERROR
@@ -193,6 +199,21 @@ def _command_batch(args):
         batch.sort_output(args.out)
     print(summary.line(), file=sys.stderr)
     return EXIT_INTERRUPTED if summary.interrupted else EXIT_OK
+
+
+def _command_batch(args):
+    from formclosure_core.documents import batch
+    return _run_lines(args, lambda: batch.read_items(args.inputs, exclude=[args.out]),
+                      batch.plan_item)
+
+
+def _command_generate(args):
+    from formclosure_core.documents import generate
+
+    def items():
+        fields = parse_json(args.fields) if args.fields else {}
+        return generate.object_items(args.objects, args.fingers, args.grasps, fields)
+    return _run_lines(args, items, generate.generate_item)
 
 
 def _add_faces(sub):
@@ -266,6 +287,23 @@ def _add_batch(sub):
     parser.set_defaults(run=_command_batch)
 
 
+def _add_generate(sub):
+    parser = sub.add_parser('generate', help='plan grasps of whole objects (the planner '
+                            'chooses the faces) into a JSON-lines file')
+    parser.add_argument('objects', nargs='+', metavar='MESH_OR_URDF',
+                        help='mesh files (STL, OBJ, PLY, OFF, GLB) or URDF files, one object each')
+    parser.add_argument('--fingers', type=_positive_int, required=True,
+                        help='free fingers k per grasp (1 to 4; with no fixed contacts at least 3)')
+    parser.add_argument('--grasps', type=_positive_int, default=1,
+                        help='grasps G per object, on distinct face tuples (default 1)')
+    parser.add_argument('--fields', metavar='JSON',
+                        help='further grasp_request fields for every object, a JSON object, e.g. '
+                        '\'{"friction_coefficient": 0.8, "time_budget_s": 2}\'')
+    add_output_options(parser)
+    add_engine_options(parser)
+    parser.set_defaults(run=_command_generate)
+
+
 def _positive_int(text):
     value = int(text)
     if value < 1:
@@ -274,7 +312,7 @@ def _positive_int(text):
 
 
 # One function per subcommand adds its parser (and sets ``run``); a new subcommand is one more.
-SUBCOMMANDS = (_add_faces, _add_check, _add_plan, _add_map, _add_batch)
+SUBCOMMANDS = (_add_faces, _add_check, _add_plan, _add_map, _add_batch, _add_generate)
 
 
 def build_parser():

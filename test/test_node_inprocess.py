@@ -370,7 +370,10 @@ def test_node_burst_beyond_queue_every_request_answered(harness_factory):
     ids = [f'burst-{i}' for i in range(BURST)]
     for rid in ids:
         harness.send(solvable_request(rid))
-    assert harness.wait(lambda: len(harness.got['grasp_result']) >= BURST, timeout=120.0), \
+    # the outputs of one answer are published in order, but arrive on separate subscriptions:
+    # wait for all of them, not only for the last topic published
+    assert harness.wait(lambda: min(len(harness.got[topic]) for topic in (
+        'grasp_result', 'grasp_contacts', 'form_closure')) >= BURST, timeout=120.0), \
         f'{len(harness.got["grasp_result"])} of {BURST} answered'
     by_id = {}
     for r in harness.got['grasp_result']:

@@ -11,7 +11,7 @@ Python API.
 
 from pathlib import Path
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -202,6 +202,7 @@ def test_lp_ball_radius_is_a_lower_bound_of_epsilon(solved):
 
 @settings(max_examples=6, deadline=None)
 @given(st.integers(0, 10_000))
+@example(899)  # one of the two hulls needs the joggle
 def test_regions_move_with_the_object(seed):
     rng = np.random.default_rng(seed)
     base = load_object(str(EXAMPLES / 'cube.obj'))
@@ -221,8 +222,10 @@ def test_regions_move_with_the_object(seed):
                       [rotation @ c.first_tangent for c in contacts])
     lams = [f.lam(p) for f, p in zip(faces, points)]
     again = regions.contact_regions(W, problem.m, faces, lams, moved.characteristic_length)
+    # equal up to rounding, and up to the joggle where one of the two hulls needed it: each
+    # half-plane then moves by a few JOGGLE of the wrench size (seen: 2e-9 of L on a radius)
     np.testing.assert_allclose(again.slip_radii, result.regions.slip_radii(), rtol=1e-6,
-                               atol=1e-9)
+                               atol=1e3 * regions.JOGGLE * moved.characteristic_length)
 
 
 def request(**changes):

@@ -359,11 +359,14 @@ def inscribed_polygon(A, b, outline, directions=RAY_DIRECTIONS):
     """
     angles = 2.0 * np.pi * np.arange(directions) / directions
     rays = np.stack([np.cos(angles), np.sin(angles)])  # (2, directions)
-    rate = A @ rays
-    with np.errstate(divide='ignore'):
-        reach = np.where(rate > 0.0, b[:, None] / rate, np.inf).min(axis=0, initial=np.inf)
     cap = 2.0 * float(np.max(np.linalg.norm(outline, axis=1))) or 1.0
-    return without_straight_corners((np.minimum(reach, cap) * rays).T)
+    near = b < cap * np.linalg.norm(A, axis=1)  # the others stop no ray before the cap
+    A, b = A[near], b[near]
+    rate = A @ rays
+    steps = np.full(rate.shape, np.inf)
+    np.divide(b[:, None], rate, out=steps, where=rate > 0.0)
+    reach = np.minimum(steps.min(axis=0, initial=np.inf), cap)
+    return without_straight_corners((reach * rays).T)
 
 
 def without_straight_corners(polygon, relative=1e-12):

@@ -111,10 +111,13 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     Result
         ``ok`` only when the reference LP test confirms the placement; ``infeasible`` only with a
         proof (see ``infeasibility``); otherwise ``no_solution`` with what was searched.
+        ``ok`` carries ``Result.regions`` (``robust.settle``), and a placement found that misses
+        ``problem.slip_tolerance`` gives ``no_solution`` with the best slip radius.
         ``timings``: ``solve_s`` (the method), ``verify_s`` (the reference confirmation),
-        ``quality_s`` (epsilon and u, with ``ok``), ``total_s``, and ``reference_s``: the part
-        of ``solve_s + verify_s`` spent in reference LP tests (a method may run them itself,
-        e.g. on the u-optimal start).
+        ``regions_s`` (the contact regions, and the moves for slip room when asked),
+        ``quality_s`` (epsilon, u and the regions in 3-D, with ``ok``), ``total_s``, and
+        ``reference_s``: the part of ``solve_s + verify_s`` spent in reference LP tests (a
+        method may run them itself, e.g. on the u-optimal start).
 
     """
     run = METHODS[problem.method]

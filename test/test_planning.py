@@ -10,8 +10,8 @@ import pytest
 
 from formclosure_core.documents import schemas
 from formclosure_core.documents.plan import BUILTIN_DEFAULTS, DEFAULT_FIELDS, error_result
-from formclosure_core.documents.plan import fixed_contact, merged_request, plan, plan_text
-from formclosure_core.documents.plan import problem_from_request
+from formclosure_core.documents.plan import merged_request, plan, plan_text
+from formclosure_core.documents.request_problem import fixed_contact, problem_from_request
 from formclosure_core.documents.schemas import load_schema, validate
 from formclosure_core.errors import InvalidDocument, MeshTooLarge, PathNotAllowed
 from formclosure_core.geometry.object_model import load_object

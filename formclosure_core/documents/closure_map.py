@@ -15,8 +15,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from formclosure_core.documents.plan import load_request_object, merged_request
-from formclosure_core.documents.plan import problem_from_request
+from formclosure_core.documents.plan import merged_request
+from formclosure_core.documents.request_problem import load_request_object, problem_from_request
 from formclosure_core.errors import FormClosureError, InvalidParameter
 from formclosure_core.synthesis.context import objective_reference, prepare
 from formclosure_core.synthesis.solve import solve

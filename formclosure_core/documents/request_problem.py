@@ -1,0 +1,268 @@
+"""
+A grasp request's direction: a validated request document (defaults filled in) -> ``Problem``.
+
+Positions are in the object frame, in mesh units (after ``mesh_scale``); a document's ``normal``
+is the OUTWARD surface normal, a ``Contact`` carries the inward one. A request with
+``free_faces: "auto"`` has the planner choose the faces too (``synthesis.face_choice``):
+``auto_request`` turns it into a ``FaceChoiceRequest``.
+"""
+
+import time
+
+import numpy as np
+
+from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
+from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
+from formclosure_core.documents.objects import load_document_object
+from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
+from formclosure_core.errors import UnknownFace
+from formclosure_core.limits import check_field, check_free_fingers
+from formclosure_core.problem import Contact, frozen_array, Problem, unit_vector
+from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
+from formclosure_core.synthesis.face_choice import FaceChoiceRequest
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+AUTO = 'auto'  # free_faces: the planner chooses the faces
+# Fields of ``auto`` requests only (refused in others, so those behave exactly as before).
+AUTO_FIELDS = ('free_fingers', 'max_grasps', 'exclude_faces', 'approach_direction',
+               'approach_cone')
+# Two point contacts cannot resist a torque about the line through them (each force passes
+# through a point of it), so no grasp of fewer than three contacts is form-closure.
+MIN_CONTACTS = 3
+
+
+def check_parameters(request):
+    """
+    Check the numeric ranges of a request (before any mesh is loaded).
+
+    Returns
+    -------
+    int
+        The number of free fingers.
+
+    Raises
+    ------
+    InvalidParameter
+        mu, cone_edges, the number of free fingers, the time budget (or an ``auto`` request's
+        max_grasps, approach_cone) outside ``limits.FIELD_RANGES``; more primitive wrenches
+        than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for the
+        paper's methods).
+    InvalidDocument
+        An ``auto`` request's fields misused (``free_finger_count``).
+
+    """
+    for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
+                 'slip_tolerance'):
+        check_field(name, request[name])
+    m, count = request['cone_edges'], free_finger_count(request)
+    columns = (len(request.get('fixed_contacts', [])) + count) * m
+    if columns > MAX_WRENCH_COLUMNS:
+        raise InvalidParameter(f'{columns} primitive wrenches (contacts x cone_edges) exceed '
+                               f'{MAX_WRENCH_COLUMNS}')
+    if request.get('method') in ('search', 'potential') and columns > MAX_REQUEST_COLUMNS:
+        raise InvalidParameter(f"method {request['method']!r} (the paper's reduction) handles at "
+                               f'most {MAX_REQUEST_COLUMNS} primitive wrenches, got {columns}; '
+                               "use method 'default'")
+    return count
+
+
+def is_auto(request):
+    """Return whether a request leaves the choice of faces to the planner."""
+    return request.get('free_faces') == AUTO
+
+
+def free_finger_count(request):
+    """
+    Return the number of free fingers of a request, after checking its ``auto`` fields.
+
+    Raises
+    ------
+    InvalidDocument
+        ``AUTO_FIELDS`` without ``free_faces: "auto"``, ``auto`` without ``free_fingers``,
+        ``approach_direction`` without ``approach_cone`` or the other way round, fewer than
+        ``MIN_CONTACTS`` contacts in all.
+    InvalidParameter
+        ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``.
+
+    """
+    if not is_auto(request):
+        given = [name for name in AUTO_FIELDS if name in request]
+        if given:
+            raise InvalidDocument(f'{", ".join(given)}: only with free_faces "auto"')
+        return check_free_fingers(len(request['free_faces']))
+    if 'free_fingers' not in request:
+        raise InvalidDocument('free_faces "auto" needs free_fingers: how many free fingers the '
+                              'planner places (1 to 4)')
+    count = check_field('free_fingers', request['free_fingers'])
+    check_field('max_grasps', request.get('max_grasps', 1))
+    if ('approach_direction' in request) != ('approach_cone' in request):
+        raise InvalidDocument('approach_direction and approach_cone go together: the cone of '
+                              'allowed inward face normals about the direction')
+    if 'approach_cone' in request:
+        check_field('approach_cone', request['approach_cone'])
+    fixed = len(request.get('fixed_contacts', []))
+    if fixed + count < MIN_CONTACTS:
+        raise InvalidDocument(f'{fixed} fixed contact(s) and {count} free finger(s) make '
+                              f'{fixed + count} contact(s): form-closure needs at least '
+                              f'{MIN_CONTACTS}, since two point contacts cannot resist a torque '
+                              'about the line through them')
+    return count
+
+
+def load_request_object(request, mesh_loader, tol, timings):
+    """Load the object, apply the centre-of-mass override; record ``load_s``."""
+    start = time.perf_counter()
+    obj = load_document_object(request, mesh_loader, tol)
+    if 'center_of_mass' in request:
+        obj = obj.with_center_of_mass(request['center_of_mass'])
+    timings['load_s'] = time.perf_counter() - start
+    return obj
+
+
+def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
+    """
+    Turn a validated request (defaults filled in) and its object into a ``Problem``.
+
+    Raises
+    ------
+    UnknownFace, AmbiguousFace
+        A face index or selector that names no face, or several.
+    ContactOffSurface
+        A fixed contact farther from the surface (or from its given face) than the tolerance.
+    InvalidParameter
+        A field outside ``limits.FIELD_RANGES`` (``check_parameters``), a non-unit normal.
+
+    """
+    check_parameters(request)
+    return _problem(request, obj, fixed_contacts(obj, request, tol), free_faces(obj, request, tol))
+
+
+def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES):
+    """Return the ``Contact`` of every ``fixed_contacts`` entry, in request order."""
+    entries = request.get('fixed_contacts', [])
+    nearest = _nearest_faces(obj, entries)
+    return tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
+                 for i, entry in enumerate(entries))
+
+
+def _problem(request, obj, fixed, faces):
+    return Problem(obj=obj, fixed_contacts=fixed, free_faces=faces,
+                   mu=request['friction_coefficient'], m=request['cone_edges'],
+                   method=request['method'], objective=request['objective'],
+                   time_budget_s=request['time_budget_s'],
+                   slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
+                   request_id=request['request_id'], frame_id=request.get('frame_id'))
+
+
+def auto_request(request, obj, tol=DEFAULT_TOLERANCES):
+    """
+    Turn a validated ``free_faces: "auto"`` request and its object into a ``FaceChoiceRequest``.
+
+    The template problem carries the request's settings and fixed contacts, with the first
+    candidate face for every free finger (``choose_faces`` replaces them by each tuple's).
+
+    Raises
+    ------
+    UnknownFace
+        An ``exclude_faces`` index that names no face.
+    InvalidParameter
+        A non-unit ``approach_direction``; no face left once ``exclude_faces`` and the approach
+        cone have been applied; the errors of ``problem_from_request``.
+
+    """
+    count = check_parameters(request)
+    for i, index in enumerate(request.get('exclude_faces', [])):
+        _check_index(obj, index, f'exclude_faces[{i}]')
+    approach = None
+    if 'approach_direction' in request:
+        approach = unit_vector(request['approach_direction'], 'approach_direction', tol)
+    allowed = allowed_faces(obj, request.get('exclude_faces', []), approach,
+                            request.get('approach_cone'), tol)
+    if not allowed:
+        raise InvalidParameter(f'no face is left for the free fingers: exclude_faces and the '
+                               f'approach cone rule out all {len(obj.faces)} planar faces')
+    candidates, left_out = candidate_faces(allowed, count)
+    template = _problem(request, obj, fixed_contacts(obj, request, tol),
+                        (obj.faces[candidates[0]],) * count)
+    return FaceChoiceRequest(template, candidates, count, request.get('max_grasps', 1), left_out)
+
+
+def free_faces(obj, request, tol=DEFAULT_TOLERANCES):
+    """Return the PlanarFace of every ``free_faces`` entry (index or {normal, point} selector)."""
+    faces = []
+    for i, entry in enumerate(request['free_faces']):
+        if isinstance(entry, dict):
+            entry = {'normal': unit_vector(entry['normal'], f'free_faces[{i}] normal', tol),
+                     'point': frozen_array(entry['point'], (3,), f'free_faces[{i}] point')}
+        else:
+            _check_index(obj, entry, f'free_faces[{i}]')
+        faces.append(obj.select_face(entry))
+    return tuple(faces)
+
+
+def _off_surface_message(obj, position, distance, entry, face, i, limit):
+    """Say where an off-surface contact is: inside the united body (between pieces), or off it."""
+    where = f'fixed_contacts[{i}] at {position.tolist()}'
+    if 'face' not in entry and float(obj.distance_to_pieces(position)[0]) <= limit:
+        return (f'{where} lies inside the united body: on a face of a piece of the mesh file '
+                'that the union of its pieces (or the closing of a slit between them) removed, '
+                f'{distance:.6g} mesh units from the outer surface (tolerance {limit:.6g})')
+    target = f'face {face.index}' if 'face' in entry else 'the surface'
+    return f'{where} is {distance:.6g} from {target} (tolerance {limit:.6g} mesh units)'
+
+
+def _check_index(obj, index, what):
+    if not 0 <= int(index) < len(obj.faces):
+        raise UnknownFace(f'{what}: face {index} does not exist (the mesh has '
+                          f'{len(obj.faces)} planar faces, 0..{len(obj.faces) - 1})')
+
+
+def _nearest_faces(obj, entries):
+    """
+    Return ``{i: (face index, distance)}`` of the entries without a face, in one query.
+
+    One ``ObjectModel.closest_point`` call for every such entry whose position is a finite
+    3-vector (the others are left to ``fixed_contact``, which reports them in request order).
+    """
+    wanted, points = [], []
+    for i, entry in enumerate(entries):
+        try:
+            position = np.asarray(entry['position'], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            continue
+        if 'face' not in entry and position.shape == (3,) and np.all(np.isfinite(position)):
+            wanted.append(i)
+            points.append(position)
+    if not wanted:
+        return {}
+    _, distances, indices = obj.closest_point(np.array(points))
+    return {i: (int(f), float(d)) for i, f, d in zip(wanted, indices, distances)}
+
+
+def fixed_contact(obj, entry, i, tol=DEFAULT_TOLERANCES, nearest=None):
+    """
+    Return the ``Contact`` of a ``fixed_contacts`` entry.
+
+    The face is the given one, or the one nearest to the position; the position must lie within
+    ``tol.on_surface_distance * L`` of that face. The normal is the given outward one (checked
+    unit) or the face's; the first tangent is the face's lambda1 axis. ``nearest`` is the
+    (face index, distance) of the position when already known (``_nearest_faces``).
+    """
+    position = frozen_array(entry['position'], (3,), f'fixed_contacts[{i}] position')
+    limit = tol.on_surface_distance * obj.characteristic_length
+    if 'face' in entry:
+        _check_index(obj, entry['face'], f'fixed_contacts[{i}] face')
+        face = obj.faces[int(entry['face'])]
+        distance = float(np.linalg.norm(face.point(face.clip(face.lam(position))) - position))
+    else:
+        if nearest is None:
+            _, distances, indices = obj.closest_point(position[None, :])
+            nearest = int(indices[0]), float(distances[0])
+        face, distance = obj.faces[nearest[0]], nearest[1]
+    if distance > limit:
+        raise ContactOffSurface(_off_surface_message(obj, position, distance, entry, face, i,
+                                                     limit))
+    normal = obj.contact_normal(position, face.index, entry.get('normal'),
+                                f'fixed_contacts[{i}]')
+    return Contact(position=position, inward_normal=-np.asarray(normal), face=face.index,
+                   lam=face.lam(position), first_tangent=face.axes[0])

@@ -6,7 +6,8 @@ The numeric ranges of the request fields: one table for the schemas, the planner
 named here in ``msg_schemas/`` must state this range, checked when a schema is loaded) and by
 ``formclosure_ros.parameters`` (the node's parameters of the same names and their descriptors).
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless), ``cone_edges`` counts pyramid
-edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the free fingers (the entries of
+edges, ``time_budget_s`` is in seconds, ``work_budget`` in units of deterministic search work
+(``budget``: about one LP each), ``free_fingers`` counts the free fingers (the entries of
 ``free_faces``, or the request's ``free_fingers`` with ``free_faces: "auto"``), ``max_grasps``
 counts the answers an ``auto`` request asks for, ``approach_cone`` is an angle in radians,
 ``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``),
@@ -98,6 +99,7 @@ FIELD_RANGES = {
     'friction_coefficient': Range(0.0, 10.0),
     'cone_edges': Range(3, 64, integer=True),
     'time_budget_s': Range(0.0, 600.0, low_open=True),
+    'work_budget': Range(1, 1_000_000_000, integer=True),
     'free_fingers': Range(1, 4, integer=True),
     'max_grasps': Range(1, 64, integer=True),
     'approach_cone': Range(0.0, math.pi),

@@ -171,6 +171,10 @@ class Problem:
     frame_id : str or None
     slip_tolerance : float
         Mesh units, >= 0: every free finger's slip radius must be at least this.
+    work_budget : int or None
+        Units of deterministic search work (``budget``: about one LP each; ``limits``:
+        1 <= w <= 1e9) that bound the search, with ``time_budget_s`` as the safety net; None:
+        the time budget alone.
 
     Raises
     ------
@@ -192,6 +196,7 @@ class Problem:
     request_id: str = ''
     frame_id: Optional[str] = None
     slip_tolerance: float = 0.0
+    work_budget: Optional[int] = None
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
@@ -212,6 +217,8 @@ class Problem:
         check_field('time_budget_s', self.time_budget_s)
         set_(self, 'slip_tolerance', _finite_number(self.slip_tolerance, 'slip_tolerance'))
         check_field('slip_tolerance', self.slip_tolerance)
+        if self.work_budget is not None:
+            set_(self, 'work_budget', int(check_field('work_budget', self.work_budget)))
 
     @property
     def n_free(self):
@@ -331,6 +338,9 @@ class SearchStats:
         Candidate placements tested for form-closure (any test).
     searched : str
         Human-readable account of what was searched.
+    work_units : int
+        Units of search work spent (``budget``: about one LP each; they depend only on the
+        problem).
 
     """
 
@@ -338,6 +348,7 @@ class SearchStats:
     iterations: int = 0
     closure_evaluations: int = 0
     searched: str = ''
+    work_units: int = 0
 
 
 @dataclass(frozen=True)

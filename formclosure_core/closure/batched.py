@@ -72,6 +72,7 @@ from typing import Optional
 
 import numpy as np
 
+from formclosure_core.budget import batched_units, spend
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -1167,6 +1168,7 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
     """
     W = _check_batch(W)
     batch, n = W.shape[0], W.shape[2]
+    spend(batched_units(batch))  # search work (``budget``)
     if batch == 0 or n == 0:
         rank = np.zeros(batch, dtype=int)
         return BatchVerdict(np.zeros(batch, dtype=bool), np.full(batch, -np.inf), rank,

@@ -30,6 +30,7 @@ from typing import Optional
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.budget import spend
 from formclosure_core.closure.wrench import checked_wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -149,6 +150,7 @@ def lp_margin_dual(W):
         where ``alpha_i > margin`` (the module docstring). None when alpha is.
 
     """
+    spend(1)  # one unit of search work (``budget``)
     if _highs is not None:
         return _margin_highspy(W)
     return _margin_linprog(W)  # pragma: no cover - only where highspy is not installed

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formclosure_core.budget import spend
 from formclosure_core.closure.inequality_systems import proposition3
 from formclosure_core.closure.lp import wrench_rank
 from formclosure_core.closure.reduction import groups_from_wrenches, reduce_forces, reduced_points
@@ -79,6 +80,7 @@ def paper_closure_reduced(Q, tol=DEFAULT_TOLERANCES):
 
     """
     Q = np.asarray(Q, dtype=float)
+    spend(1)  # one unit of search work (``budget``)
     result = proposition3(Q, tol)
     return PaperVerdict(result.closure, int(Q.shape[0]), result.reason)
 

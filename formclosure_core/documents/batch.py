@@ -45,13 +45,21 @@ from pathlib import Path
 import time
 
 from formclosure_core.documents.engines import Failure
-from formclosure_core.documents.plan import error_result, plan
+from formclosure_core.documents.plan import BUILTIN_DEFAULTS, error_result, plan
 from formclosure_core.documents.schemas import parse_json
 from formclosure_core.errors import FormClosureError, InvalidDocument
+from formclosure_core.limits import FIELD_RANGES
 
 LOGGER = logging.getLogger(__name__)
 
 DOCUMENT_SUFFIX, LINES_SUFFIX = '.json', '.jsonl'
+# The work budget of an item that sets none, per second of its ``time_budget_s`` (``budget``:
+# units of deterministic work, about one LP each), so that a dataset does not depend on how busy
+# the machines were. A quiet 2-core machine here does about 450-550 units a CPU second on the
+# examples' searches that run to the clock (measured with the time budget alone; see the README):
+# half of that leaves the clock, the safety net, twice the time the work needs. ``"work_budget":
+# null`` in a request (or in ``generate --fields``) turns it off.
+WORK_UNITS_PER_SECOND = 250
 
 
 @dataclass(frozen=True)
@@ -113,7 +121,8 @@ def plan_item(item):
     Parameters
     ----------
     item : Item
-        Its ``document`` is planned; its ``error``, when set, is the result's message.
+        Its ``document`` is planned, with a ``work_budget`` (``with_work_budget``) unless it
+        sets its own; its ``error``, when set, is the result's message.
 
     Returns
     -------
@@ -129,7 +138,31 @@ def plan_item(item):
     """
     if item.error is not None:
         return error_result('', 'invalid_request', item.error)
-    return plan(item.document)
+    return plan(with_work_budget(item.document))
+
+
+def with_work_budget(document):
+    """
+    Return a request with its default ``work_budget``: ``WORK_UNITS_PER_SECOND`` per second.
+
+    Of its ``time_budget_s`` (the built-in default when it has none); a document that sets
+    ``work_budget`` (``null`` included), is no object, or has a time budget out of range (which
+    ``plan`` then reports) is returned as it is.
+
+    Examples
+    --------
+    >>> with_work_budget({'time_budget_s': 2.0})['work_budget']
+    500
+    >>> with_work_budget({'work_budget': None})
+    {'work_budget': None}
+
+    """
+    if not isinstance(document, dict) or 'work_budget' in document:
+        return document
+    seconds = document.get('time_budget_s', BUILTIN_DEFAULTS['time_budget_s'])
+    if FIELD_RANGES['time_budget_s'].reason(seconds) is not None:
+        return document
+    return {**document, 'work_budget': max(1, int(WORK_UNITS_PER_SECOND * seconds))}
 
 
 def failure_result(item, failure):

@@ -25,6 +25,14 @@ workers``, without the dashboard and with the workers' output kept out of the dr
 Ray is an optional extra (``pip install formclosure_ros[ray]``), imported only by ``RayEngine``.
 Each engine keeps a bounded number of items in flight (``window``), so that memory does not grow
 with the number of items and an interrupt loses at most that many running items.
+
+Both engines run each item on the CPU clock (``on_cpu_clock``): the search budgets started by
+the task (``budget.Budget``) read ``time.process_time``, the worker's own CPU time, instead of the
+wall clock. Ray starts its workers at niceness 15, so beside busy processes a Ray worker gets
+little of the CPU, and on the wall clock its items would meet ``time_budget_s`` early (the
+pool's workers keep the caller's niceness, but share the cores with whatever else runs). With a
+``work_budget`` (the batch items' default) the clock is only the safety net, and on CPU time a
+starved worker does not give up before its work is done.
 """
 
 import collections
@@ -37,6 +45,9 @@ import multiprocessing
 import multiprocessing.forkserver
 import os
 import signal
+import time
+
+from formclosure_core.budget import safety_clock
 
 LOGGER = logging.getLogger(__name__)
 
@@ -81,6 +92,17 @@ def _one_maths_thread():
     finally:
         for name in unset:
             os.environ.pop(name, None)
+
+
+def on_cpu_clock(task, item):
+    """
+    Return ``task(item)``, its search budgets timed by this process's CPU time.
+
+    The engines' wrapper of every task (the module docstring): ``budget.safety_clock`` set to
+    ``time.process_time`` meanwhile.
+    """
+    with safety_clock(time.process_time):
+        return task(item)
 
 
 def _ignore_sigint():
@@ -174,7 +196,8 @@ class ProcessEngine:
                               else (queue, POOL_WINDOW_PER_WORKER * self.workers))
             while source and len(running) < window:
                 item = source.popleft()
-                running[self._pool.submit(task, item)] = (item, source is suspects)
+                running[self._pool.submit(on_cpu_clock, task, item)] = (item,
+                                                                        source is suspects)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
             if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
                 yield from self._broken(running, suspects)
@@ -276,11 +299,11 @@ class RayEngine:
     def run(self, task, items):
         """Run ``task`` on every item as Ray tasks; yield ``(item, value or Failure)``."""
         ray, queue, window = self._ray, collections.deque(items), self.window
-        remote = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=False)(task)
+        remote = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=False)(on_cpu_clock)
         while queue or self._refs:
             while queue and len(self._refs) < window:
                 item = queue.popleft()
-                self._refs[remote.remote(item)] = item
+                self._refs[remote.remote(task, item)] = item
             (ref,), _ = ray.wait(list(self._refs), num_returns=1)
             item = self._refs.pop(ref)
             yield item, self._outcome(ref)

@@ -43,10 +43,10 @@ def check_parameters(request):
     Raises
     ------
     InvalidParameter
-        mu, cone_edges, the number of free fingers, the time budget (or an ``auto`` request's
-        max_grasps, approach_cone) outside ``limits.FIELD_RANGES``; more primitive wrenches
-        than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for the
-        paper's methods).
+        mu, cone_edges, the number of free fingers, the time or work budget (or an ``auto``
+        request's max_grasps, approach_cone) outside ``limits.FIELD_RANGES``; more primitive
+        wrenches than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS``
+        for the paper's methods).
     InvalidDocument
         An ``auto`` request's fields misused (``free_finger_count``).
 
@@ -54,6 +54,8 @@ def check_parameters(request):
     for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
                  'slip_tolerance'):
         check_field(name, request[name])
+    if request.get('work_budget') is not None:
+        check_field('work_budget', request['work_budget'])
     m, count = request['cone_edges'], free_finger_count(request)
     columns = (len(request.get('fixed_contacts', [])) + count) * m
     if columns > MAX_WRENCH_COLUMNS:
@@ -149,7 +151,7 @@ def _problem(request, obj, fixed, faces):
     return Problem(obj=obj, fixed_contacts=fixed, free_faces=faces,
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
-                   time_budget_s=request['time_budget_s'],
+                   time_budget_s=request['time_budget_s'], work_budget=request.get('work_budget'),
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
                    request_id=request['request_id'], frame_id=request.get('frame_id'))
 

@@ -65,7 +65,8 @@ def result_document(result, problem):
         'contacts': _contact_entries(result),
         'search': {'method': result.search.method, 'iterations': result.search.iterations,
                    'closure_evaluations': result.search.closure_evaluations,
-                   'searched': result.search.searched},
+                   'searched': result.search.searched,
+                   'work_units': result.search.work_units},
         'timings': dict(result.timings),
         'warnings': list(obj.warnings) + list(result.warnings),
     }
@@ -95,7 +96,8 @@ def face_choice_entry(choice, left_out):
             'pruned_by': {'forces': counts.pruned[FORCES],
                           'relaxation': counts.pruned[RELAXATION]},
             'solved': counts.solved, 'ok': counts.ok, 'proved_infeasible': counts.infeasible,
-            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted}
+            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted,
+            'work_units': counts.work_units}
 
 
 def choice_document(choice):

@@ -30,6 +30,7 @@ from typing import Any, Optional, Tuple
 
 import numpy as np
 
+from formclosure_core.budget import Budget
 from formclosure_core.closure.batched import batched_closure
 from formclosure_core.closure.friction import pyramid_edges
 from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_rank
@@ -46,8 +47,9 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 START_ITERATIONS = 60
 # Candidates confirmed by the reference LP, best first, before giving up on a method's list.
 MAX_CONFIRMATIONS = 8
-# Share of the time left that branch and prune may take (``infeasibility``); the default method's
-# margin-guided local search has the rest when it proves nothing and finds no placement.
+# Share of the budget left (its work units; its seconds without a work bound) that branch and
+# prune may take (``infeasibility``); the default method's margin-guided local search has the
+# rest when it proves nothing and finds no placement.
 PROVER_SHARE = 0.5
 # Edges of the pyramid that contains the friction cone (``cone_problem``): 16 at
 # mu / cos(pi / 16) are at most 2 % wider than the cone, whatever their orientation.
@@ -371,8 +373,8 @@ class SearchContext:
     objective : Objective
     start : (2k,) float
         The u-optimal start inside the faces.
-    deadline : float
-        ``time.perf_counter()`` value at which the search stops.
+    budget : Budget
+        When the search stops (``budget``: its work units, and its clock as the safety net).
     rng : numpy.random.Generator
         Seeded by ``options['seed']`` (default 0).
     cache : dict
@@ -390,14 +392,14 @@ class SearchContext:
     wrenches: AffineWrenches
     objective: Objective
     start: np.ndarray
-    deadline: float
+    budget: Budget
     rng: np.random.Generator
     cache: dict = field(default_factory=dict)
     clock: dict = field(default_factory=lambda: {'reference_s': 0.0})
 
     def expired(self):
-        """Return whether the time budget is spent."""
-        return time.perf_counter() >= self.deadline
+        """Return whether the budget is spent (its work, or its time: ``Budget.exhausted``)."""
+        return self.budget.exhausted()
 
     @property
     def face_slack(self):
@@ -485,13 +487,16 @@ class MethodOutcome:
     infeasible: Optional[str] = None
 
 
-def prepare(problem, tol=DEFAULT_TOLERANCES, start_time=None):
+def prepare(problem, tol=DEFAULT_TOLERANCES, budget=None):
     """
-    Return the ``SearchContext`` of a problem (deadline from ``start_time`` + budget).
+    Return the ``SearchContext`` of a problem.
 
-    The start is ``start_point`` with the resolution ``(tol.coplanar_distance * L)^2``.
+    The start is ``start_point`` with the resolution ``(tol.coplanar_distance * L)^2``. The
+    budget, unless given, starts now: ``problem.time_budget_s`` and ``problem.work_budget``
+    (``Budget.start``; a work budget needs ``budget.metered``, which ``solve`` opens).
     """
-    start_time = time.perf_counter() if start_time is None else start_time
+    if budget is None:
+        budget = Budget.start(problem.time_budget_s, problem.work_budget)
     fingers = FreeFingers.from_faces(problem.free_faces)
     objective = objective_of(problem, fingers)
     seed = int(problem.options.get('seed', 0))
@@ -499,7 +504,7 @@ def prepare(problem, tol=DEFAULT_TOLERANCES, start_time=None):
     parts = constant_parts(problem, fingers)
     ctx = SearchContext(problem, tol, fingers, affine_wrenches(problem, fingers, parts),
                         objective, start_point(objective, fingers, resolution=resolution),
-                        start_time + problem.time_budget_s, np.random.default_rng(seed))
+                        budget, np.random.default_rng(seed))
     ctx.cache['constant parts'] = parts
     return ctx
 
@@ -570,7 +575,7 @@ def cone_problem(problem):
 
 def cone_context(ctx):
     """
-    Return ``ctx`` on ``cone_problem(ctx.problem)``: its own wrenches and cache, the same deadline.
+    Return ``ctx`` on ``cone_problem(ctx.problem)``: its own wrenches and cache, the same budget.
 
     The fingers, the objective and the start are those of ``ctx``; the clock is shared, so that
     the reference tests of a proof on the copy count in ``Result.timings['reference_s']``.
@@ -592,7 +597,7 @@ def pyramid_infeasibility(ctx, share=PROVER_SHARE, paper_exit=True):
     edges a contact, where the reduction would cost 50-100 ms whenever it does not exit); (2) the
     vertex relaxation of the whole faces (``relaxed_wrenches``) has rank below 6 or a reference
     LP margin below ``-tol.agreement_band`` (robustly not positively spanning); (3) branch and
-    prune over the faces (``prover.branch_and_prune``), for ``share`` of the time left, which
+    prune over the faces (``prover.branch_and_prune``), for ``share`` of the budget left, which
     prunes every cell by a certificate: a twist separating its vertex relaxation (its parent's or
     the reference LP's), a twist affine in a finger's position separating every placement of the
     cell, or such a twist under which the reference test can accept no placement of the cell
@@ -651,10 +656,8 @@ def _whole_face_proof(ctx):
 
 
 def _prune_proof(ctx, share):
-    """Return (kind, reason) of branch and prune for ``share`` of the time left, or None."""
-    now = time.perf_counter()
-    deadline = now + share * max(0.0, ctx.deadline - now)
-    proof = ctx.cache['proof'] = branch_and_prune(ctx, deadline)
+    """Return (kind, reason) of branch and prune for ``share`` of the budget left, or None."""
+    proof = ctx.cache['proof'] = branch_and_prune(ctx, ctx.budget.share(share))
     return (BRANCH_AND_PRUNE, proof.reason()) if proof.status == 'infeasible' else None
 
 
@@ -706,7 +709,7 @@ def _as_oriented(ctx, reason, proof):
     """Return the no_solution note of a proof that holds for the request's pyramid only."""
     m, wide = ctx.problem.m, f'the {CONE_EDGES}-edged pyramid that contains it'
     if not proof.boxes:  # the whole-face proofs failed, so branch and prune ran (or had no time)
-        why = f'the time budget ran out before the proof for {wide} could run'
+        why = f'the {ctx.budget.kind} budget ran out before the proof for {wide} could run'
     elif proof.status == 'witness':
         why = f'with {wide}, branch and prune found a form-closure placement'
     else:  # open: the time budget, or cells at the size limit

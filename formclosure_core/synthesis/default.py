@@ -264,7 +264,7 @@ def default_method(ctx):
             found = climb(tally, pool, margins)
             stage += ', then a margin-guided local search'
         if found is None:
-            return _outcome(tally, 1, stage + ' until the time budget ran out')
+            return _outcome(tally, 1, stage + ctx.budget.ending(' until the time budget ran out'))
         best = found
     else:
         best = pool[index]

@@ -29,9 +29,11 @@ The search, cheapest first (``choose_faces``):
    pyramids, so they are not solved. Within a chunk the survivors are solved in order of the
    relaxation's LP margin (times its number of columns, so that faces with more corners
    compare), largest first.
-4. **Solve**: ``solve.solve`` on each survivor with its share of the time budget (a
-   ``SOLVE_SLOTS``-th of it, or what is left when less); the search stops when the budget
-   is spent, when every multiset has been considered, or once ``max_grasps`` answers are found
+4. **Solve**: ``solve.solve`` on each survivor with its share of the budget (a
+   ``SOLVE_SLOTS``-th of it, or what is left when less: of the work units when the template has
+   a ``work_budget``, every solve then keeping the time left as its safety net; else of the
+   time); the search stops when the budget is spent, when every multiset has been
+   considered, or once ``max_grasps`` answers are found
    and ``max(max_grasps, MIN_WINDOW)`` more tuples have been solved after the last of them (so
    the ranking chooses among more answers than it returns).
 
@@ -54,6 +56,7 @@ from typing import Tuple
 
 import numpy as np
 
+from formclosure_core.budget import Budget, metered, work_ended
 from formclosure_core.closure.friction import pyramid_edges
 from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_rank
 from formclosure_core.problem import Status
@@ -70,9 +73,10 @@ CHUNK = 16
 # Tuples solved after the last of the ``max_grasps`` answers wanted came in, at least: the
 # ranking then chooses among more answers than it returns.
 MIN_WINDOW = 4
-# Each solve has this fraction of the whole budget (or what is left, when less): a tuple that
-# is not closure may use all of its share (the infeasibility proof and the local search run to
-# it), so at least this many are tried; an answer takes a few milliseconds, leaving the rest.
+# Each solve has this fraction of the whole budget (its work units with a work budget, else its
+# seconds; or what is left, when less): a tuple that is not closure may use all of its share
+# (the infeasibility proof and the local search run to it), so at least this many are tried; an
+# answer takes a few milliseconds, leaving the rest.
 SOLVE_SLOTS = 8
 # Weights of the cheap score: opposition is in [0, 1], room in [0, 1], per repeated face.
 ROOM_WEIGHT = 0.25
@@ -89,8 +93,10 @@ class FaceChoiceRequest:
     ----------
     template : Problem
         The settings of every tuple's problem (object, fixed contacts, mu, m, method,
-        objective, slip tolerance, options, ids) and the whole search's ``time_budget_s``; its
-        ``free_faces`` are replaced by each tuple's faces (any k faces will do here).
+        objective, slip tolerance, options, ids) and the whole search's ``time_budget_s`` and
+        ``work_budget`` (``budget``: with one, the work bounds the search, the time is the
+        safety net); its ``free_faces`` are replaced by each tuple's faces (any k faces will do
+        here).
     candidates : tuple of int
         Face indices the free fingers may go on, ascending.
     k : int
@@ -162,14 +168,19 @@ class ChoiceCounts:
     infeasible : int
         Of those, proved infeasible by ``solve`` (for the friction cone).
     budget_exhausted : bool
-        The time budget ended the search before every tuple was considered or enough answers
+        The budget ended the search before every tuple was considered or enough answers
         were found.
+    ended_by : str
+        With ``budget_exhausted``: ``'work'`` (the work budget) or ``'time'``; else ``''``.
+    work_units : int
+        Units of work the whole choice spent (``budget``), prunes and solves.
     as_oriented : int
         Pruned tuples whose prune fails for the pyramid containing the friction cone (counted
         only when every tuple was refuted; see ``cone_check``).
     cone_check : str
         The prunes run again for the pyramid containing the cone, which happens only when every
-        tuple was refuted: ``''`` (not run), ``'done'`` or ``'budget'`` (the budget ended it).
+        tuple was refuted: ``''`` (not run), ``'done'`` or ``'budget'`` (the budget ended it;
+        ``ended_by`` says which).
 
     """
 
@@ -181,6 +192,8 @@ class ChoiceCounts:
     ok: int = 0
     infeasible: int = 0
     budget_exhausted: bool = False
+    ended_by: str = ''
+    work_units: int = 0
     as_oriented: int = 0
     cone_check: str = ''
 
@@ -361,7 +374,8 @@ class _Search:
     def __init__(self, request, tol):
         self.request, self.tol = request, tol
         self.start = time.perf_counter()
-        self.deadline = self.start + request.template.time_budget_s
+        template = request.template
+        self.budget = Budget.start(template.time_budget_s, template.work_budget)
         self.cache = {}
         self.cone_cache = {}
         self.pruned_tuples = []
@@ -370,10 +384,13 @@ class _Search:
         self.solved_since_enough = 0
         self.clock = {'prune_s': 0.0, 'solve_s': 0.0}
 
-    def problem(self, faces, budget=None):
+    def problem(self, faces, share=None):
+        """Return a tuple's problem; ``share``: its (seconds, units) of the budget."""
         template = self.request.template
+        seconds, units = (template.time_budget_s, template.work_budget) if share is None \
+            else share
         return replace(template, free_faces=tuple(template.obj.faces[i] for i in faces),
-                       time_budget_s=template.time_budget_s if budget is None else budget)
+                       time_budget_s=seconds, work_budget=units)
 
     def prune(self, faces):
         """Return (prune or None, margin) of a tuple, by its set of distinct faces (cached)."""
@@ -399,13 +416,14 @@ class _Search:
                 and self.solved_since_enough >= max(wanted, MIN_WINDOW))
 
     def expired(self):
-        return time.perf_counter() >= self.deadline
+        return self.budget.exhausted()
 
     def solve_one(self, faces):
         """Solve one tuple with its share of the budget (``SOLVE_SLOTS``), at most what is left."""
         begin = time.perf_counter()
-        share = min(self.deadline - begin, self.request.template.time_budget_s / SOLVE_SLOTS)
-        if share <= 0.0:
+        template = self.request.template
+        share = self.budget.slot(template.time_budget_s, template.work_budget, SOLVE_SLOTS)
+        if share is None:
             return
         problem = self.problem(faces, share)
         result = solve(problem, self.tol)
@@ -434,6 +452,12 @@ def choose_faces(request, tol=DEFAULT_TOLERANCES):
     FaceChoice
 
     """
+    with metered():
+        return _choose_faces(request, tol)
+
+
+def _choose_faces(request, tol):
+    """Return ``choose_faces``'s FaceChoice, counting the work on the current meter."""
     search = _Search(request, tol)
     begin = time.perf_counter()
     fixed_normals = fixed_arrays(request.template)[1]
@@ -483,6 +507,9 @@ def _outcome(search):
     status = Status.OK if grasps else Status.NO_SOLUTION
     if not grasps and complete and refuted == counts.tuples and request.left_out == 0:
         status = _cone_status(search)
+    counts.work_units = search.budget.spent
+    if counts.budget_exhausted or counts.cone_check == 'budget':
+        counts.ended_by = 'work' if search.budget.work_exhausted() else 'time'
     timings = dict(search.clock, choice_s=time.perf_counter() - search.start)
     return FaceChoice(request, status, grasps, counts, choice_message(counts, request, status),
                       timings)
@@ -520,14 +547,15 @@ def choice_message(counts, request, status):
         text += (f'; {request.left_out} smaller allowed faces left out (at most {MAX_TUPLES} '
                  'tuples)')
     if counts.budget_exhausted:
-        text += '; the time budget ended the search'
+        text += ('; ' + work_ended(counts.work_units) if counts.ended_by == 'work'
+                 else '; the time budget ended the search')
     if counts.as_oriented:
         text += (f'; {counts.as_oriented} of the pruned tuples are refuted only for the '
                  f'{request.template.m}-edged pyramid as oriented, not for the friction cone: '
                  'more cone_edges may find a grasp')
     elif counts.cone_check == 'budget':
-        text += ('; the time budget ended before the prunes were proved for the friction cone '
-                 'too')
+        text += (f'; the {counts.ended_by} budget ended before the prunes were proved for the '
+                 'friction cone too')
     if status is Status.INFEASIBLE:
         text = ('infeasible: no multiset of the allowed faces admits a form-closure grasp '
                 '(proved for the friction cone); ' + text)

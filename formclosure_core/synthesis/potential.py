@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.budget import spend
 from formclosure_core.closure.inequality_systems import lifted_systems, projection_spans
 from formclosure_core.geometry.face_sampling import face_samples
 from formclosure_core.synthesis.context import infeasibility, MAX_CONFIRMATIONS, MethodOutcome
@@ -159,6 +160,7 @@ def _depth_lp(A, b, scale):
     """Solve max s s.t. A z + s scale <= b, |z| <= Z_BOUND; return the scipy result or None."""
     a_ub = np.hstack([A, scale[:, None]])
     bounds = [(-Z_BOUND, Z_BOUND)] * 2 + [(None, None)]
+    spend(1)  # one unit of search work (``budget``)
     res = linprog([0.0, 0.0, -1.0], A_ub=a_ub, b_ub=b, bounds=bounds, method='highs')
     return res if res.status == 0 else None
 
@@ -313,6 +315,7 @@ def potential(ctx):
     found = walker.found
     order = np.argsort([float(ctx.objective.value(f)) for f in found], kind='stable')
     searched = (f'potential method: {starts} start(s), {walker.iterations} gradient steps, '
-                f'{walker.evaluations} placements tested (two depth LPs each)')
+                f'{walker.evaluations} placements tested (two depth LPs each)'
+                + ctx.budget.ending(''))
     return MethodOutcome(tuple(found[i] for i in order[:MAX_CONFIRMATIONS]), walker.iterations,
                          walker.evaluations, searched)

@@ -50,7 +50,7 @@ affine in the contact point, so every column of ``W(lam)`` is an affine function
 A box that is not pruned has its centre tested (the reference LP on the grasp there): a closure
 placement is a *witness*, and the search stops. Otherwise the box is split: the cell with the
 longest edge (over all fingers) is cut in two by the perpendicular bisector of that edge. The
-search ends with a proof (every box pruned: ``infeasible``), a witness, or, at the time budget or
+search ends with a proof (every box pruned: ``infeasible``), a witness, or, at the budget or
 when a cell gets smaller than ``MIN_EDGE_FRACTION`` of L, open, with the fraction of the
 placements (the product of the fingers' face areas) pruned so far.
 
@@ -69,6 +69,7 @@ from typing import Optional
 import numpy as np
 from scipy.spatial import ConvexHull
 
+from formclosure_core.budget import Budget, spend
 from formclosure_core.closure.lp import lp_margin_dual, reference_closure
 from formclosure_core.closure.wrench import wrenches_from_edges
 from formclosure_core.geometry.faces import signed_area
@@ -80,7 +81,7 @@ OCTAGON = 8  # sides of the polygon about the slack disk there (its corners 1.08
 
 # Cells whose longest edge is below this fraction of L are not split further: the box stays open.
 MIN_EDGE_FRACTION = 1e-4
-# Boxes examined at the most (a memory bound on the queue; the time budget usually ends first).
+# Boxes examined at the most (a memory bound on the queue; the budget usually ends first).
 MAX_BOXES = 20000
 # Relative rounding allowance of a recomputed certificate: a sum of products of n terms of size
 # at most s is exact to about n * 1.1e-16 * s; 1e-12 covers every sum here (n <= 1000) with room.
@@ -209,21 +210,24 @@ def _grown_by_octagon(cell, slack):
     return points[ConvexHull(points).vertices]
 
 
-def branch_and_prune(ctx, deadline):
+def branch_and_prune(ctx, budget):
     """
-    Prove that no placement is form-closure, or find one, before ``deadline``.
+    Prove that no placement is form-closure, or find one, before ``budget`` is spent.
 
     Parameters
     ----------
     ctx : SearchContext
-    deadline : float
-        ``time.perf_counter()`` value.
+    budget : Budget or float
+        Checked before each box (``Budget.exhausted``: its work units, or its clock); a float
+        is a ``time.perf_counter()`` deadline (the time alone).
 
     Returns
     -------
     Proof
 
     """
+    if not isinstance(budget, Budget):
+        budget = Budget.start(budget - time.perf_counter())
     fixed, edges = ctx.cache['constant parts']
     obj = ctx.problem.obj
     search = _Search(ctx, fixed, edges, float(obj.characteristic_length))
@@ -234,9 +238,10 @@ def branch_and_prune(ctx, deadline):
     for box in _products(roots):
         _push(queue, box, ())
     unresolved = 0
-    while queue and time.perf_counter() < deadline and search.boxes < MAX_BOXES:
+    while queue and not budget.exhausted() and search.boxes < MAX_BOXES:
         measure, _, box, inherited = heapq.heappop(queue)
         search.boxes += 1
+        spend(1)  # a box is a unit of search work (``budget``), beside the LPs it solves
         outcome, twists = _examine(search, box, inherited)
         if isinstance(outcome, str):  # 'pruned'
             search.pruned_measure -= measure

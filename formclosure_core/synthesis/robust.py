@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.budget import spend
 from formclosure_core.closure.regions import contact_regions, edge_half_planes
 from formclosure_core.synthesis.context import objective_reference
 
@@ -192,6 +193,7 @@ def chebyshev_centre(polygon):
         return None
     normals, offsets = edge_half_planes(polygon)
     A = np.column_stack([normals, np.ones(len(normals))])
+    spend(1)  # one unit of search work (``budget``)
     result = linprog([0.0, 0.0, -1.0], A_ub=A, b_ub=offsets,
                      bounds=[(None, None), (None, None), (0.0, None)], method='highs')
     return result.x[:2] if result.status == 0 else None

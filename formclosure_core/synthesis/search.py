@@ -139,13 +139,13 @@ def search(ctx):
     for r in range(layers + 1):
         for lam in layer_candidates(ctx, (r + 1) * step, BASE_DIRECTIONS * 2 ** r):
             if ctx.expired():
-                return MethodOutcome((), r, evaluations, _searched(r, step, evaluations, True))
+                return MethodOutcome((), r, evaluations,
+                                     _searched(r, step, evaluations, ctx.budget))
             evaluations += 1
             if _accepted(ctx, points, lam):
                 return MethodOutcome((lam,), r + 1, evaluations,
-                                     _searched(r, step, evaluations, False))
-    return MethodOutcome((), layers + 1, evaluations,
-                         _searched(layers, step, evaluations, False))
+                                     _searched(r, step, evaluations))
+    return MethodOutcome((), layers + 1, evaluations, _searched(layers, step, evaluations))
 
 
 def _accepted(ctx, points, lam):
@@ -160,9 +160,10 @@ def _accepted(ctx, points, lam):
     return systems_empty(points.at(lam), ctx.tol) and ctx.reference(lam).form_closure
 
 
-def _searched(layer, step, evaluations, expired):
+def _searched(layer, step, evaluations, ended=None):
+    """The search's account; ``ended``: the ``Budget`` that stopped it, if one did."""
     steps = ', '.join(f'{s:.4g}' for s in step)
     text = (f'search method: the u-optimal start and layers 0..{layer} (8 * 2^r directions at '
             f'radius (r + 1) * [{steps}]), {evaluations} placements tested by the emptiness '
             f'check of systems (14) and (15) on the reduced points')
-    return text + ('; the time budget ran out' if expired else '')
+    return text + ('' if ended is None else ended.ending('; the time budget ran out'))

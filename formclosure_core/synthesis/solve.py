@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from formclosure_core.budget import metered
 from formclosure_core.closure.quality import centroid_index, epsilon_quality
 from formclosure_core.closure.regions import FACETS
 from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
@@ -100,7 +101,12 @@ def regions_of(ctx, contacts, chosen):
 
 def solve(problem, tol=DEFAULT_TOLERANCES):
     """
-    Find a form-closure placement of the free fingers.
+    Find a form-closure placement of the free fingers, within its budget.
+
+    The search stops when ``problem.time_budget_s`` is spent, or, with ``problem.work_budget``,
+    when that many units of work (``budget``) are, the time budget then being only the safety
+    net: the outcome depends on the problem alone. The work is counted in a ``budget.metered``
+    scope (the caller's, when it has one: the face choice's).
 
     Parameters
     ----------
@@ -121,13 +127,20 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         ``quality_s`` (epsilon, u and the regions in 3-D, with ``ok``), ``total_s``, and
         ``reference_s``: the part of ``solve_s + verify_s`` spent in reference LP tests (a
         method may run them itself, e.g. on the u-optimal start).
+        ``search.work_units``: the units of work spent (``budget``), whether bounded or not.
 
     """
+    with metered():
+        return _solve(problem, tol)
+
+
+def _solve(problem, tol):
+    """Return ``solve``'s Result, counting the work on the current meter."""
     run = METHODS[problem.method]
     start = time.perf_counter()
     # the methods minimize a paper index; ``robust`` starts from the centroid one's answer
     searched = replace(problem, objective='centroid') if problem.objective == 'robust' else problem
-    ctx = prepare(searched, tol, start)
+    ctx = prepare(searched, tol)
     outcome = run(ctx)
     solved = time.perf_counter()
     lam, verdict = (None, None) if outcome.infeasible else confirm(ctx, outcome.candidates)
@@ -138,6 +151,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
                'reference_s': ctx.clock['reference_s']}
     if lam is not None:
         settled = settle(ctx, lam, verdict, problem.objective, problem.slip_tolerance)
+        stats = replace(stats, work_units=ctx.budget.spent)
         timings['regions_s'] = time.perf_counter() - verified
         if settled.meets_tolerance:
             return _ok_result(ctx, problem, outcome, settled, stats, timings, start)
@@ -145,6 +159,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         return Result(Status.NO_SOLUTION, (), None, stats, _short_message(problem, settled),
                       timings, (), len(problem.fixed_contacts))
     reason = outcome.infeasible or infeasibility(ctx)
+    stats = replace(stats, work_units=ctx.budget.spent)
     timings['total_s'] = time.perf_counter() - start
     if reason is not None:
         notes = (_proof_note(ctx.cache.get('proof'))
@@ -159,7 +174,7 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
     if proof is not None and proof.status == 'open' and proof.boxes:
         message += (f'; branch and prune over the free faces refuted {proof.pruned} of '
                     f'{proof.boxes} cells ({100.0 * proof.pruned_fraction:.1f} % of the '
-                    'placements) before the time budget ran out')
+                    f'placements) before the {ctx.budget.kind} budget ran out')
     if outcome.candidates:
         message += (f'; {len(outcome.candidates)} candidate(s) passed the method\'s test but '
                     'not the reference LP confirmation')

@@ -3,9 +3,12 @@ Specification of ``formclosure batch``: items, keys, the output file, resume, bo
 
 One local Ray (2 CPUs, no dashboard) serves the whole module: it is started by the first test
 that needs it and shut down after the last (a start costs seconds). The process engine's pools
-are spawned per test.
+are spawned per test. Items bounded by their work budget give the same lines with both cores
+kept busy by two busy loops (started and killed by the test) as on a quiet machine, under both
+engines.
 """
 
+import contextlib
 import doctest
 import json
 import os
@@ -18,6 +21,7 @@ import time
 import pytest
 
 from conftest import stop_process
+from formclosure_core.budget import Budget
 from formclosure_core.documents import batch, engines, schemas
 from formclosure_core.documents.batch import Item, Output, plan_item, read_items, run_batch
 from formclosure_core.documents.cli import main
@@ -255,6 +259,70 @@ def test_engine_worker_killed_reports_its_item_and_batch_goes_on(tmp_path, engin
     assert sorted(lines) == sorted(item.key for item in items)
     assert lines[DIE]['result']['error']['code'] == 'worker_died'
     assert summary.outcomes == {'ok': len(requests), 'worker_died': 1}
+
+
+# generate items that end three ways: answers (cylinder, 38 units), the work budget (the L-block
+# at this friction needs more than 40 units) and a proof (tetrahedron, 28 units); small objects
+# and a small budget keep a Ray worker at niceness 15 beside two busy loops to seconds
+BUSY_OBJECTS = ('cylinder.stl', 'l_block.obj', 'tetrahedron.off')
+BUSY_FIELDS = '{"friction_coefficient": 0.05, "work_budget": 40}'
+
+
+@contextlib.contextmanager
+def busy_cores(count=2):
+    """Keep ``count`` cores busy meanwhile: that many busy-loop processes, killed after."""
+    loops = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for loop in loops:
+            loop.kill()
+            loop.wait()
+
+
+def generated(tmp_path, engine, name):
+    """Run ``formclosure generate`` on ``BUSY_OBJECTS``; return its lines by key, no timings."""
+    out = tmp_path / f'{name}.jsonl'
+    status = main(['generate', *(str(EXAMPLES / o) for o in BUSY_OBJECTS), '--fingers', '3',
+                   '--grasps', '2', '--fields', BUSY_FIELDS, '--out', str(out), '--workers', '2',
+                   '--engine', engine, '--no-progress'])
+    assert status == 0
+    return by_key(read_output(out))
+
+
+@pytest.mark.parametrize('engine', ['process', 'ray'])
+def test_cli_generate_busy_machine_gives_the_quiet_machines_lines(tmp_path, engine, request):
+    if engine == 'ray':
+        request.getfixturevalue('ray_local')
+    quiet = generated(tmp_path, engine, 'quiet')
+    with busy_cores():
+        busy = generated(tmp_path, engine, 'busy')
+    assert busy == quiet
+    results = {Path(key).name: line['result'] for key, line in quiet.items()}
+    assert results['cylinder.stl']['status'] == 'ok'
+    assert len(results['cylinder.stl']['grasps']) == 2
+    assert results['tetrahedron.off']['status'] == 'infeasible'
+    limited = results['l_block.obj']
+    units = limited['face_choice']['work_units']
+    assert limited['status'] == 'no_solution' and units >= 40
+    assert limited['message'].endswith(f'the work budget ended the search after {units} units')
+
+
+def budget_clock_name(item):
+    """Return the name of the clock a search budget started in this task reads."""
+    return Budget.start(1.0).clock.__name__
+
+
+@pytest.mark.parametrize('engine_name', ['process', 'ray'])
+def test_engine_items_budgets_read_the_workers_cpu_time(engine_name, request):
+    engine = ProcessEngine(1)
+    if engine_name == 'ray':
+        request.getfixturevalue('ray_local')
+        engine = RayEngine(1)
+    with engine:
+        outcomes = [value for _, value in engine.run(budget_clock_name, ['a', 'b'])]
+    assert outcomes == ['process_time', 'process_time']
+    assert budget_clock_name(None) == 'perf_counter'  # the caller's own budgets: the wall clock
 
 
 def test_cli_batch_sigint_keeps_valid_lines_and_resume_completes(tmp_path):

@@ -164,7 +164,8 @@ class Problem:
         One of ``OBJECTIVES``. ``robust``: the largest smallest free-finger slip radius
         (``Regions``), ties broken by the ``centroid`` index.
     time_budget_s : float
-        Seconds of search (``limits.FIELD_RANGES``: 0 < t <= 600).
+        Seconds of search (``limits.FIELD_RANGES``: 0 < t <= 600); with ``work_budget``, the
+        safety net that ends a runaway search.
     options : Mapping
         Method parameters (read-only), see ``msg_schemas/grasp_request.schema.json``.
     request_id : str

@@ -369,7 +369,8 @@ def _add_generate(sub):
                         help='grasps G per object, on distinct face tuples (default 1)')
     parser.add_argument('--fields', metavar='JSON',
                         help='further grasp_request fields for every object, a JSON object, e.g. '
-                        '\'{"friction_coefficient": 0.8, "time_budget_s": 2}\'')
+                        '\'{"friction_coefficient": 0.8, "work_budget": 1000}\' (items are bounded '
+                        'by work_budget: by default 250 units per second of time_budget_s)')
     parser.add_argument('--views', metavar='DIR',
                         help="draw each object's best grasp into DIR/<object>.png, as "
                         'formclosure show does (the plot extra)')

@@ -117,7 +117,7 @@ def choice_document(choice):
                              f'{best.result.message}')
     else:
         template = request.template
-        stats = SearchStats(template.method, 0, 0, choice.message)
+        stats = SearchStats(template.method, 0, 0, choice.message, choice.counts.work_units)
         message = choice.message if choice.status is Status.INFEASIBLE else (
             f'no form-closure grasp found: {choice.message}')
         result = Result(choice.status, (), None, stats, message, {'total_s': 0.0}, (),

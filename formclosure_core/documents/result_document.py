@@ -65,7 +65,8 @@ def result_document(result, problem):
         'contacts': _contact_entries(result),
         'search': {'method': result.search.method, 'iterations': result.search.iterations,
                    'closure_evaluations': result.search.closure_evaluations,
-                   'searched': result.search.searched},
+                   'searched': result.search.searched,
+                   'work_units': result.search.work_units},
         'timings': dict(result.timings),
         'warnings': list(obj.warnings) + list(result.warnings),
     }
@@ -95,7 +96,8 @@ def face_choice_entry(choice, left_out):
             'pruned_by': {'forces': counts.pruned[FORCES],
                           'relaxation': counts.pruned[RELAXATION]},
             'solved': counts.solved, 'ok': counts.ok, 'proved_infeasible': counts.infeasible,
-            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted}
+            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted,
+            'work_units': counts.work_units}
 
 
 def choice_document(choice):
@@ -115,7 +117,7 @@ def choice_document(choice):
                              f'{best.result.message}')
     else:
         template = request.template
-        stats = SearchStats(template.method, 0, 0, choice.message)
+        stats = SearchStats(template.method, 0, 0, choice.message, choice.counts.work_units)
         message = choice.message if choice.status is Status.INFEASIBLE else (
             f'no form-closure grasp found: {choice.message}')
         result = Result(choice.status, (), None, stats, message, {'total_s': 0.0}, (),

@@ -10,7 +10,8 @@ edges, ``time_budget_s`` is in seconds, ``free_fingers`` counts the free fingers
 ``free_faces``, or the request's ``free_fingers`` with ``free_faces: "auto"``), ``max_grasps``
 counts the answers an ``auto`` request asks for, ``approach_cone`` is an angle in radians,
 ``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``),
-``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``mesh_scale`` is the
+``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``torsional_friction``
+(a soft contact's torsion coefficient) in mesh units too, ``mesh_scale`` is the
 factor from file units to mesh units, ``coordinate`` bounds every entry of a request's 3-vectors
 (positions, normals, centres of mass; the schemas' ``vector3``).
 """
@@ -103,6 +104,9 @@ FIELD_RANGES = {
     'approach_cone': Range(0.0, math.pi),
     'piece_gap': Range(0.0, 0.1),
     'slip_tolerance': Range(0.0, 1e9),
+    # a soft contact's torque about its normal per unit normal force (mesh units); bounded to
+    # stay finite, like slip_tolerance
+    'torsional_friction': Range(0.0, 1e9),
     'mesh_scale': Range(0.0, 1e6, low_open=True),
     # every coordinate of a request's points and vectors (mesh units): far beyond any object,
     # and small enough that squared distances and torques stay finite

@@ -18,11 +18,17 @@ from typing import Any, Mapping, Optional, Tuple
 
 import numpy as np
 
-from formclosure_core.errors import InvalidParameter
+from formclosure_core.errors import InvalidDocument, InvalidParameter
 from formclosure_core.limits import check_field, check_free_fingers, FIELD_RANGES
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 METHODS = ('default', 'search', 'potential')
+# Contact models (``ContactModel``): what wrenches a fingertip can apply (``closure.contact_model``
+# builds their linearized wrench sets).
+POINT, SOFT, FRICTIONLESS = 'point', 'soft', 'frictionless'
+CONTACT_MODELS = (POINT, SOFT, FRICTIONLESS)
+# The paper's methods (its reduction) are defined for point contacts with friction only.
+POINT_ONLY_METHODS = ('search', 'potential')
 OBJECTIVES = ('centroid', 'com_projection', 'robust')
 MAX_FREE_FINGERS = FIELD_RANGES['free_fingers'].high
 MAX_CONE_EDGES = FIELD_RANGES['cone_edges'].high
@@ -77,6 +83,56 @@ def unit_vector(values, what, tol=DEFAULT_TOLERANCES):
     return frozen_array(array / norm, (3,), what)
 
 
+def _finite_number(value, what):
+    number = float(value)
+    if not math.isfinite(number):
+        raise InvalidParameter(f'{what} must be a finite number, got {value!r}')
+    return number
+
+
+@dataclass(frozen=True)
+class ContactModel:
+    """
+    What wrenches one contact can apply (its linearized set: ``closure.contact_model``).
+
+    Attributes
+    ----------
+    name : str
+        ``point`` (Coulomb friction, the paper's model), ``soft`` (soft finger: friction plus a
+        torque about the normal of at most ``torsional_friction`` times the normal force) or
+        ``frictionless`` (the normal force only, whatever mu says).
+    torsional_friction : float
+        Mesh units, >= 0 (``limits.FIELD_RANGES``): the torsion coefficient gamma of a soft
+        contact, ``|tau_n| <= gamma f_n``; ignored (kept 0) by the other models.
+
+    Raises
+    ------
+    InvalidParameter
+        An unknown name, or a torsional friction outside its range.
+
+    Examples
+    --------
+    >>> ContactModel('soft', 0.01).torsional_friction, ContactModel('point', 0.01).torsional_friction
+    (0.01, 0.0)
+
+    """
+
+    name: str = POINT
+    torsional_friction: float = 0.0
+
+    def __post_init__(self):
+        """Check the name and the coefficient."""
+        if self.name not in CONTACT_MODELS:
+            raise InvalidParameter(f'contact_model must be one of {CONTACT_MODELS}, '
+                                   f'got {self.name!r}')
+        gamma = _finite_number(self.torsional_friction, 'torsional_friction')
+        check_field('torsional_friction', gamma)
+        object.__setattr__(self, 'torsional_friction', gamma if self.name == SOFT else 0.0)
+
+
+POINT_CONTACT = ContactModel()
+
+
 @dataclass(frozen=True)
 class Contact:
     """
@@ -96,6 +152,8 @@ class Contact:
         Unit, perpendicular to ``inward_normal``: the friction pyramid's first edge direction (the
         face's lambda1 axis, so the answer is invariant under rigid motions) and the contact
         pose's x axis. Re-orthogonalized against the normal at construction.
+    model : ContactModel
+        The contact model (default: the point contact with friction).
 
     Raises
     ------
@@ -110,6 +168,7 @@ class Contact:
     face: Optional[int]
     lam: Optional[np.ndarray]
     first_tangent: np.ndarray
+    model: ContactModel = POINT_CONTACT
 
     def __post_init__(self):
         """Convert, check and freeze the arrays."""
@@ -134,11 +193,22 @@ class Contact:
         return -self.inward_normal
 
 
-def _finite_number(value, what):
-    number = float(value)
-    if not math.isfinite(number):
-        raise InvalidParameter(f'{what} must be a finite number, got {value!r}')
-    return number
+def check_method_models(method, models):
+    """
+    Raise unless ``method`` is defined for every contact model in ``models``.
+
+    Raises
+    ------
+    InvalidDocument
+        A method of ``POINT_ONLY_METHODS`` (the paper's reduction and its two methods are defined
+        for point contacts with friction) with a soft or frictionless contact.
+
+    """
+    others = sorted({model.name for model in models} - {POINT})
+    if method in POINT_ONLY_METHODS and others:
+        raise InvalidDocument(f"method {method!r} (the paper's reduction) is defined for point "
+                              f"contacts with friction only, not {' or '.join(others)} "
+                              "contacts; use method 'default'")
 
 
 @dataclass(frozen=True)
@@ -171,12 +241,16 @@ class Problem:
     frame_id : str or None
     slip_tolerance : float
         Mesh units, >= 0: every free finger's slip radius must be at least this.
+    contact_model : ContactModel
+        The free fingers' contact model (the request's default; fixed contacts carry their own).
 
     Raises
     ------
     InvalidParameter
         mu, m, the number of free fingers or the time budget outside ``limits.FIELD_RANGES``
         or not finite, an unknown method or objective.
+    InvalidDocument
+        A method of ``POINT_ONLY_METHODS`` with a contact that is not a point contact.
 
     """
 
@@ -192,6 +266,7 @@ class Problem:
     request_id: str = ''
     frame_id: Optional[str] = None
     slip_tolerance: float = 0.0
+    contact_model: ContactModel = POINT_CONTACT
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
@@ -212,6 +287,12 @@ class Problem:
         check_field('time_budget_s', self.time_budget_s)
         set_(self, 'slip_tolerance', _finite_number(self.slip_tolerance, 'slip_tolerance'))
         check_field('slip_tolerance', self.slip_tolerance)
+        check_method_models(self.method, self.models)
+
+    @property
+    def models(self):
+        """Return every contact's ``ContactModel``: the fixed contacts', then the free fingers'."""
+        return tuple(c.model for c in self.fixed_contacts) + (self.contact_model,) * self.n_free
 
     @property
     def n_free(self):

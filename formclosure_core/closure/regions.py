@@ -130,8 +130,13 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
     ----------
     W : (6, n*m) float
         The grasp's wrench matrix (``wrench``), column ``i*m + j`` of contact i, edge j.
-    m : int
-        Pyramid edges per contact.
+    m : int or (n,) int
+        Pyramid edges per contact, or each contact's number of columns, one contact's after
+        another (``contact_model.column_counts``: a soft contact has 2m, a frictionless one 1).
+        The certificate holds for any contact model whose columns are ``(s, ((p - c) x s +
+        tau) / L)`` with unit forces s and torques tau that do not move with the contact (a soft
+        contact's torsion about its normal): moving the contact changes ``a_k . w`` by the same
+        ``x @ axes[:2] . (s x tau_k) / L`` and each wrench by at most ``|x| / L``.
     faces : sequence of PlanarFace
         Contact i's face (its frame ``axes``, polygon and convex hull ``G``, ``h``).
     lams : (n, 2) float
@@ -297,13 +302,24 @@ def facet_half_planes(W, hulled, m, faces, equations, simplices, length, floor):
     normals = equations[facet, :-1]
     values = np.einsum('rd,dr->r', normals, hulled[:, vertex]) - floor
     turn = cross(W[:3, vertex].T, normals[:, 3:]) / float(length)  # s x tau_k, (r, 3)
-    contact = vertex // m
+    contact = column_contacts(m, W.shape[1])[vertex]
     rows = []
     for i, face in enumerate(faces):
         mine = contact == i
         A = -turn[mine] @ np.asarray(face.axes, dtype=float)[:2].T
         rows.append((A, values[mine]))
     return rows
+
+
+def column_contacts(layout, n_columns):
+    """
+    Return the contact of every column, ``(N,) int``.
+
+    ``layout``: m columns for every contact (an int), or each contact's count in order.
+    """
+    if np.ndim(layout) == 0:
+        return np.arange(n_columns) // int(layout)
+    return np.repeat(np.arange(len(layout)), np.asarray(layout, dtype=int))
 
 
 def disk_half_planes(radius, sides=32):

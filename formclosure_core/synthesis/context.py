@@ -6,7 +6,9 @@ The joint parameterization (the paper's R^{2n}): the k free fingers are one vect
 finger i at ``face_i.origin + lam1_i axes_i[0] + lam2_i axes_i[1]`` (object frame, mesh units). The
 free fingers' inward normals, and so their pyramid edges, are constant on a face: only the torque
 rows of their wrench columns change with lam, affinely, ``W(lam) = W0 + sum_j lam_j dW_j``
-(``AffineWrenches``; columns: fixed contacts in order, then free fingers, m each).
+(``AffineWrenches``; columns: fixed contacts in order, each with its model's columns, then free
+fingers, q each: m for point contacts, 2m soft, 1 frictionless, ``closure.contact_model``; a soft
+contact's torsion does not move with it, so the slopes are the forces' alone).
 
 The objective u is a convex quadratic ``u(lam) = |J lam + r|^2`` (mesh units squared), either the
 paper's 3.4.1 index (``centroid``: squared distance of the centroid of all contacts from the centre
@@ -31,13 +33,13 @@ from typing import Any, Optional, Tuple
 import numpy as np
 
 from formclosure_core.closure.batched import batched_closure
-from formclosure_core.closure.friction import pyramid_edges
+from formclosure_core.closure.contact_model import Columns, contact_columns
 from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_rank
 from formclosure_core.closure.quality import centroid_index, com_projection_index
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS, reduce_forces
-from formclosure_core.closure.wrench import wrench_matrix, wrenches_from_edges
+from formclosure_core.closure.wrench import column_wrenches, model_wrench_matrix
 from formclosure_core.geometry.vectors import cross
-from formclosure_core.problem import MAX_CONE_EDGES
+from formclosure_core.problem import MAX_CONE_EDGES, POINT
 from formclosure_core.synthesis.prover import branch_and_prune
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -180,19 +182,22 @@ def constant_parts(problem, fingers):
 
     Returns
     -------
-    fixed : (6, n m) float
-        The fixed contacts' columns (``wrench_matrix``).
-    edges : (k, m, 3) float
-        The free fingers' pyramid edges (unit, object frame): their faces' normals are fixed.
+    fixed : (6, sum q_i) float
+        The fixed contacts' columns (``wrench.model_wrench_matrix``, each with its own model).
+    columns : contact_model.Columns
+        The free fingers' columns, ``(k, q, 3)`` forces and torsions (``problem.contact_model``;
+        q = m for point contacts, whose forces are the pyramid edges): their faces' normals are
+        fixed, and the torsions do not depend on the position.
 
     """
     obj = problem.obj
     positions, normals, tangents = fixed_arrays(problem)
-    fixed = wrench_matrix(positions, normals, problem.mu, problem.m,
-                          np.asarray(obj.center_of_mass, float), obj.characteristic_length,
-                          tangents).reshape(6, -1)
-    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
-    return fixed, edges
+    fixed = model_wrench_matrix(positions, normals, problem.mu, problem.m,
+                                np.asarray(obj.center_of_mass, float), obj.characteristic_length,
+                                [c.model for c in problem.fixed_contacts], tangents)
+    columns = contact_columns(fingers.inward_normals, problem.mu, problem.m,
+                              problem.contact_model, fingers.first_tangents)
+    return fixed, columns
 
 
 def affine_wrenches(problem, fingers, parts=None):
@@ -213,15 +218,15 @@ def affine_wrenches(problem, fingers, parts=None):
     """
     obj = problem.obj
     center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
-    fixed, edges = constant_parts(problem, fingers) if parts is None else parts
-    free = wrenches_from_edges(fingers.origins, edges, center, length)
+    fixed, columns = constant_parts(problem, fingers) if parts is None else parts
+    free = column_wrenches(fingers.origins, columns, center, length)
     base = np.concatenate([fixed, free], axis=1)
     slopes = np.zeros((2 * fingers.k,) + base.shape)
-    offset = fixed.shape[1]
+    offset, q = fixed.shape[1], columns.forces.shape[-2]
     for i in range(fingers.k):
-        columns = slice(offset + i * problem.m, offset + (i + 1) * problem.m)
-        for a in range(2):
-            slopes[2 * i + a, 3:, columns] = cross(fingers.axes[i, a], edges[i]).T / length
+        block = slice(offset + i * q, offset + (i + 1) * q)
+        for a in range(2):  # the torsions do not move with the finger
+            slopes[2 * i + a, 3:, block] = cross(fingers.axes[i, a], columns.forces[i]).T / length
     return AffineWrenches(base, slopes)
 
 
@@ -232,9 +237,9 @@ def grasp_wrenches(problem, fingers, lam):
     positions = np.vstack([positions, fingers.positions_reference(lam)])
     normals = np.vstack([normals, fingers.inward_normals])
     tangents = np.vstack([tangents, fingers.first_tangents])
-    return wrench_matrix(positions, normals, problem.mu, problem.m,
-                         np.asarray(obj.center_of_mass, float), obj.characteristic_length,
-                         tangents)
+    return model_wrench_matrix(positions, normals, problem.mu, problem.m,
+                               np.asarray(obj.center_of_mass, float), obj.characteristic_length,
+                               problem.models, tangents)
 
 
 @dataclass(frozen=True)
@@ -444,10 +449,10 @@ class SearchContext:
         if key not in self.cache:
             if 'constant parts' not in self.cache:  # ``prepare`` puts them there
                 self.cache['constant parts'] = constant_parts(self.problem, self.fingers)
-            fixed, edges = self.cache['constant parts']
-            free = wrenches_from_edges(self.fingers.positions_reference(lam), edges,
-                                       self.problem.obj.center_of_mass,
-                                       self.problem.obj.characteristic_length)
+            fixed, columns = self.cache['constant parts']
+            free = column_wrenches(self.fingers.positions_reference(lam), columns,
+                                   self.problem.obj.center_of_mass,
+                                   self.problem.obj.characteristic_length)
             W = np.concatenate([fixed, free], axis=1)
             W.setflags(write=False)
             self.cache[key] = W
@@ -520,14 +525,13 @@ def relaxed_wrenches(problem, fingers):
     """
     obj = problem.obj
     center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
-    positions, normals, tangents = fixed_arrays(problem)
-    blocks = [wrench_matrix(positions, normals, problem.mu, problem.m, center, length,
-                            tangents).reshape(6, -1)]
-    edges = pyramid_edges(fingers.inward_normals, problem.mu, problem.m, fingers.first_tangents)
+    fixed, columns = constant_parts(problem, fingers)
+    blocks = [fixed]
     for i, face in enumerate(fingers.faces):
         corners = np.asarray(face.loops_3d[0], dtype=float)
-        repeated = np.broadcast_to(edges[i], (len(corners),) + edges[i].shape)
-        blocks.append(wrenches_from_edges(corners, repeated, center, length))
+        repeated = Columns(*(np.broadcast_to(part[i], (len(corners),) + part[i].shape)
+                             for part in columns))
+        blocks.append(column_wrenches(corners, repeated, center, length))
     return np.concatenate(blocks, axis=1)
 
 
@@ -561,6 +565,12 @@ def cone_problem(problem):
     request's. mu' may exceed the request's range (``limits``) by the factor 1 / cos(pi / 16),
     about 1.02; the copy is the proof's wrench set, not a request, so ``Problem``'s checks are not
     run on it.
+
+    Other contact models keep their own: a soft contact's columns become the wide pyramid's 16
+    edges each with ``+-gamma f_n`` (``contact_model``), whose cone is the wide pyramid times the
+    exact torsion interval, so it contains the friction cone times the interval (the soft model
+    itself, and every soft column set inscribed in it): the torsion needs no enlarging, it is
+    not linearized. A frictionless contact's normal is its exact set for any pyramid.
     """
     wide = copy.copy(problem)
     object.__setattr__(wide, 'mu', problem.mu / math.cos(math.pi / CONE_EDGES))
@@ -616,7 +626,9 @@ def pyramid_infeasibility(ctx, share=PROVER_SHARE, paper_exit=True):
 
 
 def _step2_proof(ctx):
-    """Return (kind, reason) of the paper's step-2 exit, or None."""
+    """Return (kind, reason) of the paper's step-2 exit, or None (the forces' LP, not point)."""
+    if any(model.name != POINT for model in ctx.problem.models):
+        return _forces_proof(ctx)  # the reduction reads m pyramid edges a contact
     small = ctx.problem.n_contacts * ctx.problem.m <= MAX_REQUEST_COLUMNS
     reduction = reduction_of(ctx) if small else None  # its size grows steeply with the columns
     if reduction is None or reduction.feasible:

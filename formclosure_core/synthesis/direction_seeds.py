@@ -34,6 +34,7 @@ LP on the whole grasp, and ``solve.confirm`` checks the answer with the referenc
 import numpy as np
 
 from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.contact_model import column_count
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.screen import margin_reaches
 
@@ -46,12 +47,18 @@ MAX_CORNERS = 32
 ONE_BY_ONE = 2
 
 
+def free_columns(ctx):
+    """Return the number of columns q of each free finger (``contact_model.column_count``)."""
+    return column_count(ctx.problem.contact_model, ctx.problem.m)
+
+
 def finger_directions(m):
     """
-    Return the pushing directions tried, as weights over a finger's m edge columns, (m + 1, m).
+    Return the pushing directions tried, as weights over a finger's m columns, (m + 1, m).
 
-    Rows 0 .. m - 1 are the pyramid's edges, row m the inward normal (all edges equally: their sum
-    is along the normal).
+    Rows 0 .. m - 1 are the columns (the pyramid's edges; for a soft finger, each edge with either
+    torsion), row m the inward normal (all columns equally: their sum is along the normal, and a
+    soft finger's torsions cancel).
     """
     return np.vstack([np.eye(m), np.full((1, m), 1.0 / m)])
 
@@ -79,7 +86,7 @@ def corner_matrices(ctx, lam, finger, directions):
         Those vertices, the face's lam frame (mesh units).
 
     """
-    m = ctx.problem.m
+    m = free_columns(ctx)
     start = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
     block = slice(start, start + m)
     others = np.delete(ctx.wrenches.at(lam), block, axis=1)
@@ -121,7 +128,7 @@ def deep_points(ctx, lam):
         The corner matrices' LP margins where ``deep`` is finite, else nan.
 
     """
-    directions = finger_directions(ctx.problem.m)
+    directions = finger_directions(free_columns(ctx))
     blocks = [corner_matrices(ctx, lam, i, directions) for i in range(ctx.k)]
     q = max(len(corners) for _, corners in blocks)
     W = np.concatenate([np.concatenate([w, np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)

@@ -54,10 +54,10 @@ from typing import Tuple
 
 import numpy as np
 
-from formclosure_core.closure.friction import pyramid_edges
 from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_rank
 from formclosure_core.problem import Status
-from formclosure_core.synthesis.context import cone_problem, fixed_arrays, FreeFingers
+from formclosure_core.synthesis.context import cone_problem, constant_parts, fixed_arrays
+from formclosure_core.synthesis.context import FreeFingers
 from formclosure_core.synthesis.context import relaxed_wrenches
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -307,15 +307,13 @@ def tuple_scores(obj, fixed_normals, tuples):
 
 def contact_forces(problem):
     """
-    Return the pyramid edges of every contact, fixed then free, as force columns (3, N).
+    Return the forces of every contact's columns, fixed then free, as force columns (3, N).
 
-    Unit vectors, object frame: the fixed contacts' and the free faces' (constant on a face).
+    Unit vectors, object frame: the fixed contacts' and the free faces' (constant on a face):
+    pyramid edges (twice for a soft contact), the inward normal for a frictionless one.
     """
-    _, normals, tangents = fixed_arrays(problem)
-    fingers = FreeFingers.from_faces(problem.free_faces)
-    normals = np.vstack([normals, fingers.inward_normals])
-    tangents = np.vstack([tangents, fingers.first_tangents])
-    return pyramid_edges(normals, problem.mu, problem.m, tangents).reshape(-1, 3).T
+    fixed, columns = constant_parts(problem, FreeFingers.from_faces(problem.free_faces))
+    return np.concatenate([fixed[:3], columns.forces.reshape(-1, 3).T], axis=1)
 
 
 def refutation(problem, tol=DEFAULT_TOLERANCES):

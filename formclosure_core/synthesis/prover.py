@@ -70,7 +70,8 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from formclosure_core.closure.lp import lp_margin_dual, reference_closure
-from formclosure_core.closure.wrench import wrenches_from_edges
+from formclosure_core.closure.contact_model import Columns
+from formclosure_core.closure.wrench import column_wrenches
 from formclosure_core.geometry.faces import signed_area
 
 # ``grow``: a vertex with ``1 + n1 . n2`` below this (a turn sharper than about 151 degrees)
@@ -133,20 +134,21 @@ class _Search:
     """What every box of one search shares: the problem's constant parts and the counters."""
 
     ctx: object
-    fixed: np.ndarray   # (6, n m) the fixed contacts' columns
-    edges: np.ndarray   # (k, m, 3) the fingers' pyramid edges
+    fixed: np.ndarray   # (6, sum q_i) the fixed contacts' columns
+    edges: Columns      # (k, q, 3) the fingers' forces and torsions (``contact_model``)
     length: float
     boxes: int = 0
     pruned_measure: float = 0.0
     kinds: dict = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
 
     def corner_wrenches(self, finger, points):
-        """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, m) float."""
+        """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q) float."""
         fingers = self.ctx.fingers
         positions = fingers.origins[finger] + points @ fingers.axes[finger]
-        repeated = np.broadcast_to(self.edges[finger], (len(points), 1) + self.edges[finger].shape)
-        return wrenches_from_edges(positions[:, None, :], repeated,
-                                   self.ctx.problem.obj.center_of_mass, self.length)
+        repeated = Columns(*(np.broadcast_to(part[finger], (len(points), 1) + part[finger].shape)
+                             for part in self.edges))
+        return column_wrenches(positions[:, None, :], repeated,
+                               self.ctx.problem.obj.center_of_mass, self.length)
 
 
 def initial_cells(face, mesh, slack=0.0):

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.regions import contact_regions, edge_half_planes
 from formclosure_core.synthesis.context import objective_reference
 
@@ -93,7 +94,8 @@ def placement_regions(ctx, lam):
         lams = np.concatenate([np.array([c.lam for c in problem.fixed_contacts],
                                         dtype=float).reshape(-1, 2),
                                ctx.fingers.split(lam)])
-        ctx.cache[key] = contact_regions(ctx.rebuilt_wrenches(lam), problem.m, faces, lams,
+        layout = column_counts(problem.models, problem.m)  # each contact's columns
+        ctx.cache[key] = contact_regions(ctx.rebuilt_wrenches(lam), layout, faces, lams,
                                          problem.obj.characteristic_length, ctx.tol,
                                          ctx.reference(lam).alpha)
     return ctx.cache[key]

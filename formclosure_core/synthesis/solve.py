@@ -20,7 +20,8 @@ import numpy as np
 
 from formclosure_core.closure.quality import centroid_index, epsilon_quality
 from formclosure_core.closure.regions import FACETS
-from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
+from formclosure_core.problem import Contact, ContactRegion, POINT_CONTACT, Quality, Regions
+from formclosure_core.problem import Result
 from formclosure_core.problem import SearchStats, Status
 from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
 from formclosure_core.synthesis.context import prepare, pyramid_only
@@ -57,12 +58,13 @@ def confirm(ctx, candidates):
     return None, None
 
 
-def free_contacts(fingers, lam):
-    """Return the free fingers at ``lam (2k,)`` as ``Contact`` objects, in finger order."""
+def free_contacts(fingers, lam, model=POINT_CONTACT):
+    """Return the free fingers at ``lam (2k,)`` as ``Contact`` objects (``model``), in order."""
     per = fingers.split(lam)
     positions = fingers.positions_reference(lam)
     return tuple(Contact(position=positions[i], inward_normal=fingers.inward_normals[i],
-                         face=face.index, lam=per[i], first_tangent=fingers.first_tangents[i])
+                         face=face.index, lam=per[i], first_tangent=fingers.first_tangents[i],
+                         model=model)
                  for i, face in enumerate(fingers.faces))
 
 
@@ -170,7 +172,8 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
 def _ok_result(ctx, problem, outcome, settled, stats, timings, start):
     """Return the ``ok`` Result of a settled placement (quality, regions, warnings, timings)."""
     chosen = settled.placement
-    contacts = problem.fixed_contacts + free_contacts(ctx.fingers, chosen.lam)
+    contacts = problem.fixed_contacts + free_contacts(ctx.fingers, chosen.lam,
+                                                      problem.contact_model)
     begin = time.perf_counter()
     quality = quality_of(ctx, chosen, problem.objective)
     regions = regions_of(ctx, contacts, chosen)

@@ -15,13 +15,14 @@ import time
 import numpy as np
 
 from formclosure_core.closure.lp import reference_closure
-from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, wrench_matrix
+from formclosure_core.closure.contact_model import column_counts
+from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, model_wrench_matrix
 from formclosure_core.documents import schemas
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 from formclosure_core.limits import check_field
-from formclosure_core.problem import unit_vector
+from formclosure_core.problem import ContactModel, POINT, unit_vector
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 LOGGER = logging.getLogger(__name__)
@@ -128,9 +129,12 @@ def _check(document, tol):
     mu = float(_finite(document.get('friction_coefficient', 0.5), 'friction_coefficient'))
     m = int(document.get('cone_edges', 8))
     positions = _finite([c['position'] for c in document['contacts']], 'contact positions')
-    if len(positions) * m > MAX_WRENCH_COLUMNS:
-        raise InvalidParameter(f'{len(positions)} contacts x {m} cone edges exceed '
-                               f'{MAX_WRENCH_COLUMNS} primitive wrenches')
+    models = [_contact_model(c, document) for c in document['contacts']]
+    columns = int(sum(column_counts(models, m)))
+    if columns > MAX_WRENCH_COLUMNS:
+        raise InvalidParameter(f'{len(positions)} contacts make {columns} primitive wrenches '
+                               f'(cone_edges each, twice that for soft contacts, 1 for '
+                               f'frictionless ones), more than {MAX_WRENCH_COLUMNS}')
     given = [c.get('normal') for c in document['contacts']]
     if 'mesh_path' in document:
         contacts, com, length, warnings = _contacts_on_mesh(document, positions, given, tol)
@@ -138,7 +142,7 @@ def _check(document, tol):
         contacts, com, length, warnings = _contacts_without_mesh(document, positions, given, tol)
     inward = np.array([-c['normal'] for c in contacts])
     tangents = np.array([c['tangent'] for c in contacts])
-    W = wrench_matrix(positions, inward, mu, m, com, length, first_tangents=tangents)
+    W = model_wrench_matrix(positions, inward, mu, m, com, length, models, tangents)
     verdict = reference_closure(W, tol)
     from formclosure_core.closure.quality import centroid_index, epsilon_quality
     epsilon = epsilon_quality(W, verdict.dual) if verdict.form_closure else 0.0
@@ -147,7 +151,8 @@ def _check(document, tol):
         'form_closure': bool(verdict.form_closure), 'lp_margin': margin, 'rank': verdict.rank,
         'epsilon': float(epsilon), 'u': float(centroid_index(positions, com)),
         'center_of_mass': com.tolist(), 'characteristic_length': float(length),
-        'contacts': [_contact_entry(c, p) for c, p in zip(contacts, positions)],
+        'contacts': [_contact_entry(c, p, model)
+                     for c, p, model in zip(contacts, positions, models)],
         'friction_coefficient': mu, 'cone_edges': m, 'warnings': warnings,
         'timings': {'total_s': time.perf_counter() - start},
     }
@@ -156,11 +161,19 @@ def _check(document, tol):
     return result
 
 
-def _contact_entry(contact, position):
+def _contact_model(entry, document):
+    """Return a contact's ``ContactModel``: its own fields, else the document's, else point."""
+    name = entry.get('contact_model', document.get('contact_model', POINT))
+    gamma = entry.get('torsional_friction', document.get('torsional_friction', 0.0))
+    return ContactModel(name, gamma)
+
+
+def _contact_entry(contact, position, model):
     return {
         'position': position.tolist(), 'normal': contact['normal'].tolist(),
         'inward_normal': (0.0 - contact['normal']).tolist(), 'face': contact['face'],
-        'distance_to_surface': contact['distance'],
+        'distance_to_surface': contact['distance'], 'contact_model': model.name,
+        'torsional_friction': model.torsional_friction,
     }
 
 

@@ -30,10 +30,11 @@ LOGGER = logging.getLogger(__name__)
 
 # Request fields that a caller (the ROS node's parameters) may give defaults for.
 DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s',
-                  'piece_gap', 'slip_tolerance')
+                  'piece_gap', 'slip_tolerance', 'contact_model', 'torsional_friction')
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0,
-                    'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0}
+                    'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0,
+                    'contact_model': 'point', 'torsional_friction': 0.0}
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):

@@ -7,17 +7,20 @@ is the OUTWARD surface normal, a ``Contact`` carries the inward one. A request w
 ``auto_request`` turns it into a ``FaceChoiceRequest``.
 """
 
+from dataclasses import replace
 import time
 
 import numpy as np
 
+from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
 from formclosure_core.errors import UnknownFace
 from formclosure_core.limits import check_field, check_free_fingers
-from formclosure_core.problem import Contact, frozen_array, Problem, unit_vector
+from formclosure_core.problem import check_method_models, Contact, ContactModel, FRICTIONLESS
+from formclosure_core.problem import frozen_array, Problem, SOFT, unit_vector
 from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
 from formclosure_core.synthesis.face_choice import FaceChoiceRequest
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -29,6 +32,11 @@ AUTO_FIELDS = ('free_fingers', 'max_grasps', 'exclude_faces', 'approach_directio
 # Two point contacts cannot resist a torque about the line through them (each force passes
 # through a point of it), so no grasp of fewer than three contacts is form-closure.
 MIN_CONTACTS = 3
+# Unless one is a soft contact: its torsion about its normal resists that spin (two soft fingers
+# pinching a box at the centres of opposite faces are form-closure).
+MIN_SOFT_CONTACTS = 2
+# Positively spanning R^6 takes at least 7 wrenches: 7 frictionless contacts (one column each).
+MIN_WRENCHES = 7
 
 
 def check_parameters(request):
@@ -48,22 +56,67 @@ def check_parameters(request):
         than ``wrench.MAX_WRENCH_COLUMNS`` (than ``reduction.MAX_REQUEST_COLUMNS`` for the
         paper's methods).
     InvalidDocument
-        An ``auto`` request's fields misused (``free_finger_count``).
+        An ``auto`` request's fields misused (``free_finger_count``); a soft or frictionless
+        contact with ``search`` or ``potential`` (``problem.check_method_models``); fewer than
+        ``MIN_WRENCHES`` primitive wrenches in all (``check_wrench_count``: fewer than 7
+        frictionless contacts).
 
     """
     for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
-                 'slip_tolerance'):
+                 'slip_tolerance', 'torsional_friction'):
         check_field(name, request[name])
     m, count = request['cone_edges'], free_finger_count(request)
-    columns = (len(request.get('fixed_contacts', [])) + count) * m
+    models = request_models(request, count)
+    check_method_models(request['method'], models)
+    check_wrench_count(models, m)
+    columns = int(sum(column_counts(models, m)))
     if columns > MAX_WRENCH_COLUMNS:
-        raise InvalidParameter(f'{columns} primitive wrenches (contacts x cone_edges) exceed '
-                               f'{MAX_WRENCH_COLUMNS}')
+        raise InvalidParameter(f'{columns} primitive wrenches (contacts x their columns: '
+                               f'cone_edges, twice that for soft contacts, 1 for frictionless '
+                               f'ones) exceed {MAX_WRENCH_COLUMNS}')
     if request.get('method') in ('search', 'potential') and columns > MAX_REQUEST_COLUMNS:
         raise InvalidParameter(f"method {request['method']!r} (the paper's reduction) handles at "
                                f'most {MAX_REQUEST_COLUMNS} primitive wrenches, got {columns}; '
                                "use method 'default'")
     return count
+
+
+def contact_model_of(entry, request):
+    """
+    Return the ``ContactModel`` of a contact entry: its own fields, else the request's defaults.
+
+    ``contact_model`` and ``torsional_friction`` of a ``fixed_contacts`` entry override the
+    request's; ``{}`` gives the free fingers' model (the request's).
+    """
+    return ContactModel(entry.get('contact_model', request['contact_model']),
+                        entry.get('torsional_friction', request['torsional_friction']))
+
+
+def request_models(request, count):
+    """Return every contact's model: the fixed contacts', then ``count`` free fingers'."""
+    fixed = [contact_model_of(entry, request) for entry in request.get('fixed_contacts', [])]
+    return fixed + [contact_model_of({}, request)] * count
+
+
+def check_wrench_count(models, m):
+    """
+    Raise unless the contacts have at least ``MIN_WRENCHES`` primitive wrenches in all.
+
+    Raises
+    ------
+    InvalidDocument
+        Fewer than 7 columns: no grasp of these contacts can be form-closure (7 frictionless
+        contacts at least; the message gives the numbers).
+
+    """
+    columns = int(sum(column_counts(models, m)))
+    if columns >= MIN_WRENCHES:
+        return
+    frictionless = sum(model.name == FRICTIONLESS for model in models)
+    raise InvalidDocument(f'{len(models)} contact(s), {frictionless} of them frictionless, give '
+                          f'{columns} primitive wrench(es): form-closure needs at least '
+                          f'{MIN_WRENCHES} (a frictionless contact applies one wrench, so at '
+                          f'least {MIN_WRENCHES} frictionless contacts)')
 
 
 def is_auto(request):
@@ -80,7 +133,7 @@ def free_finger_count(request):
     InvalidDocument
         ``AUTO_FIELDS`` without ``free_faces: "auto"``, ``auto`` without ``free_fingers``,
         ``approach_direction`` without ``approach_cone`` or the other way round, fewer than
-        ``MIN_CONTACTS`` contacts in all.
+        ``MIN_CONTACTS`` contacts in all (``MIN_SOFT_CONTACTS`` when one is soft).
     InvalidParameter
         ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``.
 
@@ -101,11 +154,13 @@ def free_finger_count(request):
     if 'approach_cone' in request:
         check_field('approach_cone', request['approach_cone'])
     fixed = len(request.get('fixed_contacts', []))
-    if fixed + count < MIN_CONTACTS:
+    soft = any(model.name == SOFT for model in request_models(request, count))
+    if fixed + count < (MIN_SOFT_CONTACTS if soft else MIN_CONTACTS):
         raise InvalidDocument(f'{fixed} fixed contact(s) and {count} free finger(s) make '
                               f'{fixed + count} contact(s): form-closure needs at least '
-                              f'{MIN_CONTACTS}, since two point contacts cannot resist a torque '
-                              'about the line through them')
+                              f'{MIN_SOFT_CONTACTS if soft else MIN_CONTACTS}, since two point '
+                              'contacts cannot resist a torque about the line through them '
+                              '(two soft contacts can)')
     return count
 
 
@@ -141,7 +196,8 @@ def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES):
     """Return the ``Contact`` of every ``fixed_contacts`` entry, in request order."""
     entries = request.get('fixed_contacts', [])
     nearest = _nearest_faces(obj, entries)
-    return tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
+    return tuple(replace(fixed_contact(obj, entry, i, tol, nearest.get(i)),
+                         model=contact_model_of(entry, request))
                  for i, entry in enumerate(entries))
 
 
@@ -151,7 +207,8 @@ def _problem(request, obj, fixed, faces):
                    method=request['method'], objective=request['objective'],
                    time_budget_s=request['time_budget_s'],
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
-                   request_id=request['request_id'], frame_id=request.get('frame_id'))
+                   request_id=request['request_id'], frame_id=request.get('frame_id'),
+                   contact_model=contact_model_of({}, request))
 
 
 def auto_request(request, obj, tol=DEFAULT_TOLERANCES):

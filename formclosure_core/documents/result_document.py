@@ -28,7 +28,9 @@ def _contact_entry(contact, role, finger, region=None):
     entry = {'role': role, 'finger': finger, 'face': int(contact.face),
              'position': contact.position.tolist(), 'normal': contact.normal.tolist(),
              'inward_normal': contact.inward_normal.tolist(),
-             'lambda1_axis': contact.first_tangent.tolist(), 'lambda': contact.lam.tolist()}
+             'lambda1_axis': contact.first_tangent.tolist(), 'lambda': contact.lam.tolist(),
+             'contact_model': contact.model.name,
+             'torsional_friction': contact.model.torsional_friction}
     if region is not None:
         entry['region'] = {'points': region.points.tolist(), 'lambda': region.lam.tolist()}
         entry['slip_radius'] = region.slip_radius

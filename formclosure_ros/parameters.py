@@ -6,7 +6,8 @@ Nothing here imports rclpy, so every check is testable without a node (as
 descriptors with ranges, calls ``check_parameters`` from its on-set callback (an invalid set is
 rejected with the returned reason) and applies ``PlannerSettings`` in its post-set callback.
 
-Units: ``friction_coefficient`` is Coulomb's mu (dimensionless, >= 0); ``time_budget_s`` and
+Units: ``friction_coefficient`` is Coulomb's mu (dimensionless, >= 0); ``torsional_friction``
+(soft contacts' torque about the normal per unit normal force) is in mesh units; ``time_budget_s`` and
 ``solver_grace_s`` are in seconds; ``max_mesh_bytes`` in bytes; ``max_mesh_faces`` counts mesh
 triangles.
 """
@@ -20,6 +21,7 @@ from formclosure_core import DEFAULT_CACHE_BYTES, FIELD_RANGES, Range
 from formclosure_core.documents.plan import BUILTIN_DEFAULTS
 
 METHODS = ('default', 'search', 'potential')
+CONTACT_MODELS = ('point', 'soft', 'frictionless')
 # Covers a cold load of a mesh at the default max_mesh_faces: measured here (2 cores), an
 # 81,920-triangle sphere took 7 s and a 327,680-triangle one 53 s, so about 26 s at 200,000.
 DEFAULT_SOLVER_GRACE_S = 60.0
@@ -68,6 +70,13 @@ SPECS = (
                   FIELD_RANGES['friction_coefficient']),
     ParameterSpec('cone_edges', 'integer', BUILTIN_DEFAULTS['cone_edges'],
                   'Default number m of friction pyramid edges.', FIELD_RANGES['cone_edges']),
+    ParameterSpec('contact_model', 'string', BUILTIN_DEFAULTS['contact_model'],
+                  'Default contact model: point | soft | frictionless (soft: friction plus a '
+                  'torque about the normal up to torsional_friction times the normal force).',
+                  choices=CONTACT_MODELS),
+    ParameterSpec('torsional_friction', 'double', BUILTIN_DEFAULTS['torsional_friction'],
+                  'Default torsional friction coefficient of soft contacts, mesh units.',
+                  FIELD_RANGES['torsional_friction']),
     ParameterSpec('method', 'string', BUILTIN_DEFAULTS['method'],
                   'Default synthesis method: default | search | potential.', choices=METHODS),
     ParameterSpec('object_frame', 'string', 'object',
@@ -236,6 +245,8 @@ class PlannerSettings:
 
     friction_coefficient: float
     cone_edges: int
+    contact_model: str
+    torsional_friction: float
     method: str
     object_frame: str
     allowed_mesh_dirs: Tuple[str, ...]
@@ -269,6 +280,7 @@ class PlannerSettings:
             raise ValueError(reason)
         fields = dict(values)
         fields['friction_coefficient'] = float(fields['friction_coefficient'])
+        fields['torsional_friction'] = float(fields['torsional_friction'])
         fields['time_budget_s'] = float(fields['time_budget_s'])
         fields['piece_gap'] = float(fields['piece_gap'])
         fields['slip_tolerance'] = float(fields['slip_tolerance'])
@@ -286,6 +298,8 @@ class PlannerSettings:
         """Return the request-field defaults handed to ``plan(defaults=...)``."""
         return {'friction_coefficient': self.friction_coefficient,
                 'cone_edges': self.cone_edges,
+                'contact_model': self.contact_model,
+                'torsional_friction': self.torsional_friction,
                 'method': self.method,
                 'time_budget_s': self.time_budget_s,
                 'piece_gap': self.piece_gap,

@@ -1,0 +1,353 @@
+"""
+Contact models (closure.contact_model): point, soft and frictionless contacts.
+
+The specification: two soft contacts pinching a box at the centres of opposite faces are
+form-closure and the same two point contacts are not; seven frictionless contacts in a known
+arrangement on a box are, and no six of them are; for soft contacts the reference LP, the batched
+test and the regions' certificate agree on random grasps; raising torsional_friction never turns
+closure into non-closure; the paper's methods refuse other models; fewer than 7 primitive
+wrenches are refused before any search; soft and frictionless requests plan ``ok`` (confirmed
+by the reference LP) through the Python API and the command line.
+"""
+
+import dataclasses
+import itertools
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from formclosure_core import check, plan
+from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.contact_model import column_counts, contact_columns
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.wrench import model_wrench_matrix, wrench_matrix
+from formclosure_core.geometry.object_model import load_object
+from formclosure_core.problem import ContactModel, Status
+from formclosure_core.synthesis.solve import solve
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from generated_cases import witness_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+CUBE = ROOT / 'examples' / 'cube.obj'   # [-1, 1]^3, centre of mass at the origin
+L = float(np.sqrt(3.0))                 # its characteristic length
+SOFT = ContactModel('soft', 0.1)
+POINT = ContactModel('point')
+FRICTIONLESS = ContactModel('frictionless')
+# Seven frictionless contacts on the cube [-1, 1]^3 (found by a search over a grid of face
+# points, checked below without the LP: rank 6 and a strictly positive kernel vector).
+SEVEN = np.array([[1.0, -0.5, -0.5], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.5], [0.5, -1.0, -0.5],
+                  [-0.5, 0.5, 1.0], [-0.5, -0.5, -1.0], [1.0, 0.0, 0.5]])
+
+
+def cube_inward(points):
+    """Return the inward normal of the cube face each point lies on, (n, 3)."""
+    points = np.asarray(points, dtype=float)
+    axis = np.argmax(np.abs(points), axis=1)
+    normals = np.zeros_like(points)
+    normals[np.arange(len(points)), axis] = -np.sign(points[np.arange(len(points)), axis])
+    return normals
+
+
+def pinch(model, mu=0.5, m=8):
+    """W of two contacts of ``model`` pinching the cube at the centres of faces +x and -x."""
+    points = [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]
+    return model_wrench_matrix(points, cube_inward(points), mu, m, np.zeros(3), L, [model] * 2)
+
+
+# --- the wrench sets -------------------------------------------------------------------------
+
+def test_column_counts_are_m_2m_and_1():
+    assert column_counts([POINT, SOFT, FRICTIONLESS], 6).tolist() == [6, 12, 1]
+
+
+def test_soft_columns_are_the_pyramid_edges_with_plus_minus_gamma_normal_force():
+    n = np.array([[0.0, 0.0, 1.0]])
+    columns = contact_columns(n, 0.5, 4, ContactModel('soft', 0.2), [[1.0, 0.0, 0.0]])
+    edges = contact_columns(n, 0.5, 4, POINT, [[1.0, 0.0, 0.0]]).forces
+    np.testing.assert_array_equal(columns.forces[0], np.vstack([edges[0], edges[0]]))
+    normal_force = 1.0 / np.sqrt(1.0 + 0.5 ** 2)  # of a unit edge at mu 0.5
+    np.testing.assert_allclose(columns.torsions[0, :4, 2], 0.2 * normal_force, rtol=1e-15)
+    np.testing.assert_allclose(columns.torsions[0, 4:, 2], -0.2 * normal_force, rtol=1e-15)
+    assert np.all(columns.torsions[0, :, :2] == 0.0)
+
+
+def test_point_model_matrix_is_todays_wrench_matrix_bit_for_bit():
+    rng = np.random.default_rng(3)
+    points = rng.uniform(-1, 1, (4, 3))
+    normals = rng.normal(size=(4, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    old = wrench_matrix(points, normals, 0.4, 6, np.zeros(3), 2.0)
+    new = model_wrench_matrix(points, normals, 0.4, 6, np.zeros(3), 2.0, [POINT] * 4)
+    np.testing.assert_array_equal(old, new)
+
+
+def test_frictionless_column_is_the_inward_normal_whatever_mu():
+    W = model_wrench_matrix([[1.0, 0.0, 0.0]], [[-1.0, 0.0, 0.0]], 0.9, 8, np.zeros(3), 1.0,
+                            [FRICTIONLESS])
+    assert W.shape == (6, 1)
+    np.testing.assert_array_equal(W[:, 0] + 0.0, [-1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+# --- analytic cases --------------------------------------------------------------------------
+
+def test_two_soft_contacts_pinching_a_box_are_closure_two_point_contacts_are_not():
+    soft, point = reference_closure(pinch(SOFT)), reference_closure(pinch(POINT))
+    assert soft.form_closure and soft.rank == 6
+    assert not point.form_closure and point.rank == 5  # nothing resists the spin about x
+    assert batched_closure(pinch(SOFT)[None]).form_closure.tolist() == [True]
+    assert batched_closure(pinch(POINT)[None]).form_closure.tolist() == [False]
+
+
+def test_two_soft_contacts_without_torsion_are_not_closure():
+    assert not reference_closure(pinch(ContactModel('soft', 0.0))).form_closure
+
+
+def seven_frictionless(points=SEVEN):
+    return model_wrench_matrix(points, cube_inward(points), 0.5, 8, np.zeros(3), L,
+                               [FRICTIONLESS] * len(points))
+
+
+def test_seven_frictionless_contacts_in_the_known_arrangement_are_closure():
+    W = seven_frictionless()
+    # without the LP: 7 vectors of rank 6 positively span R^6 iff their kernel vector has one sign
+    _, singular, vt = np.linalg.svd(W)
+    assert singular[-1] > 1e-3
+    kernel = vt[-1] * np.sign(vt[-1][0])
+    assert np.all(kernel > 1e-3)
+    assert reference_closure(W).form_closure
+    assert batched_closure(W[None]).form_closure[0]
+
+
+@pytest.mark.parametrize('left_out', range(7))
+def test_any_six_of_the_seven_frictionless_contacts_are_not_closure(left_out):
+    six = np.delete(SEVEN, left_out, axis=0)
+    verdict = reference_closure(seven_frictionless(six))
+    assert not verdict.form_closure
+    assert not batched_closure(seven_frictionless(six)[None]).form_closure[0]
+
+
+# --- agreement and monotonicity (random grasps on the cube) ----------------------------------
+
+def random_grasp(rng, n):
+    """n random points on the cube's faces and their inward normals."""
+    axis = rng.integers(3, size=n)
+    points = rng.uniform(-1.0, 1.0, (n, 3))
+    points[np.arange(n), axis] = rng.choice([-1.0, 1.0], size=n)
+    return points, cube_inward(points)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 4), m=st.sampled_from([3, 4, 6]),
+       mu=st.floats(0.05, 1.0), gamma=st.floats(0.0, 0.5))
+def test_soft_reference_lp_and_batched_test_agree(seed, n, m, mu, gamma):
+    rng = np.random.default_rng(seed)
+    stack = []
+    for _ in range(8):
+        points, normals = random_grasp(rng, n)
+        stack.append(model_wrench_matrix(points, normals, mu, m, np.zeros(3), L,
+                                         [ContactModel('soft', gamma)] * n))
+    batch = batched_closure(np.stack(stack))
+    band = DEFAULT_TOLERANCES.agreement_band
+    for W, verdict in zip(stack, batch.form_closure):
+        reference = reference_closure(W)
+        if abs(reference.margin) > band:
+            assert bool(verdict) == reference.form_closure
+        elif verdict:  # inside the band the batched test is conservative
+            assert reference.form_closure
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 4), mu=st.floats(0.0, 1.0),
+       low=st.floats(0.0, 0.3), raise_by=st.floats(0.0, 0.5))
+def test_raising_torsional_friction_never_breaks_closure(seed, n, mu, low, raise_by):
+    # each column at gamma is a convex combination of the two at gamma' >= gamma, so the LP's
+    # weights carry over with no smaller minimum: the margin cannot fall and the rank cannot drop
+    points, normals = random_grasp(np.random.default_rng(seed), n)
+    verdicts = [reference_closure(model_wrench_matrix(points, normals, mu, 4, np.zeros(3), L,
+                                                      [ContactModel('soft', g)] * n))
+                for g in (low, low + raise_by)]
+    low_margin = verdicts[0].margin  # the LP's rounding is relative to the margin's size
+    assert verdicts[1].margin >= low_margin - 1e-9 * max(1.0, abs(low_margin))
+    assert verdicts[1].rank >= verdicts[0].rank
+    if verdicts[0].form_closure:
+        assert verdicts[1].form_closure
+
+
+def soft_problem(problem, gamma):
+    """The same problem with every contact soft (a point witness stays one: monotonicity)."""
+    model = ContactModel('soft', gamma)
+    fixed = tuple(dataclasses.replace(c, model=model) for c in problem.fixed_contacts)
+    return dataclasses.replace(problem, fixed_contacts=fixed, contact_model=model)
+
+
+@pytest.fixture(scope='module')
+def soft_answers():
+    rng = np.random.default_rng(11)
+    found = []
+    for name in ('cube.obj', 'l_block.obj', 'cylinder.stl'):
+        obj = load_object(str(ROOT / 'examples' / name))
+        for k in (1, 2):
+            point, _ = witness_problem(obj, rng, k)
+            problem = soft_problem(point, 0.05 * float(obj.characteristic_length))
+            result = solve(problem)
+            assert result.status is Status.OK, result.message
+            found.append((problem, result))
+    return found
+
+
+def contact_wrenches(problem, positions, contacts):
+    return model_wrench_matrix(positions, [c.inward_normal for c in contacts], problem.mu,
+                               problem.m, problem.obj.center_of_mass,
+                               problem.obj.characteristic_length, [c.model for c in contacts],
+                               [c.first_tangent for c in contacts])
+
+
+def test_soft_answers_carry_the_model_and_pass_the_reference_lp(soft_answers):
+    for problem, result in soft_answers:
+        assert all(c.model == problem.contact_model for c in result.contacts)
+        W = contact_wrenches(problem, [c.position for c in result.contacts], result.contacts)
+        assert W.shape[1] == 2 * problem.m * len(result.contacts)
+        assert reference_closure(W).form_closure
+
+
+def test_sampling_inside_certified_soft_regions_gives_no_false_closure(soft_answers):
+    rng = np.random.default_rng(0)
+    violations, tested = [], 0
+    for problem, result in soft_answers:
+        faces = [problem.obj.faces[c.face] for c in result.contacts]
+        batch = []
+        for s in range(200):
+            positions = []
+            for region, contact, face in zip(result.regions.contacts, result.contacts, faces):
+                if s < 8:  # corners first
+                    positions.append(region.points[s % len(region.points)])
+                    continue
+                lam = rng.dirichlet(np.full(len(region.lam), 0.2)) @ region.lam
+                positions.append(contact.position + (lam - contact.lam) @ face.axes[:2])
+            batch.append(contact_wrenches(problem, positions, result.contacts))
+        for W in batch:
+            tested += 1
+            if not reference_closure(W).form_closure:
+                violations.append(W)
+        assert np.all(batched_closure(np.stack(batch)).form_closure)
+    assert tested == 200 * len(soft_answers)
+    assert violations == []
+
+
+# --- requests --------------------------------------------------------------------------------
+
+def pinch_request(model, **fields):
+    return {'request_id': f'pinch-{model}', 'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0],
+            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
+            'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
+            'friction_coefficient': 0.5, 'cone_edges': 8, 'contact_model': model,
+            'torsional_friction': 0.1, **fields}
+
+
+def frictionless_request(**fields):
+    free = [{'normal': n, 'point': n} for n in ([0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 0, 0])]
+    return {'request_id': 'seven', 'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0],
+            'fixed_contacts': [{'position': p} for p in SEVEN[:3].tolist()],
+            'free_faces': free, 'contact_model': 'frictionless', 'time_budget_s': 5.0, **fields}
+
+
+def assert_confirmed(result):
+    """An ``ok`` answer: closure by the reference LP on W rebuilt from the document."""
+    assert result['status'] == 'ok', result['message']
+    contacts = result['contacts']
+    W = model_wrench_matrix([c['position'] for c in contacts],
+                            [c['inward_normal'] for c in contacts],
+                            result['friction_coefficient'], result['cone_edges'],
+                            result['center_of_mass'], result['characteristic_length'],
+                            [ContactModel(c['contact_model'], c['torsional_friction'])
+                             for c in contacts], [c['lambda1_axis'] for c in contacts])
+    assert reference_closure(W).form_closure
+
+
+def test_soft_pinch_plans_ok_through_the_api():
+    result = plan(pinch_request('soft'))
+    assert_confirmed(result)
+    assert [c['contact_model'] for c in result['contacts']] == ['soft', 'soft']
+    assert [c['torsional_friction'] for c in result['contacts']] == [0.1, 0.1]
+
+
+def test_seven_frictionless_contacts_plan_ok_through_the_api():
+    result = plan(frictionless_request())
+    assert_confirmed(result)
+    assert {c['contact_model'] for c in result['contacts']} == {'frictionless'}
+    assert {c['torsional_friction'] for c in result['contacts']} == {0.0}
+
+
+def test_per_contact_model_overrides_the_request_default():
+    request = pinch_request('soft')
+    request['fixed_contacts'][0]['contact_model'] = 'point'
+    result = plan(request)
+    assert [c['contact_model'] for c in result['contacts']] == ['point', 'soft']
+    assert_confirmed(result)  # one soft contact's torsion resists the spin both ways
+
+
+@pytest.mark.parametrize('method', ['search', 'potential'])
+@pytest.mark.parametrize('model', ['soft', 'frictionless'])
+def test_paper_methods_refuse_other_models(method, model):
+    request = pinch_request(model, method=method) if model == 'soft' else \
+        frictionless_request(method=method)
+    result = plan(request)
+    assert result['error']['code'] == 'invalid_request'
+    assert 'point contacts with friction only' in result['message'] and model in \
+        result['message']
+
+
+def test_a_fixed_soft_contact_alone_is_refused_by_the_paper_methods():
+    request = pinch_request('point', method='search')
+    request['fixed_contacts'][0]['contact_model'] = 'soft'
+    assert plan(request)['error']['code'] == 'invalid_request'
+
+
+def test_fewer_than_seven_frictionless_contacts_refused_before_any_search():
+    request = frictionless_request(mesh_path=str(ROOT / 'no_such_mesh.obj'))
+    request['free_faces'] = request['free_faces'][:3]
+    result = plan(request)  # the mesh is never opened: not mesh_not_found
+    assert result['error']['code'] == 'invalid_request'
+    assert '6 contact(s), 6 of them frictionless' in result['message'] and \
+        'at least 7' in result['message']
+
+
+def test_two_soft_auto_fingers_allowed_two_point_fingers_refused():
+    auto = {'free_faces': 'auto', 'free_fingers': 2, 'fixed_contacts': [], 'time_budget_s': 5.0}
+    point = plan(pinch_request('point', **auto))
+    assert point['error']['code'] == 'invalid_request'
+    assert 'two point contacts cannot resist' in point['message']
+    soft = plan(pinch_request('soft', **auto))
+    assert_confirmed(soft)
+    assert len(soft['contacts']) == 2
+
+
+def test_check_document_takes_contact_models():
+    document = {'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0], 'cone_edges': 8,
+                'contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [-1.0, 0.0, 0.0]}]}
+    assert check(document)['form_closure'] is False
+    soft = check({**document, 'contact_model': 'soft', 'torsional_friction': 0.1})
+    assert soft['form_closure'] is True
+    assert [c['contact_model'] for c in soft['contacts']] == ['soft', 'soft']
+    seven = {'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0], 'contact_model': 'frictionless',
+             'contacts': [{'position': p} for p in SEVEN.tolist()]}
+    assert check(seven)['form_closure'] is True
+    for six in itertools.combinations(SEVEN.tolist(), 6):
+        assert check({**seven, 'contacts': [{'position': p} for p in six]})['form_closure'] \
+            is False
+
+
+def test_soft_pinch_plans_ok_through_the_cli(tmp_path):
+    path = tmp_path / 'soft.json'
+    path.write_text(json.dumps(pinch_request('soft')))
+    env = {**os.environ, 'PYTHONPATH': str(ROOT)}
+    run = subprocess.run([sys.executable, '-m', 'formclosure_core', 'plan', str(path)],
+                         capture_output=True, text=True, env=env, timeout=120, check=False)
+    assert run.returncode == 0, run.stderr
+    assert_confirmed(json.loads(run.stdout))

@@ -31,6 +31,12 @@ a machine-readable line ``RESULT batched_vs_lp=<ratio> paper_vs_lp=<ratio>
 batched_vs_linprog=<ratio> batched_vs_qhull=<ratio> mixed_batched_vs_lp=<ratio>`` (the last
 three on the mixed stacks).
 
+Contact models (``run_models``, also alone with ``--models-only``): the same grasps (4 contacts x 8
+edges) as point contacts (N = 32) and as soft contacts (N = 64: each edge with +-torsion,
+``closure.contact_model``, gamma = ``SOFT_GAMMA`` L), the batched test on each stack and the
+reference LP per grasp, interleaved; prints tests/s, the soft/point time ratios and the line
+``RESULT models soft_vs_point_batched=<ratio> soft_vs_point_lp=<ratio>``.
+
 Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--seed S]``.
 """
 
@@ -46,7 +52,8 @@ from scipy.spatial import ConvexHull, QhullError
 from formclosure_core.closure.batched import batched_closure
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.quality import hull_closure
-from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.closure.wrench import model_wrench_matrix, wrench_matrix
+from formclosure_core.problem import ContactModel
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 CONTACTS = 4
@@ -60,6 +67,8 @@ POLYHEDRON_POINTS = 14
 MIXED_CONTACTS = (3, 4, 5, 6)
 MIXED_EDGES = (4, 5, 6, 7, 8)
 MIXED_PER_SHAPE = 150
+# Soft contacts' torsional friction in the contact-model section, a fraction of L.
+SOFT_GAMMA = 0.05
 
 
 def parse_args(argv=None):
@@ -68,6 +77,8 @@ def parse_args(argv=None):
     parser.add_argument('--grasps', type=int, default=1500, help='number of grasps (B)')
     parser.add_argument('--seed', type=int, default=20240607, help='random seed')
     parser.add_argument('--repeats', type=int, default=3, help='timed repeats per method')
+    parser.add_argument('--models-only', action='store_true',
+                        help='run only the contact-model section (soft beside point contacts)')
     return parser.parse_args(argv)
 
 
@@ -85,6 +96,13 @@ def random_grasps(rng, vertices, count, contacts=CONTACTS, edges=EDGES):
     point in it; its inward normal is minus the facet's outward normal. Centre of mass: the mean
     vertex; L: the largest vertex distance from it.
     """
+    positions, normals, center, length, mus = random_contacts(rng, vertices, count, contacts)
+    return np.stack([wrench_matrix(p, n, mu, edges, center, length)
+                     for p, n, mu in zip(positions, normals, mus)])
+
+
+def random_contacts(rng, vertices, count, contacts):
+    """Return (positions, inward normals, centre, L, mus) of ``random_grasps``'s grasps."""
     hull = ConvexHull(vertices)
     tri = vertices[hull.simplices]
     area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -98,8 +116,7 @@ def random_grasps(rng, vertices, count, contacts=CONTACTS, edges=EDGES):
     center = vertices.mean(axis=0)
     length = float(np.max(np.linalg.norm(vertices - center, axis=1)))
     mus = rng.uniform(*MU_RANGE, size=count)
-    return np.stack([wrench_matrix(p, n, mu, edges, center, length)
-                     for p, n, mu in zip(positions, normals, mus)])
+    return positions, normals, center, length, mus
 
 
 def sample_grasps(count, seed):
@@ -254,6 +271,11 @@ def main(argv=None):
     """Run the benchmark and print its report."""
     args = parse_args(argv)
     tol = DEFAULT_TOLERANCES
+    if args.models_only:
+        print(load_line('before'))
+        run_models(args, tol)
+        print(load_line('after'))
+        return
     W = sample_grasps(args.grasps, args.seed)
     print(f'grasps: {len(W)} ({CONTACTS} contacts x {EDGES} edges, N = {W.shape[2]}), '
           f'seed {args.seed}, repeats {args.repeats} (batched x{BATCHED_REPEAT_FACTOR})')
@@ -273,6 +295,7 @@ def main(argv=None):
     print('ratios to lp (tests/s): ' + ', '.join(f'{n} {r:.2f}' for n, r in ratio.items()))
     report_agreement(outputs, tol)
     mixed = run_mixed(args, tol)
+    run_models(args, tol)
     print(load_line('after'))
     print(f'RESULT batched_vs_lp={ratio["batched"]:.2f} '
           f'paper_vs_lp={ratio.get("paper", np.nan):.2f} '
@@ -307,6 +330,58 @@ def run_mixed(args, tol):
     print_agreement(outputs, tol)
     ratios = {name: seconds[name] / seconds['batched'] for name in ('lp', 'linprog', 'qhull')}
     print('  batched is ' + ', '.join(f'{r:.1f}x {n}' for n, r in ratios.items()))
+    return ratios
+
+
+def model_stacks(seed, count):
+    """Return the same random grasps as point and as soft contacts: {'point': W, 'soft': W}."""
+    rng = np.random.default_rng(seed)
+    polyhedron = rng.normal(size=(POLYHEDRON_POINTS, 3)) * BOX_HALF_EXTENTS
+    stacks = {'point': [], 'soft': []}
+    for vertices, size in ((box_vertices(), count // 2), (polyhedron, count - count // 2)):
+        positions, normals, center, length, mus = random_contacts(rng, vertices, size, CONTACTS)
+        for name, model in (('point', ContactModel('point')),
+                            ('soft', ContactModel('soft', SOFT_GAMMA * length))):
+            stacks[name] += [model_wrench_matrix(p, n, mu, EDGES, center, length,
+                                                 [model] * CONTACTS)
+                             for p, n, mu in zip(positions, normals, mus)]
+    return {name: np.stack(Ws) for name, Ws in stacks.items()}
+
+
+def run_models(args, tol):
+    """Time the batched test and the reference LP on point and soft stacks; print ratios."""
+    stacks = model_stacks(args.seed, args.grasps)
+    print(f'contact models: {args.grasps} grasps, {CONTACTS} contacts x {EDGES} edges, as point '
+          f'(N = {stacks["point"].shape[2]}) and soft (N = {stacks["soft"].shape[2]}, gamma '
+          f'{SOFT_GAMMA} L) contacts')
+    methods = {f'{kind} {name}': (lambda run, W: lambda: run(W))(run, W)
+               for name, W in stacks.items()
+               for kind, run in (('batched', lambda W: batched_closure(W, tol)),
+                                 ('lp', lambda W: [reference_closure(w, tol) for w in W]))}
+    for run in methods.values():  # warm-up
+        run()
+    times = {name: [] for name in methods}
+    outputs = {}
+    for _ in range(args.repeats):
+        for name, run in methods.items():
+            start = time.perf_counter()
+            outputs[name] = run()
+            times[name].append(time.perf_counter() - start)
+    seconds = {name: float(np.median(t)) for name, t in times.items()}
+    for name in methods:
+        print(f'  {name:13s}: {args.grasps / seconds[name]:12.1f} tests/s  '
+              f'({1e6 * seconds[name] / args.grasps:.1f} us a grasp)')
+    for name in stacks:
+        lp = outputs[f'lp {name}']
+        margin = np.array([v.margin for v in lp])
+        verdict = np.array([v.form_closure for v in lp])
+        print(f'  {name}: closure by lp {np.count_nonzero(verdict)} of {len(lp)};'
+              + agreement_line('batched', outputs[f'batched {name}'].form_closure, verdict,
+                               margin, tol.agreement_band)[1:])
+    ratios = {kind: seconds[f'{kind} soft'] / seconds[f'{kind} point'] for kind in ('batched', 'lp')}
+    print('  soft / point time: ' + ', '.join(f'{k} {r:.2f}x' for k, r in ratios.items()))
+    print(f'RESULT models soft_vs_point_batched={ratios["batched"]:.2f} '
+          f'soft_vs_point_lp={ratios["lp"]:.2f}')
     return ratios
 
 

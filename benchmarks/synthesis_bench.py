@@ -31,8 +31,17 @@ default method on the generated problems with contact regions and, alternately, 
 ``regions_added_ms`` the median of the per-problem differences; ``robust_*``: the same problems
 with the robust objective).
 
+Contact models (``run_models_pair``, also alone with ``--models-only``): the same generated
+problems as point contacts and with every contact soft (torsional friction ``SOFT_GAMMA`` L, each
+pyramid edge with +-torsion: twice the columns), solved alternately by the default method;
+prints success, medians and the median per-problem soft/point time ratio, then the line
+``RESULT models soft_success=<fraction> soft_median_ms=<ms> point_median_ms=<ms>
+soft_vs_point=<ratio>``. A witness of the point problem is one of the soft problem (the soft
+set contains the point set), so every soft problem is solvable.
+
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
                                          [--methods default,search,potential] [--repeats 20]
+                                         [--models-only]
 """
 
 import argparse
@@ -51,7 +60,7 @@ from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents.plan import plan
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object
-from formclosure_core.problem import Contact, Problem, Status
+from formclosure_core.problem import Contact, ContactModel, Problem, Status
 from formclosure_core.synthesis import robust
 from formclosure_core.synthesis.context import prepare
 from formclosure_core.synthesis.solve import solve
@@ -69,6 +78,8 @@ MESHES = ('cube.obj', 'cylinder.stl', 'l_block.obj', 'prism_open.stl', 'tetrahed
 # Witness contacts keep this fraction of sqrt(face area) from the face's edges.
 WITNESS_INSET = 0.05
 WITNESS_TRIES = 400
+# Soft contacts' torsional friction in the contact-model section, a fraction of L.
+SOFT_GAMMA = 0.05
 
 
 def point_in_face(face, rng, inset_fraction=WITNESS_INSET):
@@ -215,6 +226,47 @@ def run_robust(problems):
     return np.array(ok), np.array(times), np.array(slip)
 
 
+def soft_version(problem, gamma):
+    """Return ``problem`` with every contact (fixed and free) soft, torsional friction gamma."""
+    model = ContactModel('soft', gamma)
+    fixed = tuple(replace(c, model=model) for c in problem.fixed_contacts)
+    return replace(problem, fixed_contacts=fixed, contact_model=model)
+
+
+def run_models_pair(problems):
+    """
+    Solve every problem as point and as soft contacts, alternately; print and return the figures.
+
+    Returns
+    -------
+    (soft ok (n,) bool, soft times (n,), point times (n,)) in seconds
+
+    """
+    pairs = [(problem, soft_version(problem, SOFT_GAMMA * float(problem.obj.characteristic_length)))
+             for _, problem in problems]
+    solve(pairs[0][1])  # warm-up
+    soft_ok, soft_times, point_times = [], [], []
+    for point, soft in pairs:
+        for timed, problem in ((point_times, point), (soft_times, soft)):
+            start = time.perf_counter()
+            result = solve(problem)
+            timed.append(time.perf_counter() - start)
+            if problem is soft:
+                soft_ok.append(result.status is Status.OK)
+    soft_ok, soft_times, point_times = map(np.array, (soft_ok, soft_times, point_times))
+    ratio = float(np.median(soft_times / point_times))
+    print(f'contact models (default method, {len(pairs)} problems as point and as soft contacts, '
+          f'gamma {SOFT_GAMMA} L, alternately): soft success {soft_ok.mean():.3f}, median '
+          f'{1e3 * np.median(soft_times):.2f} ms (p95 {1e3 * np.percentile(soft_times, 95):.2f}) '
+          f'against point {1e3 * np.median(point_times):.2f} ms (p95 '
+          f'{1e3 * np.percentile(point_times, 95):.2f}); median soft / point per problem '
+          f'{ratio:.2f}')
+    print(f'RESULT models soft_success={soft_ok.mean():.4f} '
+          f'soft_median_ms={1e3 * np.median(soft_times):.2f} '
+          f'point_median_ms={1e3 * np.median(point_times):.2f} soft_vs_point={ratio:.2f}')
+    return soft_ok, soft_times, point_times
+
+
 def paper_cases():
     """Return the paper-like problems (name, Problem) as read in test/test_synthesis.py."""
     cube = load_object(ROOT / 'examples' / 'cube.obj', 2.0)
@@ -340,8 +392,13 @@ def main(argv=None):
     parser.add_argument('--methods', default='default,search,potential')
     parser.add_argument('--repeats', type=int, default=20,
                         help='timed solves per paper-like case and plans of plan_cube.json')
+    parser.add_argument('--models-only', action='store_true',
+                        help='run only the contact-model section (soft beside point contacts)')
     args = parser.parse_args(argv)
     problems = generate(args.problems, args.seed, args.budget)
+    if args.models_only:
+        run_models_pair(problems)
+        return
     print(f'{len(problems)} problems with a witness over {len(MESHES)} meshes, seed {args.seed}, '
           f'budget {args.budget:g} s')
     print(f'{"method":<12} {"success":>8} {"median ms":>11} {"p95 ms":>9} {"median u":>10}')
@@ -390,6 +447,7 @@ def main(argv=None):
     print(f'objective robust: success {robust_ok.mean():.3f}, median '
           f'{1e3 * np.median(robust_times):.2f} ms, p95 {1e3 * np.percentile(robust_times, 95):.2f} '
           f'ms; smallest free slip radius / L: median {np.median(robust_slip):.4f}')
+    run_models_pair(problems)
     ok, times, _ = results.get('default', run(problems, 'default'))
     print(f'RESULT default_success={ok.mean():.4f} default_median_ms={1e3 * np.median(times):.2f} '
           f'default_p95_ms={1e3 * np.percentile(times, 95):.2f} '

@@ -352,6 +352,46 @@ def test_node_slip_tolerance_parameter_and_robust_objective(harness):
     assert free_slip(again) == free_slip(plain)  # the request's own field wins
 
 
+def soft_pinch_request(request_id):
+    """Two fingers pinching the cube at the centres of its +x and -x faces (no model given)."""
+    return {'request_id': request_id, 'mesh_path': str(CUBE),
+            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
+            'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
+            'friction_coefficient': 0.5, 'cone_edges': 8, 'time_budget_s': 5.0}
+
+
+def confirmed_by_reference_lp(result):
+    from formclosure_core.closure.lp import reference_closure
+    from formclosure_core.closure.wrench import model_wrench_matrix
+    from formclosure_core.problem import ContactModel
+    contacts = result['contacts']
+    W = model_wrench_matrix([c['position'] for c in contacts],
+                            [c['inward_normal'] for c in contacts],
+                            result['friction_coefficient'], result['cone_edges'],
+                            result['center_of_mass'], result['characteristic_length'],
+                            [ContactModel(c['contact_model'], c['torsional_friction'])
+                             for c in contacts], [c['lambda1_axis'] for c in contacts])
+    return reference_closure(W).form_closure
+
+
+def test_node_soft_contact_request_and_parameters(harness):
+    point, _, flag, _ = harness.answer({**soft_pinch_request('soft-0'), 'time_budget_s': 0.5})
+    assert point['status'] != 'ok' and flag.data is False  # two point contacts: no closure
+    soft, poses, flag, _ = harness.answer({**soft_pinch_request('soft-1'),
+                                           'contact_model': 'soft', 'torsional_friction': 0.1})
+    assert soft['status'] == 'ok', soft['message']
+    assert flag.data is True and len(poses.poses) == 2
+    assert [c['contact_model'] for c in soft['contacts']] == ['soft', 'soft']
+    assert confirmed_by_reference_lp(soft)
+    assert harness.node.set_parameters([Parameter('contact_model', value='soft'),
+                                        Parameter('torsional_friction', value=0.1)])[0].successful
+    by_default, *_ = harness.answer(soft_pinch_request('soft-2'))
+    assert by_default['status'] == 'ok' and confirmed_by_reference_lp(by_default)
+    assert {c['torsional_friction'] for c in by_default['contacts']} == {0.1}
+    refused = harness.node.set_parameters([Parameter('contact_model', value='rigid')])[0]
+    assert not refused.successful and 'contact_model' in refused.reason
+
+
 def test_node_mesh_too_large_refused(harness_factory):
     harness = harness_factory({'allowed_mesh_dirs': [str(EXAMPLES)], 'max_mesh_bytes': 100})
     result, *_ = harness.answer(solvable_request('big-1'))

@@ -100,6 +100,9 @@ FIELD_RANGES = {
     'cone_edges': Range(3, 64, integer=True),
     'time_budget_s': Range(0.0, 600.0, low_open=True),
     'free_fingers': Range(1, 4, integer=True),
+    # frictionless free fingers (form-closure needs 7 frictionless contacts): 7 free fingers of
+    # free_faces "auto" on the bundled examples plan in 0.3-0.4 s, or use the whole budget
+    'free_fingers_frictionless': Range(1, 7, integer=True),
     'max_grasps': Range(1, 64, integer=True),
     'approach_cone': Range(0.0, math.pi),
     'piece_gap': Range(0.0, 0.1),
@@ -119,7 +122,12 @@ def check_field(name, value):
     return FIELD_RANGES[name].check(name, value)
 
 
-def check_free_fingers(count):
+def free_finger_range(frictionless=False):
+    """Return the range of the number of free fingers (wider for frictionless fingers)."""
+    return FIELD_RANGES['free_fingers_frictionless' if frictionless else 'free_fingers']
+
+
+def check_free_fingers(count, frictionless=False):
     """Return ``count`` (entries of ``free_faces``) when in range; raise ``InvalidParameter``."""
-    return FIELD_RANGES['free_fingers'].check('the number of free fingers (free_faces entries)',
-                                              count)
+    return free_finger_range(frictionless).check(
+        'the number of free fingers (free_faces entries)', count)

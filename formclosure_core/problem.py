@@ -223,7 +223,8 @@ class Problem:
     fixed_contacts : tuple of Contact
         Fingertips already placed, in request order.
     free_faces : tuple of PlanarFace
-        One face per free finger (1 to ``MAX_FREE_FINGERS``), in request order; may repeat.
+        One face per free finger (1 to ``MAX_FREE_FINGERS``; frictionless ones 1 to 7,
+        ``limits.free_finger_range``), in request order; may repeat.
     mu : float
         Coulomb friction coefficient (``limits.FIELD_RANGES``: 0 <= mu <= 10).
     m : int
@@ -278,7 +279,7 @@ class Problem:
         set_(self, 'time_budget_s', _finite_number(self.time_budget_s, 'time_budget_s'))
         check_field('friction_coefficient', self.mu)
         set_(self, 'm', int(check_field('cone_edges', self.m)))
-        check_free_fingers(len(self.free_faces))
+        check_free_fingers(len(self.free_faces), self.contact_model.name == FRICTIONLESS)
         if self.method not in METHODS:
             raise InvalidParameter(f'method must be one of {METHODS}, got {self.method!r}')
         if self.objective not in OBJECTIVES:

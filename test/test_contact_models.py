@@ -166,17 +166,27 @@ def test_soft_reference_lp_and_batched_test_agree(seed, n, m, mu, gamma):
 @given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 4), mu=st.floats(0.0, 1.0),
        low=st.floats(0.0, 0.3), raise_by=st.floats(0.0, 0.5))
 def test_raising_torsional_friction_never_breaks_closure(seed, n, mu, low, raise_by):
-    # each column at gamma is a convex combination of the two at gamma' >= gamma, so the LP's
-    # weights carry over with no smaller minimum: the margin cannot fall and the rank cannot drop
+    # Each column at gamma is a convex combination of the two at gamma' >= gamma (weights
+    # (1 +- gamma / gamma') / 2), so the LP's weights at gamma carry over to gamma' with the same
+    # W alpha and no smaller minimum: the margin cannot fall and the rank cannot drop.
     points, normals = random_grasp(np.random.default_rng(seed), n)
-    verdicts = [reference_closure(model_wrench_matrix(points, normals, mu, 4, np.zeros(3), L,
-                                                      [ContactModel('soft', g)] * n))
-                for g in (low, low + raise_by)]
-    low_margin = verdicts[0].margin  # the LP's rounding is relative to the margin's size
-    assert verdicts[1].margin >= low_margin - 1e-9 * max(1.0, abs(low_margin))
+    high = low + raise_by
+    W = [model_wrench_matrix(points, normals, mu, 4, np.zeros(3), L,
+                             [ContactModel('soft', g)] * n) for g in (low, high)]
+    verdicts = [reference_closure(w) for w in W]
+    band = DEFAULT_TOLERANCES.agreement_band
     assert verdicts[1].rank >= verdicts[0].rank
-    if verdicts[0].form_closure:
-        assert verdicts[1].form_closure
+    assert verdicts[1].margin >= verdicts[0].margin - band * max(1.0, abs(verdicts[0].margin))
+    if verdicts[0].rank == 6 and verdicts[0].margin > DEFAULT_TOLERANCES.closure_margin + band:
+        assert verdicts[0].form_closure and verdicts[1].form_closure
+    if verdicts[0].form_closure and high > 0.0:  # the carried-over weights, checked directly
+        alpha = verdicts[0].alpha.reshape(n, 2, 4)  # contact, +-torsion, edge
+        r = low / high
+        moved = np.stack([(1 + r) / 2 * alpha[:, 0] + (1 - r) / 2 * alpha[:, 1],
+                          (1 - r) / 2 * alpha[:, 0] + (1 + r) / 2 * alpha[:, 1]], axis=1)
+        np.testing.assert_allclose(W[1] @ moved.reshape(-1), W[0] @ verdicts[0].alpha,
+                                   atol=1e-12)
+        assert moved.min() >= alpha.min() - 1e-15
 
 
 def soft_problem(problem, gamma):
@@ -351,3 +361,15 @@ def test_soft_pinch_plans_ok_through_the_cli(tmp_path):
                          capture_output=True, text=True, env=env, timeout=120, check=False)
     assert run.returncode == 0, run.stderr
     assert_confirmed(json.loads(run.stdout))
+
+
+def test_seven_frictionless_auto_fingers_plan_ok_and_the_limit_is_for_that_model_only():
+    auto = {'request_id': 'auto-7', 'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0],
+            'free_faces': 'auto', 'free_fingers': 7, 'contact_model': 'frictionless',
+            'time_budget_s': 5.0}
+    result = plan(auto)
+    assert_confirmed(result)
+    assert len(result['contacts']) == 7
+    assert plan({**auto, 'free_fingers': 8})['error']['code'] == 'invalid_parameter'
+    point = plan({**auto, 'contact_model': 'point'})
+    assert point['error']['code'] == 'invalid_parameter' and 'free_fingers' in point['message']

@@ -18,7 +18,7 @@ from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
 from formclosure_core.errors import UnknownFace
-from formclosure_core.limits import check_field, check_free_fingers
+from formclosure_core.limits import check_field, check_free_fingers, free_finger_range
 from formclosure_core.problem import check_method_models, Contact, ContactModel, FRICTIONLESS
 from formclosure_core.problem import frozen_array, Problem, SOFT, unit_vector
 from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
@@ -135,18 +135,20 @@ def free_finger_count(request):
         ``approach_direction`` without ``approach_cone`` or the other way round, fewer than
         ``MIN_CONTACTS`` contacts in all (``MIN_SOFT_CONTACTS`` when one is soft).
     InvalidParameter
-        ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``.
+        ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``
+        (``free_fingers`` up to 7 when the free fingers are frictionless).
 
     """
     if not is_auto(request):
         given = [name for name in AUTO_FIELDS if name in request]
         if given:
             raise InvalidDocument(f'{", ".join(given)}: only with free_faces "auto"')
-        return check_free_fingers(len(request['free_faces']))
+        return check_free_fingers(len(request['free_faces']), _frictionless_fingers(request))
     if 'free_fingers' not in request:
         raise InvalidDocument('free_faces "auto" needs free_fingers: how many free fingers the '
                               'planner places (1 to 4)')
-    count = check_field('free_fingers', request['free_fingers'])
+    count = free_finger_range(_frictionless_fingers(request)).check('free_fingers',
+                                                                    request['free_fingers'])
     check_field('max_grasps', request.get('max_grasps', 1))
     if ('approach_direction' in request) != ('approach_cone' in request):
         raise InvalidDocument('approach_direction and approach_cone go together: the cone of '
@@ -162,6 +164,10 @@ def free_finger_count(request):
                               'contacts cannot resist a torque about the line through them '
                               '(two soft contacts can)')
     return count
+
+
+def _frictionless_fingers(request):
+    return request['contact_model'] == FRICTIONLESS
 
 
 def load_request_object(request, mesh_loader, tol, timings):

@@ -373,3 +373,42 @@ def test_seven_frictionless_auto_fingers_plan_ok_and_the_limit_is_for_that_model
     assert plan({**auto, 'free_fingers': 8})['error']['code'] == 'invalid_parameter'
     point = plan({**auto, 'contact_model': 'point'})
     assert point['error']['code'] == 'invalid_parameter' and 'free_fingers' in point['message']
+
+
+@pytest.mark.parametrize('m', [3, 4, 8, 64])
+def test_the_cone_proofs_soft_columns_contain_every_soft_column_set(m):
+    # the infeasibility re-proof (context.cone_problem) is sound for soft contacts: the wide
+    # pyramid's 16 edges with +-gamma f_n hold the request's soft columns, in any orientation
+    from scipy.optimize import nnls
+    from formclosure_core.synthesis.context import CONE_EDGES, cone_problem
+    problem = plan_problem(pinch_request('soft', cone_edges=m))
+    wide = cone_problem(problem)
+    assert (wide.m, wide.contact_model) == (CONE_EDGES, problem.contact_model)
+    n = np.array([[0.0, 0.0, 1.0]])
+    rng = np.random.default_rng(m)
+    for _ in range(5):
+        tangent = np.append(rng.normal(size=2), 0.0)
+        mine = contact_columns(n, problem.mu, m, problem.contact_model, tangent[None])
+        theirs = contact_columns(n, wide.mu, wide.m, wide.contact_model, [[1.0, 0.0, 0.0]])
+        stack = np.hstack([theirs.forces[0], theirs.torsions[0]]).T  # (6, 32): force, torsion
+        for force, torsion in zip(mine.forces[0], mine.torsions[0]):
+            _, residual = nnls(stack, np.concatenate([force, torsion]))
+            assert residual < 1e-12
+
+
+def plan_problem(request):
+    from formclosure_core.documents.plan import merged_request
+    from formclosure_core.documents.request_problem import load_request_object
+    from formclosure_core.documents.request_problem import problem_from_request
+    request = merged_request(request)
+    return problem_from_request(request, load_request_object(request, None,
+                                                             DEFAULT_TOLERANCES, {}))
+
+
+def test_soft_infeasible_is_proved_for_the_cone_with_the_torsion():
+    request = pinch_request('soft', time_budget_s=5.0)
+    request['fixed_contacts'] = [{'position': [1.0, 0.5, 0.0]}, {'position': [1.0, -0.5, 0.2]}]
+    request['free_faces'] = [{'normal': [1.0, 0.0, 0.0], 'point': [1.0, 0.0, 0.0]}]
+    result = plan(request)  # every force pushes towards -x: nothing resists a push along +x
+    assert result['status'] == 'infeasible', result['message']
+    assert 'proved for the friction cone' in result['message']

@@ -378,7 +378,8 @@ def run_models(args, tol):
         print(f'  {name}: closure by lp {np.count_nonzero(verdict)} of {len(lp)};'
               + agreement_line('batched', outputs[f'batched {name}'].form_closure, verdict,
                                margin, tol.agreement_band)[1:])
-    ratios = {kind: seconds[f'{kind} soft'] / seconds[f'{kind} point'] for kind in ('batched', 'lp')}
+    ratios = {kind: seconds[f'{kind} soft'] / seconds[f'{kind} point']
+              for kind in ('batched', 'lp')}
     print('  soft / point time: ' + ', '.join(f'{k} {r:.2f}x' for k, r in ratios.items()))
     print(f'RESULT models soft_vs_point_batched={ratios["batched"]:.2f} '
           f'soft_vs_point_lp={ratios["lp"]:.2f}')

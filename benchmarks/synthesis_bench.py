@@ -242,7 +242,7 @@ def run_models_pair(problems):
     (soft ok (n,) bool, soft times (n,), point times (n,)) in seconds
 
     """
-    pairs = [(problem, soft_version(problem, SOFT_GAMMA * float(problem.obj.characteristic_length)))
+    pairs = [(problem, soft_version(problem, SOFT_GAMMA * problem.obj.characteristic_length))
              for _, problem in problems]
     solve(pairs[0][1])  # warm-up
     soft_ok, soft_times, point_times = [], [], []

@@ -112,8 +112,8 @@ class ContactModel:
 
     Examples
     --------
-    >>> ContactModel('soft', 0.01).torsional_friction, ContactModel('point', 0.01).torsional_friction
-    (0.01, 0.0)
+    >>> [ContactModel(name, 0.01).torsional_friction for name in ('soft', 'point')]
+    [0.01, 0.0]
 
     """
 

@@ -7,9 +7,9 @@ descriptors with ranges, calls ``check_parameters`` from its on-set callback (an
 rejected with the returned reason) and applies ``PlannerSettings`` in its post-set callback.
 
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless, >= 0); ``torsional_friction``
-(soft contacts' torque about the normal per unit normal force) is in mesh units; ``time_budget_s`` and
-``solver_grace_s`` are in seconds; ``max_mesh_bytes`` in bytes; ``max_mesh_faces`` counts mesh
-triangles.
+(soft contacts' torque about the normal per unit normal force) is in mesh units;
+``time_budget_s`` and ``solver_grace_s`` are in seconds; ``max_mesh_bytes`` in bytes;
+``max_mesh_faces`` counts mesh triangles.
 """
 
 from dataclasses import dataclass

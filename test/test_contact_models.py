@@ -23,9 +23,11 @@ import numpy as np
 import pytest
 
 from formclosure_core import check, plan
+from formclosure_core.closure import regions
 from formclosure_core.closure.batched import batched_closure
 from formclosure_core.closure.contact_model import column_counts, contact_columns
 from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.quality import epsilon_quality
 from formclosure_core.closure.wrench import model_wrench_matrix, wrench_matrix
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import ContactModel, Status
@@ -189,6 +191,44 @@ def test_raising_torsional_friction_never_breaks_closure(seed, n, mu, low, raise
         assert moved.min() >= alpha.min() - 1e-15
 
 
+@pytest.fixture(scope='module')
+def cube():
+    return load_object(str(CUBE))
+
+
+@settings(max_examples=60, deadline=None)  # about a third of them are closure (measured)
+@given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 5), mu=st.floats(0.2, 1.0),
+       gamma=st.floats(0.02, 0.3), mixed=st.booleans())
+def test_regions_of_random_soft_grasps_hold_no_false_closure(cube, seed, n, mu, gamma, mixed):
+    # soft contacts (and, mixed, a point and a frictionless one among them): where the reference
+    # LP says closure, the certified regions (each contact's own column count) and the batched
+    # test agree with it at every sampled grasp inside them
+    rng = np.random.default_rng(seed)
+    points, _ = random_grasp(rng, n)
+    models = [ContactModel('soft', gamma)] * n
+    if mixed and n >= 3:
+        models = [POINT, FRICTIONLESS] + models[2:]
+    _, _, indices = cube.closest_point(points)
+    faces = [cube.faces[int(i)] for i in indices]
+    def W_at(positions):
+        return model_wrench_matrix(positions, [f.inward_normal for f in faces], mu, 4,
+                                   cube.center_of_mass, cube.characteristic_length, models,
+                                   [f.axes[0] for f in faces])
+    verdict = reference_closure(W_at(points))
+    if not verdict.form_closure:
+        return
+    found = regions.contact_regions(W_at(points), column_counts(models, 4), faces,
+                                    [f.lam(p) for f, p in zip(faces, points)],
+                                    cube.characteristic_length, DEFAULT_TOLERANCES, verdict.alpha)
+    batch = []
+    for _ in range(30):
+        positions = [f.point(rng.dirichlet(np.full(len(poly), 0.3)) @ poly)
+                     for f, poly in zip(faces, found.polygons)]
+        batch.append(W_at(positions))
+        assert reference_closure(batch[-1]).form_closure
+    assert np.all(batched_closure(np.stack(batch)).form_closure)
+
+
 def soft_problem(problem, gamma):
     """The same problem with every contact soft (a point witness stays one: monotonicity)."""
     model = ContactModel('soft', gamma)
@@ -224,6 +264,9 @@ def test_soft_answers_carry_the_model_and_pass_the_reference_lp(soft_answers):
         W = contact_wrenches(problem, [c.position for c in result.contacts], result.contacts)
         assert W.shape[1] == 2 * problem.m * len(result.contacts)
         assert reference_closure(W).form_closure
+        # quality on the soft columns: epsilon of that W, at least the regions' certified one
+        assert epsilon_quality(W) >= result.regions.certified_epsilon > 0.0
+        assert result.quality.epsilon == pytest.approx(epsilon_quality(W), rel=1e-6)
 
 
 def test_sampling_inside_certified_soft_regions_gives_no_false_closure(soft_answers):
@@ -412,3 +455,11 @@ def test_soft_infeasible_is_proved_for_the_cone_with_the_torsion():
     result = plan(request)  # every force pushes towards -x: nothing resists a push along +x
     assert result['status'] == 'infeasible', result['message']
     assert 'proved for the friction cone' in result['message']
+
+
+def test_docstring_examples_run():
+    import doctest
+    from formclosure_core import problem
+    from formclosure_core.closure import contact_model, wrench
+    for module in (contact_model, wrench, problem):
+        assert doctest.testmod(module, raise_on_error=False).failed == 0

@@ -105,7 +105,7 @@ def wrench_matrix(positions, inward_normals, mu, m, center, length, first_tangen
 
 def column_wrenches(positions, columns, center, length):
     """
-    Return wrench columns of contacts at ``positions`` with ``columns`` (``contact_model.Columns``).
+    Return the wrench columns of contacts at ``positions`` with ``columns`` (``Columns``).
 
     Parameters
     ----------

@@ -110,6 +110,8 @@ FIELD_RANGES = {
     # a soft contact's torque about its normal per unit normal force (mesh units); bounded to
     # stay finite, like slip_tolerance
     'torsional_friction': Range(0.0, 1e9),
+    # the radius of a soft contact's circular patch (mesh units), for its torsional friction
+    'patch_radius': Range(0.0, 1e9),
     'mesh_scale': Range(0.0, 1e6, low_open=True),
     # every coordinate of a request's points and vectors (mesh units): far beyond any object,
     # and small enough that squared distances and torques stay finite

@@ -463,3 +463,31 @@ def test_docstring_examples_run():
     from formclosure_core.closure import contact_model, wrench
     for module in (contact_model, wrench, problem):
         assert doctest.testmod(module, raise_on_error=False).failed == 0
+
+
+def test_patch_radius_gives_the_hertzian_torsional_friction():
+    # the torque at full slip of a Hertzian patch: integral of mu p r dA over P, by quadrature
+    mu, a = 0.5, 0.2
+    r = np.linspace(0.0, a, 200001)
+    pressure = np.sqrt(np.clip(1.0 - (r / a) ** 2, 0.0, None))
+    ring = 2.0 * np.pi * r * pressure
+    gamma = mu * np.trapezoid(ring * r, r) / np.trapezoid(ring, r)
+    request = pinch_request('soft', patch_radius=a)
+    del request['torsional_friction']
+    result = plan(request)
+    assert_confirmed(result)
+    assert result['contacts'][0]['torsional_friction'] == pytest.approx(gamma, rel=1e-6)
+    assert result['contacts'][0]['torsional_friction'] == pytest.approx(3 * np.pi * mu * a / 16,
+                                                                        rel=1e-12)
+    both = plan(pinch_request('soft', patch_radius=a))  # torsional_friction too
+    assert both['error']['code'] == 'invalid_request' and 'patch_radius' in both['message']
+    own = pinch_request('soft')
+    own['fixed_contacts'][0]['patch_radius'] = 0.4
+    contacts = plan(own)['contacts']
+    assert [c['torsional_friction'] for c in contacts] == pytest.approx(
+        [3 * np.pi * mu * 0.4 / 16, 0.1], rel=1e-12)
+    checked = check({'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0], 'contact_model': 'soft',
+                     'patch_radius': a, 'friction_coefficient': mu,
+                     'contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [-1.0, 0.0, 0.0]}]})
+    assert checked['form_closure'] is True
+    assert checked['contacts'][1]['torsional_friction'] == pytest.approx(gamma, rel=1e-6)

@@ -21,10 +21,17 @@ that does not depend on where the contact is. Each model's set is the cone of q 
   and gamma / sqrt(2), whose product lies inside the ellipsoid.
 - ``frictionless`` (q = 1): the inward normal alone, whatever mu is.
 
+A soft contact's gamma may come from the radius a of a circular contact patch
+(``patch_torsional_friction``): the torque at full slip is the integral of ``mu p(r) r`` over the
+patch, ``gamma = 3 pi mu a / 16`` under the Hertzian pressure ``p ~ sqrt(1 - r^2 / a^2)`` (the
+pressure of Hertz contact, K. L. Johnson, *Contact Mechanics*, 1985, ch. 4; a uniform pressure
+would give ``2 mu a / 3``).
+
 Column layout of W (``wrench.model_wrench_matrix``): contact i's q_i columns one after another,
 in contact order (``column_counts``); for point contacts that is ``wrench``'s ``i*m + j``.
 """
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -49,6 +56,21 @@ class Columns(NamedTuple):
 
     forces: np.ndarray
     torsions: np.ndarray
+
+
+def patch_torsional_friction(mu, patch_radius):
+    """
+    Return gamma of a circular patch of radius a (mesh units) under Hertzian pressure.
+
+    ``gamma = 3 pi mu a / 16`` (module docstring), mesh units.
+
+    Examples
+    --------
+    >>> round(patch_torsional_friction(0.5, 0.016), 6)
+    0.004712
+
+    """
+    return 3.0 * math.pi * float(mu) * float(patch_radius) / 16.0
 
 
 def column_count(model, m):

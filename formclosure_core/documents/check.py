@@ -19,6 +19,8 @@ from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS, model_wrench_matrix
 from formclosure_core.documents import schemas
 from formclosure_core.documents.objects import load_document_object
+from formclosure_core.documents.request_problem import check_torsion_fields
+from formclosure_core.documents.request_problem import torsional_friction_of
 from formclosure_core.errors import ContactOffSurface, FormClosureError, InvalidParameter
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
 from formclosure_core.limits import check_field
@@ -164,8 +166,10 @@ def _check(document, tol):
 def _contact_model(entry, document):
     """Return a contact's ``ContactModel``: its own fields, else the document's, else point."""
     name = entry.get('contact_model', document.get('contact_model', POINT))
-    gamma = entry.get('torsional_friction', document.get('torsional_friction', 0.0))
-    return ContactModel(name, gamma)
+    check_torsion_fields(document, 'the document')
+    request = {'torsional_friction': 0.0, **document,
+               'friction_coefficient': document.get('friction_coefficient', 0.5)}
+    return ContactModel(name, torsional_friction_of(entry, request))
 
 
 def _contact_entry(contact, position, model):

@@ -18,6 +18,7 @@ import time
 
 from formclosure_core.documents import schemas
 from formclosure_core.documents.request_problem import auto_request, check_parameters, is_auto
+from formclosure_core.documents.request_problem import check_torsion_fields
 from formclosure_core.documents.request_problem import load_request_object, problem_from_request
 from formclosure_core.documents.result_document import choice_document, result_document
 from formclosure_core.errors import FormClosureError, InvalidParameter
@@ -158,6 +159,7 @@ def merged_request(document, defaults=None):
     # top-level property on its own, and the merge only adds properties the document lacks, none
     # of them required (test_planning checks both), so the merged request is valid iff the
     # document and the defaults it takes are.
+    check_torsion_fields(document, 'the request')  # before a default torsional_friction joins
     request = {**BUILTIN_DEFAULTS, **(defaults or {}), **document}
     schemas.validate(request, 'grasp_request')
     check_parameters(request)

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from formclosure_core.closure.contact_model import column_counts
+from formclosure_core.closure.contact_model import column_counts, patch_torsional_friction
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
 from formclosure_core.documents.objects import load_document_object
@@ -85,11 +85,45 @@ def contact_model_of(entry, request):
     """
     Return the ``ContactModel`` of a contact entry: its own fields, else the request's defaults.
 
-    ``contact_model`` and ``torsional_friction`` of a ``fixed_contacts`` entry override the
-    request's; ``{}`` gives the free fingers' model (the request's).
+    ``contact_model`` and ``torsional_friction`` (or ``patch_radius``) of a ``fixed_contacts``
+    entry override the request's; ``{}`` gives the free fingers' model (the request's).
     """
     return ContactModel(entry.get('contact_model', request['contact_model']),
-                        entry.get('torsional_friction', request['torsional_friction']))
+                        torsional_friction_of(entry, request))
+
+
+def torsional_friction_of(entry, request):
+    """
+    Return a contact's torsional friction: its own, from its ``patch_radius``, or the request's.
+
+    The order: the entry's ``torsional_friction``, the entry's ``patch_radius``, the request's
+    ``patch_radius``, the request's ``torsional_friction`` (which may be a default: a request
+    document that gives both is refused by ``check_torsion_fields``). A patch radius a gives
+    ``contact_model.patch_torsional_friction(mu, a)`` (Hertzian pressure, 3 pi mu a / 16).
+
+    Raises
+    ------
+    InvalidDocument
+        An entry with both ``torsional_friction`` and ``patch_radius``.
+    InvalidParameter
+        A ``patch_radius`` outside ``limits.FIELD_RANGES``.
+
+    """
+    check_torsion_fields(entry, 'a fixed contact')
+    if 'torsional_friction' in entry:
+        return entry['torsional_friction']
+    for source in (entry, request):
+        if 'patch_radius' in source:
+            radius = check_field('patch_radius', source['patch_radius'])
+            return patch_torsional_friction(request['friction_coefficient'], radius)
+    return request['torsional_friction']
+
+
+def check_torsion_fields(fields, what):
+    """Raise ``InvalidDocument`` when ``fields`` give both torsional_friction and patch_radius."""
+    if 'torsional_friction' in fields and 'patch_radius' in fields:
+        raise InvalidDocument(f'{what} gives both torsional_friction and patch_radius: give one '
+                              '(patch_radius a means torsional_friction 3 pi mu a / 16)')
 
 
 def request_models(request, count):

@@ -491,3 +491,19 @@ def test_patch_radius_gives_the_hertzian_torsional_friction():
                      'contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [-1.0, 0.0, 0.0]}]})
     assert checked['form_closure'] is True
     assert checked['contacts'][1]['torsional_friction'] == pytest.approx(gamma, rel=1e-6)
+
+
+@pytest.mark.parametrize('model', [SOFT, FRICTIONLESS, POINT])
+def test_affine_wrenches_agree_with_the_rebuilt_plain_path(model):
+    # the fast path (W affine in lam: the torsion constant, only the forces' moments move) and
+    # the plain path (every column rebuilt from the contact positions) give the same W
+    from formclosure_core.synthesis.context import grasp_wrenches, prepare
+    problem = plan_problem(frictionless_request() if model is FRICTIONLESS else
+                           pinch_request(model.name))
+    ctx = prepare(problem)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        lam = ctx.fingers.clip(rng.uniform(-2.0, 2.0, 2 * ctx.k))
+        plain = grasp_wrenches(problem, ctx.fingers, lam)
+        np.testing.assert_allclose(ctx.wrenches.at(lam), plain, rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(ctx.rebuilt_wrenches(lam), plain)

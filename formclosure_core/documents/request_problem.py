@@ -109,7 +109,7 @@ def torsional_friction_of(entry, request):
         A ``patch_radius`` outside ``limits.FIELD_RANGES``.
 
     """
-    check_torsion_fields(entry, 'a fixed contact')
+    check_torsion_fields(entry, 'a contact entry')
     if 'torsional_friction' in entry:
         return entry['torsional_friction']
     for source in (entry, request):

@@ -306,7 +306,8 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     header : std_msgs.msg.Header
         Shared header.
     mu : float
-        Friction coefficient used by the request.
+        Friction coefficient used by the request (a frictionless contact's pyramid is drawn with
+        0: its spokes lie along the inward normal).
     cone_edges : int
         Pyramid edges used by the request.
     size : float
@@ -335,10 +336,10 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
         lines = _marker(header, 'friction_pyramids', Marker.LINE_LIST,
                         LINE_WIDTH_FRACTION * size)
         lines.color = _color('pyramid')
-        lines.points = _points(pyramid_segments(
-            [c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
-            [c['lambda1_axis'] for c in contacts], mu, cone_edges,
-            PYRAMID_LENGTH_FRACTION * size))
+        lines.points = _points(np.concatenate([pyramid_segments(
+            [c['position']], [c['inward_normal']], [c['lambda1_axis']],
+            0.0 if c.get('contact_model') == 'frictionless' else mu, cone_edges,
+            PYRAMID_LENGTH_FRACTION * size) for c in contacts]))
         markers += [spheres, lines] + region_strips(header, contacts, LINE_WIDTH_FRACTION * size)
     faces = sorted({c['face'] for c in contacts if c.get('role') == 'free' and 'face' in c})
     if face_triangles and faces:

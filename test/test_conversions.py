@@ -210,6 +210,20 @@ def test_result_to_markers_ok_result_all_namespaces():
     assert all(m.header.stamp.sec == 12 and m.header.frame_id == 'cube' for m in markers)
 
 
+def test_result_to_markers_frictionless_contact_drawn_along_its_normal():
+    result = cube_result()
+    result['contacts'][1]['contact_model'] = 'frictionless'
+    msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=4, size=0.1)
+    lines = next(m for m in msg.markers if m.ns == 'friction_pyramids')
+    ends = np.array([[p.x, p.y, p.z] for p in lines.points]).reshape(2, 8, 2, 3)
+    entry = result['contacts'][1]
+    spokes = ends[1, :4, 0] - np.array(entry['position'])  # from the far end to the contact
+    np.testing.assert_allclose(np.cross(spokes, entry['inward_normal']), 0.0, atol=1e-12)
+    near = ends[0, :4, 0] - np.array(result['contacts'][0]['position'])
+    assert np.all(np.linalg.norm(np.cross(near, result['contacts'][0]['inward_normal']),
+                                 axis=1) > 1e-3)  # the point contact's pyramid keeps its width
+
+
 def test_result_to_markers_no_contacts_only_delete_all():
     result = dict(cube_result(), status='no_solution', form_closure=False, contacts=[])
     msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=8, size=0.1)

@@ -507,3 +507,11 @@ def test_affine_wrenches_agree_with_the_rebuilt_plain_path(model):
         plain = grasp_wrenches(problem, ctx.fingers, lam)
         np.testing.assert_allclose(ctx.wrenches.at(lam), plain, rtol=0, atol=1e-14)
         np.testing.assert_array_equal(ctx.rebuilt_wrenches(lam), plain)
+
+
+def test_bundled_soft_example_plans_ok(monkeypatch):
+    monkeypatch.chdir(ROOT)  # its mesh path is relative to the repository root
+    request = json.loads((ROOT / 'examples' / 'soft_pinch_cube.json').read_text())
+    result = plan(request)
+    assert_confirmed(result)
+    assert {c['contact_model'] for c in result['contacts']} == {'soft'}

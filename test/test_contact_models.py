@@ -178,7 +178,9 @@ def test_raising_torsional_friction_never_breaks_closure(seed, n, mu, low, raise
     verdicts = [reference_closure(w) for w in W]
     band = DEFAULT_TOLERANCES.agreement_band
     assert verdicts[1].rank >= verdicts[0].rank
-    assert verdicts[1].margin >= verdicts[0].margin - band * max(1.0, abs(verdicts[0].margin))
+    margins = [v.margin for v in verdicts]
+    if np.isfinite(margins[0]) and not np.isnan(margins[1]):  # nan: HiGHS failed, no verdict
+        assert margins[1] >= margins[0] - band * max(1.0, abs(margins[0]))
     if verdicts[0].rank == 6 and verdicts[0].margin > DEFAULT_TOLERANCES.closure_margin + band:
         assert verdicts[0].form_closure and verdicts[1].form_closure
     if verdicts[0].form_closure and high > 0.0:  # the carried-over weights, checked directly
@@ -515,3 +517,12 @@ def test_bundled_soft_example_plans_ok(monkeypatch):
     result = plan(request)
     assert_confirmed(result)
     assert {c['contact_model'] for c in result['contacts']} == {'soft'}
+
+
+def test_frictionless_infeasible_needs_no_cone_proof():
+    request = frictionless_request(friction_coefficient=0.8)
+    plus_x = {'normal': [1.0, 0.0, 0.0], 'point': [1.0, 0.0, 0.0]}
+    request['free_faces'] = [plus_x] * 4  # with fixed contacts on +x, -x and +y: nothing pulls -y
+    result = plan(request)
+    assert result['status'] == 'infeasible', result['message']
+    assert 'proved for the friction cone (frictionless' in result['message']

@@ -39,7 +39,7 @@ from formclosure_core.closure.quality import centroid_index, com_projection_inde
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS, reduce_forces
 from formclosure_core.closure.wrench import column_wrenches, model_wrench_matrix
 from formclosure_core.geometry.vectors import cross
-from formclosure_core.problem import MAX_CONE_EDGES, POINT
+from formclosure_core.problem import FRICTIONLESS, MAX_CONE_EDGES, POINT
 from formclosure_core.synthesis.prover import branch_and_prune
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -684,7 +684,8 @@ def infeasibility(ctx):
     combinations of them), except branch and prune's closure threshold: in zero-margin regions
     its d holds the cones' wrenches at most at rounding above zero, so there the cone grasp is at
     best at margin zero. Frictionless problems skip the second proof (the cone is the inward
-    normal's ray, which every pyramid is). When only the first holds, the answer is None and
+    normal's ray, which every pyramid is; so do problems whose contacts are all frictionless, and
+    their columns are the normals whatever mu is). When only the first holds, the answer is None and
     ``pyramid_only(ctx)`` says why (for ``no_solution``). The second proof's ``Proof``, if it
     ran branch and prune, is in ``ctx.cache['cone proof']``.
     """
@@ -699,7 +700,7 @@ def _cone_infeasibility(ctx):
     if found is None:
         return None
     reason = found[1]
-    if ctx.problem.mu == 0.0:
+    if ctx.problem.mu == 0.0 or all(m.name == FRICTIONLESS for m in ctx.problem.models):
         return (f'{reason}; proved for the friction cone (frictionless: every pyramid is the '
                 'inward normal, the cone itself)')
     wide = cone_context(ctx)

@@ -11,7 +11,8 @@ edges, ``time_budget_s`` is in seconds, ``work_budget`` in units of deterministi
 ``free_faces``, or the request's ``free_fingers`` with ``free_faces: "auto"``), ``max_grasps``
 counts the answers an ``auto`` request asks for, ``approach_cone`` is an angle in radians,
 ``piece_gap`` is a fraction of the object's bounding-box diagonal (``geometry.pieces``),
-``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``mesh_scale`` is the
+``slip_tolerance`` is in mesh units (its bound only keeps it finite), ``torsional_friction``
+(a soft contact's torsion coefficient) in mesh units too, ``mesh_scale`` is the
 factor from file units to mesh units, ``coordinate`` bounds every entry of a request's 3-vectors
 (positions, normals, centres of mass; the schemas' ``vector3``).
 """
@@ -101,10 +102,18 @@ FIELD_RANGES = {
     'time_budget_s': Range(0.0, 600.0, low_open=True),
     'work_budget': Range(1, 1_000_000_000, integer=True),
     'free_fingers': Range(1, 4, integer=True),
+    # frictionless free fingers (form-closure needs 7 frictionless contacts): 7 free fingers of
+    # free_faces "auto" on the bundled examples plan in 0.3-0.4 s, or use the whole budget
+    'free_fingers_frictionless': Range(1, 7, integer=True),
     'max_grasps': Range(1, 64, integer=True),
     'approach_cone': Range(0.0, math.pi),
     'piece_gap': Range(0.0, 0.1),
     'slip_tolerance': Range(0.0, 1e9),
+    # a soft contact's torque about its normal per unit normal force (mesh units); bounded to
+    # stay finite, like slip_tolerance
+    'torsional_friction': Range(0.0, 1e9),
+    # the radius of a soft contact's circular patch (mesh units), for its torsional friction
+    'patch_radius': Range(0.0, 1e9),
     'mesh_scale': Range(0.0, 1e6, low_open=True),
     # every coordinate of a request's points and vectors (mesh units): far beyond any object,
     # and small enough that squared distances and torques stay finite
@@ -117,7 +126,12 @@ def check_field(name, value):
     return FIELD_RANGES[name].check(name, value)
 
 
-def check_free_fingers(count):
+def free_finger_range(frictionless=False):
+    """Return the range of the number of free fingers (wider for frictionless fingers)."""
+    return FIELD_RANGES['free_fingers_frictionless' if frictionless else 'free_fingers']
+
+
+def check_free_fingers(count, frictionless=False):
     """Return ``count`` (entries of ``free_faces``) when in range; raise ``InvalidParameter``."""
-    return FIELD_RANGES['free_fingers'].check('the number of free fingers (free_faces entries)',
-                                              count)
+    return free_finger_range(frictionless).check(
+        'the number of free fingers (free_faces entries)', count)

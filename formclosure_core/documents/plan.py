@@ -18,6 +18,7 @@ import time
 
 from formclosure_core.documents import schemas
 from formclosure_core.documents.request_problem import auto_request, check_parameters, is_auto
+from formclosure_core.documents.request_problem import check_torsion_fields
 from formclosure_core.documents.request_problem import load_request_object, problem_from_request
 from formclosure_core.documents.result_document import choice_document, result_document
 from formclosure_core.errors import FormClosureError, InvalidParameter
@@ -30,11 +31,13 @@ LOGGER = logging.getLogger(__name__)
 
 # Request fields that a caller (the ROS node's parameters) may give defaults for.
 DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s',
-                  'piece_gap', 'slip_tolerance', 'work_budget')
+                  'piece_gap', 'slip_tolerance', 'work_budget', 'contact_model',
+                  'torsional_friction')
 # work_budget None: the time budget alone (``batch`` items default to a work budget)
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0,
-                    'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0, 'work_budget': None}
+                    'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0, 'work_budget': None,
+                    'contact_model': 'point', 'torsional_friction': 0.0}
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
@@ -158,6 +161,7 @@ def merged_request(document, defaults=None):
     # top-level property on its own, and the merge only adds properties the document lacks, none
     # of them required (test_planning checks both), so the merged request is valid iff the
     # document and the defaults it takes are.
+    check_torsion_fields(document, 'the request')  # before a default torsional_friction joins
     request = {**BUILTIN_DEFAULTS, **(defaults or {}), **document}
     schemas.validate(request, 'grasp_request')
     check_parameters(request)

@@ -45,6 +45,8 @@ setup(
         'ray': ['ray>=2.40,<3'],
         'test': ['pytest>=8.0,<10', 'hypothesis>=6.100,<7', 'import-linter>=2.17,<3'],
         'colcon': ['colcon-common-extensions>=0.3,<0.4'],
+        # robot hands (formclosure_core.hand): collision tests of the hand's links with the object
+        'hand': ['python-fcl>=0.7,<0.8'],
     },
     zip_safe=True,
     maintainer='formclosure developers',

@@ -74,3 +74,9 @@ class InvalidParameter(FormClosureError, ValueError):
     """A numeric parameter is out of range (mu < 0, cone_edges < 3, NaN, too many fingers)."""
 
     code = 'invalid_parameter'
+
+
+class HandError(FormClosureError, ValueError):
+    """A hand description is unusable: a malformed URDF, an unknown link, a finger without joints."""
+
+    code = 'hand_error'

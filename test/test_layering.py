@@ -50,6 +50,13 @@ BACK_ARROWS = [
      'formclosure_core never imports ROS BROKEN'),
     ('problem.py', 'from formclosure_core.closure import lp',
      'The base modules (problem, errors, tolerances, limits) import no wing BROKEN'),
+    # the hand wing sits beside closure: neither imports the other, and it never imports synthesis
+    ('hand/ik.py', 'from formclosure_core.closure import lp',
+     'formclosure_core.hand.ik -> formclosure_core.closure.lp'),
+    ('closure/lp.py', 'from formclosure_core.hand import ik',
+     'formclosure_core.closure.lp -> formclosure_core.hand.ik'),
+    ('hand/reach.py', 'from formclosure_core.synthesis import context',
+     'formclosure_core.hand.reach -> formclosure_core.synthesis.context'),
 ]
 
 

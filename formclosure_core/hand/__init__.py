@@ -1,0 +1,53 @@
+"""
+Hands: a robot hand's URDF, its fingertip pads, kinematics, reach and collisions (issue 21).
+
+This docstring is the contract between this wing and its users (the planning pipeline). The wing
+sits between ``geometry`` and ``synthesis``: it may import ``geometry``, ``problem``, ``errors``,
+``tolerances`` and ``limits``, never ``synthesis``, ``documents`` or ROS.
+
+Frames and units: the object frame (mesh units, the request's frame) and the hand's base frame
+(the URDF's root link; URDF lengths times ``scale`` = mesh units). ``base_pose`` (4, 4) maps
+base-frame points into the object frame. Joint values: radians (prismatic: mesh units).
+
+- ``FingerSpec(name, tip_link, tip_offset (3,) in the tip link's frame, tip_radius)``: the pad
+  sphere; offset and radius in the URDF's units (scaled with the hand).
+- ``HandModel.from_urdf(urdf_text, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0)``:
+  ``urdf_text`` is the URDF's text or a file's path. ``HandError`` (``errors``, code
+  ``hand_error``) for a malformed URDF, an unknown tip link, a finger without joints, two fingers
+  sharing a joint, a mimic joint, a movable joint without limits. Attributes: ``joint_names``
+  (every movable joint, URDF order), ``lower``, ``upper`` (n,), ``fingers`` (name -> ``Finger``
+  with ``.spec``, ``.joint_names``, ``.joint_indices`` into ``joint_names``, ``.length`` (mesh
+  units: the joint offsets after its first joint plus the pad offset), ``.tip_offset``,
+  ``.tip_radius`` (scaled)), ``base_link``.
+- ``pose_matrix(position, orientation_xyzw)`` -> (4, 4): geometry_msgs/Pose convention.
+- ``HandModel.full_posture(joint_positions)`` -> (n,): missing or unknown joints raise HandError
+  naming them (the caller fills in defaults).
+- ``HandModel.pad_centres(finger, base_pose, q (N, j) or (j,))`` -> (N, 3) or (3,), object frame.
+- ``HandModel.solve_ik(finger, base_pose, q_full, target (3,))`` -> ``IKSolution(q (j,),
+  residual, reached, distance)``: damped least squares within the limits from 8 starts;
+  ``reached`` when residual <= 1e-4 * finger.length (``ik.REACHED``); ``distance`` = the residual
+  when not reached, else 0.
+- ``HandModel.reachable_polygon(finger, base_pose, q_full, face, radius=None)`` -> ``Reach
+  (polygon_lam (q, 2) counter-clockwise or (0, 2), fraction)``: convex, inside the face's convex
+  hull (and every checked point inside the face itself), every vertex and 3 points per edge
+  reached by IK; interior points are not all checked (see ``reach``). ``radius`` defaults to the
+  finger's ``tip_radius`` (scaled).
+- ``HandModel.penetration(base_pose, q_full, mesh, touching=())`` -> float >= 0: the largest
+  penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into a
+  closed mesh; the pads of ``touching`` fingers (and tip-link spheres inside them) are left out.
+  ``placed_shapes`` lists what is checked.
+- ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
+- ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).
+
+Kinematics library: own vectorized forward kinematics over yourdfpy's parsed joints (tested
+against yourdfpy's to 1e-9) and own damped least squares; Pinocchio was measured
+(``benchmarks/hand_kinematics_bench.py``) and not chosen. Collisions: python-fcl (the ``hand``
+extra) for the boolean test, sampled signed distances for the depth (``collision``).
+"""
+
+from formclosure_core.hand.fingers import Finger, FingerSpec
+from formclosure_core.hand.model import HandModel, IKSolution
+from formclosure_core.hand.poses import pose_matrix
+from formclosure_core.hand.reach import Reach
+
+__all__ = ['Finger', 'FingerSpec', 'HandModel', 'IKSolution', 'Reach', 'pose_matrix']

@@ -1,0 +1,167 @@
+"""
+Collision shapes of a hand and their penetration into an object.
+
+Shapes come from the URDF's ``<collision>`` elements: boxes, spheres, cylinders (capsules are
+written as a cylinder and two spheres), and meshes, which are replaced by their axis-aligned
+bounding box in the mesh's frame (larger than the mesh: a collision found may be a near miss,
+never the other way round); plus each finger's pad sphere.
+
+Penetration (mesh units) is measured in two stages. python-fcl first tells, for each shape, whether
+it meets the object (a boolean test; exact for these primitives against the object's triangles).
+For the shapes that do, and for shapes lying wholly inside the object (which meet no triangle),
+the depth is ``max(signed_distance(s) + radius(s))`` over sample points s of the shape: a sphere's
+centre with its radius (exact for a sphere: r - d outside, r + d inside), points along a
+cylinder's axis with the radius of the largest ball about them in the cylinder, and a grid on the
+surface of boxes and cylinders with radius 0 (a lower bound, short of the true depth by at most
+about the grid's spacing, a sixth of the shape's longest side). Measured alternative: fcl's own
+contact depths for primitives against a mesh were wrong in sign and size on a 2 x 2 x 2 cube
+(a sphere 0.2 deep: -0.2; a box 0.05 deep: 0.141; a capsule 0.05 deep: 0.064), so they are not used.
+The signed distance is positive inside: the generalized winding number says inside (the mesh
+should be closed), the distance comes from trimesh's closest points (the naive path: rtree is
+not a dependency).
+"""
+
+from dataclasses import dataclass
+import os
+
+import numpy as np
+
+from formclosure_core.errors import HandError
+
+GRID = 6  # samples per side of a box face or along a cylinder
+
+
+@dataclass(frozen=True, eq=False)
+class Shape:
+    """One convex collision shape: its link, kind, (4, 4) pose in the link frame, size."""
+
+    link: str
+    kind: str            # 'box' (size: 3 full side lengths), 'sphere' (radius), 'cylinder' (radius, length)
+    origin: np.ndarray
+    size: tuple
+    samples: np.ndarray  # (s, 3) points in the shape's frame
+    radii: np.ndarray    # (s,) the radius of a ball about each sample inside the shape
+
+    def fcl_geometry(self):
+        """Return the python-fcl geometry of this shape."""
+        import fcl
+        if self.kind == 'box':
+            return fcl.Box(*self.size)
+        if self.kind == 'sphere':
+            return fcl.Sphere(self.size[0])
+        return fcl.Cylinder(*self.size)
+
+
+def make_shape(link, kind, origin, size):
+    """Return a Shape with its sample points (see the module docstring)."""
+    size = tuple(float(v) for v in size)
+    if kind == 'sphere':
+        samples, radii = np.zeros((1, 3)), np.array([size[0]])
+    elif kind == 'box':
+        samples, radii = _box_samples(np.asarray(size) / 2.0)
+    else:
+        samples, radii = _cylinder_samples(*size)
+    return Shape(link, kind, np.asarray(origin, float), size, samples, radii)
+
+
+def _box_samples(half):
+    ticks = np.linspace(-1.0, 1.0, GRID + 1)
+    grid = np.stack(np.meshgrid(ticks, ticks, ticks, indexing='ij'), -1).reshape(-1, 3)
+    surface = grid[np.abs(grid).max(axis=1) == 1.0] * half
+    centre = np.zeros((1, 3))
+    return np.concatenate([centre, surface]), np.concatenate([[half.min()], np.zeros(len(surface))])
+
+
+def _cylinder_samples(radius, length):
+    z = np.linspace(-length / 2, length / 2, GRID + 1)
+    axis = np.stack([np.zeros_like(z), np.zeros_like(z), z], 1)
+    axis_radii = np.minimum(radius, length / 2 - np.abs(z))
+    angle = np.linspace(0, 2 * np.pi, 2 * GRID, endpoint=False)
+    ring = np.stack([radius * np.cos(angle), radius * np.sin(angle)], 1)
+    barrel = np.concatenate([np.column_stack([ring, np.full(len(ring), level)]) for level in z])
+    return np.concatenate([axis, barrel]), np.concatenate([axis_radii, np.zeros(len(barrel))])
+
+
+def link_shapes(link, base_dir, scale):
+    """Return the Shapes of a yourdfpy link (lengths times scale); HandError for what is unusable."""
+    shapes = []
+    for collision in link.collisions:
+        origin = np.eye(4) if collision.origin is None else np.array(collision.origin, float)
+        origin[:3, 3] *= scale
+        geometry = collision.geometry
+        if geometry.box is not None:
+            shapes.append(make_shape(link.name, 'box', origin,
+                                     _positive(geometry.box.size, 3, link) * scale))
+        elif geometry.sphere is not None:
+            shapes.append(make_shape(link.name, 'sphere', origin,
+                                     _positive([geometry.sphere.radius], 1, link) * scale))
+        elif geometry.cylinder is not None:
+            sizes = _positive([geometry.cylinder.radius, geometry.cylinder.length], 2, link)
+            shapes.append(make_shape(link.name, 'cylinder', origin, sizes * scale))
+        elif geometry.mesh is not None:
+            shapes.append(_mesh_box(link, origin, geometry.mesh, base_dir, scale))
+        else:
+            raise HandError(f'link {link.name!r}: a collision of an unsupported geometry type')
+    return shapes
+
+
+def _positive(values, count, link):
+    try:
+        sizes = np.asarray(values, float).reshape(-1)
+    except (TypeError, ValueError):
+        sizes = np.full(0, np.nan)
+    if sizes.shape != (count,) or not np.all(np.isfinite(sizes) & (sizes > 0)):
+        raise HandError(f'link {link.name!r}: collision sizes must be {count} positive numbers, '
+                        f'got {values!r}')
+    return sizes
+
+
+def _mesh_box(link, origin, mesh, base_dir, scale):
+    import trimesh
+    from formclosure_core.geometry.urdf import resolve_filename
+    folder = os.getcwd() if base_dir is None else str(base_dir)
+    try:
+        path = resolve_filename(mesh.filename, folder)
+        loaded = trimesh.load(path, force='mesh')
+    except Exception as exc:  # missing file, package not found, unreadable mesh
+        raise HandError(f'link {link.name!r}: cannot read collision mesh {mesh.filename!r}: '
+                        f'{exc}') from exc
+    factors = np.broadcast_to(1.0 if mesh.scale is None else mesh.scale, (3,)) * scale
+    low, high = loaded.bounds * factors
+    centre = np.eye(4)
+    centre[:3, 3] = (low + high) / 2
+    return make_shape(link.name, 'box', origin @ centre, np.maximum(high - low, 1e-9))
+
+
+def winding_numbers(mesh, points):
+    """Return the generalized winding number of each point (1 inside a closed mesh, 0 outside)."""
+    triangles = mesh.triangles
+    total = np.zeros(len(points))
+    for start in range(0, len(triangles), 4096):  # bounded memory on large meshes
+        chunk = triangles[start:start + 4096]
+        a, b, c = (chunk[None, :, i, :] - points[:, None, :] for i in range(3))
+        la, lb, lc = (np.linalg.norm(v, axis=2) for v in (a, b, c))
+        numerator = np.einsum('pti,pti->pt', a, np.cross(b, c))
+        denominator = (la * lb * lc + np.einsum('pti,pti->pt', a, b) * lc
+                       + np.einsum('pti,pti->pt', a, c) * lb + np.einsum('pti,pti->pt', b, c) * la)
+        total += 2.0 * np.arctan2(numerator, denominator).sum(axis=1)
+    return total / (4.0 * np.pi)
+
+
+def signed_distance(mesh, points):
+    """Return the distance of each point to the mesh's surface, positive inside, (P,) float."""
+    import trimesh
+    points = np.asarray(points, float).reshape(-1, 3)
+    _, distance, _ = trimesh.proximity.closest_point_naive(mesh, points)
+    inside = winding_numbers(mesh, points) > 0.5
+    return np.where(inside, distance, -distance)
+
+
+def shape_depths(mesh, shapes, transforms):
+    """Return the sampled penetration depth (>= 0) of each shape placed at its (4, 4) transform."""
+    points = np.concatenate([t[:3, :3] @ s.samples.T for s, t in zip(shapes, transforms)], axis=1)
+    offsets = np.concatenate([np.repeat(t[None, :3, 3], len(s.samples), 0)
+                              for s, t in zip(shapes, transforms)])
+    depth = signed_distance(mesh, points.T + offsets) + np.concatenate([s.radii for s in shapes])
+    bounds = np.cumsum([0] + [len(s.samples) for s in shapes])
+    return np.array([max(0.0, depth[a:b].max()) for a, b in zip(bounds[:-1], bounds[1:])])

@@ -1,0 +1,262 @@
+"""
+``HandModel``: a hand read from its URDF, with fingertip pads, kinematics, reach and collisions.
+
+Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: mesh units);
+``base_pose`` (4, 4) maps base-frame points into the object frame. Joint values are radians
+(prismatic: mesh units), in ``joint_names`` order for a whole-hand posture ``q_full``.
+"""
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
+
+import numpy as np
+
+from formclosure_core.errors import HandError
+from formclosure_core.hand import chains, collision, ik, reach
+from formclosure_core.hand.fingers import Finger, FingerSpec
+from formclosure_core.hand.poses import check_pose, rigid_inverse
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """``q`` (j,) the finger's joints; ``residual`` mesh units; ``reached``; ``distance`` (0 when reached)."""
+
+    q: np.ndarray
+    residual: float
+    reached: bool
+    distance: float
+
+
+class HandModel:
+    """A hand: its movable joints, their limits, its fingers and collision shapes (see the module docstring)."""
+
+    def __init__(self, robot, fingers, base_dir=None, scale=1.0):
+        if not (np.isfinite(scale) and scale > 0):
+            raise HandError(f'the hand scale must be positive, got {scale!r}')
+        self.scale = float(scale)
+        self.base_link = chains.root_link(robot)
+        joints = {joint.name: joint for joint in robot.joints}
+        movable = [j for j in robot.joints if j.type in chains.MOVABLE]
+        self.joint_names = tuple(j.name for j in movable)
+        limits = {j.name: chains.joint_limits(j, self.scale) for j in movable}
+        self.lower = np.array([limits[n][0] for n in self.joint_names])
+        self.upper = np.array([limits[n][1] for n in self.joint_names])
+        index_of = {name: i for i, name in enumerate(self.joint_names)}
+        self.fingers = MappingProxyType(self._fingers(robot, fingers, index_of, limits))
+        self._link_chains = {}
+        self._shapes = []
+        for link in robot.links:
+            shapes = collision.link_shapes(link, base_dir, self.scale)
+            if shapes:
+                self._link_chains[link.name] = self._chain(robot, link.name, index_of)
+                self._shapes.extend(shapes)
+        for finger in self.fingers.values():
+            self._link_chains.setdefault(finger.spec.tip_link, self._chain(
+                robot, finger.spec.tip_link, index_of))
+        del joints
+        self._fcl = {}
+
+    @classmethod
+    def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
+                  scale=1.0):
+        """
+        Read a hand from its URDF text (or the path of a .urdf file).
+
+        ``fingers`` maps each name to its ``FingerSpec``; ``base_dir`` resolves relative collision
+        mesh names (default: the file's folder, or the current one for a text); ``scale``
+        multiplies every URDF length (URDF units to mesh units). Raises HandError for a
+        malformed URDF, an unknown tip link, a finger without joints, two fingers sharing a joint.
+        """
+        if isinstance(urdf_text, str) and '<' not in urdf_text and urdf_text.strip():
+            path = urdf_text.strip()
+            try:
+                with open(path, encoding='utf-8') as handle:
+                    urdf_text = handle.read()
+            except OSError as exc:
+                raise HandError(f'cannot read the hand URDF {path!r}: {exc.strerror}') from exc
+            if base_dir is None:
+                import os
+                base_dir = os.path.dirname(os.path.abspath(path))
+        return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale)
+
+    def _fingers(self, robot, specs, index_of, limits):
+        if not specs:
+            raise HandError('a hand needs at least one finger')
+        fingers, owner = {}, {}
+        for name, spec in specs.items():
+            if not isinstance(spec, FingerSpec):
+                raise HandError(f'finger {name!r}: expected a FingerSpec')
+            steps = chains.chain_to(robot, spec.tip_link, self.scale)
+            finger = Finger.build(spec, steps, index_of, limits, self.scale)
+            for joint in finger.joint_names:
+                if joint in owner:
+                    raise HandError(f'fingers {owner[joint]!r} and {name!r} share joint {joint!r}')
+                owner[joint] = name
+            fingers[name] = finger
+        return fingers
+
+    def _chain(self, robot, link, index_of):
+        steps = chains.chain_to(robot, link, self.scale)
+        return steps, np.array([index_of[s.joint] for s in steps if s.kind != 'fixed'], int)
+
+    # --- postures -------------------------------------------------------------------------
+
+    def finger(self, name):
+        """Return the Finger called name; HandError naming the known ones otherwise."""
+        try:
+            return self.fingers[name]
+        except KeyError:
+            raise HandError(f'no finger {name!r}; fingers: {", ".join(self.fingers)}') from None
+
+    def full_posture(self, joint_positions: Mapping[str, float]):
+        """Return q_full (n,) from name -> value; HandError for unknown or missing joints."""
+        unknown = sorted(set(joint_positions) - set(self.joint_names))
+        missing = [name for name in self.joint_names if name not in joint_positions]
+        if unknown or missing:
+            raise HandError('joint positions: ' + '; '.join(filter(None, [
+                unknown and f'unknown joints {unknown}', missing and f'missing joints {missing}'])))
+        q = np.array([float(joint_positions[name]) for name in self.joint_names])
+        if not np.all(np.isfinite(q)):
+            raise HandError('joint positions must be finite')
+        return q
+
+    def joint_state(self, q_full):
+        """Return ``{'name': [...], 'position': [...]}`` in ``joint_names`` order."""
+        q_full = self._check_full(q_full)
+        return {'name': list(self.joint_names), 'position': [float(v) for v in q_full]}
+
+    def _check_full(self, q_full):
+        q_full = np.asarray(q_full, float)
+        if q_full.shape != (len(self.joint_names),):
+            raise HandError(f'a hand posture has {len(self.joint_names)} joint values; got '
+                            f'shape {q_full.shape}')
+        return q_full
+
+    # --- kinematics -----------------------------------------------------------------------
+
+    def pad_centres(self, finger_name, base_pose, q):
+        """Return the pad centres (N, 3) (or (3,) for q (j,)), object frame, of postures q (N, j)."""
+        finger = self.finger(finger_name)
+        base_pose = check_pose(base_pose)
+        single = np.ndim(q) == 1
+        pads = finger.pads(finger.check_q(q)) @ base_pose[:3, :3].T + base_pose[:3, 3]
+        return pads[0] if single else pads
+
+    def solve_ik(self, finger_name, base_pose, q_full, target):
+        """
+        Put a finger's pad centre at ``target`` (3,) (object frame) within the joint limits.
+
+        Damped least squares from several starts (``ik``): q_full's values of this finger, the
+        middle of its limits and seeded random ones. ``reached`` when the residual is <=
+        1e-4 * finger.length; otherwise ``distance`` is the residual of the best start.
+        """
+        finger = self.finger(finger_name)
+        to_base = rigid_inverse(check_pose(base_pose))
+        target = np.asarray(target, float).reshape(-1)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise HandError('an IK target is 3 finite numbers')
+        q_full = self._check_full(q_full)
+        q, residual = ik.solve_many(finger, target @ to_base[:3, :3].T + to_base[:3, 3],
+                                    q_full[finger.joint_indices])
+        reached = bool(residual[0] <= ik.REACHED * finger.length)
+        return IKSolution(q[0], float(residual[0]), reached, 0.0 if reached else float(residual[0]))
+
+    def reachable_polygon(self, finger_name, base_pose, q_full, face, radius=None):
+        """
+        Return the ``Reach`` of a finger on a ``PlanarFace``: the convex part of the face (lam
+        coordinates, mesh units, counter-clockwise) whose contacts p have p + radius * normal
+        reachable by the pad centre, and its fraction of the face's area (``reach``'s docstring:
+        an under-approximation whose vertices and edge samples are checked by IK). ``radius``
+        defaults to the finger's pad radius.
+        """
+        finger = self.finger(finger_name)
+        to_base = rigid_inverse(check_pose(base_pose))
+        radius = finger.tip_radius if radius is None else float(radius)
+        q_full = self._check_full(q_full)
+        return reach.reachable_polygon(finger, to_base, face, radius,
+                                       q_full[finger.joint_indices])
+
+    # --- collisions -----------------------------------------------------------------------
+
+    def link_frames(self, base_pose, q_full):
+        """Return {link: (4, 4) frame in the object frame} for the links with shapes or pads."""
+        base_pose, q_full = check_pose(base_pose), self._check_full(q_full)
+        frames = {}
+        for link, (steps, indices) in self._link_chains.items():
+            _, end = chains.chain_frames(steps, q_full[indices][None])
+            frames[link] = base_pose @ end[0]
+        return frames
+
+    def placed_shapes(self, base_pose, q_full, touching=()):
+        """Return [(Shape, (4, 4) pose in the object frame)]: URDF shapes and the pad spheres, without the touching pads."""
+        frames = self.link_frames(base_pose, q_full)
+        excluded = {self.finger(name).spec.tip_link: self.finger(name) for name in touching}
+        placed = []
+        for shape in self._shapes:
+            finger = excluded.get(shape.link)
+            if finger is not None and _inside_pad(shape, finger):
+                continue
+            placed.append((shape, frames[shape.link] @ shape.origin))
+        for name, finger in self.fingers.items():
+            if name in touching or finger.tip_radius <= 0:
+                continue
+            pad = np.eye(4)
+            pad[:3, 3] = finger.tip_offset
+            placed.append((collision.make_shape(finger.spec.tip_link, 'sphere', pad,
+                                                (finger.tip_radius,)),
+                           frames[finger.spec.tip_link] @ pad))
+        return placed
+
+    def penetration(self, base_pose, q_full, mesh, touching=()):
+        """
+        Return the largest penetration depth (mesh units, >= 0) of the hand's shapes into a mesh.
+
+        The shapes are the URDF's collisions and every finger's pad sphere; for the fingers named
+        in ``touching`` the pad sphere, and any tip-link shape inside it, are left out (they may
+        touch). See ``collision`` for how depth is measured.
+        """
+        import fcl
+        placed = self.placed_shapes(base_pose, q_full, touching)
+        if not placed:
+            return 0.0
+        target = self._object_bvh(mesh)
+        request = fcl.CollisionRequest()
+        centres = np.array([pose[:3, 3] for _, pose in placed])
+        inside = collision.winding_numbers(mesh, centres) > 0.5
+        hits = []
+        for i, (shape, pose) in enumerate(placed):
+            if inside[i]:
+                hits.append(i)
+                continue
+            body = fcl.CollisionObject(shape.fcl_geometry(), fcl.Transform(pose[:3, :3],
+                                                                           pose[:3, 3]))
+            if fcl.collide(body, target, request, fcl.CollisionResult()):
+                hits.append(i)
+        if not hits:
+            return 0.0
+        depths = collision.shape_depths(mesh, [placed[i][0] for i in hits],
+                                        [placed[i][1] for i in hits])
+        return float(depths.max())
+
+    def _object_bvh(self, mesh):
+        import fcl
+        import trimesh.collision
+        key = id(mesh)
+        cached = self._fcl.get(key)
+        if cached is None or cached[0] is not mesh:
+            if len(self._fcl) >= 4:
+                self._fcl.pop(next(iter(self._fcl)))
+            cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
+                                                fcl.Transform()))
+            self._fcl[key] = cached
+        return cached[1]
+
+
+def _inside_pad(shape, finger):
+    """Whether a tip-link shape lies within the finger's pad sphere (then it may touch too)."""
+    slack = 1e-6 * finger.length
+    if shape.kind != 'sphere':
+        return False
+    return (np.linalg.norm(shape.origin[:3, 3] - finger.tip_offset) + shape.size[0]
+            <= finger.tip_radius + slack)

@@ -34,7 +34,7 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   finger's ``tip_radius`` (scaled).
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=())`` -> float >= 0: the largest
   penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into a
-  closed mesh; the pads of ``touching`` fingers (and tip-link spheres inside them) are left out.
+  closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
   ``placed_shapes`` lists what is checked.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).

@@ -1,5 +1,5 @@
 """
-Kinematic chains of a hand read from its URDF, and their forward kinematics vectorized over postures.
+Kinematic chains of a hand read from its URDF, and their forward kinematics over many postures.
 
 The URDF is parsed by yourdfpy (no meshes loaded). Each joint on the path from the root link (the
 hand's base frame) to a link becomes a ``ChainStep``: its fixed origin (4 x 4, parent link frame)
@@ -62,7 +62,7 @@ def root_link(robot):
 
 
 def chain_to(robot, link, scale=1.0) -> Tuple[ChainStep, ...]:
-    """Return the steps from the root link to ``link``, root first; HandError for an unknown link."""
+    """Return the steps from the root link to ``link``, root first; HandError if unknown."""
     names = {item.name for item in robot.links}
     if link not in names:
         raise HandError(f'the hand URDF has no link {link!r}')
@@ -131,6 +131,11 @@ def chain_frames(steps, q):
     """
     Return every joint frame of a chain and the end frame, vectorized.
 
+    Each product with a constant matrix (a joint's origin; the parts of a rotation about a fixed
+    axis, R(q) = cos q I + sin q [k]x + (1 - cos q) k k^T) is one (N * 4, 4) x (4, 4) matrix
+    product, so the cost per posture is a few dozen flops with no Python loop over postures.
+    ``motion`` composed step by step is the plain path it must equal (``test_hand_kinematics``).
+
     Parameters
     ----------
     steps : tuple of ChainStep
@@ -151,10 +156,43 @@ def chain_frames(steps, q):
     joints = []
     column = 0
     for step in steps:
-        frame = frame @ step.origin
+        frame = (frame.reshape(-1, 4) @ step.origin).reshape(n, 4, 4)
         if step.kind != 'fixed':
             joints.append(frame)
-            frame = frame @ motion(step, q[:, column])
+            frame = _moved(frame, step, q[:, column])
             column += 1
     stacked = np.stack(joints, axis=1) if joints else np.zeros((n, 0, 4, 4))
     return stacked, frame
+
+
+def _moved(frame, step, q):
+    """Return frame @ motion(step, q) for (N, 4, 4) frames, without forming the motions."""
+    n = len(frame)
+    rotation = frame[:, :, :3]
+    out = np.empty_like(frame)
+    if step.kind == 'prismatic':
+        out[:, :, :3] = rotation
+        along = (rotation.reshape(-1, 3) @ step.axis).reshape(n, 4)
+        out[:, :, 3] = frame[:, :, 3] + q[:, None] * along
+        return out
+    k = step.axis
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    flat = rotation.reshape(-1, 3)
+    c, s = np.cos(q)[:, None, None], np.sin(q)[:, None, None]
+    out[:, :, :3] = (c * rotation + s * (flat @ cross).reshape(n, 4, 3)
+                     + (1.0 - c) * (flat @ np.outer(k, k)).reshape(n, 4, 3))
+    out[:, :, 3] = frame[:, :, 3]
+    return out
+
+
+def chain_frames_plain(steps, q):
+    """Return the end frames (N, 4, 4) by composing 4 x 4 ``motion`` matrices (the plain path)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    frame = np.broadcast_to(np.eye(4), (len(q), 4, 4))
+    column = 0
+    for step in steps:
+        frame = frame @ step.origin
+        if step.kind != 'fixed':
+            frame = frame @ motion(step, q[:, column])
+            column += 1
+    return frame

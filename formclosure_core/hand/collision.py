@@ -36,7 +36,7 @@ class Shape:
     """One convex collision shape: its link, kind, (4, 4) pose in the link frame, size."""
 
     link: str
-    kind: str            # 'box' (size: 3 full side lengths), 'sphere' (radius), 'cylinder' (radius, length)
+    kind: str            # 'box' (3 side lengths), 'sphere' (radius), 'cylinder' (radius, length)
     origin: np.ndarray
     size: tuple
     samples: np.ndarray  # (s, 3) points in the shape's frame
@@ -83,7 +83,7 @@ def _cylinder_samples(radius, length):
 
 
 def link_shapes(link, base_dir, scale):
-    """Return the Shapes of a yourdfpy link (lengths times scale); HandError for what is unusable."""
+    """Return the Shapes of a yourdfpy link (lengths times scale); HandError if unusable."""
     shapes = []
     for collision in link.collisions:
         origin = np.eye(4) if collision.origin is None else np.array(collision.origin, float)

@@ -20,7 +20,7 @@ from formclosure_core.hand.poses import check_pose, rigid_inverse
 
 @dataclass(frozen=True)
 class IKSolution:
-    """``q`` (j,) the finger's joints; ``residual`` mesh units; ``reached``; ``distance`` (0 when reached)."""
+    """``q`` (j,) the joints; ``residual`` mesh units; ``reached``; ``distance`` (0 if reached)."""
 
     q: np.ndarray
     residual: float
@@ -29,7 +29,7 @@ class IKSolution:
 
 
 class HandModel:
-    """A hand: its movable joints, their limits, its fingers and collision shapes (see the module docstring)."""
+    """A hand: its movable joints, their limits, fingers and collision shapes (module docstring)."""
 
     def __init__(self, robot, fingers, base_dir=None, scale=1.0):
         if not (np.isfinite(scale) and scale > 0):
@@ -136,7 +136,7 @@ class HandModel:
     # --- kinematics -----------------------------------------------------------------------
 
     def pad_centres(self, finger_name, base_pose, q):
-        """Return the pad centres (N, 3) (or (3,) for q (j,)), object frame, of postures q (N, j)."""
+        """Return the pad centres (N, 3) (or (3,) for q (j,)), object frame, of q (N, j)."""
         finger = self.finger(finger_name)
         base_pose = check_pose(base_pose)
         single = np.ndim(q) == 1
@@ -189,15 +189,15 @@ class HandModel:
         return frames
 
     def placed_shapes(self, base_pose, q_full, touching=()):
-        """Return [(Shape, (4, 4) pose in the object frame)]: URDF shapes and the pad spheres, without the touching pads."""
+        """Return [(Shape, (4, 4) object-frame pose)]: URDF shapes and pads, less touching pads."""
         frames = self.link_frames(base_pose, q_full)
-        excluded = {self.finger(name).spec.tip_link: self.finger(name) for name in touching}
+        pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
+                 f) for f in map(self.finger, touching)]
         placed = []
         for shape in self._shapes:
-            finger = excluded.get(shape.link)
-            if finger is not None and _inside_pad(shape, finger):
-                continue
-            placed.append((shape, frames[shape.link] @ shape.origin))
+            pose = frames[shape.link] @ shape.origin
+            if not any(_inside_pad(shape, pose, centre, finger) for centre, finger in pads):
+                placed.append((shape, pose))
         for name, finger in self.fingers.items():
             if name in touching or finger.tip_radius <= 0:
                 continue
@@ -213,7 +213,7 @@ class HandModel:
         Return the largest penetration depth (mesh units, >= 0) of the hand's shapes into a mesh.
 
         The shapes are the URDF's collisions and every finger's pad sphere; for the fingers named
-        in ``touching`` the pad sphere, and any tip-link shape inside it, are left out (they may
+        in ``touching`` the pad sphere, and any collision sphere inside it, are left out (they may
         touch). See ``collision`` for how depth is measured.
         """
         import fcl
@@ -253,10 +253,9 @@ class HandModel:
         return cached[1]
 
 
-def _inside_pad(shape, finger):
-    """Whether a tip-link shape lies within the finger's pad sphere (then it may touch too)."""
-    slack = 1e-6 * finger.length
+def _inside_pad(shape, pose, centre, finger):
+    """Whether a sphere shape placed at pose lies within a touching finger's pad sphere."""
     if shape.kind != 'sphere':
         return False
-    return (np.linalg.norm(shape.origin[:3, 3] - finger.tip_offset) + shape.size[0]
-            <= finger.tip_radius + slack)
+    slack = 1e-6 * finger.length
+    return np.linalg.norm(pose[:3, 3] - centre) + shape.size[0] <= finger.tip_radius + slack

@@ -37,7 +37,7 @@ ROUNDS = 25
 
 @dataclass(frozen=True)
 class Reach:
-    """``polygon_lam`` (q, 2) counter-clockwise in face coordinates (or (0, 2)); ``fraction`` of the face's area."""
+    """``polygon_lam`` (q, 2) counter-clockwise lam, or (0, 2); ``fraction`` of the face's area."""
 
     polygon_lam: np.ndarray
     fraction: float
@@ -127,7 +127,7 @@ def _clip(polygon, normals, offsets):
 
 
 def _check_points(polygon):
-    """Return the points checked by IK: each vertex, then EDGE_POINTS along each edge; their edge."""
+    """Return the points checked by IK (vertices, then EDGE_POINTS an edge) and their edges."""
     following = np.roll(polygon, -1, axis=0)
     t = np.arange(1, EDGE_POINTS + 1) / (EDGE_POINTS + 1)
     along = polygon[:, None, :] + t[None, :, None] * (following - polygon)[:, None, :]
@@ -144,7 +144,8 @@ def _failing_edges(finger, to_base, face, radius, q_current, polygon):
     centres = face.point(points) + radius * face.normal
     targets = centres @ to_base[:3, :3].T + to_base[:3, 3]
     _, residual = ik.solve_many(finger, targets, q_current)
-    bad = (residual > ik.REACHED * finger.length) | ~face.contains(points, margin=-1e-9 * finger.length)
+    outside = ~face.contains(points, margin=-1e-9 * finger.length)
+    bad = (residual > ik.REACHED * finger.length) | outside
     move = np.zeros(len(polygon), bool)
     for owner, is_vertex, failed in zip(owners, np.arange(len(points)) < len(polygon), bad):
         if failed:

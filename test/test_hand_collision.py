@@ -1,0 +1,70 @@
+"""
+Penetration of the hand's collision shapes into an object: zero away from it, the true depth for
+a pad sphere pushed into a face (analytic), positive for links through the object, and the pads
+of touching fingers allowed.
+"""
+
+import numpy as np
+import pytest
+import trimesh
+
+from formclosure_core.hand import pose_matrix
+from formclosure_core.hand.collision import signed_distance, winding_numbers
+from hand_cases import allegro, three_finger
+
+BOX = trimesh.creation.box((0.05, 0.05, 0.05))   # a 5 cm cube at the origin
+
+
+def three_finger_pad_on_top(depth):
+    """The three-finger hand's finger_0 straight up (q = 0), its pad `depth` into the box's top."""
+    hand = three_finger()
+    q = np.zeros(len(hand.joint_names))
+    upside_down = pose_matrix([0, 0, 0], [1, 0, 0, 0])  # half a turn about x: fingers point at -z
+    pad = hand.pad_centres('finger_0', upside_down, q[hand.fingers['finger_0'].joint_indices])
+    radius = hand.fingers['finger_0'].tip_radius
+    # the pad's lowest point at z = 0.025 - depth, the pad right above the box's centre
+    shift = np.array([-pad[0], -pad[1], 0.025 - depth + radius - pad[2]])
+    return hand, q, pose_matrix(shift, [1, 0, 0, 0])
+
+
+def test_hand_penetration_zero_far_from_the_object():
+    hand = allegro()
+    q = 0.5 * (hand.lower + hand.upper)
+    assert hand.penetration(pose_matrix([0.5, 0.0, 0.0], [0, 0, 0, 1]), q, BOX) == 0.0
+
+
+def test_hand_penetration_positive_for_a_palm_through_the_object():
+    hand = allegro()
+    q = 0.5 * (hand.lower + hand.upper)
+    # the palm box (x -0.0297..0.0111, z -0.095..0) around the object's centre
+    depth = hand.penetration(pose_matrix([0.0, 0.0, 0.05], [0, 0, 0, 1]), q, BOX)
+    assert depth > 0.01
+
+
+def test_hand_penetration_of_a_pad_sphere_is_its_depth():
+    for depth in (0.002, 0.005):
+        hand, q, base = three_finger_pad_on_top(depth)
+        # the pad sphere and the URDF's tip sphere (the same sphere) dip `depth` into the top face
+        assert hand.penetration(base, q, BOX) == pytest.approx(depth, abs=1e-9)
+
+
+def test_hand_penetration_touching_pad_is_allowed():
+    hand, q, base = three_finger_pad_on_top(0.002)
+    assert hand.penetration(base, q, BOX, touching=('finger_0',)) == 0.0
+    # the other fingers' shapes are still checked: touching them too changes nothing here
+    hand2, q2, base2 = three_finger_pad_on_top(-0.001)   # 1 mm above the face
+    assert hand2.penetration(base2, q2, BOX) == 0.0
+
+
+def test_hand_penetration_of_a_link_wholly_inside_the_object():
+    # a 1 m cube swallows the three-finger hand's palm and fingers: no shape meets a triangle
+    big = trimesh.creation.box((1.0, 1.0, 1.0))
+    hand = three_finger()
+    depth = hand.penetration(np.eye(4), np.zeros(len(hand.joint_names)), big)
+    assert depth > 0.35   # the palm's centre is 0.49 from the nearest face
+
+
+def test_hand_signed_distance_inside_positive_outside_negative():
+    points = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.02], [0.0, 0.0, 0.1]])
+    np.testing.assert_allclose(winding_numbers(BOX, points), [1.0, 1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(signed_distance(BOX, points), [0.025, 0.005, -0.075], atol=1e-12)

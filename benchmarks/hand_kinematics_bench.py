@@ -177,7 +177,8 @@ def main():
                                                     target, first), 1))
     fk = {k: statistics.median(v) for k, v in fk.items()}
     ik = {k: statistics.median(v) for k, v in ik.items()}
-    agreement = np.abs(finger.pads(postures) - pin_fk(pin, model, data, frame, configurations)).max()
+    theirs = pin_fk(pin, model, data, frame, configurations)
+    agreement = np.abs(finger.pads(postures) - theirs).max()
     ours_ik = hand.solve_ik(FINGER, np.eye(4), current, target)
     pin_residual, _ = pin_ik(pin, model, data, frame, finger, columns, target,
                              starts(finger, current[finger.joint_indices]))

@@ -68,3 +68,15 @@ def test_hand_signed_distance_inside_positive_outside_negative():
     points = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.02], [0.0, 0.0, 0.1]])
     np.testing.assert_allclose(winding_numbers(BOX, points), [1.0, 1.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(signed_distance(BOX, points), [0.025, 0.005, -0.075], atol=1e-12)
+
+
+def test_hand_penetration_only_checks_the_named_fingers():
+    hand = allegro()
+    q = 0.5 * (hand.lower + hand.upper)
+    palm_through = pose_matrix([0.0, 0.0, 0.05], [0, 0, 0, 1])
+    # the palm and the fingers' first links are in the box; the thumb's links are outside it
+    assert hand.penetration(palm_through, q, BOX) > 0.01
+    thumb = hand.penetration(palm_through, q, BOX, only=('thumb',))
+    links = {shape.link for shape, _ in hand.placed_shapes(palm_through, q, only=('thumb',))}
+    assert links == {'link_12.0', 'link_13.0', 'link_14.0', 'link_15.0', 'link_15.0_tip'}
+    assert thumb < hand.penetration(palm_through, q, BOX)

@@ -38,7 +38,8 @@ def test_hand_ik_property_any_allegro_index_posture_is_recovered(a, b, c, d):
     hand = allegro()
     finger = hand.fingers['index']
     q = finger.lower + np.array([a, b, c, d]) * (finger.upper - finger.lower)
-    solution = hand.solve_ik('index', np.eye(4), hand.lower, hand.pad_centres('index', np.eye(4), q))
+    target = hand.pad_centres('index', np.eye(4), q)
+    solution = hand.solve_ik('index', np.eye(4), hand.lower, target)
     assert solution.reached and solution.residual <= REACHED * finger.length
 
 

@@ -32,10 +32,11 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   hull (and every checked point inside the face itself), every vertex and 3 points per edge
   reached by IK; interior points are not all checked (see ``reach``). ``radius`` defaults to the
   finger's ``tip_radius`` (scaled).
-- ``HandModel.penetration(base_pose, q_full, mesh, touching=())`` -> float >= 0: the largest
-  penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into a
-  closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
-  ``placed_shapes`` lists what is checked.
+- ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
+  largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
+  a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
+  ``only`` (finger names): just the shapes those fingers' joints move. ``placed_shapes`` lists
+  what is checked.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).
 

@@ -17,8 +17,9 @@ about the grid's spacing, a sixth of the shape's longest side). Measured alterna
 contact depths for primitives against a mesh were wrong in sign and size on a 2 x 2 x 2 cube
 (a sphere 0.2 deep: -0.2; a box 0.05 deep: 0.141; a capsule 0.05 deep: 0.064), so they are not used.
 The signed distance is positive inside: the generalized winding number says inside (the mesh
-should be closed), the distance comes from trimesh's closest points (the naive path: rtree is
-not a dependency).
+should be closed), the distance is the nearest of trimesh's closest points on every triangle
+(all point-triangle pairs in one vectorized call: trimesh's ``closest_point_naive`` loops over
+the points in Python, 100 times slower here, and its fast path needs rtree, not a dependency).
 """
 
 from dataclasses import dataclass
@@ -148,11 +149,25 @@ def winding_numbers(mesh, points):
     return total / (4.0 * np.pi)
 
 
+def surface_distance(mesh, points, pairs=200000):
+    """Return each point's distance to the nearest triangle, (P,) float (every pair, in chunks)."""
+    from trimesh.triangles import closest_point
+    triangles = mesh.triangles
+    count = len(triangles)
+    out = np.empty(len(points))
+    step = max(1, pairs // count)
+    for start in range(0, len(points), step):
+        chunk = points[start:start + step]
+        near = closest_point(np.tile(triangles, (len(chunk), 1, 1)), np.repeat(chunk, count, 0))
+        gap = np.linalg.norm(near - np.repeat(chunk, count, 0), axis=1).reshape(len(chunk), count)
+        out[start:start + step] = gap.min(axis=1)
+    return out
+
+
 def signed_distance(mesh, points):
     """Return the distance of each point to the mesh's surface, positive inside, (P,) float."""
-    import trimesh
     points = np.asarray(points, float).reshape(-1, 3)
-    _, distance, _ = trimesh.proximity.closest_point_naive(mesh, points)
+    distance = surface_distance(mesh, points)
     inside = winding_numbers(mesh, points) > 0.5
     return np.where(inside, distance, -distance)
 

@@ -188,18 +188,29 @@ class HandModel:
             frames[link] = base_pose @ end[0]
         return frames
 
-    def placed_shapes(self, base_pose, q_full, touching=()):
-        """Return [(Shape, (4, 4) object-frame pose)]: URDF shapes and pads, less touching pads."""
+    def placed_shapes(self, base_pose, q_full, touching=(), only=None):
+        """
+        Return [(Shape, (4, 4) object-frame pose)]: the URDF's shapes and the pad spheres.
+
+        Left out: the pads of the ``touching`` fingers and any collision sphere inside them; with
+        ``only`` (finger names), every shape not moved by those fingers' joints (the palm too).
+        """
         frames = self.link_frames(base_pose, q_full)
         pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
                  f) for f in map(self.finger, touching)]
+        chosen = None if only is None else {name: self.finger(name) for name in only}
+        links = None if only is None else set().union(
+            *(self._moved_links(finger) for finger in chosen.values()))
         placed = []
         for shape in self._shapes:
+            if links is not None and shape.link not in links:
+                continue
             pose = frames[shape.link] @ shape.origin
             if not any(_inside_pad(shape, pose, centre, finger) for centre, finger in pads):
                 placed.append((shape, pose))
         for name, finger in self.fingers.items():
-            if name in touching or finger.tip_radius <= 0:
+            if name in touching or finger.tip_radius <= 0 or (chosen is not None
+                                                               and name not in chosen):
                 continue
             pad = np.eye(4)
             pad[:3, 3] = finger.tip_offset
@@ -208,16 +219,23 @@ class HandModel:
                            frames[finger.spec.tip_link] @ pad))
         return placed
 
-    def penetration(self, base_pose, q_full, mesh, touching=()):
+    def _moved_links(self, finger):
+        """Return the links (with shapes or pads) that a finger's joints move."""
+        joints = set(finger.joint_indices.tolist())
+        return {link for link, (_, indices) in self._link_chains.items()
+                if joints & set(indices.tolist())}
+
+    def penetration(self, base_pose, q_full, mesh, touching=(), only=None):
         """
         Return the largest penetration depth (mesh units, >= 0) of the hand's shapes into a mesh.
 
         The shapes are the URDF's collisions and every finger's pad sphere; for the fingers named
         in ``touching`` the pad sphere, and any collision sphere inside it, are left out (they may
-        touch). See ``collision`` for how depth is measured.
+        touch). ``only`` (finger names) checks just the shapes those fingers move (e.g. the one
+        finger being placed). See ``collision`` for how depth is measured.
         """
         import fcl
-        placed = self.placed_shapes(base_pose, q_full, touching)
+        placed = self.placed_shapes(base_pose, q_full, touching, only)
         if not placed:
             return 0.0
         target = self._object_bvh(mesh)

@@ -1,0 +1,94 @@
+"""
+The reachable part of a face: convex, inside the face, an under-approximation (its vertices, its
+edge points and random points inside it are reached by IK), empty for a face out of reach, and
+with the fraction of the face's area it covers.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from formclosure_core.geometry.object_model import load_object
+from formclosure_core.hand import pose_matrix
+from formclosure_core.hand.ik import REACHED
+from hand_cases import allegro, three_finger
+from asset_cases import EXAMPLES
+
+CUBE_SCALE = 0.025          # the 2 x 2 x 2 example cube as a 5 cm cube
+CUBE_IN_BASE = [0.09, 0.0, 0.0]   # the cube's centre in the Allegro base frame, before the palm
+
+
+@pytest.fixture(scope='module')
+def cube():
+    return load_object(EXAMPLES / 'cube.obj', scale=CUBE_SCALE)
+
+
+def face_with_normal(model, normal):
+    return next(f for f in (model.faces[i] for i in range(len(model.faces)))
+                if np.allclose(f.normal, normal, atol=1e-9))
+
+
+def allegro_open():
+    hand = allegro()
+    q = 0.5 * (hand.lower + hand.upper)
+    q[hand.fingers['thumb'].joint_indices] = hand.fingers['thumb'].lower
+    return hand, q
+
+
+def points_inside(polygon, count, seed):
+    """Random points strictly inside a convex polygon (rejection sampling in its bounding box)."""
+    rng = np.random.default_rng(seed)
+    hull = ConvexHull(polygon)
+    low, high = polygon.min(0), polygon.max(0)
+    points = low + rng.random((20 * count, 2)) * (high - low)
+    inside = np.all(points @ hull.equations[:, :2].T + hull.equations[:, 2] < -1e-9, axis=1)
+    return points[inside][:count]
+
+
+def assert_reach_is_sound(hand, name, base, q, face, interior=60):
+    finger = hand.fingers[name]
+    reach = hand.reachable_polygon(name, base, q, face)
+    polygon = reach.polygon_lam
+    assert polygon.shape[1] == 2 and len(polygon) >= 3
+    # convex and counter-clockwise: every turn is to the left
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    following = np.roll(edges, -1, axis=0)
+    turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
+    assert np.all(turns > 0)
+    assert np.all(face.contains(polygon, margin=-1e-9))
+    area = ConvexHull(polygon).volume
+    assert reach.fraction == pytest.approx(area / face.area, rel=1e-9) and 0 < reach.fraction <= 1
+    # the under-approximation: vertices and random interior points are all reached
+    for lam in np.concatenate([polygon, points_inside(polygon, interior, seed=8)]):
+        target = face.point(lam) + finger.tip_radius * face.normal
+        solution = hand.solve_ik(name, base, q, target)
+        assert solution.reached, (lam, solution.residual / finger.length)
+    return reach
+
+
+@pytest.mark.parametrize('name, normal', [('middle', [0, 0, 1]), ('thumb', [0, 0, -1]),
+                                          ('index', [0, 1, 0])])
+def test_hand_reach_allegro_on_cube_faces_is_convex_inside_and_reached(cube, name, normal):
+    hand, q = allegro_open()
+    base = pose_matrix(-np.asarray(CUBE_IN_BASE), [0, 0, 0, 1])
+    reach = assert_reach_is_sound(hand, name, base, q, face_with_normal(cube, normal))
+    assert reach.fraction > 0.3
+
+
+def test_hand_reach_three_finger_partial_face_is_reached(cube):
+    hand = three_finger()
+    q = np.zeros(len(hand.joint_names))
+    # the cube's top face 6 cm above the palm: the fingers' pads (9 cm long) reach part of it
+    base = pose_matrix([0.0, 0.0, -0.085], [0, 0, 0, 1])
+    top = face_with_normal(cube, [0, 0, 1])
+    bottom = face_with_normal(cube, [0, 0, -1])
+    reach = assert_reach_is_sound(hand, 'finger_0', base, q, bottom)
+    assert 0 < reach.fraction < 1
+    assert hand.reachable_polygon('finger_0', base, q, top).fraction == 0.0
+
+
+def test_hand_reach_face_out_of_reach_is_empty(cube):
+    hand, q = allegro_open()
+    far = pose_matrix([-1.0, 0.0, 0.0], [0, 0, 0, 1])  # the cube a metre in front of the palm
+    reach = hand.reachable_polygon('index', far, q, face_with_normal(cube, [-1, 0, 0]))
+    assert reach.polygon_lam.shape == (0, 2) and reach.fraction == 0.0

@@ -5,7 +5,7 @@ The URDF is parsed by yourdfpy (no meshes loaded). Each joint on the path from t
 hand's base frame) to a link becomes a ``ChainStep``: its fixed origin (4 x 4, parent link frame)
 followed by its motion (revolute/continuous: rotation about ``axis``; prismatic: translation along
 it; fixed: none). Own code, not yourdfpy's ``update_cfg``/``get_transform``: yourdfpy evaluates one
-posture at a time through its scene graph (about 0.1 ms a posture), while the workspace sampling
+posture at a time through its scene graph (0.5-2 ms a posture in benchmarks/hand_kinematics_bench.py), while the workspace sampling
 needs tens of thousands at once; ``test_hand_kinematics`` checks these products against yourdfpy's
 forward kinematics (the reference path) to 1e-9.
 """
@@ -127,14 +127,15 @@ def motion(step, q):
     return out
 
 
-def chain_frames(steps, q):
+def chain_frames(steps, q, with_joints=True):
     """
     Return every joint frame of a chain and the end frame, vectorized.
 
-    Each product with a constant matrix (a joint's origin; the parts of a rotation about a fixed
-    axis, R(q) = cos q I + sin q [k]x + (1 - cos q) k k^T) is one (N * 4, 4) x (4, 4) matrix
-    product, so the cost per posture is a few dozen flops with no Python loop over postures.
-    ``motion`` composed step by step is the plain path it must equal (``test_hand_kinematics``).
+    Frames are carried as rotations (N, 3, 3) and translations (N, 3); a joint's origin multiplies
+    them as one constant matrix, a revolute joint's motion as the stacked rotations of Rodrigues'
+    formula R(q) = cos q I + sin q [k]x + (1 - cos q) k k^T. ``chain_frames_plain`` (4 x 4
+    ``motion`` matrices composed step by step) is the plain path it must equal
+    (``test_hand_kinematics``).
 
     Parameters
     ----------
@@ -145,43 +146,45 @@ def chain_frames(steps, q):
     Returns
     -------
     joints : (N, j, 4, 4)
-        The frame of each movable joint (after its origin, before its motion), base frame.
+        The frame of each movable joint (after its origin, before its motion), base frame;
+        (N, 0, 4, 4) without ``with_joints``.
     end : (N, 4, 4)
         The end link's frame, base frame.
 
     """
     q = np.atleast_2d(np.asarray(q, float))
     n = q.shape[0]
-    frame = np.broadcast_to(np.eye(4), (n, 4, 4))
+    rotation, translation = np.broadcast_to(np.eye(3), (n, 3, 3)), np.zeros((n, 3))
     joints = []
     column = 0
     for step in steps:
-        frame = (frame.reshape(-1, 4) @ step.origin).reshape(n, 4, 4)
+        translation = translation + rotation @ step.origin[:3, 3]
+        rotation = rotation @ step.origin[:3, :3]
         if step.kind != 'fixed':
-            joints.append(frame)
-            frame = _moved(frame, step, q[:, column])
+            if with_joints:
+                joints.append(_homogeneous(rotation, translation))
+            if step.kind == 'prismatic':
+                translation = translation + q[:, column, None] * (rotation @ step.axis)
+            else:
+                rotation = rotation @ _rodrigues(step.axis, q[:, column])
             column += 1
     stacked = np.stack(joints, axis=1) if joints else np.zeros((n, 0, 4, 4))
-    return stacked, frame
+    return stacked, _homogeneous(rotation, translation)
 
 
-def _moved(frame, step, q):
-    """Return frame @ motion(step, q) for (N, 4, 4) frames, without forming the motions."""
-    n = len(frame)
-    rotation = frame[:, :, :3]
-    out = np.empty_like(frame)
-    if step.kind == 'prismatic':
-        out[:, :, :3] = rotation
-        along = (rotation.reshape(-1, 3) @ step.axis).reshape(n, 4)
-        out[:, :, 3] = frame[:, :, 3] + q[:, None] * along
-        return out
-    k = step.axis
+def _rodrigues(k, angle):
+    """Return the (N, 3, 3) rotations by angle (N,) about the unit axis k."""
+    c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
     cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    flat = rotation.reshape(-1, 3)
-    c, s = np.cos(q)[:, None, None], np.sin(q)[:, None, None]
-    out[:, :, :3] = (c * rotation + s * (flat @ cross).reshape(n, 4, 3)
-                     + (1.0 - c) * (flat @ np.outer(k, k)).reshape(n, 4, 3))
-    out[:, :, 3] = frame[:, :, 3]
+    outer = np.outer(k, k)
+    return outer + c * (np.eye(3) - outer) + s * cross
+
+
+def _homogeneous(rotation, translation):
+    out = np.zeros(rotation.shape[:-2] + (4, 4))
+    out[..., :3, :3] = rotation
+    out[..., :3, 3] = translation
+    out[..., 3, 3] = 1.0
     return out
 
 

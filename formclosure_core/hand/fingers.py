@@ -105,7 +105,7 @@ class Finger:
 
     def pads(self, q):
         """Return the pad centres (N, 3), base frame, for postures q (N, j)."""
-        _, end = chain_frames(self.steps, q)
+        _, end = chain_frames(self.steps, q, with_joints=False)
         return end[:, :3, :3] @ self.tip_offset + end[:, :3, 3]
 
     def pads_and_jacobians(self, q):

@@ -32,7 +32,7 @@ def starts(finger, q_current, count=STARTS, seed=0):
 
 def solve_many(finger, targets, q_current, count=STARTS, iterations=ITERATIONS):
     """
-    Solve many pad-position targets at once.
+    Solve many pad-position targets at once; return the best start of each.
 
     Parameters
     ----------
@@ -50,6 +50,20 @@ def solve_many(finger, targets, q_current, count=STARTS, iterations=ITERATIONS):
         Its distance from the target, mesh units.
 
     """
+    q, residual = solve_starts(finger, targets, q_current, count, iterations, every=False)
+    best = np.argmin(residual, axis=1)
+    rows = np.arange(len(residual))
+    return q[rows, best], residual[rows, best]
+
+
+def solve_starts(finger, targets, q_current, count=STARTS, iterations=ITERATIONS, every=True):
+    """
+    Return every start's result, q (T, K, j) and residual (T, K) (see ``solve_many``).
+
+    With ``every`` each start runs until it converges (to offer the caller several solutions, e.g.
+    to pick one whose links miss the object); without it, a target's starts stop as soon as one
+    of them is there.
+    """
     targets = np.asarray(targets, float).reshape(-1, 3)
     first = starts(finger, np.asarray(q_current, float), count)
     t, k, j = len(targets), len(first), len(finger.joint_names)
@@ -63,8 +77,9 @@ def solve_many(finger, targets, q_current, count=STARTS, iterations=ITERATIONS):
         pad, jac = finger.pads_and_jacobians(q)
         error = goal - pad
         norm = np.linalg.norm(error, axis=1)
-        done = (norm <= 0.1 * tolerance).reshape(t, k).any(axis=1)  # a start of the target is there
-        active = (norm > 0.1 * tolerance) & ~np.repeat(done, k)
+        active = norm > 0.1 * tolerance
+        if not every:  # a start of the target is there: its other starts stop too
+            active &= ~np.repeat((~active).reshape(t, k).any(axis=1), k)
         if not active.any():
             break
         dq = _damped_step(jac, error, norm, scale)
@@ -74,11 +89,10 @@ def solve_many(finger, targets, q_current, count=STARTS, iterations=ITERATIONS):
         dq *= np.minimum(1.0, np.min(step_cap / np.maximum(np.abs(dq), 1e-300), axis=1))[:, None]
         q = np.where(active[:, None], np.clip(q + dq, finger.lower, finger.upper), q)
     residual = np.linalg.norm(goal - finger.pads(q), axis=1).reshape(t, k)
-    best = np.argmin(residual, axis=1)
-    return q.reshape(t, k, j)[np.arange(t), best], residual[np.arange(t), best]
+    return q.reshape(t, k, j), residual
 
 
 def _damped_step(jac, error, norm, scale):
-    damping = (0.5 * norm) ** 2
+    damping = (0.5 * norm) ** 2 + (1e-6 * scale) ** 2  # the floor keeps a singular J solvable
     system = jac @ jac.transpose(0, 2, 1) + damping[:, None, None] * np.eye(3)
     return (jac.transpose(0, 2, 1) @ np.linalg.solve(system, error[:, :, None]))[:, :, 0]

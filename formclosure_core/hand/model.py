@@ -8,7 +8,7 @@ Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: 
 
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Mapping
+from typing import Mapping, Optional
 
 import numpy as np
 
@@ -20,12 +20,18 @@ from formclosure_core.hand.poses import check_pose, rigid_inverse
 
 @dataclass(frozen=True)
 class IKSolution:
-    """``q`` (j,) the joints; ``residual`` mesh units; ``reached``; ``distance`` (0 if reached)."""
+    """
+    ``q`` (j,) the joints; ``residual`` mesh units; ``reached``; ``distance`` (0 if reached).
+
+    ``penetration`` (mesh units) is the depth of the finger's links in the object when ``solve_ik``
+    was given a mesh (None otherwise).
+    """
 
     q: np.ndarray
     residual: float
     reached: bool
     distance: float
+    penetration: Optional[float] = None
 
 
 class HandModel:
@@ -143,13 +149,17 @@ class HandModel:
         pads = finger.pads(finger.check_q(q)) @ base_pose[:3, :3].T + base_pose[:3, 3]
         return pads[0] if single else pads
 
-    def solve_ik(self, finger_name, base_pose, q_full, target):
+    def solve_ik(self, finger_name, base_pose, q_full, target, mesh=None, touching=()):
         """
         Put a finger's pad centre at ``target`` (3,) (object frame) within the joint limits.
 
         Damped least squares from several starts (``ik``): q_full's values of this finger, the
         middle of its limits and seeded random ones. ``reached`` when the residual is <=
-        1e-4 * finger.length; otherwise ``distance`` is the residual of the best start.
+        1e-4 * finger.length; otherwise ``distance`` is the residual of the best start. With a
+        ``mesh`` (object frame) every start runs to its end and, of the reached ones (best
+        residual first), the first whose links miss the mesh is returned (else the one that
+        penetrates least): ``penetration`` says how deep. The finger's own pad and the pads of
+        ``touching`` may touch.
         """
         finger = self.finger(finger_name)
         to_base = rigid_inverse(check_pose(base_pose))
@@ -157,25 +167,70 @@ class HandModel:
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             raise HandError('an IK target is 3 finite numbers')
         q_full = self._check_full(q_full)
-        q, residual = ik.solve_many(finger, target @ to_base[:3, :3].T + to_base[:3, 3],
-                                    q_full[finger.joint_indices])
+        in_base = (target @ to_base[:3, :3].T + to_base[:3, 3])[None]
+        depth = None
+        if mesh is None:
+            q, residual = ik.solve_many(finger, in_base, q_full[finger.joint_indices])
+        else:
+            q, residual, depth = self._collision_free_ik(finger, base_pose, q_full, in_base, mesh,
+                                                         touching)
+            depth = float(depth[0])
         reached = bool(residual[0] <= ik.REACHED * finger.length)
-        return IKSolution(q[0], float(residual[0]), reached, 0.0 if reached else float(residual[0]))
+        return IKSolution(q[0], float(residual[0]), reached,
+                          0.0 if reached else float(residual[0]), depth)
 
-    def reachable_polygon(self, finger_name, base_pose, q_full, face, radius=None):
+    def _collision_free_ik(self, finger, base_pose, q_full, targets, mesh, touching=()):
+        """Return q (T, j), residual (T,), penetration (T,): per target, a reached start whose
+        links miss the mesh if there is one (best residual first), else the shallowest."""
+        q, residual = ik.solve_starts(finger, targets, q_full[finger.joint_indices])
+        allowed = tuple(touching) + (finger.spec.name,)
+        best_q, best_r, best_d = q[:, 0].copy(), residual[:, 0].copy(), np.full(len(q), np.inf)
+        for t in range(len(q)):
+            order = np.argsort(residual[t])
+            if residual[t, order[0]] > ik.REACHED * finger.length:
+                best_q[t], best_r[t] = q[t, order[0]], residual[t, order[0]]
+                continue
+            tried = []
+            for k in order:
+                if residual[t, k] > ik.REACHED * finger.length:
+                    break
+                if any(np.abs(q[t, k] - other).max() < 1e-3 for other in tried):
+                    continue   # the same solution from another start
+                tried.append(q[t, k])
+                trial = q_full.copy()
+                trial[finger.joint_indices] = q[t, k]
+                depth = self.penetration(base_pose, trial, mesh, touching=allowed,
+                                         only=(finger.spec.name,))
+                if depth < best_d[t]:
+                    best_q[t], best_r[t], best_d[t] = q[t, k], residual[t, k], depth
+                if depth == 0.0:
+                    break
+        return best_q, best_r, best_d
+
+    def reachable_polygon(self, finger_name, base_pose, q_full, face, radius=None, mesh=None,
+                          touching=()):
         """
         Return the ``Reach`` of a finger on a ``PlanarFace``: the convex part of the face (lam
         coordinates, mesh units, counter-clockwise) whose contacts p have p + radius * normal
         reachable by the pad centre, and its fraction of the face's area (``reach``'s docstring:
         an under-approximation whose vertices and edge samples are checked by IK). ``radius``
-        defaults to the finger's pad radius.
+        defaults to the finger's pad radius. With a ``mesh`` (the object, object frame) a checked
+        point counts only when ``solve_ik(..., mesh, touching)`` finds a posture whose links miss
+        the mesh (slower: a penetration test per checked point and IK solution).
         """
         finger = self.finger(finger_name)
-        to_base = rigid_inverse(check_pose(base_pose))
+        base_pose = check_pose(base_pose)
+        to_base = rigid_inverse(base_pose)
         radius = finger.tip_radius if radius is None else float(radius)
         q_full = self._check_full(q_full)
+        accept = None
+        if mesh is not None:
+            def accept(targets):
+                _, residual, depth = self._collision_free_ik(finger, base_pose, q_full, targets,
+                                                             mesh, touching)
+                return (residual <= ik.REACHED * finger.length) & (depth == 0.0)
         return reach.reachable_polygon(finger, to_base, face, radius,
-                                       q_full[finger.joint_indices])
+                                       q_full[finger.joint_indices], accept)
 
     # --- collisions -----------------------------------------------------------------------
 
@@ -184,7 +239,7 @@ class HandModel:
         base_pose, q_full = check_pose(base_pose), self._check_full(q_full)
         frames = {}
         for link, (steps, indices) in self._link_chains.items():
-            _, end = chains.chain_frames(steps, q_full[indices][None])
+            _, end = chains.chain_frames(steps, q_full[indices][None], with_joints=False)
             frames[link] = base_pose @ end[0]
         return frames
 

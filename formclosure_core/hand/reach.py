@@ -10,10 +10,11 @@ A contact p on a face (outward normal n) is reachable when IK puts the pad centr
    fall in it) are projected to face coordinates.
 2. Their convex hull, clipped to the face's convex hull (``G lam <= h``).
 3. Refinement: the polygon's vertices and points along its edges (``EDGE_POINTS`` an edge) are
-   checked by IK (and by ``face.contains`` on a non-convex face); the vertices of each failing
-   point's edge move ``SHRINK`` of the way towards the polygon's centroid, and the hull of the
-   moved vertices (inside the old polygon) is checked again, until every checked point passes or
-   ``ROUNDS`` rounds are spent (then the answer is empty).
+   checked by IK (and by ``face.contains`` on a non-convex face; optionally by a collision test);
+   the vertices of each failing point's edge move ``SHRINK`` of the way towards the mean of the
+   passing points (inside the polygon), and the hull of the moved vertices (inside the old
+   polygon) is checked again, until every checked point passes or ``ROUNDS`` rounds are spent
+   (then the answer is empty).
 
 So every vertex and every checked edge point of the answer is reachable; points strictly inside
 are not checked (a workspace may have holes), and ``test_hand_reach`` measures the rate on random
@@ -54,7 +55,7 @@ def joint_grid(finger, samples=SAMPLES):
     return np.stack(np.meshgrid(*axes, indexing='ij'), -1).reshape(-1, j)
 
 
-def reachable_polygon(finger, to_base, face, radius, q_current):
+def reachable_polygon(finger, to_base, face, radius, q_current, accept=None):
     """
     Return the ``Reach`` of a finger on a face (see the module docstring).
 
@@ -69,6 +70,9 @@ def reachable_polygon(finger, to_base, face, radius, q_current):
         The pad sphere's radius, mesh units.
     q_current : (j,) float
         The finger's current joints (IK's first start).
+    accept : callable, optional
+        ``accept(targets (T, 3) base frame) -> (T,) bool`` replaces the IK test of the checked
+        points (``HandModel`` passes one that also wants the finger's links out of the object).
 
     """
     from_base = np.linalg.inv(to_base)
@@ -83,10 +87,11 @@ def reachable_polygon(finger, to_base, face, radius, q_current):
     for _ in range(ROUNDS):
         if len(polygon) < 3:
             return EMPTY
-        failing = _failing_edges(finger, to_base, face, radius, q_current, polygon)
+        failing, anchor = _failing_edges(finger, to_base, face, radius, q_current, polygon,
+                                         accept)
         if not failing.any():
             return Reach(polygon, min(1.0, _area(polygon) / face.area))
-        polygon = _shrink(polygon, failing)
+        polygon = _shrink(polygon, failing, anchor)
     return EMPTY
 
 
@@ -138,26 +143,29 @@ def _check_points(polygon):
     return points, owners
 
 
-def _failing_edges(finger, to_base, face, radius, q_current, polygon):
-    """Return, per polygon vertex, whether it must move (a checked point near it failed)."""
+def _failing_edges(finger, to_base, face, radius, q_current, polygon, accept=None):
+    """Return per polygon vertex whether it must move, and where to (the passing points' mean)."""
     points, owners = _check_points(polygon)
     centres = face.point(points) + radius * face.normal
     targets = centres @ to_base[:3, :3].T + to_base[:3, 3]
-    _, residual = ik.solve_many(finger, targets, q_current)
-    outside = ~face.contains(points, margin=-1e-9 * finger.length)
-    bad = (residual > ik.REACHED * finger.length) | outside
+    if accept is None:
+        _, residual = ik.solve_many(finger, targets, q_current)
+        passed = residual <= ik.REACHED * finger.length
+    else:
+        passed = np.asarray(accept(targets), bool)
+    bad = ~passed | ~face.contains(points, margin=-1e-9 * finger.length)
     move = np.zeros(len(polygon), bool)
     for owner, is_vertex, failed in zip(owners, np.arange(len(points)) < len(polygon), bad):
         if failed:
             move[owner] = True
             if not is_vertex:
                 move[(owner + 1) % len(polygon)] = True
-    return move
+    anchor = points[~bad].mean(axis=0) if (~bad).any() else polygon.mean(axis=0)
+    return move, anchor
 
 
-def _shrink(polygon, move):
-    centre = polygon.mean(axis=0)
-    moved = np.where(move[:, None], polygon + SHRINK * (centre - polygon), polygon)
+def _shrink(polygon, move, anchor):
+    moved = np.where(move[:, None], polygon + SHRINK * (anchor - polygon), polygon)
     return _hull(moved)
 
 

@@ -5,9 +5,10 @@ The URDF is parsed by yourdfpy (no meshes loaded). Each joint on the path from t
 hand's base frame) to a link becomes a ``ChainStep``: its fixed origin (4 x 4, parent link frame)
 followed by its motion (revolute/continuous: rotation about ``axis``; prismatic: translation along
 it; fixed: none). Own code, not yourdfpy's ``update_cfg``/``get_transform``: yourdfpy evaluates one
-posture at a time through its scene graph (0.5-2 ms a posture in benchmarks/hand_kinematics_bench.py), while the workspace sampling
-needs tens of thousands at once; ``test_hand_kinematics`` checks these products against yourdfpy's
-forward kinematics (the reference path) to 1e-9.
+posture at a time through its scene graph (0.5-2 ms a posture in
+``benchmarks/hand_kinematics_bench.py``), while the workspace sampling needs tens of thousands at
+once; ``test_hand_kinematics`` checks these products against yourdfpy's forward kinematics (the
+reference path) to 1e-9.
 """
 
 from dataclasses import dataclass

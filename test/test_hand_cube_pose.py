@@ -8,6 +8,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 
 import formclosure_core
 from formclosure_core.geometry.object_model import load_object
@@ -101,3 +102,32 @@ def test_hand_cube_pose_example_contact_makes_a_form_closure_grasp(scene):
         'request_id': 'allegro-cube-example', 'mesh_path': str(HANDS / document['mesh_path']),
         'mesh_scale': document['mesh_scale'], 'contacts': contacts, 'friction_coefficient': 0.3})
     assert 'error' not in checked and checked['form_closure'], checked
+
+
+def test_hand_cube_pose_collision_aware_reach_keeps_links_out(scene):
+    document, hand, base, q, cube = scene
+    free = document['free_finger']
+    face = cube.faces[free['face']]
+    touching = tuple(document['fixed_contacts'])
+    finger = hand.fingers[free['finger']]
+    kinematic = hand.reachable_polygon(free['finger'], base, q, face)
+    clear = hand.reachable_polygon(free['finger'], base, q, face, mesh=cube.mesh,
+                                   touching=touching)
+    assert 0.05 < clear.fraction < kinematic.fraction
+    # a contact the finger reaches only by folding into the cube: reached, but penetrating,
+    # and outside the collision-aware polygon
+    folded = np.array([0.026, 0.005])
+    solution = hand.solve_ik(free['finger'], base, q,
+                             face.point(folded) + finger.tip_radius * face.normal,
+                             mesh=cube.mesh, touching=touching)
+    assert solution.reached and solution.penetration > 0.001
+    equations = ConvexHull(clear.polygon_lam).equations
+    assert np.max(equations[:, :2] @ folded + equations[:, 2]) > 0.0   # outside
+    # its vertices and random points inside are reached with every link out of the cube
+    rng = np.random.default_rng(10)
+    weights = rng.dirichlet(np.ones(len(clear.polygon_lam)), 25)
+    for lam in np.concatenate([clear.polygon_lam, weights @ clear.polygon_lam]):
+        solution = hand.solve_ik(free['finger'], base, q,
+                                 face.point(lam) + finger.tip_radius * face.normal,
+                                 mesh=cube.mesh, touching=touching)
+        assert solution.reached and solution.penetration == 0.0, lam

@@ -23,15 +23,21 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 - ``HandModel.full_posture(joint_positions)`` -> (n,): missing or unknown joints raise HandError
   naming them (the caller fills in defaults).
 - ``HandModel.pad_centres(finger, base_pose, q (N, j) or (j,))`` -> (N, 3) or (3,), object frame.
-- ``HandModel.solve_ik(finger, base_pose, q_full, target (3,))`` -> ``IKSolution(q (j,),
-  residual, reached, distance)``: damped least squares within the limits from 8 starts;
-  ``reached`` when residual <= 1e-4 * finger.length (``ik.REACHED``); ``distance`` = the residual
-  when not reached, else 0.
-- ``HandModel.reachable_polygon(finger, base_pose, q_full, face, radius=None)`` -> ``Reach
+- ``HandModel.solve_ik(finger, base_pose, q_full, target (3,), mesh=None, touching=())`` ->
+  ``IKSolution(q (j,), residual, reached, distance, penetration)``: damped least squares within
+  the limits from 8 starts; ``reached`` when residual <= 1e-4 * finger.length (``ik.REACHED``);
+  ``distance`` = the residual when not reached, else 0. With ``mesh`` (the object, object frame):
+  of the reached solutions, the first whose links (``only`` this finger; its pad and those of
+  ``touching`` may touch) miss the mesh, else the shallowest; ``penetration`` its depth (None
+  without a mesh). Added beyond the first contract: ``mesh``, ``touching``, ``penetration``.
+- ``HandModel.reachable_polygon(finger, base_pose, q_full, face, radius=None, mesh=None,
+  touching=())`` -> ``Reach
   (polygon_lam (q, 2) counter-clockwise or (0, 2), fraction)``: convex, inside the face's convex
   hull (and every checked point inside the face itself), every vertex and 3 points per edge
   reached by IK; interior points are not all checked (see ``reach``). ``radius`` defaults to the
-  finger's ``tip_radius`` (scaled).
+  finger's ``tip_radius`` (scaled). With ``mesh``, the checked points must also be reached with
+  the finger's links out of the object (``solve_ik``'s mesh test; seconds, not milliseconds: about
+  5 s for the Allegro middle finger on the cube fixture's face).
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.

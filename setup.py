@@ -16,6 +16,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/msg_schemas', glob('msg_schemas/*')),
         ('share/' + PACKAGE + '/examples', glob('examples/*.*')),
+        ('share/' + PACKAGE + '/examples/hands', glob('examples/hands/*.*')),
     ],
     python_requires='>=3.10',
     # Ranges, not pins (the pins tested together are in constraints.txt). Each lower bound is

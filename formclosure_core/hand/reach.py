@@ -17,8 +17,8 @@ A contact p on a face (outward normal n) is reachable when IK puts the pad centr
    (then the answer is empty).
 
 So every vertex and every checked edge point of the answer is reachable; points strictly inside
-are not checked (a workspace may have holes), and ``test_hand_reach`` measures the rate on random
-interior points of the bundled hands' answers.
+are not checked (a workspace may have holes). On the bundled hands' answers in ``test_hand_reach``
+(four faces) every one of 60 random interior points a face is reached, and the test holds that.
 """
 
 from dataclasses import dataclass

@@ -51,8 +51,9 @@ against yourdfpy's to 1e-9) and own damped least squares; Pinocchio (``pin`` 4.1
 (``benchmarks/hand_kinematics_bench.py``, Allegro index finger, one run at load average 2.6):
 FK of 10,000 postures 18 ms here against 24 ms for Pinocchio's per-posture calls (it has no
 batched call), one IK solve 1.1 against 0.8 ms, loading the hand 11 against 0.7 ms, installed size
-17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions: python-fcl (the ``hand``
-extra) for the boolean test, sampled signed distances for the depth (``collision``).
+17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions:
+python-fcl (the ``hand`` extra) for the boolean test, sampled signed distances for the depth
+(``collision``).
 """
 
 from formclosure_core.hand.fingers import Finger, FingerSpec

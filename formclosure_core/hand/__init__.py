@@ -37,7 +37,7 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   reached by IK; interior points are not all checked (see ``reach``). ``radius`` defaults to the
   finger's ``tip_radius`` (scaled). With ``mesh``, the checked points must also be reached with
   the finger's links out of the object (``solve_ik``'s mesh test; seconds, not milliseconds: about
-  5 s for the Allegro middle finger on the cube fixture's face).
+  2 s for the Allegro middle finger on the cube fixture's face).
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.

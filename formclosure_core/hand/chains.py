@@ -33,6 +33,18 @@ class ChainStep:
     origin: np.ndarray  # (4, 4), scaled to mesh units
     axis: np.ndarray    # (3,) unit vector in the joint frame
 
+    @property
+    def rodrigues_parts(self):
+        """Return (k k^T, I - k k^T, [k]x), the constant parts of a rotation about the axis."""
+        parts = self.__dict__.get('_parts')
+        if parts is None:
+            k = self.axis
+            outer = np.outer(k, k)
+            cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            parts = (outer, np.eye(3) - outer, cross)
+            object.__setattr__(self, '_parts', parts)
+        return parts
+
 
 def parse_urdf(urdf_text):
     """Return yourdfpy's ``Robot`` of a URDF text; HandError when it is not a readable URDF."""
@@ -167,18 +179,16 @@ def chain_frames(steps, q, with_joints=True):
             if step.kind == 'prismatic':
                 translation = translation + q[:, column, None] * (rotation @ step.axis)
             else:
-                rotation = rotation @ _rodrigues(step.axis, q[:, column])
+                rotation = rotation @ _rodrigues(step, q[:, column])
             column += 1
     stacked = np.stack(joints, axis=1) if joints else np.zeros((n, 0, 4, 4))
     return stacked, _homogeneous(rotation, translation)
 
 
-def _rodrigues(k, angle):
-    """Return the (N, 3, 3) rotations by angle (N,) about the unit axis k."""
-    c, s = np.cos(angle)[:, None, None], np.sin(angle)[:, None, None]
-    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    outer = np.outer(k, k)
-    return outer + c * (np.eye(3) - outer) + s * cross
+def _rodrigues(step, angle):
+    """Return the (N, 3, 3) rotations by angle (N,) about a step's unit axis."""
+    outer, rest, cross = step.rodrigues_parts
+    return outer + np.cos(angle)[:, None, None] * rest + np.sin(angle)[:, None, None] * cross
 
 
 def _homogeneous(rotation, translation):

@@ -177,6 +177,13 @@ def shape_depths(mesh, shapes, transforms):
     points = np.concatenate([t[:3, :3] @ s.samples.T for s, t in zip(shapes, transforms)], axis=1)
     offsets = np.concatenate([np.repeat(t[None, :3, 3], len(s.samples), 0)
                               for s, t in zip(shapes, transforms)])
-    depth = signed_distance(mesh, points.T + offsets) + np.concatenate([s.radii for s in shapes])
+    points = points.T + offsets
+    radii = np.concatenate([s.radii for s in shapes])
+    inside = winding_numbers(mesh, points) > 0.5
+    # an outside sample without a ball about it adds nothing: its distance is not needed
+    need = inside | (radii > 0)
+    depth = np.zeros(len(points))
+    distance = surface_distance(mesh, points[need])
+    depth[need] = np.where(inside[need], distance, -distance) + radii[need]
     bounds = np.cumsum([0] + [len(s.samples) for s in shapes])
     return np.array([max(0.0, depth[a:b].max()) for a, b in zip(bounds[:-1], bounds[1:])])

@@ -234,13 +234,15 @@ class HandModel:
 
     # --- collisions -----------------------------------------------------------------------
 
-    def link_frames(self, base_pose, q_full):
-        """Return {link: (4, 4) frame in the object frame} for the links with shapes or pads."""
+    def link_frames(self, base_pose, q_full, links=None):
+        """Return {link: (4, 4) frame in the object frame} for the links with shapes or pads
+        (or for ``links`` among them)."""
         base_pose, q_full = check_pose(base_pose), self._check_full(q_full)
         frames = {}
         for link, (steps, indices) in self._link_chains.items():
-            _, end = chains.chain_frames(steps, q_full[indices][None], with_joints=False)
-            frames[link] = base_pose @ end[0]
+            if links is None or link in links:
+                _, end = chains.chain_frames(steps, q_full[indices][None], with_joints=False)
+                frames[link] = base_pose @ end[0]
         return frames
 
     def placed_shapes(self, base_pose, q_full, touching=(), only=None):
@@ -250,12 +252,14 @@ class HandModel:
         Left out: the pads of the ``touching`` fingers and any collision sphere inside them; with
         ``only`` (finger names), every shape not moved by those fingers' joints (the palm too).
         """
-        frames = self.link_frames(base_pose, q_full)
-        pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
-                 f) for f in map(self.finger, touching)]
         chosen = None if only is None else {name: self.finger(name) for name in only}
         links = None if only is None else set().union(
             *(self._moved_links(finger) for finger in chosen.values()))
+        touching_fingers = [self.finger(name) for name in touching]
+        frames = self.link_frames(base_pose, q_full, None if links is None else links | {
+            f.spec.tip_link for f in touching_fingers})
+        pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
+                 f) for f in touching_fingers]
         placed = []
         for shape in self._shapes:
             if links is not None and shape.link not in links:

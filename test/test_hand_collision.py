@@ -80,3 +80,23 @@ def test_hand_penetration_only_checks_the_named_fingers():
     links = {shape.link for shape, _ in hand.placed_shapes(palm_through, q, only=('thumb',))}
     assert links == {'link_12.0', 'link_13.0', 'link_14.0', 'link_15.0', 'link_15.0_tip'}
     assert thumb < hand.penetration(palm_through, q, BOX)
+
+
+def test_hand_collision_mesh_becomes_its_bounding_box(tmp_path):
+    from formclosure_core.errors import HandError
+    from formclosure_core.hand import FingerSpec, HandModel
+    trimesh.creation.box((0.02, 0.04, 0.06)).export(tmp_path / 'link.stl')
+    text = '''<robot name="m"><link name="a"/><link name="b">
+    <collision><origin xyz="0 0 0.05"/><geometry><mesh filename="link.stl" scale="2 1 1"/>
+    </geometry></collision></link>
+    <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'''
+    (tmp_path / 'hand.urdf').write_text(text)
+    hand = HandModel.from_urdf(str(tmp_path / 'hand.urdf'),
+                               {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)})
+    (shape, pose), = [(s, p) for s, p in hand.placed_shapes(np.eye(4), [0.0]) if s.kind == 'box']
+    assert shape.size == pytest.approx((0.04, 0.04, 0.06))
+    np.testing.assert_allclose(pose[:3, 3], [0, 0, 0.05], atol=1e-12)
+    with pytest.raises(HandError, match="cannot read collision mesh 'link.stl'"):
+        HandModel.from_urdf(text, {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)},
+                            base_dir=tmp_path / 'elsewhere')

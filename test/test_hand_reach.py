@@ -92,3 +92,31 @@ def test_hand_reach_face_out_of_reach_is_empty(cube):
     far = pose_matrix([-1.0, 0.0, 0.0], [0, 0, 0, 1])  # the cube a metre in front of the palm
     reach = hand.reachable_polygon('index', far, q, face_with_normal(cube, [-1, 0, 0]))
     assert reach.polygon_lam.shape == (0, 2) and reach.fraction == 0.0
+
+
+def test_hand_reach_on_a_non_convex_face_stays_inside_it():
+    # the L-block's bottom face (an L, 8 x 8 cm less a 4 x 4 cm corner) above the three-finger
+    # hand, whose palm sits under the missing corner: the reach must keep out of the notch
+    block = load_object(EXAMPLES / 'l_block.obj', scale=0.04)
+    bottom = face_with_normal(block, [0, 0, -1])
+    assert not bottom.is_convex
+    hand = three_finger()
+    q = np.zeros(len(hand.joint_names))
+    base = pose_matrix([0.06, 0.06, -0.04], [0, 0, 0, 1])
+    reached = 0
+    for name in hand.fingers:
+        reach = hand.reachable_polygon(name, base, q, bottom)
+        polygon = reach.polygon_lam
+        if len(polygon) == 0:
+            continue
+        reached += reach.fraction > 0.1
+        edges = np.roll(polygon, -1, axis=0) - polygon
+        along = polygon[:, None] + np.linspace(0, 1, 50)[None, :, None] * edges[:, None]
+        assert np.all(bottom.contains(along.reshape(-1, 2), margin=-1e-9))
+        inner = points_inside(polygon, 40, seed=11)
+        assert np.all(bottom.contains(inner))
+        finger = hand.fingers[name]
+        for lam in inner:
+            target = bottom.point(lam) + finger.tip_radius * bottom.normal
+            assert hand.solve_ik(name, base, q, target).reached
+    assert reached == 2   # finger_2 bends towards the palm's axis, under the notch

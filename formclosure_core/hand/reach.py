@@ -10,7 +10,8 @@ A contact p on a face (outward normal n) is reachable when IK puts the pad centr
    fall in it) are projected to face coordinates.
 2. Their convex hull, clipped to the face's convex hull (``G lam <= h``).
 3. Refinement: the polygon's vertices and points along its edges (``EDGE_POINTS`` an edge) are
-   checked by IK (and by ``face.contains`` on a non-convex face; optionally by a collision test);
+   checked by IK (and by ``face.contains`` on a non-convex face, whose boundary no edge of the
+   answer may cross; optionally by a collision test);
    the vertices of each failing point's edge move ``SHRINK`` of the way towards the mean of the
    passing points (inside the polygon), and the hull of the moved vertices (inside the old
    polygon) is checked again, until every checked point passes or ``ROUNDS`` rounds are spent
@@ -155,6 +156,8 @@ def _failing_edges(finger, to_base, face, radius, q_current, polygon, accept=Non
         passed = np.asarray(accept(targets), bool)
     bad = ~passed | ~face.contains(points, margin=-1e-9 * finger.length)
     move = np.zeros(len(polygon), bool)
+    if not face.is_convex:  # an edge may cross a notch or hole between its checked points
+        move |= _crossing_edges(polygon, face.edges_2d, 1e-9 * finger.length)
     for owner, is_vertex, failed in zip(owners, np.arange(len(points)) < len(polygon), bad):
         if failed:
             move[owner] = True
@@ -162,6 +165,24 @@ def _failing_edges(finger, to_base, face, radius, q_current, polygon, accept=Non
                 move[(owner + 1) % len(polygon)] = True
     anchor = points[~bad].mean(axis=0) if (~bad).any() else polygon.mean(axis=0)
     return move, anchor
+
+
+def _crossing_edges(polygon, boundary, slack):
+    """Return per vertex whether an edge from it crosses a boundary edge (start, end) (E, 2, 2)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    c, d = boundary[:, 0], boundary[:, 1]
+
+    def side(p, q, r):  # (q - p) x (r - p), broadcast over polygon edges (rows) x boundary (columns)
+        return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+
+    ab_c = side(a[:, None], b[:, None], c[None])
+    ab_d = side(a[:, None], b[:, None], d[None])
+    cd_a = side(c[None], d[None], a[:, None])
+    cd_b = side(c[None], d[None], b[:, None])
+    tol = slack * np.maximum(1.0, np.abs(polygon).max())
+    crossing = ((ab_c * ab_d < -tol ** 2) & (cd_a * cd_b < -tol ** 2)).any(axis=1)
+    return crossing | np.roll(crossing, 1)   # both ends of a crossing edge
 
 
 def _shrink(polygon, move, anchor):

@@ -172,7 +172,7 @@ def _crossing_edges(polygon, boundary, slack):
     a, b = polygon, np.roll(polygon, -1, axis=0)
     c, d = boundary[:, 0], boundary[:, 1]
 
-    def side(p, q, r):  # (q - p) x (r - p), broadcast over polygon edges (rows) x boundary (columns)
+    def side(p, q, r):  # (q - p) x (r - p); rows: polygon edges, columns: boundary edges
         return ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
                 - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
 

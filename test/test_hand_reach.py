@@ -10,7 +10,6 @@ from scipy.spatial import ConvexHull
 
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.hand import pose_matrix
-from formclosure_core.hand.ik import REACHED
 from hand_cases import allegro, three_finger
 from asset_cases import EXAMPLES
 

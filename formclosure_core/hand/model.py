@@ -42,7 +42,6 @@ class HandModel:
             raise HandError(f'the hand scale must be positive, got {scale!r}')
         self.scale = float(scale)
         self.base_link = chains.root_link(robot)
-        joints = {joint.name: joint for joint in robot.joints}
         movable = [j for j in robot.joints if j.type in chains.MOVABLE]
         self.joint_names = tuple(j.name for j in movable)
         limits = {j.name: chains.joint_limits(j, self.scale) for j in movable}
@@ -60,7 +59,6 @@ class HandModel:
         for finger in self.fingers.values():
             self._link_chains.setdefault(finger.spec.tip_link, self._chain(
                 robot, finger.spec.tip_link, index_of))
-        del joints
         self._fcl = {}
 
     @classmethod

@@ -1,0 +1,336 @@
+"""
+``HandModel``: a hand read from its URDF, with fingertip pads, kinematics, reach and collisions.
+
+Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: mesh units);
+``base_pose`` (4, 4) maps base-frame points into the object frame. Joint values are radians
+(prismatic: mesh units), in ``joint_names`` order for a whole-hand posture ``q_full``.
+"""
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping, Optional
+
+import numpy as np
+
+from formclosure_core.errors import HandError
+from formclosure_core.hand import chains, collision, ik, reach
+from formclosure_core.hand.fingers import Finger, FingerSpec
+from formclosure_core.hand.poses import check_pose, rigid_inverse
+
+
+@dataclass(frozen=True)
+class IKSolution:
+    """
+    ``q`` (j,) the joints; ``residual`` mesh units; ``reached``; ``distance`` (0 if reached).
+
+    ``penetration`` (mesh units) is the depth of the finger's links in the object when ``solve_ik``
+    was given a mesh (None otherwise).
+    """
+
+    q: np.ndarray
+    residual: float
+    reached: bool
+    distance: float
+    penetration: Optional[float] = None
+
+
+class HandModel:
+    """A hand: its movable joints, their limits, fingers and collision shapes (module docstring)."""
+
+    def __init__(self, robot, fingers, base_dir=None, scale=1.0):
+        if not (np.isfinite(scale) and scale > 0):
+            raise HandError(f'the hand scale must be positive, got {scale!r}')
+        self.scale = float(scale)
+        self.base_link = chains.root_link(robot)
+        movable = [j for j in robot.joints if j.type in chains.MOVABLE]
+        self.joint_names = tuple(j.name for j in movable)
+        limits = {j.name: chains.joint_limits(j, self.scale) for j in movable}
+        self.lower = np.array([limits[n][0] for n in self.joint_names])
+        self.upper = np.array([limits[n][1] for n in self.joint_names])
+        index_of = {name: i for i, name in enumerate(self.joint_names)}
+        self.fingers = MappingProxyType(self._fingers(robot, fingers, index_of, limits))
+        self._link_chains = {}
+        self._shapes = []
+        for link in robot.links:
+            shapes = collision.link_shapes(link, base_dir, self.scale)
+            if shapes:
+                self._link_chains[link.name] = self._chain(robot, link.name, index_of)
+                self._shapes.extend(shapes)
+        for finger in self.fingers.values():
+            self._link_chains.setdefault(finger.spec.tip_link, self._chain(
+                robot, finger.spec.tip_link, index_of))
+        self._fcl = {}
+
+    @classmethod
+    def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
+                  scale=1.0):
+        """
+        Read a hand from its URDF text (or the path of a .urdf file).
+
+        ``fingers`` maps each name to its ``FingerSpec``; ``base_dir`` resolves relative collision
+        mesh names (default: the file's folder, or the current one for a text); ``scale``
+        multiplies every URDF length (URDF units to mesh units). Raises HandError for a
+        malformed URDF, an unknown tip link, a finger without joints, two fingers sharing a joint.
+        """
+        if isinstance(urdf_text, str) and '<' not in urdf_text and urdf_text.strip():
+            path = urdf_text.strip()
+            try:
+                with open(path, encoding='utf-8') as handle:
+                    urdf_text = handle.read()
+            except OSError as exc:
+                raise HandError(f'cannot read the hand URDF {path!r}: {exc.strerror}') from exc
+            if base_dir is None:
+                import os
+                base_dir = os.path.dirname(os.path.abspath(path))
+        return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale)
+
+    def _fingers(self, robot, specs, index_of, limits):
+        if not specs:
+            raise HandError('a hand needs at least one finger')
+        fingers, owner = {}, {}
+        for name, spec in specs.items():
+            if not isinstance(spec, FingerSpec):
+                raise HandError(f'finger {name!r}: expected a FingerSpec')
+            steps = chains.chain_to(robot, spec.tip_link, self.scale)
+            finger = Finger.build(spec, steps, index_of, limits, self.scale)
+            for joint in finger.joint_names:
+                if joint in owner:
+                    raise HandError(f'fingers {owner[joint]!r} and {name!r} share joint {joint!r}')
+                owner[joint] = name
+            fingers[name] = finger
+        return fingers
+
+    def _chain(self, robot, link, index_of):
+        steps = chains.chain_to(robot, link, self.scale)
+        return steps, np.array([index_of[s.joint] for s in steps if s.kind != 'fixed'], int)
+
+    # --- postures -------------------------------------------------------------------------
+
+    def finger(self, name):
+        """Return the Finger called name; HandError naming the known ones otherwise."""
+        try:
+            return self.fingers[name]
+        except KeyError:
+            raise HandError(f'no finger {name!r}; fingers: {", ".join(self.fingers)}') from None
+
+    def full_posture(self, joint_positions: Mapping[str, float]):
+        """Return q_full (n,) from name -> value; HandError for unknown or missing joints."""
+        unknown = sorted(set(joint_positions) - set(self.joint_names))
+        missing = [name for name in self.joint_names if name not in joint_positions]
+        if unknown or missing:
+            raise HandError('joint positions: ' + '; '.join(filter(None, [
+                unknown and f'unknown joints {unknown}', missing and f'missing joints {missing}'])))
+        q = np.array([float(joint_positions[name]) for name in self.joint_names])
+        if not np.all(np.isfinite(q)):
+            raise HandError('joint positions must be finite')
+        return q
+
+    def joint_state(self, q_full):
+        """Return ``{'name': [...], 'position': [...]}`` in ``joint_names`` order."""
+        q_full = self._check_full(q_full)
+        return {'name': list(self.joint_names), 'position': [float(v) for v in q_full]}
+
+    def _check_full(self, q_full):
+        q_full = np.asarray(q_full, float)
+        if q_full.shape != (len(self.joint_names),):
+            raise HandError(f'a hand posture has {len(self.joint_names)} joint values; got '
+                            f'shape {q_full.shape}')
+        return q_full
+
+    # --- kinematics -----------------------------------------------------------------------
+
+    def pad_centres(self, finger_name, base_pose, q):
+        """Return the pad centres (N, 3) (or (3,) for q (j,)), object frame, of q (N, j)."""
+        finger = self.finger(finger_name)
+        base_pose = check_pose(base_pose)
+        single = np.ndim(q) == 1
+        pads = finger.pads(finger.check_q(q)) @ base_pose[:3, :3].T + base_pose[:3, 3]
+        return pads[0] if single else pads
+
+    def solve_ik(self, finger_name, base_pose, q_full, target, mesh=None, touching=()):
+        """
+        Put a finger's pad centre at ``target`` (3,) (object frame) within the joint limits.
+
+        Damped least squares from several starts (``ik``): q_full's values of this finger, the
+        middle of its limits and seeded random ones. ``reached`` when the residual is <=
+        1e-4 * finger.length; otherwise ``distance`` is the residual of the best start. With a
+        ``mesh`` (object frame) every start runs to its end and, of the reached ones (best
+        residual first), the first whose links miss the mesh is returned (else the one that
+        penetrates least): ``penetration`` says how deep. The finger's own pad and the pads of
+        ``touching`` may touch.
+        """
+        finger = self.finger(finger_name)
+        to_base = rigid_inverse(check_pose(base_pose))
+        target = np.asarray(target, float).reshape(-1)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise HandError('an IK target is 3 finite numbers')
+        q_full = self._check_full(q_full)
+        in_base = (target @ to_base[:3, :3].T + to_base[:3, 3])[None]
+        depth = None
+        if mesh is None:
+            q, residual = ik.solve_many(finger, in_base, q_full[finger.joint_indices])
+        else:
+            q, residual, depth = self._collision_free_ik(finger, base_pose, q_full, in_base, mesh,
+                                                         touching)
+            depth = float(depth[0])
+        reached = bool(residual[0] <= ik.REACHED * finger.length)
+        return IKSolution(q[0], float(residual[0]), reached,
+                          0.0 if reached else float(residual[0]), depth)
+
+    def _collision_free_ik(self, finger, base_pose, q_full, targets, mesh, touching=()):
+        """Return q (T, j), residual (T,), penetration (T,): per target, a reached start whose
+        links miss the mesh if there is one (best residual first), else the shallowest."""
+        q, residual = ik.solve_starts(finger, targets, q_full[finger.joint_indices])
+        allowed = tuple(touching) + (finger.spec.name,)
+        best_q, best_r, best_d = q[:, 0].copy(), residual[:, 0].copy(), np.full(len(q), np.inf)
+        for t in range(len(q)):
+            order = np.argsort(residual[t])
+            if residual[t, order[0]] > ik.REACHED * finger.length:
+                best_q[t], best_r[t] = q[t, order[0]], residual[t, order[0]]
+                continue
+            tried = []
+            for k in order:
+                if residual[t, k] > ik.REACHED * finger.length:
+                    break
+                if any(np.abs(q[t, k] - other).max() < 1e-3 for other in tried):
+                    continue   # the same solution from another start
+                tried.append(q[t, k])
+                trial = q_full.copy()
+                trial[finger.joint_indices] = q[t, k]
+                depth = self.penetration(base_pose, trial, mesh, touching=allowed,
+                                         only=(finger.spec.name,))
+                if depth < best_d[t]:
+                    best_q[t], best_r[t], best_d[t] = q[t, k], residual[t, k], depth
+                if depth == 0.0:
+                    break
+        return best_q, best_r, best_d
+
+    def reachable_polygon(self, finger_name, base_pose, q_full, face, radius=None, mesh=None,
+                          touching=()):
+        """
+        Return the ``Reach`` of a finger on a ``PlanarFace``: the convex part of the face (lam
+        coordinates, mesh units, counter-clockwise) whose contacts p have p + radius * normal
+        reachable by the pad centre, and its fraction of the face's area (``reach``'s docstring:
+        an under-approximation whose vertices and edge samples are checked by IK). ``radius``
+        defaults to the finger's pad radius. With a ``mesh`` (the object, object frame) a checked
+        point counts only when ``solve_ik(..., mesh, touching)`` finds a posture whose links miss
+        the mesh (slower: a penetration test per checked point and IK solution).
+        """
+        finger = self.finger(finger_name)
+        base_pose = check_pose(base_pose)
+        to_base = rigid_inverse(base_pose)
+        radius = finger.tip_radius if radius is None else float(radius)
+        q_full = self._check_full(q_full)
+        accept = None
+        if mesh is not None:
+            def accept(targets):
+                _, residual, depth = self._collision_free_ik(finger, base_pose, q_full, targets,
+                                                             mesh, touching)
+                return (residual <= ik.REACHED * finger.length) & (depth == 0.0)
+        return reach.reachable_polygon(finger, to_base, face, radius,
+                                       q_full[finger.joint_indices], accept)
+
+    # --- collisions -----------------------------------------------------------------------
+
+    def link_frames(self, base_pose, q_full, links=None):
+        """Return {link: (4, 4) frame in the object frame} for the links with shapes or pads
+        (or for ``links`` among them)."""
+        base_pose, q_full = check_pose(base_pose), self._check_full(q_full)
+        frames = {}
+        for link, (steps, indices) in self._link_chains.items():
+            if links is None or link in links:
+                _, end = chains.chain_frames(steps, q_full[indices][None], with_joints=False)
+                frames[link] = base_pose @ end[0]
+        return frames
+
+    def placed_shapes(self, base_pose, q_full, touching=(), only=None):
+        """
+        Return [(Shape, (4, 4) object-frame pose)]: the URDF's shapes and the pad spheres.
+
+        Left out: the pads of the ``touching`` fingers and any collision sphere inside them; with
+        ``only`` (finger names), every shape not moved by those fingers' joints (the palm too).
+        """
+        chosen = None if only is None else {name: self.finger(name) for name in only}
+        links = None if only is None else set().union(
+            *(self._moved_links(finger) for finger in chosen.values()))
+        touching_fingers = [self.finger(name) for name in touching]
+        frames = self.link_frames(base_pose, q_full, None if links is None else links | {
+            f.spec.tip_link for f in touching_fingers})
+        pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
+                 f) for f in touching_fingers]
+        placed = []
+        for shape in self._shapes:
+            if links is not None and shape.link not in links:
+                continue
+            pose = frames[shape.link] @ shape.origin
+            if not any(_inside_pad(shape, pose, centre, finger) for centre, finger in pads):
+                placed.append((shape, pose))
+        for name, finger in self.fingers.items():
+            if name in touching or finger.tip_radius <= 0 or (chosen is not None
+                                                               and name not in chosen):
+                continue
+            pad = np.eye(4)
+            pad[:3, 3] = finger.tip_offset
+            placed.append((collision.make_shape(finger.spec.tip_link, 'sphere', pad,
+                                                (finger.tip_radius,)),
+                           frames[finger.spec.tip_link] @ pad))
+        return placed
+
+    def _moved_links(self, finger):
+        """Return the links (with shapes or pads) that a finger's joints move."""
+        joints = set(finger.joint_indices.tolist())
+        return {link for link, (_, indices) in self._link_chains.items()
+                if joints & set(indices.tolist())}
+
+    def penetration(self, base_pose, q_full, mesh, touching=(), only=None):
+        """
+        Return the largest penetration depth (mesh units, >= 0) of the hand's shapes into a mesh.
+
+        The shapes are the URDF's collisions and every finger's pad sphere; for the fingers named
+        in ``touching`` the pad sphere, and any collision sphere inside it, are left out (they may
+        touch). ``only`` (finger names) checks just the shapes those fingers move (e.g. the one
+        finger being placed). See ``collision`` for how depth is measured.
+        """
+        import fcl
+        placed = self.placed_shapes(base_pose, q_full, touching, only)
+        if not placed:
+            return 0.0
+        target = self._object_bvh(mesh)
+        request = fcl.CollisionRequest()
+        centres = np.array([pose[:3, 3] for _, pose in placed])
+        inside = collision.winding_numbers(mesh, centres) > 0.5
+        hits = []
+        for i, (shape, pose) in enumerate(placed):
+            if inside[i]:
+                hits.append(i)
+                continue
+            body = fcl.CollisionObject(shape.fcl_geometry(), fcl.Transform(pose[:3, :3],
+                                                                           pose[:3, 3]))
+            if fcl.collide(body, target, request, fcl.CollisionResult()):
+                hits.append(i)
+        if not hits:
+            return 0.0
+        depths = collision.shape_depths(mesh, [placed[i][0] for i in hits],
+                                        [placed[i][1] for i in hits])
+        return float(depths.max())
+
+    def _object_bvh(self, mesh):
+        import fcl
+        import trimesh.collision
+        key = id(mesh)
+        cached = self._fcl.get(key)
+        if cached is None or cached[0] is not mesh:
+            if len(self._fcl) >= 4:
+                self._fcl.pop(next(iter(self._fcl)))
+            cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
+                                                fcl.Transform()))
+            self._fcl[key] = cached
+        return cached[1]
+
+
+def _inside_pad(shape, pose, centre, finger):
+    """Whether a sphere shape placed at pose lies within a touching finger's pad sphere."""
+    if shape.kind != 'sphere':
+        return False
+    slack = 1e-6 * finger.length
+    return np.linalg.norm(pose[:3, 3] - centre) + shape.size[0] <= finger.tip_radius + slack

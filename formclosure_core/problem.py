@@ -142,6 +142,58 @@ def _finite_number(value, what):
 
 
 @dataclass(frozen=True)
+class HandSetup:
+    """
+    The hand of a request: its model, where its base is, its posture and which finger is where.
+
+    Attributes
+    ----------
+    model : HandModel
+        ``formclosure_core.hand.HandModel`` (kinematics, reach, penetration; this module
+        imports no wing, so it is typed ``Any``).
+    base_pose : (4, 4) float
+        Maps points of the hand's base frame into the object frame (mesh units), read-only.
+    posture : (n,) float
+        Current joint values in ``model.joint_names`` order (rad or mesh units), read-only.
+    free_fingers : tuple of str
+        The finger of each free face, in ``Problem.free_faces`` order (distinct).
+    fixed_fingers : tuple of (str or None)
+        The finger of each fixed contact (None: a contact of no finger of this hand).
+
+    Raises
+    ------
+    InvalidParameter
+        A non-finite or malformed pose or posture, a finger named twice.
+
+    """
+
+    model: Any
+    base_pose: np.ndarray
+    posture: np.ndarray
+    free_fingers: Tuple[str, ...]
+    fixed_fingers: Tuple[Optional[str], ...] = ()
+
+    def __post_init__(self):
+        """Convert, check and freeze the arrays."""
+        set_ = object.__setattr__
+        set_(self, 'base_pose', frozen_array(self.base_pose, (4, 4), 'hand base_pose'))
+        posture = np.array(self.posture, dtype=float).reshape(-1)
+        set_(self, 'posture', frozen_array(posture, posture.shape, 'hand joint positions'))
+        set_(self, 'free_fingers', tuple(str(f) for f in self.free_fingers))
+        set_(self, 'fixed_fingers', tuple(None if f is None else str(f)
+                                          for f in self.fixed_fingers))
+        named = list(self.free_fingers) + [f for f in self.fixed_fingers if f is not None]
+        twice = sorted({f for f in named if named.count(f) > 1})
+        if twice:
+            raise InvalidParameter(f'hand fingers named for more than one contact: {twice}')
+
+    @property
+    def touching(self):
+        """Return the fingers whose pad touches the object (fixed and free), a tuple of str."""
+        return tuple(f for f in self.fixed_fingers if f is not None) + self.free_fingers
+
+
+@dataclass(frozen=True)
 class Problem:
     """
     A grasp-synthesis problem: place one finger on each free face so that the grasp is closure.
@@ -171,6 +223,9 @@ class Problem:
     frame_id : str or None
     slip_tolerance : float
         Mesh units, >= 0: every free finger's slip radius must be at least this.
+    hand : HandSetup or None
+        The hand whose fingers hold the grasp: each free face's finger must reach its contact
+        (``synthesis.reach``). None: fingertips anywhere on the faces (no kinematics).
 
     Raises
     ------
@@ -192,6 +247,7 @@ class Problem:
     request_id: str = ''
     frame_id: Optional[str] = None
     slip_tolerance: float = 0.0
+    hand: Optional['HandSetup'] = None
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
@@ -212,6 +268,9 @@ class Problem:
         check_field('time_budget_s', self.time_budget_s)
         set_(self, 'slip_tolerance', _finite_number(self.slip_tolerance, 'slip_tolerance'))
         check_field('slip_tolerance', self.slip_tolerance)
+        if self.hand is not None and len(self.hand.free_fingers) != len(self.free_faces):
+            raise InvalidParameter(f'{len(self.free_faces)} free faces but '
+                                   f'{len(self.hand.free_fingers)} free fingers of the hand')
 
     @property
     def n_free(self):
@@ -363,6 +422,9 @@ class Result:
         How many of ``contacts`` are fixed (the first ones).
     regions : Regions or None
         Present exactly when ``status`` is ``Status.OK``.
+    hand : HandAnswer or None
+        With a hand (``Problem.hand``): the fingers' reach of their faces, and with ``ok`` the
+        joint targets (``synthesis.reach.HandAnswer``).
 
     Raises
     ------
@@ -380,6 +442,7 @@ class Result:
     warnings: Tuple[str, ...] = ()
     fixed_count: int = 0
     regions: Optional[Regions] = None
+    hand: Any = None
 
     def __post_init__(self):
         """Check consistency and freeze the containers."""

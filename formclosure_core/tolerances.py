@@ -82,6 +82,12 @@ class Tolerances:
         Fraction of L. A face chosen by ``{"normal", "point"}`` must have its plane within this
         distance of the point (near a slit the pieces' union closed, within the slit's width:
         ``pieces.Body.slit_gap``); a face elsewhere that shares the normal is never chosen.
+    ik_residual : float
+        Fraction of a finger's length (``hand.Finger.length``). A free finger reaches its
+        contact when inverse kinematics puts its pad sphere's centre within this of the target
+        (contact + radius * outward normal). A hand link may penetrate the object by at most
+        ``on_surface_distance * L`` (the contact position tolerance), and a fixed finger's pad
+        sphere may miss the surface by as much.
     """
 
     zero: float = 1e-12
@@ -102,6 +108,7 @@ class Tolerances:
     unit_normal: float = 1e-3
     face_selector_angle: float = math.radians(5.0)
     face_selector_distance: float = 1e-5
+    ik_residual: float = 1e-4
 
 
 DEFAULT_TOLERANCES = Tolerances()

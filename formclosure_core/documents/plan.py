@@ -17,6 +17,7 @@ import logging
 import time
 
 from formclosure_core.documents import schemas
+from formclosure_core.documents.hand_request import hand_setup, urdf_opener
 from formclosure_core.documents.request_problem import auto_request, check_parameters, is_auto
 from formclosure_core.documents.request_problem import load_request_object, problem_from_request
 from formclosure_core.documents.result_document import choice_document, result_document
@@ -36,7 +37,8 @@ BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'def
                     'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0}
 
 
-def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
+def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES,
+         robot_description=None, joint_positions=None):
     """
     Plan the free fingers of a grasp request (document in, document out).
 
@@ -53,6 +55,12 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
     defaults : dict, optional
         Defaults for the fields in ``DEFAULT_FIELDS``; the request's own fields override them.
     tol : Tolerances
+    robot_description : str, optional
+        The hand's URDF text, for a request whose ``hand`` block has no ``urdf`` (the node's
+        latest ``robot_description``).
+    joint_positions : Mapping of str to float, optional
+        Joint values for the joints the request's ``hand.joint_positions`` leaves out (the
+        node's latest ``joint_states``); joints the hand does not have are ignored.
 
     Returns
     -------
@@ -71,10 +79,14 @@ def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES):
     try:
         request = merged_request(document, defaults)
         obj = load_request_object(request, mesh_loader, tol, timings)
+        begin = time.perf_counter()
+        hand = hand_setup(request, robot_description, joint_positions, urdf_opener(mesh_loader))
+        if hand is not None:
+            timings['hand_s'] = time.perf_counter() - begin
         if is_auto(request):
-            answer = choice_document(choose_faces(auto_request(request, obj, tol), tol))
+            answer = choice_document(choose_faces(auto_request(request, obj, tol, hand), tol))
         else:
-            problem = problem_from_request(request, obj, tol)
+            problem = problem_from_request(request, obj, tol, hand)
             answer = result_document(solve(problem, tol), problem)
         answer['timings'].update(timings)
     except FormClosureError as exc:

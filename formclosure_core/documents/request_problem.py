@@ -4,7 +4,10 @@ A grasp request's direction: a validated request document (defaults filled in) -
 Positions are in the object frame, in mesh units (after ``mesh_scale``); a document's ``normal``
 is the OUTWARD surface normal, a ``Contact`` carries the inward one. A request with
 ``free_faces: "auto"`` has the planner choose the faces too (``synthesis.face_choice``):
-``auto_request`` turns it into a ``FaceChoiceRequest``.
+``auto_request`` turns it into a ``FaceChoiceRequest``. A request with a ``hand`` block gets its
+``HandSetup`` from ``hand_request.hand_setup``, passed in here as ``hand``: a fixed contact may
+then name its finger instead of a position, and the faces no free finger reaches are left out
+of an ``auto`` choice.
 """
 
 import time
@@ -13,6 +16,7 @@ import numpy as np
 
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS
 from formclosure_core.closure.wrench import MAX_WRENCH_COLUMNS
+from formclosure_core.documents.hand_request import finger_contact
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
 from formclosure_core.errors import UnknownFace
@@ -20,6 +24,7 @@ from formclosure_core.limits import check_field, check_free_fingers
 from formclosure_core.problem import Contact, frozen_array, Problem, unit_vector
 from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
 from formclosure_core.synthesis.face_choice import FaceChoiceRequest
+from formclosure_core.synthesis.reach import reach_table, reached_faces
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 AUTO = 'auto'  # free_faces: the planner chooses the faces
@@ -93,7 +98,8 @@ def free_finger_count(request):
     if 'free_fingers' not in request:
         raise InvalidDocument('free_faces "auto" needs free_fingers: how many free fingers the '
                               'planner places (1 to 4)')
-    count = check_field('free_fingers', request['free_fingers'])
+    names = request['free_fingers']
+    count = check_field('free_fingers', len(names) if isinstance(names, list) else names)
     check_field('max_grasps', request.get('max_grasps', 1))
     if ('approach_direction' in request) != ('approach_cone' in request):
         raise InvalidDocument('approach_direction and approach_cone go together: the cone of '
@@ -119,9 +125,11 @@ def load_request_object(request, mesh_loader, tol, timings):
     return obj
 
 
-def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
+def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES, hand=None):
     """
     Turn a validated request (defaults filled in) and its object into a ``Problem``.
+
+    ``hand`` is the request's ``HandSetup`` (``hand_request.hand_setup``), or None.
 
     Raises
     ------
@@ -134,27 +142,42 @@ def problem_from_request(request, obj, tol=DEFAULT_TOLERANCES):
 
     """
     check_parameters(request)
-    return _problem(request, obj, fixed_contacts(obj, request, tol), free_faces(obj, request, tol))
+    return _problem(request, obj, fixed_contacts(obj, request, tol, hand),
+                    free_faces(obj, request, tol), hand)
 
 
-def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES):
-    """Return the ``Contact`` of every ``fixed_contacts`` entry, in request order."""
+def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES, hand=None):
+    """
+    Return the ``Contact`` of every ``fixed_contacts`` entry, in request order.
+
+    An entry with a ``finger`` and no ``position`` is that finger's pad at the hand's posture,
+    projected onto the surface (``hand_request.finger_contact``).
+    """
     entries = request.get('fixed_contacts', [])
     nearest = _nearest_faces(obj, entries)
-    return tuple(fixed_contact(obj, entry, i, tol, nearest.get(i))
-                 for i, entry in enumerate(entries))
+    contacts = []
+    for i, entry in enumerate(entries):
+        if 'position' in entry:
+            contacts.append(fixed_contact(obj, entry, i, tol, nearest.get(i)))
+        elif hand is None or 'finger' not in entry:
+            raise InvalidDocument(f'fixed_contacts[{i}] needs a position, or a finger of the '
+                                  "request's hand block")
+        else:
+            contacts.append(finger_contact(obj, hand, entry['finger'], i, tol))
+    return tuple(contacts)
 
 
-def _problem(request, obj, fixed, faces):
+def _problem(request, obj, fixed, faces, hand=None):
     return Problem(obj=obj, fixed_contacts=fixed, free_faces=faces,
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
                    time_budget_s=request['time_budget_s'],
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
-                   request_id=request['request_id'], frame_id=request.get('frame_id'))
+                   request_id=request['request_id'], frame_id=request.get('frame_id'),
+                   hand=hand)
 
 
-def auto_request(request, obj, tol=DEFAULT_TOLERANCES):
+def auto_request(request, obj, tol=DEFAULT_TOLERANCES, hand=None):
     """
     Turn a validated ``free_faces: "auto"`` request and its object into a ``FaceChoiceRequest``.
 
@@ -167,7 +190,8 @@ def auto_request(request, obj, tol=DEFAULT_TOLERANCES):
         An ``exclude_faces`` index that names no face.
     InvalidParameter
         A non-unit ``approach_direction``; no face left once ``exclude_faces`` and the approach
-        cone have been applied; the errors of ``problem_from_request``.
+        cone have been applied, or with a ``hand`` no allowed face that a free finger reaches;
+        the errors of ``problem_from_request``.
 
     """
     count = check_parameters(request)
@@ -181,16 +205,35 @@ def auto_request(request, obj, tol=DEFAULT_TOLERANCES):
     if not allowed:
         raise InvalidParameter(f'no face is left for the free fingers: exclude_faces and the '
                                f'approach cone rule out all {len(obj.faces)} planar faces')
+    table, unreached = None, 0
+    if hand is not None:
+        table = reach_table(hand, [obj.faces[i] for i in allowed], hand.free_fingers)
+        reached = reached_faces(table, allowed, hand.free_fingers)
+        if not reached:
+            raise InvalidParameter(_unreached_message(table, allowed, hand.free_fingers))
+        allowed, unreached = reached, len(allowed) - len(reached)
     candidates, left_out = candidate_faces(allowed, count)
-    template = _problem(request, obj, fixed_contacts(obj, request, tol),
-                        (obj.faces[candidates[0]],) * count)
-    return FaceChoiceRequest(template, candidates, count, request.get('max_grasps', 1), left_out)
+    template = _problem(request, obj, fixed_contacts(obj, request, tol, hand),
+                        (obj.faces[candidates[0]],) * count, hand)
+    return FaceChoiceRequest(template, candidates, count, request.get('max_grasps', 1), left_out,
+                             table, unreached)
+
+
+def _unreached_message(table, allowed, fingers):
+    """Say that no free finger reaches any allowed face, with the best reach of each finger."""
+    best = {f: max(allowed, key=lambda i: table[(i, f)].fraction) for f in fingers}
+    return ('no allowed face is reached by a free finger ' + ', '.join(fingers)
+            + ' (the largest reach of each: '
+            + '; '.join(f'{f!r} {100.0 * table[(best[f], f)].fraction:.1f} % of face {best[f]}'
+                        for f in fingers) + ')')
 
 
 def free_faces(obj, request, tol=DEFAULT_TOLERANCES):
     """Return the PlanarFace of every ``free_faces`` entry (index or {normal, point} selector)."""
     faces = []
     for i, entry in enumerate(request['free_faces']):
+        if isinstance(entry, dict) and 'face' in entry:  # {"face": index, "finger": name}
+            entry = entry['face']
         if isinstance(entry, dict):
             entry = {'normal': unit_vector(entry['normal'], f'free_faces[{i}] normal', tol),
                      'point': frozen_array(entry['point'], (3,), f'free_faces[{i}] point')}

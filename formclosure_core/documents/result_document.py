@@ -5,6 +5,11 @@ Positions are in the object frame, in mesh units (after ``mesh_scale``); ``norma
 OUTWARD surface normal and ``inward_normal`` the direction a fingertip pushes. ``choice_document``
 turns a ``free_faces: "auto"`` request's ``FaceChoice`` into a result whose own contacts are the
 best grasp's, with every grasp in ``grasps`` and the search's counts in ``face_choice``.
+With a hand (``Result.hand``): every free contact carries ``finger_name`` and
+``joint_positions`` (its finger's joints), a fixed contact named by a finger its
+``finger_name``; the result carries ``hand_reach`` (how much of its face each free finger
+reaches) and, with ``ok``, ``hand_joint_state`` (the whole hand: fixed fingers unchanged, free
+ones at their targets).
 """
 
 import dataclasses
@@ -12,16 +17,38 @@ import dataclasses
 import numpy as np
 
 from formclosure_core.problem import Result, SearchStats, Status
-from formclosure_core.synthesis.face_choice import FORCES, RELAXATION
+from formclosure_core.synthesis.face_choice import FORCES, REACH, RELAXATION
 
 UNITS = 'mesh units (after mesh_scale); object frame'
 
 
 def _contact_entries(result):
     """Return the result's contacts as documents, each with its region when there are any."""
-    return [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i,
-                           result.regions.contacts[i] if result.regions else None)
-            for i, c in enumerate(result.contacts)]
+    entries = [_contact_entry(c, 'fixed' if i < result.fixed_count else 'free', i,
+                              result.regions.contacts[i] if result.regions else None)
+               for i, c in enumerate(result.contacts)]
+    hand = result.hand
+    if hand is not None and entries:
+        for entry, finger in zip(entries, hand.fixed_fingers):
+            if finger is not None:
+                entry['finger_name'] = finger
+        for entry, target in zip(entries[result.fixed_count:], hand.targets):
+            entry['finger_name'] = target.finger
+            entry['joint_positions'] = target.joint_positions
+    return entries
+
+
+def _hand_entries(result, answer):
+    """Add ``hand_reach`` and (with ``ok``) ``hand_joint_state`` of a hand result to a document."""
+    hand = result.hand
+    if hand is None:
+        return answer
+    answer['hand_reach'] = [{'finger': r.finger, 'face': r.face, 'fraction': r.fraction}
+                            for r in hand.reaches]
+    if hand.joint_state is not None:
+        answer['hand_joint_state'] = {'name': list(hand.joint_state['name']),
+                                      'position': list(hand.joint_state['position'])}
+    return answer
 
 
 def _contact_entry(contact, role, finger, region=None):
@@ -75,16 +102,17 @@ def result_document(result, problem):
         answer['quality'] = dataclasses.asdict(result.quality)
     if result.regions is not None:
         answer['region_certificate'] = _certificate_entry(result.regions)
-    return answer
+    return _hand_entries(result, answer)
 
 
 def grasp_entry(grasp):
     """Return one entry of an ``auto`` result's ``grasps`` (a ``face_choice.Grasp``)."""
     result = grasp.result
-    return {'faces': list(grasp.faces), 'contacts': _contact_entries(result),
-            'quality': dataclasses.asdict(result.quality),
-            'region_certificate': _certificate_entry(result.regions),
-            'slip_radius': grasp.slip_radius}
+    entry = {'faces': list(grasp.faces), 'contacts': _contact_entries(result),
+             'quality': dataclasses.asdict(result.quality),
+             'region_certificate': _certificate_entry(result.regions),
+             'slip_radius': grasp.slip_radius}
+    return _hand_entries(result, entry)
 
 
 def face_choice_entry(choice, left_out):
@@ -92,10 +120,19 @@ def face_choice_entry(choice, left_out):
     counts = choice.counts
     return {'faces': counts.faces, 'tuples': counts.tuples, 'considered': counts.considered,
             'pruned': counts.total_pruned,
-            'pruned_by': {'forces': counts.pruned[FORCES],
-                          'relaxation': counts.pruned[RELAXATION]},
+            'pruned_by': _pruned_by(counts, choice.request),
             'solved': counts.solved, 'ok': counts.ok, 'proved_infeasible': counts.infeasible,
-            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted}
+            'left_out': left_out, 'budget_exhausted': counts.budget_exhausted,
+            **({'unreached': choice.request.unreached} if choice.request.reach is not None
+               else {})}
+
+
+def _pruned_by(counts, request):
+    """Return ``face_choice.pruned_by`` (with ``reach`` when the request has a hand)."""
+    entry = {'forces': counts.pruned[FORCES], 'relaxation': counts.pruned[RELAXATION]}
+    if request.reach is not None:
+        entry['reach'] = counts.pruned[REACH]
+    return entry
 
 
 def choice_document(choice):

@@ -41,6 +41,14 @@ pyramid containing the cone too (``context.cone_problem``: the prunes run again 
 for every pruned set of faces, within the budget); a prune of the request's pyramids alone makes
 the answer ``no_solution``, saying that more cone edges may find a grasp.
 
+**With a hand** (``template.hand``): the faces no free finger reaches are left out of the
+candidates (``auto_request``, through ``reach.reached_faces``), and each tuple's fingers are
+assigned to its faces (``reach.assign_fingers``: each finger a face it reaches); a tuple without
+such an assignment is pruned by ``REACH`` (not a proof: the reach is sampled, so such a choice is
+never called infeasible). The prunes (a), (b) run without the hand (the whole faces), and each
+survivor is solved with its fingers by ``solve`` (on the reachable parts, checked by the hand's
+kinematics).
+
 **Ranking** of the ``ok`` answers (their quality): the smallest certified slip radius of the free
 fingers (``Result.regions``, mesh units), largest first; ties by epsilon (``Quality.epsilon``),
 then by the order they were found. The first ``max_grasps`` are returned, one per face tuple.
@@ -50,7 +58,7 @@ from dataclasses import dataclass, field, replace
 import itertools
 import math
 import time
-from typing import Tuple
+from typing import Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -59,6 +67,7 @@ from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_ran
 from formclosure_core.problem import Status
 from formclosure_core.synthesis.context import cone_problem, fixed_arrays, FreeFingers
 from formclosure_core.synthesis.context import relaxed_wrenches
+from formclosure_core.synthesis.reach import assign_fingers
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -77,7 +86,7 @@ SOLVE_SLOTS = 8
 # Weights of the cheap score: opposition is in [0, 1], room in [0, 1], per repeated face.
 ROOM_WEIGHT = 0.25
 REPEAT_PENALTY = 0.05
-FORCES, RELAXATION = 'forces', 'relaxation'
+FORCES, RELAXATION, REACH = 'forces', 'relaxation', 'reach'
 
 
 @dataclass(frozen=True)
@@ -99,6 +108,12 @@ class FaceChoiceRequest:
         Answers wanted, each on a different face tuple.
     left_out : int
         Allowed faces not among ``candidates`` (``candidate_faces``'s cap), for the report.
+    reach : Mapping or None
+        With a hand (``template.hand``, whose ``free_fingers`` are the fingers to place):
+        ``{(face index, finger): reach.FingerReach}`` of every candidate face
+        (``reach.reach_table``).
+    unreached : int
+        Allowed faces left out because no free finger reaches them.
 
     """
 
@@ -107,6 +122,8 @@ class FaceChoiceRequest:
     k: int
     max_grasps: int = 1
     left_out: int = 0
+    reach: Optional[Mapping] = None
+    unreached: int = 0
 
 
 @dataclass(frozen=True)
@@ -154,7 +171,8 @@ class ChoiceCounts:
     considered : int
         Tuples whose prunes were run.
     pruned : dict of str to int
-        Tuples refuted by each prune (``forces``, ``relaxation``).
+        Tuples refuted by each prune (``forces``, ``relaxation``), and with a hand those whose
+        faces the free fingers cannot share out (``reach``).
     solved : int
         Tuples handed to ``solve``.
     ok : int
@@ -176,7 +194,7 @@ class ChoiceCounts:
     faces: int = 0
     tuples: int = 0
     considered: int = 0
-    pruned: dict = field(default_factory=lambda: {FORCES: 0, RELAXATION: 0})
+    pruned: dict = field(default_factory=lambda: {FORCES: 0, RELAXATION: 0, REACH: 0})
     solved: int = 0
     ok: int = 0
     infeasible: int = 0
@@ -370,10 +388,19 @@ class _Search:
         self.solved_since_enough = 0
         self.clock = {'prune_s': 0.0, 'solve_s': 0.0}
 
-    def problem(self, faces, budget=None):
+    def problem(self, faces, budget=None, fingers=None):
+        """Return the template on ``faces``; with a hand, ``fingers`` on them (else no hand)."""
         template = self.request.template
+        hand = None if fingers is None else replace(template.hand, free_fingers=fingers)
         return replace(template, free_faces=tuple(template.obj.faces[i] for i in faces),
-                       time_budget_s=template.time_budget_s if budget is None else budget)
+                       time_budget_s=template.time_budget_s if budget is None else budget,
+                       hand=hand)
+
+    def fingers(self, faces):
+        """Return the free fingers assigned to ``faces`` (None: no assignment; () no hand)."""
+        if self.request.reach is None:
+            return ()
+        return assign_fingers(self.request.reach, faces, self.request.template.hand.free_fingers)
 
     def prune(self, faces):
         """Return (prune or None, margin) of a tuple, by its set of distinct faces (cached)."""
@@ -401,13 +428,13 @@ class _Search:
     def expired(self):
         return time.perf_counter() >= self.deadline
 
-    def solve_one(self, faces):
+    def solve_one(self, faces, fingers=()):
         """Solve one tuple with its share of the budget (``SOLVE_SLOTS``), at most what is left."""
         begin = time.perf_counter()
         share = min(self.deadline - begin, self.request.template.time_budget_s / SOLVE_SLOTS)
         if share <= 0.0:
             return
-        problem = self.problem(faces, share)
+        problem = self.problem(faces, share, fingers or None)
         result = solve(problem, self.tol)
         self.counts.solved += 1
         if len(self.found) >= self.request.max_grasps:
@@ -445,26 +472,30 @@ def choose_faces(request, tol=DEFAULT_TOLERANCES):
         if search.expired() or search.enough():
             break
         survivors = _pruned_chunk(search, [tuples[i] for i in order[first:first + CHUNK]])
-        for _, faces in survivors:
+        for _, faces, fingers in survivors:
             if search.expired() or search.enough():
                 break
-            search.solve_one(faces)
+            search.solve_one(faces, fingers)
     return _outcome(search)
 
 
 def _pruned_chunk(search, chunk):
-    """Return the survivors of a chunk as (margin, faces), largest margin first; count them."""
+    """Return the survivors of a chunk as (margin, faces, fingers), largest margin first."""
     begin = time.perf_counter()
     survivors = []
     for faces in chunk:
         search.counts.considered += 1
+        fingers = search.fingers(faces)
+        if fingers is None:
+            search.counts.pruned[REACH] += 1
+            continue
         prune, margin = search.prune(faces)
         if prune is None:
-            survivors.append((margin, faces))
+            survivors.append((margin, faces, fingers))
         else:
             search.counts.pruned[prune] += 1
             search.pruned_tuples.append(faces)
-    survivors.sort(key=lambda pair: -pair[0])  # stable: equal margins keep the score order
+    survivors.sort(key=lambda entry: -entry[0])  # stable: equal margins keep the score order
     search.clock['prune_s'] += time.perf_counter() - begin
     return survivors
 
@@ -481,7 +512,8 @@ def _outcome(search):
     grasps = ranked(search.found, request.max_grasps)
     refuted = counts.total_pruned + counts.infeasible
     status = Status.OK if grasps else Status.NO_SOLUTION
-    if not grasps and complete and refuted == counts.tuples and request.left_out == 0:
+    if not grasps and complete and refuted == counts.tuples and request.left_out == 0 and \
+            request.reach is None:
         status = _cone_status(search)
     timings = dict(search.clock, choice_s=time.perf_counter() - search.start)
     return FaceChoice(request, status, grasps, counts, choice_message(counts, request, status),
@@ -512,10 +544,14 @@ def choice_message(counts, request, status):
     text = (f'face choice: {counts.considered} of {counts.tuples} face tuples ({request.k} '
             f'free finger(s) on {counts.faces} candidate faces) considered, '
             f'{counts.total_pruned} pruned ({counts.pruned[FORCES]} by the contact forces, '
-            f'{counts.pruned[RELAXATION]} by the vertex relaxation), {counts.solved} solved, '
-            f'{counts.ok} form-closure')
+            f'{counts.pruned[RELAXATION]} by the vertex relaxation'
+            + (f', {counts.pruned[REACH]} by the fingers\' reach' if request.reach is not None
+               else '')
+            + f'), {counts.solved} solved, {counts.ok} form-closure')
     if counts.infeasible:
         text += f', {counts.infeasible} proved infeasible by the solver'
+    if request.unreached:
+        text += f'; {request.unreached} allowed faces no free finger reaches were left out'
     if request.left_out:
         text += (f'; {request.left_out} smaller allowed faces left out (at most {MAX_TUPLES} '
                  'tuples)')

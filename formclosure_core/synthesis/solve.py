@@ -11,6 +11,9 @@ regions are computed, and the free fingers moved deeper into them when the objec
 that holds for the friction cone (``context.infeasibility``); a proof for the request's pyramids
 alone gives ``no_solution`` saying so (``context.pyramid_only``). This is the only module of the
 wing that knows the methods; they import ``context``, never this one.
+
+A problem with a hand (``Problem.hand``) is solved on the parts of its free faces the fingers
+reach, and every answer is checked by the hand's kinematics (``reach``, ``solve_with_hand``).
 """
 
 from dataclasses import replace
@@ -22,6 +25,7 @@ from formclosure_core.closure.quality import centroid_index, epsilon_quality
 from formclosure_core.closure.regions import FACETS
 from formclosure_core.problem import Contact, ContactRegion, Quality, Regions, Result
 from formclosure_core.problem import SearchStats, Status
+from formclosure_core.synthesis import reach
 from formclosure_core.synthesis.context import fixed_arrays, infeasibility, MAX_CONFIRMATIONS
 from formclosure_core.synthesis.context import prepare, pyramid_only
 from formclosure_core.synthesis.default import default_method
@@ -100,7 +104,7 @@ def regions_of(ctx, contacts, chosen):
 
 def solve(problem, tol=DEFAULT_TOLERANCES):
     """
-    Find a form-closure placement of the free fingers.
+    Find a form-closure placement of the free fingers (with a hand: ``solve_with_hand``).
 
     Parameters
     ----------
@@ -123,6 +127,13 @@ def solve(problem, tol=DEFAULT_TOLERANCES):
         method may run them itself, e.g. on the u-optimal start).
 
     """
+    if problem.hand is not None:
+        return solve_with_hand(problem, tol)
+    return _solve_on_faces(problem, tol)
+
+
+def _solve_on_faces(problem, tol):
+    """Run the method on the problem's faces, confirm, settle (``solve`` without a hand)."""
     run = METHODS[problem.method]
     start = time.perf_counter()
     # the methods minimize a paper index; ``robust`` starts from the centroid one's answer
@@ -230,3 +241,90 @@ def _ok_message(outcome, quality, settled):
                                            'placements for slip room')
     return (f'form-closure placement found and confirmed by the reference LP (margin '
             f'{quality.lp_margin:.3g}, u {quality.u:.4g}); {outcome.searched}{moved}')
+
+
+def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
+    """
+    Solve a problem with a hand: on the reachable parts of the faces, each answer checked.
+
+    Every free finger's face is clipped to the part its pad reaches (``reach.face_reaches``);
+    a finger that reaches none of its face gives ``no_solution`` saying which finger reaches how
+    much of which face. The methods then run unchanged on the clipped faces (so the certified
+    regions are cut to them), and an ``ok`` answer is returned only when ``reach.check_placement``
+    passes (inverse kinematics within ``tol.ik_residual`` of each finger's length, joint
+    limits, no penetration); otherwise the failing finger's part is shrunk and the search runs
+    again, ``reach.HAND_ATTEMPTS`` times in all within the time budget. ``infeasible`` on the
+    clipped faces is reported as ``no_solution`` (the reach is sampled, an under-approximation).
+
+    Returns
+    -------
+    Result
+        ``Result.hand`` is a ``reach.HandAnswer`` (with ``ok``: joint targets and the hand's
+        joint state). ``timings`` add ``reach_s`` (the clipping) and ``hand_check_s``.
+
+    """
+    start = time.perf_counter()
+    hand, fixed = problem.hand, len(problem.fixed_contacts)
+    reaches = reach.face_reaches(hand, problem.free_faces)
+    timings = {'reach_s': time.perf_counter() - start, 'hand_check_s': 0.0}
+    stats = SearchStats(problem.method, 0, 0, 'reach of the free fingers')
+    if not all(r.reachable for r in reaches):
+        timings['total_s'] = time.perf_counter() - start
+        return Result(Status.NO_SOLUTION, (), None, stats, reach.out_of_reach_message(reaches),
+                      timings, (), fixed, hand=reach.HandAnswer(reaches, (), None,
+                                                                 hand.fixed_fingers))
+    faces = [reach.reachable_face(face, r.polygon)
+             for face, r in zip(problem.free_faces, reaches)]
+    failures, result = [], None
+    for _ in range(reach.HAND_ATTEMPTS):
+        left = problem.time_budget_s - (time.perf_counter() - start)
+        if left <= 0.0:
+            break
+        result = _solve_on_faces(replace(problem, free_faces=tuple(faces), hand=None,
+                                         time_budget_s=left), tol)
+        if result.status is not Status.OK:
+            break
+        begin = time.perf_counter()
+        check = reach.check_placement(problem, result.contacts[fixed:], tol, reaches)
+        timings['hand_check_s'] += time.perf_counter() - begin
+        if check.answer is not None:
+            return _timed(replace(result, hand=check.answer), timings, start)
+        failures.append(check.reason)
+        if check.failed is None:
+            break
+        faces[check.failed] = reach.shrunk_face(faces[check.failed])
+        result = None
+    return _timed(_hand_failure(problem, result, reaches, failures, stats), timings, start)
+
+
+def _hand_failure(problem, result, reaches, failures, stats):
+    """The ``no_solution`` Result of a hand problem without a checked answer."""
+    fixed = len(problem.fixed_contacts)
+    answer = reach.HandAnswer(reaches, (), None, problem.hand.fixed_fingers)
+    share = '; '.join(f'finger {r.finger!r} reaches {100.0 * r.fraction:.1f} % of face {r.face}'
+                      for r in reaches)
+    if failures:
+        message = (f'form-closure placements found on the reachable parts of the faces '
+                   f'({share}), but none passed the hand check: ' + '; '.join(failures))
+        return Result(Status.NO_SOLUTION, (), None, result.search if result else stats,
+                      message, {'total_s': 0.0}, (), fixed, hand=answer)
+    if result is None:
+        return Result(Status.NO_SOLUTION, (), None, stats, 'the time budget ended before a '
+                      f'placement on the reachable parts was found ({share})', {'total_s': 0.0},
+                      (), fixed, hand=answer)
+    message = result.message
+    if result.status is Status.INFEASIBLE:
+        message = (f'no form-closure placement on the reachable parts of the faces ({share}): '
+                   f'{result.message}; the reach is sampled (an under-approximation), so '
+                   'placements just outside it are not ruled out')
+    else:
+        message = f'on the reachable parts of the faces ({share}): {message}'
+    return replace(result, status=Status.NO_SOLUTION, message=message, hand=answer)
+
+
+def _timed(result, timings, start):
+    """Return ``result`` with the hand's timings added and ``total_s`` from ``start``."""
+    merged = dict(result.timings)
+    merged.update(timings)
+    merged['total_s'] = time.perf_counter() - start
+    return replace(result, timings=merged)

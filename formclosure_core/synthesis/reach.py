@@ -1,0 +1,361 @@
+"""
+Planning with a hand: the parts of the free faces its fingers reach, and the exact check.
+
+A fingertip is a sphere of radius r about its pad centre; it touches a contact p on a face when
+its centre is at ``p + r * outward normal`` (``pad_target``). Frames: the object frame (mesh
+units); the hand's ``base_pose`` (4, 4) maps base-frame points into it.
+
+1. **Reach** (``face_reaches``): each free face is clipped to the part its finger's pad can
+   touch (``HandModel.reachable_polygon``: sampled forward kinematics over the joint ranges,
+   refined, an under-approximation and convex). ``reachable_face`` makes that part a
+   ``PlanarFace`` with the face's index and frame, so the methods run unchanged on it and the
+   certified regions are cut to it.
+2. **Check** (``check_placement``): every answer on the clipped faces is checked exactly: inverse
+   kinematics of each free finger to its pad target (the other fingers where they are), residual
+   at most ``tol.ik_residual`` of the finger's length, recomputed by forward kinematics of the
+   returned joints; every joint within its limits; no hand link (fixed and idle fingers' too)
+   penetrating the object by more than ``tol.on_surface_distance * L``; no free pad sphere
+   reaching into the object elsewhere (its centre at least r - that tolerance from the
+   surface). An answer that fails is not returned (``solve`` shrinks that finger's part and
+   tries again).
+3. **Face choice** (``reach_table``, ``assign_fingers``): with ``free_faces: "auto"`` the faces
+   no free finger reaches are left out before the tuples are formed, and each tuple's fingers
+   are assigned to its faces (each finger a face it reaches, the largest total reach).
+
+This module may import the ``hand`` wing; the methods never do.
+"""
+
+from dataclasses import dataclass
+import itertools
+from typing import Mapping, Optional, Tuple
+
+import numpy as np
+
+from formclosure_core.geometry.faces import hull_constraints, PlanarFace, signed_area
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+# ``solve`` tries a hand problem this many times; after an answer fails the exact check, the
+# failing finger's part of its face is shrunk about its centroid by ``SHRINK`` (the reach is
+# sampled, so its rim is where IK misses) and the methods run again on what is left.
+HAND_ATTEMPTS = 4
+SHRINK = 0.7
+# Joint values may exceed their limits by this much (radians or mesh units): rounding of the
+# solver's clipping, far below any joint's resolution.
+LIMIT_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class FingerReach:
+    """
+    How much of a face a finger reaches.
+
+    Attributes
+    ----------
+    finger : str
+    face : int
+        Planar face index.
+    fraction : float
+        In [0, 1]: the reached part's area over the face's.
+    polygon : (q, 2) float
+        The reached part, convex, counter-clockwise, in the face's lambda frame (mesh units);
+        (0, 2) when the finger reaches none of it.
+
+    """
+
+    finger: str
+    face: int
+    fraction: float
+    polygon: np.ndarray
+
+    @property
+    def reachable(self):
+        """Return whether the reached part is a polygon of positive area."""
+        return len(self.polygon) >= 3 and self.fraction > 0.0
+
+
+@dataclass(frozen=True)
+class FingerTarget:
+    """
+    A free finger's joint targets.
+
+    Attributes
+    ----------
+    finger : str
+    joint_names : tuple of str
+        The finger's joints (``HandModel.fingers[finger].joint_names``).
+    q : (j,) float
+        Their values, radians or mesh units, within the limits.
+    residual : float
+        Mesh units: distance from the pad centre (forward kinematics of ``q``) to the target.
+
+    """
+
+    finger: str
+    joint_names: Tuple[str, ...]
+    q: np.ndarray
+    residual: float
+
+    @property
+    def joint_positions(self):
+        """Return ``{joint name: value}`` of the finger."""
+        return {name: float(v) for name, v in zip(self.joint_names, self.q)}
+
+
+@dataclass(frozen=True)
+class HandAnswer:
+    """
+    The hand part of a result (``Result.hand``).
+
+    Attributes
+    ----------
+    reaches : tuple of FingerReach
+        One per free finger, in ``free_faces`` order.
+    targets : tuple of FingerTarget
+        With ``ok``: one per free finger, in ``free_faces`` order; else empty.
+    joint_state : Mapping or None
+        With ``ok``: ``{'name': [...], 'position': [...]}`` of the whole hand
+        (``HandModel.joint_state``): fixed and idle fingers unchanged, free ones at their
+        targets.
+    fixed_fingers : tuple of (str or None)
+        The finger of each fixed contact (``HandSetup.fixed_fingers``).
+
+    """
+
+    reaches: Tuple[FingerReach, ...]
+    targets: Tuple[FingerTarget, ...] = ()
+    joint_state: Optional[Mapping] = None
+    fixed_fingers: Tuple[Optional[str], ...] = ()
+
+
+@dataclass(frozen=True)
+class PlacementCheck:
+    """
+    The outcome of ``check_placement``.
+
+    Attributes
+    ----------
+    answer : HandAnswer or None
+        When every check passed.
+    failed : int or None
+        Otherwise the index of the free finger to blame (None: no finger's move helps, e.g. a
+        fixed finger's link penetrates).
+    reason : str
+        What failed ('' when passed).
+
+    """
+
+    answer: Optional[HandAnswer]
+    failed: Optional[int] = None
+    reason: str = ''
+
+
+def tip_radius(hand, finger):
+    """Return a finger's pad sphere radius, mesh units (the hand's scale applied)."""
+    return float(hand.model.fingers[finger].tip_radius)
+
+
+def pad_target(position, outward_normal, radius):
+    """Return the pad centre that touches ``position``: ``position + radius * normal``, (3,)."""
+    return np.asarray(position, dtype=float) + radius * np.asarray(outward_normal, dtype=float)
+
+
+def finger_reach(hand, finger, face):
+    """Return the ``FingerReach`` of one finger on one ``PlanarFace``."""
+    reach = hand.model.reachable_polygon(finger, hand.base_pose, hand.posture, face,
+                                         tip_radius(hand, finger))
+    polygon = np.asarray(reach.polygon_lam, dtype=float).reshape(-1, 2)
+    if len(polygon) >= 3 and signed_area(polygon) < 0.0:
+        polygon = polygon[::-1]
+    fraction = float(np.clip(reach.fraction, 0.0, 1.0))
+    return FingerReach(finger, int(face.index), fraction, polygon)
+
+
+def face_reaches(hand, faces):
+    """Return the ``FingerReach`` of each free finger on its face, in ``free_faces`` order."""
+    return tuple(finger_reach(hand, finger, face)
+                 for finger, face in zip(hand.free_fingers, faces))
+
+
+def reachable_face(face, polygon):
+    """
+    Return the part ``polygon`` of ``face`` as a ``PlanarFace`` of the same index and frame.
+
+    Parameters
+    ----------
+    face : PlanarFace
+    polygon : (q, 2) float
+        Convex, in the face's lambda frame (mesh units), q >= 3.
+
+    Returns
+    -------
+    PlanarFace
+        ``loops_2d`` the polygon (counter-clockwise), ``loops_3d`` its corners in the object
+        frame, its area and centroid; convex, ``G @ lam <= h`` its edges; ``triangles`` the
+        face's (the mesh triangles it lies on).
+
+    """
+    ring = np.asarray(polygon, dtype=float).reshape(-1, 2)
+    if signed_area(ring) < 0.0:
+        ring = ring[::-1]
+    G, h = hull_constraints(ring)
+    area = abs(signed_area(ring))
+    return PlanarFace(index=face.index, normal=face.normal, origin=face.origin, axes=face.axes,
+                      area=area, centroid=face.point(_centroid(ring)),
+                      triangles=face.triangles, loops_3d=(face.point(ring),), loops_2d=(ring,),
+                      is_convex=True, G=G, h=h)
+
+
+def shrunk_face(face, factor=SHRINK):
+    """Return a convex ``reachable_face`` shrunk about its centroid by ``factor`` (0, 1)."""
+    ring = np.asarray(face.loops_2d[0], dtype=float)
+    centre = _centroid(ring)
+    return reachable_face(face, centre + factor * (ring - centre))
+
+
+def _centroid(ring):
+    """Return the area centroid of a simple polygon (q, 2), its vertex mean when degenerate."""
+    x, y = ring[:, 0], ring[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    area = cross.sum() / 2.0
+    if abs(area) <= np.finfo(float).eps * max(1.0, float(np.abs(ring).max())) ** 2:
+        return ring.mean(axis=0)
+    return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * area)
+
+
+def out_of_reach_message(reaches):
+    """Say which fingers reach how much of their faces (the ones that reach too little first)."""
+    parts = [f'finger {r.finger!r} reaches {100.0 * r.fraction:.1f} % of face {r.face}'
+             for r in sorted(reaches, key=lambda r: r.reachable)]
+    return 'out of reach: ' + '; '.join(parts) + ' (from the base pose, the other fingers where ' \
+        'they are)'
+
+
+def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
+    """
+    Check a placement of the free fingers exactly (the module docstring's step 2).
+
+    Parameters
+    ----------
+    problem : Problem
+        With ``problem.hand``; ``free_contacts`` in its ``free_faces`` order.
+    free_contacts : sequence of Contact
+    tol : Tolerances
+        ``ik_residual``, ``on_surface_distance``.
+    reaches : tuple of FingerReach
+        Carried into the answer.
+
+    Returns
+    -------
+    PlacementCheck
+
+    """
+    hand = problem.hand
+    model, base = hand.model, hand.base_pose
+    q_full = np.array(hand.posture, dtype=float)
+    targets = []
+    for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
+        target, reason = _finger_target(hand, finger, contact, q_full, tol)
+        if target is None:
+            return PlacementCheck(None, i, reason)
+        q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
+        targets.append(target)
+    limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
+    depth = float(model.penetration(base, q_full, problem.obj.mesh, touching=hand.touching))
+    if depth > limit:
+        return PlacementCheck(None, None, f'a link of the hand penetrates the object by '
+                              f'{depth:.6g} mesh units (tolerance {limit:.6g})')
+    failed, reason = _pads_clear(problem, targets, free_contacts, q_full, limit)
+    if failed is not None:
+        return PlacementCheck(None, failed, reason)
+    state = model.joint_state(q_full)
+    answer = HandAnswer(tuple(reaches), tuple(targets),
+                        {'name': list(state['name']),
+                         'position': [float(v) for v in state['position']]},
+                        hand.fixed_fingers)
+    return PlacementCheck(answer)
+
+
+def _finger_target(hand, finger, contact, q_full, tol):
+    """Return (FingerTarget, '') for a free finger at its contact, or (None, why not)."""
+    model = hand.model
+    spec = model.fingers[finger]
+    radius = tip_radius(hand, finger)
+    target = pad_target(contact.position, contact.normal, radius)
+    solution = model.solve_ik(finger, hand.base_pose, q_full, target)
+    q = np.asarray(solution.q, dtype=float).reshape(-1)
+    allowed = tol.ik_residual * float(spec.length)
+    if not solution.reached:
+        return None, (f'finger {finger!r} cannot reach its contact on face {contact.face}: '
+                      f'inverse kinematics misses by {float(solution.distance):.6g} mesh units '
+                      f'(tolerance {allowed:.6g})')
+    indices = np.asarray(spec.joint_indices, dtype=int)
+    lower = np.asarray(model.lower, dtype=float)[indices]
+    upper = np.asarray(model.upper, dtype=float)[indices]
+    outside = np.flatnonzero((q < lower - LIMIT_SLACK) | (q > upper + LIMIT_SLACK))
+    if len(outside):
+        names = [spec.joint_names[j] for j in outside]
+        return None, f'finger {finger!r}: joints {names} outside their limits'
+    centre = np.asarray(model.pad_centres(finger, hand.base_pose, q), dtype=float).reshape(3)
+    residual = float(np.linalg.norm(centre - target))
+    if not residual <= allowed:
+        return None, (f'finger {finger!r}: forward kinematics of its joints puts the pad '
+                      f'{residual:.6g} mesh units from its target (tolerance {allowed:.6g})')
+    return FingerTarget(finger, tuple(spec.joint_names), q, residual), ''
+
+
+def _pads_clear(problem, targets, contacts, q_full, limit):
+    """Return (None, '') when no free pad sphere reaches into the object, else (finger, why)."""
+    hand = problem.hand
+    centres = np.array([np.asarray(hand.model.pad_centres(t.finger, hand.base_pose, t.q),
+                                   dtype=float).reshape(3) for t in targets])
+    _, distances, _ = problem.obj.closest_point(centres)
+    for i, (target, contact) in enumerate(zip(targets, contacts)):
+        radius = tip_radius(hand, target.finger)
+        # the centre is outside (on the outward side of its face) and no nearer the surface
+        # than its radius, less the contact position tolerance
+        outside = float((centres[i] - contact.position) @ contact.normal) > 0.0
+        if not outside or float(distances[i]) < radius - limit:
+            return i, (f'finger {target.finger!r}: its pad sphere reaches into the object '
+                       f'({float(distances[i]):.6g} mesh units from the surface, radius '
+                       f'{radius:.6g})')
+    return None, ''
+
+
+def reach_table(hand, faces, fingers):
+    """
+    Return ``{(face index, finger): FingerReach}`` of every finger on every face.
+
+    Parameters
+    ----------
+    hand : HandSetup
+    faces : sequence of PlanarFace
+    fingers : sequence of str
+
+    """
+    return {(int(face.index), finger): finger_reach(hand, finger, face)
+            for face in faces for finger in fingers}
+
+
+def reached_faces(table, candidates, fingers):
+    """Return the candidate face indices at least one of ``fingers`` reaches, ascending."""
+    return tuple(i for i in sorted(candidates)
+                 if any(table[(int(i), f)].reachable for f in fingers))
+
+
+def assign_fingers(table, faces, fingers):
+    """
+    Return the fingers for ``faces`` (in order), each reaching its face, or None.
+
+    Of the assignments of distinct ``fingers`` to the faces (k <= 4: at most 24 tried, so
+    enumeration is the clear way), the one with the largest total reached fraction; ties go to
+    the first in ``itertools.permutations`` order, so the answer is deterministic.
+    """
+    best, best_total = None, -1.0
+    for order in itertools.permutations(fingers, len(faces)):
+        reaches = [table[(int(face), finger)] for face, finger in zip(faces, order)]
+        if all(r.reachable for r in reaches):
+            total = sum(r.fraction for r in reaches)
+            if total > best_total:
+                best, best_total = tuple(order), total
+    return best

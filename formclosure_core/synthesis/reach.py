@@ -39,6 +39,12 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 # sampled, so its rim is where IK misses) and the methods run again on what is left.
 HAND_ATTEMPTS = 4
 SHRINK = 0.7
+# Inverse kinematics starts per free finger: its current posture, then seeded uniform draws within
+# its limits (``IK_SEED``). A redundant finger reaches a target in many postures, and some of them
+# put a link into the object (a distal link wider than its pad, turned towards the face): the
+# next start may find one that does not.
+IK_STARTS = 6
+IK_SEED = 0
 # Joint values may exceed their limits by this much (radians or mesh units): rounding of the
 # solver's clipping, far below any joint's resolution.
 LIMIT_SLACK = 1e-9
@@ -252,19 +258,20 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     """
     hand = problem.hand
     model, base = hand.model, hand.base_pose
+    limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
     q_full = np.array(hand.posture, dtype=float)
+    depth = float(model.penetration(base, q_full, problem.obj.mesh, touching=hand.touching))
+    if depth > limit:  # before any free finger moves: no placement can help
+        return PlacementCheck(None, None, f'at the current posture a link of the hand '
+                              f'penetrates the object by {depth:.6g} mesh units (tolerance '
+                              f'{limit:.6g})')
     targets = []
     for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
-        target, reason = _finger_target(hand, finger, contact, q_full, tol)
+        target, reason = _placed_finger(problem, finger, contact, q_full, limit, tol)
         if target is None:
             return PlacementCheck(None, i, reason)
         q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
         targets.append(target)
-    limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
-    depth = float(model.penetration(base, q_full, problem.obj.mesh, touching=hand.touching))
-    if depth > limit:
-        return PlacementCheck(None, None, f'a link of the hand penetrates the object by '
-                              f'{depth:.6g} mesh units (tolerance {limit:.6g})')
     failed, reason = _pads_clear(problem, targets, free_contacts, q_full, limit)
     if failed is not None:
         return PlacementCheck(None, failed, reason)
@@ -274,6 +281,44 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
                          'position': [float(v) for v in state['position']]},
                         hand.fixed_fingers)
     return PlacementCheck(answer)
+
+
+def _placed_finger(problem, finger, contact, q_full, limit, tol):
+    """
+    Return (FingerTarget, '') for a free finger at its contact with no link in the object.
+
+    Inverse kinematics from ``IK_STARTS`` starts (``_starts``); the first solution that passes
+    ``_finger_target`` and leaves the whole hand (this finger moved, the others as in
+    ``q_full``) within ``limit`` of penetration is taken. Else (None, the last reason).
+    """
+    hand = problem.hand
+    model = hand.model
+    indices = np.asarray(model.fingers[finger].joint_indices, dtype=int)
+    reason = ''
+    for start in _starts(model, indices, q_full):
+        seeded = q_full.copy()
+        seeded[indices] = start
+        target, reason = _finger_target(hand, finger, contact, seeded, tol)
+        if target is None:
+            continue
+        seeded[indices] = target.q
+        depth = float(model.penetration(hand.base_pose, seeded, problem.obj.mesh,
+                                        touching=hand.touching))
+        if depth <= limit:
+            return target, ''
+        reason = (f'finger {finger!r} at its contact on face {contact.face}: a link of the '
+                  f'hand penetrates the object by {depth:.6g} mesh units (tolerance '
+                  f'{limit:.6g}) in every posture tried ({IK_STARTS} inverse kinematics starts)')
+    return None, reason
+
+
+def _starts(model, indices, q_full):
+    """Return the IK starts of a finger: its current values, then seeded draws in its limits."""
+    rng = np.random.default_rng(IK_SEED)
+    lower = np.asarray(model.lower, dtype=float)[indices]
+    upper = np.asarray(model.upper, dtype=float)[indices]
+    draws = rng.uniform(lower, upper, size=(IK_STARTS - 1, len(indices)))
+    return [np.asarray(q_full, dtype=float)[indices]] + list(draws)
 
 
 def _finger_target(hand, finger, contact, q_full, tol):

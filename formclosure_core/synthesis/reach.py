@@ -25,8 +25,10 @@ units); the hand's ``base_pose`` (4, 4) maps base-frame points into it.
 This module may import the ``hand`` wing; the methods never do.
 """
 
+import collections
 from dataclasses import dataclass
 import itertools
+import threading
 from typing import Mapping, Optional, Tuple
 
 import numpy as np
@@ -45,6 +47,11 @@ SHRINK = 0.7
 # next start may find one that does not.
 IK_STARTS = 6
 IK_SEED = 0
+# Reaches kept (``finger_reach``): the reach of a finger on a face depends only on the model, the
+# base pose, that finger's joint values and the face, and costs tens to thousands of
+# milliseconds (sampled workspace, IK on the polygon's rim), so a node serving one hand and one
+# object computes it once.
+REACH_CACHE_ENTRIES = 4096
 # Joint values may exceed their limits by this much (radians or mesh units): rounding of the
 # solver's clipping, far below any joint's resolution.
 LIMIT_SLACK = 1e-9
@@ -165,14 +172,59 @@ def pad_target(position, outward_normal, radius):
     return np.asarray(position, dtype=float) + radius * np.asarray(outward_normal, dtype=float)
 
 
+class _ReachCache:
+    """An LRU of ``FingerReach`` by (model, finger, base pose, finger joints, face), thread-safe."""
+
+    def __init__(self, entries=REACH_CACHE_ENTRIES):
+        self.entries, self.items = entries, collections.OrderedDict()
+        self.lock = threading.Lock()
+
+    @staticmethod
+    def key(hand, finger, face):
+        indices = list(hand.model.fingers[finger].joint_indices)
+        return (id(hand.model), finger, hand.base_pose.tobytes(),
+                np.asarray(hand.posture)[indices].tobytes(), id(face))
+
+    def get(self, hand, finger, face):
+        """Return the cached reach, or None (ids checked against the objects kept)."""
+        key = self.key(hand, finger, face)
+        with self.lock:
+            entry = self.items.get(key)
+            if entry is None or entry[0] is not hand.model or entry[1] is not face:
+                return None
+            self.items.move_to_end(key)
+            return entry[2]
+
+    def put(self, hand, finger, face, reach):
+        with self.lock:
+            self.items[self.key(hand, finger, face)] = (hand.model, face, reach)
+            while len(self.items) > self.entries:
+                self.items.popitem(last=False)
+
+
+REACHES = _ReachCache()
+
+
 def finger_reach(hand, finger, face):
-    """Return the ``FingerReach`` of one finger on one ``PlanarFace``."""
+    """Return the ``FingerReach`` of one finger on one ``PlanarFace`` (cached: ``REACHES``)."""
+    cached = REACHES.get(hand, finger, face)
+    if cached is not None:
+        return cached
+    found = _finger_reach(hand, finger, face)
+    REACHES.put(hand, finger, face, found)
+    return found
+
+
+def _finger_reach(hand, finger, face):
+    """Return the ``FingerReach`` of one finger on one face (``HandModel.reachable_polygon``)."""
     reach = hand.model.reachable_polygon(finger, hand.base_pose, hand.posture, face,
                                          tip_radius(hand, finger))
     polygon = np.asarray(reach.polygon_lam, dtype=float).reshape(-1, 2)
     if len(polygon) >= 3 and signed_area(polygon) < 0.0:
         polygon = polygon[::-1]
     fraction = float(np.clip(reach.fraction, 0.0, 1.0))
+    polygon = np.array(polygon, dtype=float)
+    polygon.setflags(write=False)  # shared through the cache
     return FingerReach(finger, int(face.index), fraction, polygon)
 
 

@@ -1,0 +1,261 @@
+"""
+Specification of planning with a hand (issue 21): the request's ``hand`` block, the faces cut to
+the fingers' reach, the exact check of every answer and the answer's joint targets.
+
+Every ``ok`` answer of a hand request is checked from scratch here: forward kinematics of the
+returned joints puts each free finger's pad sphere at its contact (contact + radius * outward
+normal) within 1e-4 of the finger's length, no link of the hand penetrates the object, and the
+reference LP confirms the grasp on a wrench matrix rebuilt from the contact documents.
+"""
+
+import copy
+import json
+import math
+from pathlib import Path
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from formclosure_core.closure.lp import reference_closure
+from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.documents import generate
+from formclosure_core.documents.batch import plan_item
+from formclosure_core.documents.plan import plan
+from formclosure_core.geometry.mesh_cache import shared_loader
+from formclosure_core.geometry.pieces import PieceRules
+from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / 'examples' / 'plan_hand.json'
+IK_TOLERANCE = DEFAULT_TOLERANCES.ik_residual  # of the finger's length, as the planner's
+
+
+@pytest.fixture(autouse=True)
+def at_root(monkeypatch):
+    """Run from the repository root: the example's paths are relative to it."""
+    monkeypatch.chdir(ROOT)
+
+
+def example(**fields):
+    request = json.loads(EXAMPLE.read_text())
+    request.update(fields)
+    return request
+
+
+def hand_of(request):
+    """Return (HandModel, base pose (4, 4)) of a request's hand block, built independently."""
+    block = request['hand']
+    specs = {n: FingerSpec(n, f['tip_link'], tuple(f.get('tip_offset', (0.0, 0.0, 0.0))),
+                           f['tip_radius']) for n, f in block['fingers'].items()}
+    model = HandModel.from_urdf((ROOT / block['urdf']).read_text(), specs)
+    pose = block['base_pose']
+    return model, pose_matrix(pose['position'], pose['orientation'])
+
+
+def object_of(request):
+    return shared_loader(DEFAULT_TOLERANCES)(request['mesh_path'], request['mesh_scale'],
+                                             rules=PieceRules(), link=None)
+
+
+def confirmed(result, contacts):
+    """Return the reference verdict of contact documents, W rebuilt from scratch."""
+    W = wrench_matrix([c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
+                      result['friction_coefficient'], result['cone_edges'],
+                      result['center_of_mass'], result['characteristic_length'],
+                      [c['lambda1_axis'] for c in contacts])
+    return reference_closure(W).form_closure
+
+
+def assert_reachable_grasp(request, result, contacts, joint_state):
+    """Check a hand answer from scratch: pads at the contacts, no penetration, closure."""
+    model, base = hand_of(request)
+    obj = object_of(request)
+    state = dict(zip(joint_state['name'], joint_state['position']))
+    assert sorted(state) == sorted(model.joint_names)
+    q_full = model.full_posture(state)
+    assert np.all(q_full >= model.lower - 1e-9) and np.all(q_full <= model.upper + 1e-9)
+    given = request['hand']['joint_positions']
+    free = [c for c in contacts if c['role'] == 'free']
+    assert free and all('finger_name' in c and 'joint_positions' in c for c in free)
+    moved = set()
+    for contact in free:
+        finger = model.fingers[contact['finger_name']]
+        assert sorted(contact['joint_positions']) == sorted(finger.joint_names)
+        q = np.array([contact['joint_positions'][n] for n in finger.joint_names])
+        np.testing.assert_allclose(q, q_full[list(finger.joint_indices)], atol=0.0)
+        pad = model.pad_centres(contact['finger_name'], base, q)
+        target = np.array(contact['position']) + finger.tip_radius * np.array(contact['normal'])
+        assert np.linalg.norm(pad - target) <= IK_TOLERANCE * finger.length
+        moved |= set(finger.joint_names)
+    for name in set(model.joint_names) - moved:  # fixed and idle fingers unchanged
+        assert state[name] == given[name]
+    touching = tuple(c['finger_name'] for c in contacts if 'finger_name' in c)
+    limit = DEFAULT_TOLERANCES.on_surface_distance * obj.characteristic_length
+    assert model.penetration(base, q_full, obj.mesh, touching=touching) <= limit
+    assert confirmed(result, contacts)
+
+
+def test_plan_hand_example_ok_reachable_and_confirmed():
+    request = example()
+    result = plan(request)
+    assert result['status'] == 'ok', result['message']
+    assert [c.get('finger_name') for c in result['contacts']] == ['index', 'middle', 'ring',
+                                                                   'thumb']
+    assert_reachable_grasp(request, result, result['contacts'], result['hand_joint_state'])
+    reach, = result['hand_reach']
+    assert reach['finger'] == 'thumb' and reach['face'] == result['contacts'][-1]['face']
+    assert 0.0 < reach['fraction'] <= 1.0
+
+
+def test_plan_hand_example_from_the_command_line_ok():
+    done = subprocess.run([sys.executable, '-m', 'formclosure_core', 'plan', str(EXAMPLE)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result['status'] == 'ok' and result['form_closure'], result['message']
+    assert result['contacts'][-1]['finger_name'] == 'thumb'
+
+
+def test_fixed_contacts_by_finger_are_the_pads_projected_on_the_surface():
+    request = example()
+    model, base = hand_of(request)
+    result = plan(request)
+    q_full = model.full_posture(request['hand']['joint_positions'])
+    for contact in result['contacts'][:3]:
+        finger = model.fingers[contact['finger_name']]
+        pad = model.pad_centres(contact['finger_name'], base, q_full[list(finger.joint_indices)])
+        # the sphere touches the surface: the contact is the pad less its radius along normal
+        np.testing.assert_allclose(np.array(contact['position'])
+                                   + finger.tip_radius * np.array(contact['normal']), pad,
+                                   atol=1e-6)
+        assert 'joint_positions' not in contact
+
+
+def test_free_face_out_of_reach_says_which_finger_and_how_much():
+    # the thumb works below the palm; the cube's top face (+z) is the fingers' side
+    request = example(free_faces=[{'normal': [0.0, 0.0, 1.0], 'point': [0.0, 0.0, 0.03],
+                                   'finger': 'thumb'}])
+    result = plan(request)
+    assert result['status'] == 'no_solution' and not result['form_closure']
+    assert "finger 'thumb' reaches 0.0 % of face" in result['message']
+    reach, = result['hand_reach']
+    assert reach == {'finger': 'thumb', 'face': reach['face'], 'fraction': 0.0}
+    assert 'hand_joint_state' not in result and result['contacts'] == []
+
+
+def test_auto_faces_with_hand_only_reachable_grasps():
+    request = example(free_faces='auto', free_fingers=['thumb'], max_grasps=3)
+    result = plan(request)
+    assert result['status'] == 'ok', result['message']
+    assert result['face_choice']['unreached'] >= 1  # e.g. the top face, the fingers' side
+    assert result['face_choice']['pruned_by']['reach'] >= 0
+    for grasp in result['grasps']:
+        assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])
+
+
+def test_generate_with_a_hand_gives_only_reachable_grasps():
+    fields = {k: v for k, v in example().items() if k not in generate.SET_HERE}
+    items = generate.object_items(['examples/cube.obj'], ['thumb'], 2, fields, base=str(ROOT))
+    item, = items
+    result = plan_item(item)
+    assert result['status'] == 'ok', result['message']
+    assert result['grasps']
+    for grasp in result['grasps']:
+        assert_reachable_grasp(item.document, result, grasp['contacts'],
+                               grasp['hand_joint_state'])
+
+
+def _with_hand(change):
+    request = example()
+    change(request)
+    return request
+
+
+BAD_HANDS = [
+    ('unknown free finger', lambda r: r['free_faces'][0].update(finger='pinky'),
+     'hand_error', "unknown finger 'pinky'"),
+    ('unknown fixed finger', lambda r: r['fixed_contacts'][0].update(finger='pinky'),
+     'hand_error', "unknown finger 'pinky'"),
+    ('unknown tip link', lambda r: r['hand']['fingers']['thumb'].update(tip_link='no_link'),
+     'hand_error', 'no_link'),
+    ('missing joints', lambda r: r['hand']['joint_positions'].pop('joint_13.0'),
+     'hand_error', 'joint_13.0'),
+    ('unknown joint', lambda r: r['hand']['joint_positions'].update({'elbow': 0.0}),
+     'hand_error', 'elbow'),
+    ('NaN position', lambda r: r['hand']['base_pose'].update(position=[math.nan, 0.0, 0.0]),
+     'invalid_parameter', 'base_pose position'),
+    ('zero quaternion', lambda r: r['hand']['base_pose'].update(orientation=[0, 0, 0, 0]),
+     'hand_error', 'unit quaternion'),
+    ('no urdf, no description', lambda r: r['hand'].pop('urdf'),
+     'invalid_request', 'robot_description'),
+    ('free face without finger', lambda r: r['free_faces'][0].pop('finger'),
+     'invalid_request', 'names its finger'),
+    ('missing urdf file', lambda r: r['hand'].update(urdf='examples/hands/none.urdf'),
+     'mesh_not_found', 'none.urdf'),
+]
+
+
+@pytest.mark.parametrize('name, change, code, words', BAD_HANDS, ids=[b[0] for b in BAD_HANDS])
+def test_bad_hand_block_gives_a_clear_error_document(name, change, code, words):
+    result = plan(_with_hand(change))
+    assert result['status'] == 'error' and result['error']['code'] == code, result['message']
+    assert words in result['error']['message']
+
+
+def test_finger_named_without_a_hand_block_is_invalid_request():
+    request = example()
+    del request['hand']
+    result = plan(request)
+    assert result['error']['code'] == 'invalid_request'
+    assert 'no hand block' in result['error']['message']
+
+
+def test_fixed_finger_off_the_surface_says_how_far():
+    request = example()
+    request['hand']['joint_positions']['joint_3.0'] -= 0.3  # the index lifts off the top face
+    result = plan(request)
+    assert result['error']['code'] == 'contact_off_surface'
+    assert "fixed_contacts[0]: finger 'index'" in result['error']['message']
+    assert 'short of the surface' in result['error']['message']
+
+
+def test_node_inputs_fill_in_the_urdf_and_missing_joints():
+    request = example()
+    joints = request['hand'].pop('joint_positions')
+    text = (ROOT / request['hand'].pop('urdf')).read_text()
+    request['hand']['joint_positions'] = {'joint_0.0': joints['joint_0.0']}
+    others = dict(joints, **{'joint_0.0': 5.0, 'arm_joint': 1.0})  # request wins; others ignored
+    result = plan(request, robot_description=text, joint_positions=others)
+    assert result['status'] == 'ok', result['message']
+    state = dict(zip(result['hand_joint_state']['name'], result['hand_joint_state']['position']))
+    assert state['joint_0.0'] == joints['joint_0.0']
+
+
+def test_plan_without_hand_has_no_hand_fields():
+    result = plan(json.loads((ROOT / 'examples' / 'plan_cube.json').read_text()))
+    assert result['status'] == 'ok'
+    assert not {'hand_reach', 'hand_joint_state'} & set(result)
+    assert all('finger_name' not in c for c in result['contacts'])
+
+
+def test_certified_regions_lie_in_the_reached_part():
+    request = example()
+    result = plan(request)
+    model, base = hand_of(request)
+    free = result['contacts'][-1]
+    q_full = model.full_posture(dict(zip(result['hand_joint_state']['name'],
+                                         result['hand_joint_state']['position'])))
+    finger = model.fingers['thumb']
+    for corner in free['region']['points']:  # each corner of the region: IK reaches it
+        target = np.array(corner) + finger.tip_radius * np.array(free['normal'])
+        assert model.solve_ik('thumb', base, q_full, target).reached
+
+
+def test_hand_request_document_unchanged_by_planning():
+    request = example()
+    kept = copy.deepcopy(request)
+    plan(request)
+    assert request == kept

@@ -51,6 +51,8 @@ def example_requests():
     for path in sorted(EXAMPLES.glob('plan_*.json')):
         document = json.loads(path.read_text())
         document['mesh_path'] = str(ROOT / document['mesh_path'])
+        if 'urdf' in document.get('hand', {}):
+            document['hand']['urdf'] = str(ROOT / document['hand']['urdf'])
         requests.append(document)
     return requests
 
@@ -119,8 +121,9 @@ def test_read_items_keys_unique_request_ids_else_file_and_line(tmp_path):
     keys = [item.key for item in items]
     ids = [r['request_id'] for r in example_requests()]
     assert keys[:len(ids)] == ids
-    # the repeated id and the unreadable lines are keyed by file and line (line 10 is blank)
-    assert keys[len(ids):] == [f'{path}:{n}' for n in (7, 8, 9, 11)]
+    # the repeated id and the unreadable lines are keyed by file and line (one is blank)
+    n = len(ids)
+    assert keys[n:] == [f'{path}:{line}' for line in (n + 1, n + 2, n + 3, n + 5)]
     assert [item.index for item in items] == list(range(len(items)))
 
 
@@ -162,7 +165,8 @@ def test_run_batch_writes_one_complete_result_line_per_item(tmp_path):
     for line, item in zip(lines, items):
         schemas.validate(line['result'], 'grasp_result')
         assert (line['index'], line['source']) == (item.index, item.source)
-    assert summary.outcomes == {'ok': 8, 'invalid_request': 2} and not summary.interrupted
+    oks = len(example_requests()) + 2  # every example, and the repeated one twice
+    assert summary.outcomes == {'ok': oks, 'invalid_request': 2} and not summary.interrupted
 
 
 def test_output_existing_file_refused_without_resume_or_overwrite(tmp_path):
@@ -232,7 +236,8 @@ def test_cli_batch_process_and_ray_engines_match_item_by_item(tmp_path, ray_loca
                        '--engine', engine, '--order', 'input'])
         assert status == 0
         outputs[engine] = read_output(out)
-    assert [line['index'] for line in outputs['process']] == list(range(10))
+    assert [line['index'] for line in outputs['process']] == list(range(len(read_items([str(
+        path)]))))
     assert by_key(outputs['process']) == by_key(outputs['ray'])
     assert ray_local.is_initialized()  # the engine reused this Ray, and left it running
 

@@ -60,7 +60,8 @@ def test_plan_examples_ok_and_valid(path):
     assert roles == ['fixed'] * len(fixed) + ['free'] * len(request['free_faces'])
     assert [c['finger'] for c in result['contacts']] == list(range(len(roles)))
     for given, contact in zip(fixed, result['contacts']):
-        assert contact['position'] == pytest.approx(given['position'])
+        if 'position' in given:  # else a finger's pad (test_hand_planning)
+            assert contact['position'] == pytest.approx(given['position'])
     for contact in result['contacts']:
         normal, inward = np.array(contact['normal']), np.array(contact['inward_normal'])
         axis = np.array(contact['lambda1_axis'])

@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from formclosure_core.problem import Result, SearchStats, Status
-from formclosure_core.synthesis.face_choice import FORCES, REACH, RELAXATION
+from formclosure_core.synthesis.face_choice import FORCES, RELAXATION
 
 UNITS = 'mesh units (after mesh_scale); object frame'
 
@@ -131,7 +131,7 @@ def _pruned_by(counts, request):
     """Return ``face_choice.pruned_by`` (with ``reach`` when the request has a hand)."""
     entry = {'forces': counts.pruned[FORCES], 'relaxation': counts.pruned[RELAXATION]}
     if request.reach is not None:
-        entry['reach'] = counts.pruned[REACH]
+        entry['reach'] = counts.unassigned
     return entry
 
 

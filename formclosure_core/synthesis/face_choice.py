@@ -44,10 +44,10 @@ the answer ``no_solution``, saying that more cone edges may find a grasp.
 **With a hand** (``template.hand``): the faces no free finger reaches are left out of the
 candidates (``auto_request``, through ``reach.reached_faces``), and each tuple's fingers are
 assigned to its faces (``reach.assign_fingers``: each finger a face it reaches); a tuple without
-such an assignment is pruned by ``REACH`` (not a proof: the reach is sampled, so such a choice is
-never called infeasible). The prunes (a), (b) run without the hand (the whole faces), and each
-survivor is solved with its fingers by ``solve`` (on the reachable parts, checked by the hand's
-kinematics).
+such an assignment is counted as pruned (``ChoiceCounts.unassigned``; not a proof: the reach is
+sampled, so such a choice is never called infeasible). The prunes (a), (b) run without the hand (the
+whole faces), and each survivor is solved with its fingers by ``solve`` (on the reachable parts,
+checked by the hand's kinematics).
 
 **Ranking** of the ``ok`` answers (their quality): the smallest certified slip radius of the free
 fingers (``Result.regions``, mesh units), largest first; ties by epsilon (``Quality.epsilon``),
@@ -86,7 +86,7 @@ SOLVE_SLOTS = 8
 # Weights of the cheap score: opposition is in [0, 1], room in [0, 1], per repeated face.
 ROOM_WEIGHT = 0.25
 REPEAT_PENALTY = 0.05
-FORCES, RELAXATION, REACH = 'forces', 'relaxation', 'reach'
+FORCES, RELAXATION = 'forces', 'relaxation'
 
 
 @dataclass(frozen=True)
@@ -171,8 +171,10 @@ class ChoiceCounts:
     considered : int
         Tuples whose prunes were run.
     pruned : dict of str to int
-        Tuples refuted by each prune (``forces``, ``relaxation``), and with a hand those whose
-        faces the free fingers cannot share out (``reach``).
+        Tuples refuted by each prune (``forces``, ``relaxation``).
+    unassigned : int
+        With a hand: tuples whose faces the free fingers cannot share out, each on a face it
+        reaches (counted among the pruned, though not a proof).
     solved : int
         Tuples handed to ``solve``.
     ok : int
@@ -194,7 +196,8 @@ class ChoiceCounts:
     faces: int = 0
     tuples: int = 0
     considered: int = 0
-    pruned: dict = field(default_factory=lambda: {FORCES: 0, RELAXATION: 0, REACH: 0})
+    pruned: dict = field(default_factory=lambda: {FORCES: 0, RELAXATION: 0})
+    unassigned: int = 0
     solved: int = 0
     ok: int = 0
     infeasible: int = 0
@@ -204,8 +207,8 @@ class ChoiceCounts:
 
     @property
     def total_pruned(self):
-        """Return the number of tuples refuted by the prunes."""
-        return sum(self.pruned.values())
+        """Return the number of tuples refuted by the prunes (and left unassigned)."""
+        return sum(self.pruned.values()) + self.unassigned
 
 
 @dataclass(frozen=True)
@@ -487,7 +490,7 @@ def _pruned_chunk(search, chunk):
         search.counts.considered += 1
         fingers = search.fingers(faces)
         if fingers is None:
-            search.counts.pruned[REACH] += 1
+            search.counts.unassigned += 1
             continue
         prune, margin = search.prune(faces)
         if prune is None:
@@ -545,7 +548,7 @@ def choice_message(counts, request, status):
             f'free finger(s) on {counts.faces} candidate faces) considered, '
             f'{counts.total_pruned} pruned ({counts.pruned[FORCES]} by the contact forces, '
             f'{counts.pruned[RELAXATION]} by the vertex relaxation'
-            + (f', {counts.pruned[REACH]} by the fingers\' reach' if request.reach is not None
+            + (f', {counts.unassigned} by the fingers\' reach' if request.reach is not None
                else '')
             + f'), {counts.solved} solved, {counts.ok} form-closure')
     if counts.infeasible:

@@ -5,7 +5,10 @@ A result document (``msg_schemas/grasp_result.schema.json``) lists contacts with
 (object frame, mesh units), ``inward_normal`` (unit, pointing into the object: the direction the
 fingertip pushes) and ``lambda1_axis`` (unit, in the face plane). A contact pose is the frame
 whose z axis is the inward normal and whose x axis is the lambda1 axis; y = z x x. Quaternions
-are ROS order ``(x, y, z, w)``. Every message of one request carries the same header.
+are ROS order ``(x, y, z, w)``. Every message of one request carries the same header. With a
+hand, a result's ``hand_joint_state`` becomes a ``sensor_msgs/JointState``
+(``joint_state_message``) and the fingertips' pad spheres (centre = contact + tip radius *
+outward normal) are drawn in the ``finger_pads`` markers.
 """
 
 import json
@@ -15,6 +18,7 @@ from formclosure_core import DEFAULT_TOLERANCES, pyramid_edges
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 import numpy as np
 from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -23,7 +27,8 @@ PYRAMID_LENGTH_FRACTION = 3.0   # pyramid edge length / contact sphere diameter
 LINE_WIDTH_FRACTION = 0.1       # pyramid line width / contact sphere diameter
 FACE_ALPHA = 0.35               # opacity of the free faces
 COLORS = {'fixed': (0.2, 0.4, 1.0, 1.0), 'free': (1.0, 0.5, 0.0, 1.0),
-          'pyramid': (0.1, 0.8, 0.1, 1.0), 'face': (1.0, 0.9, 0.2, FACE_ALPHA)}
+          'pyramid': (0.1, 0.8, 0.1, 1.0), 'face': (1.0, 0.9, 0.2, FACE_ALPHA),
+          'pad': (0.8, 0.8, 0.8, 0.6)}
 
 
 def contact_rotations(inward_normals, lambda1_axes, tol=DEFAULT_TOLERANCES):
@@ -295,7 +300,55 @@ def region_strips(header, contacts, width):
     return strips
 
 
-def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=None):
+def joint_state_message(result, header):
+    """
+    Return the result's ``hand_joint_state`` as a ``sensor_msgs/JointState``, or None.
+
+    ``name`` and ``position`` (radians; prismatic: mesh units) for the whole hand, velocity and
+    effort empty; None when the result has no joint state (no hand, or not ``ok``).
+    """
+    state = result.get('hand_joint_state')
+    if not state:
+        return None
+    return JointState(header=header, name=[str(n) for n in state['name']],
+                      position=[float(v) for v in state['position']])
+
+
+def pad_markers(header, contacts, pad_radii):
+    """
+    Return one SPHERE marker per contact held by a finger of ``pad_radii``: its pad sphere.
+
+    Parameters
+    ----------
+    contacts : list of dict
+        Result contacts; those with a ``finger_name`` in ``pad_radii`` are drawn.
+    pad_radii : Mapping[str, float]
+        Pad sphere radius of each finger, mesh units.
+
+    Returns
+    -------
+    list of Marker
+        Namespace ``finger_pads``, id = the contact's index, centre = position + radius *
+        outward normal, diameter 2 * radius.
+
+    """
+    markers = []
+    for i, contact in enumerate(contacts):
+        radius = pad_radii.get(contact.get('finger_name'))
+        if radius is None:
+            continue
+        sphere = _marker(header, 'finger_pads', Marker.SPHERE, 2.0 * float(radius))
+        sphere.id = i
+        centre = np.asarray(contact['position'], float) + float(radius) * np.asarray(
+            contact['normal'], float)
+        sphere.pose.position = _points(centre)[0]
+        sphere.color = _color('pad')
+        markers.append(sphere)
+    return markers
+
+
+def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=None,
+                      pad_radii=None):
     """
     Return RViz markers for a result: contacts, friction pyramids and free faces.
 
@@ -313,6 +366,8 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
         Contact sphere diameter, mesh units (pyramids are ``PYRAMID_LENGTH_FRACTION`` longer).
     face_triangles : Mapping[int, (k, 3, 3) float], optional
         Triangles of each free face (object frame), drawn when the face holds a free contact.
+    pad_radii : Mapping[str, float], optional
+        With a hand: each finger's pad sphere radius (mesh units), drawn by ``pad_markers``.
 
     Returns
     -------
@@ -321,8 +376,8 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
         ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST),
         ``contact_regions`` (one closed LINE_STRIP per contact with a region of several corners,
         id = the contact's index, coloured by role, lifted by one line width along the outward
-        normal so that it shows above the face) and ``free_faces`` (TRIANGLE_LIST), each
-        present only when there is something to draw.
+        normal so that it shows above the face), ``free_faces`` (TRIANGLE_LIST) and
+        ``finger_pads`` (``pad_markers``), each present only when there is something to draw.
 
     """
     markers = [Marker(header=header, action=Marker.DELETEALL)]
@@ -340,6 +395,7 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
             [c['lambda1_axis'] for c in contacts], mu, cone_edges,
             PYRAMID_LENGTH_FRACTION * size))
         markers += [spheres, lines] + region_strips(header, contacts, LINE_WIDTH_FRACTION * size)
+        markers += pad_markers(header, contacts, pad_radii or {})
     faces = sorted({c['face'] for c in contacts if c.get('role') == 'free' and 'face' in c})
     if face_triangles and faces:
         tris = [np.asarray(face_triangles[f]) for f in faces if f in face_triangles]

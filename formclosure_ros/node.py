@@ -4,10 +4,16 @@ The ROS 2 node ``formclosure_planner``: grasp requests in, contacts and results 
 Topics (relative, so namespaces and remapping apply):
 
 - subscribes ``grasp_request`` (std_msgs/String): a request document;
+- subscribes ``robot_description`` (std_msgs/String, transient local; the topic is the
+  ``robot_description_topic`` parameter): the hand's URDF for requests whose ``hand`` block has
+  no ``urdf``; and ``joint_states`` (sensor_msgs/JointState; ``joint_states_topic``): the
+  latest value of each joint fills in what a hand block's ``joint_positions`` leaves out. Both
+  are handed to the core's ``plan`` as arguments (the node only keeps the latest values);
 - publishes per request, with one shared header stamp and in this order, ``grasp_contacts``
   (geometry_msgs/PoseArray), ``form_closure`` (std_msgs/Bool), ``grasp_result``
-  (std_msgs/String, the result document) and, when ``publish_markers`` is true,
-  ``grasp_markers`` (visualization_msgs/MarkerArray).
+  (std_msgs/String, the result document), with a hand and status ok ``grasp_joint_state``
+  (sensor_msgs/JointState: the result's ``hand_joint_state``) and, when ``publish_markers`` is
+  true, ``grasp_markers`` (visualization_msgs/MarkerArray, with the fingers' pad spheres).
 
 The subscription callback only parses the JSON (to read ``request_id``) and queues the request;
 the solver runs on ``worker.RequestWorker``'s thread (with ``solver_processes`` n > 1: n threads,
@@ -53,6 +59,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 from visualization_msgs.msg import MarkerArray
 
@@ -74,6 +81,15 @@ OUTPUT_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 MARKER_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
                         history=HistoryPolicy.KEEP_LAST, depth=1)
+# The hand's description: as robot_state_publisher publishes it (reliable, transient local,
+# depth 1), so a node started later still gets it.
+DESCRIPTION_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             history=HistoryPolicy.KEEP_LAST, depth=1)
+# Joint states: as joint_state_publisher and hand drivers publish them (reliable, volatile).
+JOINT_STATES_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.VOLATILE,
+                              history=HistoryPolicy.KEEP_LAST, depth=10)
 MARKER_SIZE_FRACTION = 0.04  # contact sphere diameter / characteristic length L (RViz only)
 STOP_TIMEOUT_S = 5.0         # how long destroy_node waits for the request being solved
 
@@ -174,6 +190,16 @@ class GraspPlannerNode(Node):
         self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
         self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
+        self.joint_state_pub = self.create_publisher(JointState, 'grasp_joint_state', OUTPUT_QOS)
+        self._hand_lock = threading.Lock()  # the latest description and joints, read per request
+        self._robot_description = None
+        self._joint_positions = {}
+        self.description_sub = self.create_subscription(
+            String, self.settings.robot_description_topic, self.robot_description_callback,
+            DESCRIPTION_QOS)
+        self.joint_states_sub = self.create_subscription(
+            JointState, self.settings.joint_states_topic, self.joint_states_callback,
+            JOINT_STATES_QOS)
         self._processes = self._start_solver_processes(planner)
         self._worker = RequestWorker(self._solve, max_queue=self.settings.max_queue,
                                      on_error=self._solver_failed,
@@ -248,6 +274,26 @@ class GraspPlannerNode(Node):
             self._worker.set_max_queue(settings.max_queue)
         self.get_logger().debug(f'settings: {settings}')
 
+    # -- the hand's description and joints -------------------------------------------------
+    def robot_description_callback(self, msg):
+        """Keep the latest URDF text (it replaces the previous one)."""
+        with self._hand_lock:
+            self._robot_description = msg.data
+
+    def joint_states_callback(self, msg):
+        """Keep the latest position of every joint named (a message may name only some)."""
+        positions = dict(zip(msg.name, (float(v) for v in msg.position)))
+        with self._hand_lock:
+            self._joint_positions = {**self._joint_positions, **positions}
+
+    def hand_inputs(self, document):
+        """Return ``plan``'s hand arguments for a request with a hand block, else ``{}``."""
+        if not (isinstance(document, dict) and isinstance(document.get('hand'), dict)):
+            return {}
+        with self._hand_lock:
+            return {'robot_description': self._robot_description,
+                    'joint_positions': dict(self._joint_positions)}
+
     # -- requests --------------------------------------------------------------------------
     def request_callback(self, msg):
         """Parse a request and queue it; answer at once when unreadable or the queue is full."""
@@ -274,13 +320,15 @@ class GraspPlannerNode(Node):
 
     def _solve(self, request):
         settings, cache = self._state  # one consistent snapshot
+        hand = self.hand_inputs(request.document)
         try:
             if self._processes:
                 result = self._own_process().plan(request.document, settings.planner_defaults(),
-                                                  settings.mesh_limits(), settings.solver_grace_s)
+                                                  settings.mesh_limits(), settings.solver_grace_s,
+                                                  hand)
             else:
                 result = self._planner(request.document, mesh_loader=cache.load,
-                                       defaults=settings.planner_defaults())
+                                       defaults=settings.planner_defaults(), **hand)
         except SolverProcessDied as exc:  # overran its deadline (killed and restarted) or died
             self.get_logger().error(f'request {request_id_of(request.document)!r}: {exc}')
             result = error_result(request_id_of(request.document), 'internal_error', str(exc))
@@ -307,6 +355,9 @@ class GraspPlannerNode(Node):
         messages = [(self.contacts_pub, conversions.contacts_to_pose_array(result, header)),
                     (self.closure_pub, conversions.closure_to_bool(result)),
                     (self.result_pub, conversions.result_to_string(result))]
+        joints = conversions.joint_state_message(result, header)
+        if joints is not None:
+            messages.append((self.joint_state_pub, joints))
         if settings.publish_markers:
             # built after the result is out: markers are for RViz and need not delay it
             messages.append((self.markers_pub, lambda: self._markers(
@@ -320,7 +371,8 @@ class GraspPlannerNode(Node):
         edges = result.get('cone_edges', doc.get('cone_edges', settings.cone_edges))
         size, faces = marker_geometry(result, doc, cache)
         return conversions.result_to_markers(result, header, mu=mu, cone_edges=edges,
-                                             size=size, face_triangles=faces)
+                                             size=size, face_triangles=faces,
+                                             pad_radii=pad_radii(doc))
 
     def _answer(self, result, received, document=None, settings=None, cache=None):
         """Publish one result (all topics, one stamp), then log one info line; never raise."""
@@ -402,6 +454,21 @@ def marker_geometry(result, document, cache):
     length = (result.get('characteristic_length')
               or getattr(model, 'characteristic_length', None) or spread)
     return MARKER_SIZE_FRACTION * length, _face_triangles(model, result)
+
+
+def pad_radii(document):
+    """Return ``{finger: pad radius in mesh units}`` of a request's hand block (``{}`` without)."""
+    hand = document.get('hand') if isinstance(document, dict) else None
+    if not isinstance(hand, dict) or not isinstance(hand.get('fingers'), dict):
+        return {}
+    scale = hand.get('scale', 1.0)
+    radii = {}
+    for name, finger in hand['fingers'].items():
+        try:
+            radii[name] = float(finger['tip_radius']) * float(scale)
+        except (KeyError, TypeError, ValueError):
+            continue
+    return radii
 
 
 def _face_triangles(model, result):

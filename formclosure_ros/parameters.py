@@ -24,6 +24,7 @@ METHODS = ('default', 'search', 'potential')
 # 81,920-triangle sphere took 7 s and a 327,680-triangle one 53 s, so about 26 s at 200,000.
 DEFAULT_SOLVER_GRACE_S = 60.0
 KINDS = ('double', 'integer', 'string', 'string_array', 'bool')
+TOPIC_PARAMETERS = ('robot_description_topic', 'joint_states_topic')
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,14 @@ SPECS = (
                   '(mesh loading counts against it) before it is killed and restarted and the '
                   'request answered internal_error; applies with solver_processes > 1 only (a '
                   'solver thread cannot be stopped).', Range(0.0, 3600.0, low_open=True)),
+    ParameterSpec('robot_description_topic', 'string', 'robot_description',
+                  'Topic of the hand\'s URDF (std_msgs/String, transient local, as '
+                  'robot_state_publisher publishes it), used for requests whose hand block has '
+                  'no urdf. Read-only.', read_only=True),
+    ParameterSpec('joint_states_topic', 'string', 'joint_states',
+                  'Topic of sensor_msgs/JointState whose latest value of each joint fills in '
+                  'the joint positions a request\'s hand block leaves out. Read-only.',
+                  read_only=True),
 )
 SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 
@@ -208,6 +217,8 @@ def check_parameter(name, value):
         reason = _check_frame(value)
     if reason is None and name == 'allowed_mesh_dirs':
         reason = _check_dirs(value)
+    if reason is None and name in TOPIC_PARAMETERS and not value.strip():
+        reason = 'must be a non-empty topic name'
     return None if reason is None else f'{name}: {reason}'
 
 
@@ -249,6 +260,8 @@ class PlannerSettings:
     publish_markers: bool
     solver_processes: int
     solver_grace_s: float
+    robot_description_topic: str
+    joint_states_topic: str
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, object]):

@@ -114,7 +114,7 @@ def _hang_if_asked(document):
 
 
 def _serve(conn):
-    """Child main loop: report ready, then answer each ``(document, defaults, limits)``."""
+    """Child main loop: report ready, then answer each ``(document, defaults, limits, hand)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     caches = {}
     try:
@@ -123,7 +123,7 @@ def _serve(conn):
         return
     while True:
         try:
-            document, defaults, limits = conn.recv()
+            document, defaults, limits, hand = conn.recv()
         except (EOFError, OSError):
             return  # the parent closed the pipe or exited
         try:
@@ -132,7 +132,7 @@ def _serve(conn):
             if cache is None:
                 cache = new_mesh_cache(limits)
                 caches = {limits: cache}  # limits changed: the old models are not needed
-            answer = plan(document, mesh_loader=cache.load, defaults=defaults)
+            answer = plan(document, mesh_loader=cache.load, defaults=defaults, **hand)
         except Exception as exc:  # noqa: B902 - plan never raises; a child must answer anyway
             rid = document.get('request_id') if isinstance(document, dict) else ''
             answer = error_result(rid if isinstance(rid, str) else '', 'internal_error',
@@ -202,7 +202,7 @@ class SolverProcess:
         self._process, self._conn, self._ready = process, parent, False
         self._pid = process.pid  # kept: a closed Process object no longer tells it
 
-    def plan(self, document, defaults, limits, grace_s=None):
+    def plan(self, document, defaults, limits, grace_s=None, hand=None):
         """
         Return the child's result document for ``document``.
 
@@ -217,6 +217,8 @@ class SolverProcess:
         grace_s : float, optional
             Seconds granted beyond the request's budget (``solve_budget``); ``None``: wait for
             the answer without a limit.
+        hand : dict, optional
+            ``plan``'s hand arguments (``robot_description``, ``joint_positions``).
 
         Raises
         ------
@@ -231,7 +233,7 @@ class SolverProcess:
         conn = self._serving_conn()
         budget_s = solve_budget(document, defaults)
         try:
-            conn.send((document, defaults, limits))
+            conn.send((document, defaults, limits, hand or {}))
             if grace_s is not None and not conn.poll(budget_s + grace_s):
                 raise self._overran(conn, budget_s, grace_s)
             return conn.recv()

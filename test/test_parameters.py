@@ -16,7 +16,8 @@ EXTRA_NAMES = {'solver_processes',  # beyond the issue's list: burst throughput 
                'piece_gap',  # the assets issue (#12): default slit width joined
                'slip_tolerance',  # the contact-regions issue (#13)
                'solver_grace_s',  # issue 19: a deadline for the solver child processes
-               'mesh_cache_bytes'}  # issue 20: the mesh cache bounded by memory, not count
+               'mesh_cache_bytes',  # issue 20: the mesh cache bounded by memory, not count
+               'robot_description_topic', 'joint_states_topic'}  # issue 21: hands
 
 
 def complete(tmp_path, **changes):
@@ -28,7 +29,8 @@ def complete(tmp_path, **changes):
 
 def test_specs_issue_list_exactly_declared():
     assert {spec.name for spec in SPECS} == ISSUE_NAMES | EXTRA_NAMES
-    assert [spec.name for spec in SPECS if spec.read_only] == ['solver_processes']
+    assert [spec.name for spec in SPECS if spec.read_only] == [
+        'solver_processes', 'robot_description_topic', 'joint_states_topic']
     assert all(spec.description.endswith('.') for spec in SPECS)
 
 

@@ -45,9 +45,9 @@ the answer ``no_solution``, saying that more cone edges may find a grasp.
 candidates (``auto_request``, through ``reach.reached_faces``), and each tuple's fingers are
 assigned to its faces (``reach.assign_fingers``: each finger a face it reaches); a tuple without
 such an assignment is counted as pruned (``ChoiceCounts.unassigned``; not a proof: the reach is
-sampled, so such a choice is never called infeasible). The prunes (a), (b) run without the hand (the
-whole faces), and each survivor is solved with its fingers by ``solve`` (on the reachable parts,
-checked by the hand's kinematics).
+sampled, so such a choice is never called infeasible). The prunes (a), (b) run without the hand
+(the whole faces), and each survivor is solved with its fingers by ``solve`` (on the reachable
+parts, checked by the hand's kinematics).
 
 **Ranking** of the ``ok`` answers (their quality): the smallest certified slip radius of the free
 fingers (``Result.regions``, mesh units), largest first; ties by epsilon (``Quality.epsilon``),

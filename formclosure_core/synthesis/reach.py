@@ -173,7 +173,7 @@ def pad_target(position, outward_normal, radius):
 
 
 class _ReachCache:
-    """An LRU of ``FingerReach`` by (model, finger, base pose, finger joints, face), thread-safe."""
+    """An LRU of ``FingerReach`` by (model, finger, base pose, its joints, face), thread-safe."""
 
     def __init__(self, entries=REACH_CACHE_ENTRIES):
         self.entries, self.items = entries, collections.OrderedDict()

@@ -312,16 +312,11 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     model, base = hand.model, hand.base_pose
     limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
     q_full = np.array(hand.posture, dtype=float)
-    depth = float(model.penetration(base, q_full, problem.obj.mesh, touching=hand.touching))
-    if depth > limit:  # before any free finger moves: no placement can help
-        return PlacementCheck(None, None, f'at the current posture a link of the hand '
-                              f'penetrates the object by {depth:.6g} mesh units (tolerance '
-                              f'{limit:.6g})')
     targets = []
     for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
         target, reason = _placed_finger(problem, finger, contact, q_full, limit, tol)
         if target is None:
-            return PlacementCheck(None, i, reason)
+            return _blame(problem, i, reason, limit)
         q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
         targets.append(target)
     failed, reason = _pads_clear(problem, targets, free_contacts, q_full, limit)
@@ -333,6 +328,21 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
                          'position': [float(v) for v in state['position']]},
                         hand.fixed_fingers)
     return PlacementCheck(answer)
+
+
+def _blame(problem, i, reason, limit):
+    """
+    Return the failed check of free finger i, or of the hand when its current posture already
+    penetrates the object (then no placement of the free fingers can help: ``failed`` None).
+    """
+    hand = problem.hand
+    depth = float(hand.model.penetration(hand.base_pose, hand.posture, problem.obj.mesh,
+                                         touching=hand.touching))
+    if depth > limit:
+        return PlacementCheck(None, None, f'at the current posture a link of the hand '
+                              f'penetrates the object by {depth:.6g} mesh units (tolerance '
+                              f'{limit:.6g})')
+    return PlacementCheck(None, i, reason)
 
 
 def _placed_finger(problem, finger, contact, q_full, limit, tol):

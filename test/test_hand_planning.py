@@ -259,3 +259,21 @@ def test_hand_request_document_unchanged_by_planning():
     kept = copy.deepcopy(request)
     plan(request)
     assert request == kept
+
+
+def test_cli_generate_with_a_hand_and_finger_names(tmp_path):
+    from formclosure_core.documents.cli import main
+    fields = {k: v for k, v in example().items() if k not in generate.SET_HERE}
+    fields['hand']['urdf'] = str(ROOT / fields['hand']['urdf'])
+    out = tmp_path / 'grasps.jsonl'
+    status = main(['generate', str(ROOT / 'examples' / 'cube.obj'), '--fingers', 'thumb',
+                   '--grasps', '2', '--fields', json.dumps(fields), '--out', str(out),
+                   '--workers', '1', '--no-progress'])
+    assert status == 0
+    line, = [json.loads(text) for text in out.read_text().splitlines()]
+    result = line['result']
+    assert result['status'] == 'ok', result['message']
+    request = dict(fields, mesh_path=str(ROOT / 'examples' / 'cube.obj'))
+    for grasp in result['grasps']:
+        assert grasp['contacts'][-1]['finger_name'] == 'thumb'
+        assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])

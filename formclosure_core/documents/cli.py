@@ -363,8 +363,10 @@ def _add_generate(sub):
                             'chooses the faces) into a JSON-lines file')
     parser.add_argument('objects', nargs='+', metavar='MESH_OR_URDF',
                         help='mesh files (STL, OBJ, PLY, OFF, GLB) or URDF files, one object each')
-    parser.add_argument('--fingers', type=_positive_int, required=True,
-                        help='free fingers k per grasp (1 to 4; with no fixed contacts at least 3)')
+    parser.add_argument('--fingers', type=_fingers, required=True,
+                        help='free fingers k per grasp (1 to 4; with no fixed contacts at least '
+                        '3), or with a hand in --fields the names of the free fingers, comma '
+                        'separated (e.g. thumb,index)')
     parser.add_argument('--grasps', type=_positive_int, default=1,
                         help='grasps G per object, on distinct face tuples (default 1)')
     parser.add_argument('--fields', metavar='JSON',
@@ -417,6 +419,16 @@ def _positive_int(text):
     if value < 1:
         raise argparse.ArgumentTypeError(f'must be >= 1, got {value}')
     return value
+
+
+def _fingers(text):
+    """Return ``--fingers``: a count k, or the free fingers' names (a hand's, comma separated)."""
+    if text.strip().isdigit():
+        return _positive_int(text)
+    names = [name.strip() for name in text.split(',')]
+    if not all(names):
+        raise argparse.ArgumentTypeError(f'a count or comma-separated finger names, got {text!r}')
+    return names
 
 
 def _non_negative_int(text):

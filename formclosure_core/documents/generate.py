@@ -47,8 +47,9 @@ def object_request(path, fingers, grasps, fields=None, base=None):
     ----------
     path : str
         Mesh or URDF file; relative paths are taken against ``base``.
-    fingers : int
-        Free fingers k (1 to 4; checked by the planner).
+    fingers : int or list of str
+        Free fingers k (1 to 4; checked by the planner), or with a ``hand`` in ``fields`` the
+        names of the free fingers (``free_fingers``: only faces they reach are chosen).
     grasps : int
         ``max_grasps`` G.
     fields : dict, optional

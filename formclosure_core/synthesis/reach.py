@@ -311,14 +311,15 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     hand = problem.hand
     model, base = hand.model, hand.base_pose
     limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
-    q_full = np.array(hand.posture, dtype=float)
-    targets = []
-    for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
-        target, reason = _placed_finger(problem, finger, contact, q_full, limit, tol)
-        if target is None:
-            return _blame(problem, i, reason, limit)
-        q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
-        targets.append(target)
+    q_full, targets = _first_postures(problem, free_contacts, limit, tol)
+    if targets is None:  # some link penetrates: each finger in turn, from several starts
+        q_full, targets = np.array(hand.posture, dtype=float), []
+        for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
+            target, reason = _placed_finger(problem, finger, contact, q_full, limit, tol)
+            if target is None:
+                return _blame(problem, i, reason, limit)
+            q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
+            targets.append(target)
     failed, reason = _pads_clear(problem, targets, free_contacts, q_full, limit)
     if failed is not None:
         return PlacementCheck(None, failed, reason)
@@ -328,6 +329,25 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
                          'position': [float(v) for v in state['position']]},
                         hand.fixed_fingers)
     return PlacementCheck(answer)
+
+
+def _first_postures(problem, free_contacts, limit, tol):
+    """
+    Return (q_full, targets) with every free finger at its first IK solution, when they pass
+    ``_finger_target`` and the whole hand stays within ``limit`` of penetration (one test for
+    all the fingers: the common case); else (None, None).
+    """
+    hand = problem.hand
+    q_full, targets = np.array(hand.posture, dtype=float), []
+    for finger, contact in zip(hand.free_fingers, free_contacts):
+        target, _ = _finger_target(hand, finger, contact, q_full, tol)
+        if target is None:
+            return None, None
+        q_full[np.asarray(hand.model.fingers[finger].joint_indices, dtype=int)] = target.q
+        targets.append(target)
+    depth = float(hand.model.penetration(hand.base_pose, q_full, problem.obj.mesh,
+                                         touching=hand.touching))
+    return (q_full, targets) if depth <= limit else (None, None)
 
 
 def _blame(problem, i, reason, limit):

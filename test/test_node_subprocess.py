@@ -143,3 +143,22 @@ def test_subprocess_planner_help_lists_parameters():
     assert done.returncode == 0
     for name in ('friction_coefficient', 'allowed_mesh_dirs', 'max_queue', 'publish_markers'):
         assert name in done.stdout
+
+
+def test_subprocess_hand_example_ok_through_solver_processes(planners, ros_namespace, tmp_path):
+    # examples/plan_hand.json through a node whose solves run in child processes (the hand
+    # arguments travel through the pipe); its URDF lies in the allowed examples folder
+    planner = planners(ros_namespace, params={'allowed_mesh_dirs': dirs_param(EXAMPLES),
+                                              'solver_processes': '2'})
+    request = json.loads((EXAMPLES / 'plan_hand.json').read_text())
+    request['mesh_path'] = str(ROOT / request['mesh_path'])
+    request['hand']['urdf'] = str(ROOT / request['hand']['urdf'])
+    path = tmp_path / 'hand.json'
+    path.write_text(json.dumps(request))
+    done = run_client(path, ros_namespace)
+    assert done.returncode == 0, done.stderr + planner.log()
+    result = json.loads(done.stdout)
+    assert result['status'] == 'ok', result['message']
+    assert result['contacts'][-1]['finger_name'] == 'thumb'
+    assert len(result['hand_joint_state']['name']) == 16
+    assert planner.stop(signal.SIGINT) == (0, signal.SIGINT), planner.log()

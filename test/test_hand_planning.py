@@ -277,3 +277,99 @@ def test_cli_generate_with_a_hand_and_finger_names(tmp_path):
     for grasp in result['grasps']:
         assert grasp['contacts'][-1]['finger_name'] == 'thumb'
         assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])
+
+
+# The example's hand 1 cm lower and nearer (base at (-0.08, 0, -0.02)), the three fingers again
+# on the top face by inverse kinematics: the thumb reaches the bottom face, but wherever the
+# method's answer puts it, the distal link's collision box (wider than the pad sphere) dips into
+# the cube, so no answer may be returned.
+LOWER_HAND = {'joint_0.0': -0.429906, 'joint_1.0': 0.402033, 'joint_2.0': 0.944286,
+              'joint_3.0': 0.768797, 'joint_4.0': 0.0, 'joint_5.0': 0.493876,
+              'joint_6.0': 0.807257, 'joint_7.0': 0.772932, 'joint_8.0': 0.429907,
+              'joint_9.0': 0.458643, 'joint_10.0': 0.785566, 'joint_11.0': 0.984316,
+              'joint_12.0': 0.8295, 'joint_13.0': 0.529, 'joint_14.0': 0.7275,
+              'joint_15.0': 0.7785}
+
+
+def test_answer_whose_links_penetrate_is_not_returned():
+    request = example()
+    request['hand']['base_pose']['position'] = [-0.08, 0.0, -0.02]
+    request['hand']['joint_positions'] = dict(LOWER_HAND)
+    result = plan(request)
+    assert result['status'] == 'no_solution' and result['contacts'] == []
+    assert 'none passed the hand check' in result['message']
+    assert 'penetrates the object' in result['message']
+    assert result['hand_reach'][0]['fraction'] > 0.5  # reached, but not without a collision
+
+
+def test_reachable_face_keeps_index_and_frame_and_assignment_maximizes_reach(cube):
+    from formclosure_core.synthesis import reach
+    face = cube.faces[0]
+    ring = np.array(face.loops_2d[0])
+    part = ring.mean(axis=0) + 0.5 * (ring - ring.mean(axis=0))
+    clipped = reach.reachable_face(face, part[::-1])  # clockwise in: made counter-clockwise
+    assert clipped.index == face.index
+    np.testing.assert_array_equal(clipped.axes, face.axes)
+    np.testing.assert_array_equal(clipped.origin, face.origin)
+    assert clipped.area == pytest.approx(face.area / 4)
+    assert clipped.contains(part.mean(axis=0)) and not clipped.contains(ring[0])
+    assert reach.shrunk_face(clipped, 0.5).area == pytest.approx(face.area / 16)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    none = np.zeros((0, 2))
+    table = {(0, 'a'): reach.FingerReach('a', 0, 0.9, square),
+             (0, 'b'): reach.FingerReach('b', 0, 0.5, square),
+             (1, 'a'): reach.FingerReach('a', 1, 0.6, square),
+             (1, 'b'): reach.FingerReach('b', 1, 0.0, none)}
+    assert reach.assign_fingers(table, (0, 1), ('a', 'b')) == ('b', 'a')  # b cannot take 1
+    assert reach.assign_fingers(table, (1, 1), ('a', 'b')) is None
+    assert reach.reached_faces(table, (0, 1), ('b',)) == (0,)
+
+
+@pytest.fixture
+def cube():
+    return object_of({'mesh_path': str(ROOT / 'examples' / 'cube.obj'), 'mesh_scale': 1.0})
+
+
+def three_finger_request(seed):
+    """
+    Return an ``auto`` request of the parametric three-finger hand on a 3 cm cube above its palm.
+
+    The base pose is perturbed (``default_rng(seed)``: 2 mm, 0.05 rad); fingers f0 and f1 are put
+    on the +x and +y faces by inverse kinematics (their pads touching), f2 is free.
+    """
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(seed)
+    text = (ROOT / 'examples' / 'hands' / 'three_finger.urdf').read_text()
+    tips = {f'f{k}': f'finger_{k}_tip' for k in range(3)}
+    model = HandModel.from_urdf(text, {n: FingerSpec(n, t, (0.0, 0.0, 0.0), 0.01)
+                                       for n, t in tips.items()})
+    centre = np.array([0.0, 0.0, 0.08]) + rng.uniform(-0.002, 0.002, 3)
+    turn = Rotation.from_rotvec(rng.uniform(-0.05, 0.05, 3)).inv()
+    base = np.eye(4)
+    base[:3, :3], base[:3, 3] = turn.as_matrix(), -turn.apply(centre)
+    q = (model.lower + model.upper) / 2
+    for name, contact, normal in (('f0', [0.015, 0.0, 0.004], [1.0, 0.0, 0.0]),
+                                  ('f1', [-0.01, 0.015, 0.004], [0.0, 1.0, 0.0])):
+        solution = model.solve_ik(name, base, q, np.add(contact, 0.01 * np.array(normal)))
+        assert solution.reached
+        q[list(model.fingers[name].joint_indices)] = solution.q
+    return {'request_id': f'three-{seed}', 'mesh_path': 'examples/cube.obj', 'mesh_scale': 0.015,
+            'hand': {'urdf': 'examples/hands/three_finger.urdf',
+                     'base_pose': {'position': base[:3, 3].tolist(),
+                                   'orientation': Rotation.from_matrix(base[:3, :3]).as_quat()
+                                   .tolist()},
+                     'fingers': {n: {'tip_link': t, 'tip_radius': 0.01} for n, t in tips.items()},
+                     'joint_positions': dict(zip(model.joint_names, q.tolist()))},
+            'fixed_contacts': [{'finger': 'f0'}, {'finger': 'f1'}],
+            'free_faces': 'auto', 'free_fingers': ['f2'], 'max_grasps': 2, 'time_budget_s': 5.0}
+
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_three_finger_hand_auto_every_answer_reachable(seed):
+    request = three_finger_request(seed)
+    result = plan(request)
+    assert result['status'] == 'ok', result['message']
+    assert result['face_choice']['unreached'] >= 1  # the top face, above the fingertips
+    for grasp in result['grasps']:
+        assert grasp['contacts'][-1]['finger_name'] == 'f2'
+        assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])

@@ -10,7 +10,7 @@ The ``formclosure`` command line: the same documents as the Python API and the R
                       [--address A] [--resume] [--order input]
                                                   many requests, one JSON line per item
                                                   (``batch``; the engines in ``engines``)
-    formclosure generate MESH_OR_URDF... --fingers K [--grasps G] [--fields JSON]
+    formclosure generate MESH_OR_URDF... --fingers K|NAMES [--grasps G] [--fields JSON]
                       --out GRASPS.jsonl [--views DIR] [engine and output options as batch]
                                                   grasps of whole objects, the faces chosen by
                                                   the planner, one JSON line per object

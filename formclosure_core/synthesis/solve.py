@@ -253,7 +253,8 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     regions are cut to them), and an ``ok`` answer is returned only when ``reach.check_placement``
     passes (inverse kinematics within ``tol.ik_residual`` of each finger's length, joint
     limits, no penetration); otherwise the failing finger's part is shrunk and the search runs
-    again, ``reach.HAND_ATTEMPTS`` times in all within the time budget. ``infeasible`` on the
+    again, ``reach.HAND_ATTEMPTS`` times in all within the time budget (counted after the
+    clipping, as the search's). ``infeasible`` on the
     clipped faces is reported as ``no_solution`` (the reach is sampled, an under-approximation).
 
     Returns
@@ -276,8 +277,9 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     faces = [reach.reachable_face(face, r.polygon)
              for face, r in zip(problem.free_faces, reaches)]
     failures, result = [], None
+    searching = time.perf_counter()  # the reach is preparation, as loading is: not budgeted
     for _ in range(reach.HAND_ATTEMPTS):
-        left = problem.time_budget_s - (time.perf_counter() - start)
+        left = problem.time_budget_s - (time.perf_counter() - searching)
         if left <= 0.0:
             break
         result = _solve_on_faces(replace(problem, free_faces=tuple(faces), hand=None,

@@ -37,10 +37,14 @@ from formclosure_core.geometry.faces import hull_constraints, PlanarFace, signed
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 # ``solve`` tries a hand problem this many times; after an answer fails the exact check, the
-# failing finger's part of its face is shrunk about its centroid by ``SHRINK`` (the reach is
-# sampled, so its rim is where IK misses) and the methods run again on what is left.
+# failing finger's part of its face is shrunk about its centroid by ``SHRINK`` when inverse
+# kinematics missed (the reach is sampled, so its rim is where IK misses), or cut away from the
+# failed placement when a link penetrated (``CUT_KEEP``), and the methods run again on it.
 HAND_ATTEMPTS = 4
 SHRINK = 0.7
+# After a penetration (a posture problem, not the rim's), the failing finger's part is cut to
+# this share of its extent away from the failed placement instead (``face_without``).
+CUT_KEEP = 0.6
 # Inverse kinematics starts per free finger: its current posture, then seeded uniform draws within
 # its limits (``IK_SEED``). A redundant finger reaches a target in many postures, and some of them
 # put a link into the object (a distal link wider than its pad, turned towards the face): the
@@ -154,12 +158,15 @@ class PlacementCheck:
         fixed finger's link penetrates).
     reason : str
         What failed ('' when passed).
+    penetrates : bool
+        The blamed finger reached its contact, but only with a link in the object.
 
     """
 
     answer: Optional[HandAnswer]
     failed: Optional[int] = None
     reason: str = ''
+    penetrates: bool = False
 
 
 def tip_radius(hand, finger):
@@ -270,6 +277,49 @@ def shrunk_face(face, factor=SHRINK):
     return reachable_face(face, centre + factor * (ring - centre))
 
 
+def face_without(face, lam, keep=CUT_KEEP):
+    """
+    Return a convex ``reachable_face`` cut so that it leaves out the failed placement ``lam``.
+
+    The cut is the line across the polygon, perpendicular to the direction d from ``lam`` to the
+    polygon's vertex farthest from it, at ``1 - keep`` of the way along d: the part towards that
+    vertex (a ``keep`` share of the polygon's extent along d) is kept. So the next search looks
+    away from where the check failed, wherever in the polygon that was (a shrink about the
+    centroid would keep a failed centroid). None when nothing of positive area is left.
+    """
+    ring = np.asarray(face.loops_2d[0], dtype=float)
+    lam = np.asarray(lam, dtype=float)
+    far = ring[int(np.argmax(np.linalg.norm(ring - lam, axis=1)))]
+    reach_along = float(np.linalg.norm(far - lam))
+    if reach_along <= 0.0:
+        return None
+    d = (far - lam) / reach_along
+    offset = float(lam @ d) + (1.0 - keep) * reach_along
+    part = clip_half_plane(ring, d, offset)
+    if len(part) < 3 or abs(signed_area(part)) <= 1e-12 * max(1.0, reach_along) ** 2:
+        return None
+    return reachable_face(face, part)
+
+
+def clip_half_plane(ring, direction, offset):
+    """
+    Return the part of a convex polygon (q, 2) where ``x . direction >= offset``, (p, 2).
+
+    Sutherland-Hodgman against one line: written out because it is six lines and the polygons
+    are small (scipy has no polygon clipping).
+    """
+    values = ring @ direction - offset
+    out = []
+    for i in range(len(ring)):
+        j = (i + 1) % len(ring)
+        if values[i] >= 0.0:
+            out.append(ring[i])
+        if (values[i] >= 0.0) != (values[j] >= 0.0):
+            t = values[i] / (values[i] - values[j])
+            out.append(ring[i] + t * (ring[j] - ring[i]))
+    return np.array(out, dtype=float).reshape(-1, 2)
+
+
 def _centroid(ring):
     """Return the area centroid of a simple polygon (q, 2), its vertex mean when degenerate."""
     x, y = ring[:, 0], ring[:, 1]
@@ -315,9 +365,10 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     if targets is None:  # some link penetrates: each finger in turn, from several starts
         q_full, targets = np.array(hand.posture, dtype=float), []
         for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
-            target, reason = _placed_finger(problem, finger, contact, q_full, limit, tol)
+            target, reason, penetrated = _placed_finger(problem, finger, contact, q_full, limit,
+                                                        tol)
             if target is None:
-                return _blame(problem, i, reason, limit)
+                return _blame(problem, i, reason, limit, penetrated)
             q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
             targets.append(target)
     failed, reason = _pads_clear(problem, targets, free_contacts, q_full, limit)
@@ -350,7 +401,7 @@ def _first_postures(problem, free_contacts, limit, tol):
     return (q_full, targets) if depth <= limit else (None, None)
 
 
-def _blame(problem, i, reason, limit):
+def _blame(problem, i, reason, limit, penetrated=False):
     """
     Return the failed check of free finger i, or of the hand when its current posture already
     penetrates the object (then no placement of the free fingers can help: ``failed`` None).
@@ -362,21 +413,23 @@ def _blame(problem, i, reason, limit):
         return PlacementCheck(None, None, f'at the current posture a link of the hand '
                               f'penetrates the object by {depth:.6g} mesh units (tolerance '
                               f'{limit:.6g})')
-    return PlacementCheck(None, i, reason)
+    return PlacementCheck(None, i, reason, penetrated)
 
 
 def _placed_finger(problem, finger, contact, q_full, limit, tol):
     """
-    Return (FingerTarget, '') for a free finger at its contact with no link in the object.
+    Return (FingerTarget, '', False) for a free finger at its contact with no link in the object.
 
     Inverse kinematics from ``IK_STARTS`` starts (``_starts``); the first solution that passes
     ``_finger_target`` and leaves the whole hand (this finger moved, the others as in
-    ``q_full``) within ``limit`` of penetration is taken. Else (None, the last reason).
+    ``q_full``) within ``limit`` of penetration is taken. Else (None, the last reason, whether
+    some solution reached the contact but penetrated).
     """
     hand = problem.hand
     model = hand.model
     indices = np.asarray(model.fingers[finger].joint_indices, dtype=int)
     reason = ''
+    penetrated = False
     for start in _starts(model, indices, q_full):
         seeded = q_full.copy()
         seeded[indices] = start
@@ -387,11 +440,13 @@ def _placed_finger(problem, finger, contact, q_full, limit, tol):
         depth = float(model.penetration(hand.base_pose, seeded, problem.obj.mesh,
                                         touching=hand.touching))
         if depth <= limit:
-            return target, ''
-        reason = (f'finger {finger!r} at its contact on face {contact.face}: a link of the '
+            return target, '', False
+        penetrated = True
+        where = np.round(np.asarray(contact.position, dtype=float), 6).tolist()
+        reason = (f'finger {finger!r} at {where} on face {contact.face}: a link of the '
                   f'hand penetrates the object by {depth:.6g} mesh units (tolerance '
                   f'{limit:.6g}) in every posture tried ({IK_STARTS} inverse kinematics starts)')
-    return None, reason
+    return None, reason, penetrated
 
 
 def _starts(model, indices, q_full):

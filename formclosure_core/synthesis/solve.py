@@ -252,7 +252,8 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     much of which face. The methods then run unchanged on the clipped faces (so the certified
     regions are cut to them), and an ``ok`` answer is returned only when ``reach.check_placement``
     passes (inverse kinematics within ``tol.ik_residual`` of each finger's length, joint
-    limits, no penetration); otherwise the failing finger's part is shrunk and the search runs
+    limits, no penetration); otherwise the failing finger's part is shrunk (or, after a
+    penetration, cut away from the failed placement: ``reach.face_without``) and the search runs
     again, ``reach.HAND_ATTEMPTS`` times in all within the time budget (counted after the
     clipping, as the search's). ``infeasible`` on the
     clipped faces is reported as ``no_solution`` (the reach is sampled, an under-approximation).
@@ -294,7 +295,10 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
         failures.append(check.reason)
         if check.failed is None:
             break
-        faces[check.failed] = reach.shrunk_face(faces[check.failed])
+        failed = faces[check.failed]
+        cut = reach.face_without(failed, result.contacts[fixed + check.failed].lam) \
+            if check.penetrates else None
+        faces[check.failed] = cut if cut is not None else reach.shrunk_face(failed)
         result = None
     return _timed(_hand_failure(problem, result, reaches, failures, stats), timings, start)
 

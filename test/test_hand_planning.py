@@ -23,6 +23,7 @@ from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents import generate
 from formclosure_core.documents.batch import plan_item
 from formclosure_core.documents.plan import plan
+from formclosure_core.geometry.faces import signed_area
 from formclosure_core.geometry.mesh_cache import shared_loader
 from formclosure_core.geometry.pieces import PieceRules
 from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
@@ -323,6 +324,14 @@ def test_reachable_face_keeps_index_and_frame_and_assignment_maximizes_reach(cub
     assert reach.assign_fingers(table, (0, 1), ('a', 'b')) == ('b', 'a')  # b cannot take 1
     assert reach.assign_fingers(table, (1, 1), ('a', 'b')) is None
     assert reach.reached_faces(table, (0, 1), ('b',)) == (0,)
+    half = reach.clip_half_plane(square, np.array([1.0, 0.0]), 0.25)  # x >= 0.25
+    assert abs(signed_area(half)) == pytest.approx(0.75)
+    assert half[:, 0].min() == pytest.approx(0.25)
+    # cut away from a failed placement at the centre: the part towards the farthest corner
+    failed = np.array(face.loops_2d[0]).mean(axis=0)
+    rest = reach.face_without(face, failed)
+    assert rest.index == face.index and not rest.contains(failed)
+    assert 0.0 < rest.area < face.area
 
 
 @pytest.fixture

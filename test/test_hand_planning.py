@@ -382,3 +382,31 @@ def test_three_finger_hand_auto_every_answer_reachable(seed):
     for grasp in result['grasps']:
         assert grasp['contacts'][-1]['finger_name'] == 'f2'
         assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])
+
+
+def hand_fixture_request(**fields):
+    """Return a request of ``examples/hands/allegro_cube_pose.json`` (the hand wing's fixture):
+    thumb, ring and index fixed by finger, the middle finger free on the face it reaches."""
+    pose = json.loads((ROOT / 'examples' / 'hands' / 'allegro_cube_pose.json').read_text())
+    free = pose['free_finger']
+    request = {'request_id': 'allegro-cube-fixture', 'mesh_path': 'examples/cube.obj',
+               'mesh_scale': pose['mesh_scale'],
+               'hand': dict(pose['hand'], urdf='examples/hands/' + pose['hand']['urdf']),
+               'fixed_contacts': [{'finger': f} for f in pose['fixed_contacts']],
+               'free_faces': [{'normal': free['normal'], 'point': free['example_contact'],
+                               'finger': free['finger']}],
+               'friction_coefficient': 0.5, 'time_budget_s': 5.0}
+    request.update(fields)
+    return request
+
+
+@pytest.mark.parametrize('fields', [{}, {'free_faces': 'auto', 'free_fingers': ['middle'],
+                                         'max_grasps': 3}], ids=['named face', 'auto'])
+def test_hand_wing_cube_fixture_plans_reachable_grasps(fields):
+    request = hand_fixture_request(**fields)
+    result = plan(request)
+    assert result['status'] == 'ok', result['message']
+    grasps = result.get('grasps') or [dict(result, contacts=result['contacts'])]
+    for grasp in grasps:
+        assert grasp['contacts'][-1]['finger_name'] == 'middle'
+        assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])

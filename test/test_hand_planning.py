@@ -410,3 +410,14 @@ def test_hand_wing_cube_fixture_plans_reachable_grasps(fields):
     for grasp in grasps:
         assert grasp['contacts'][-1]['finger_name'] == 'middle'
         assert_reachable_grasp(request, result, grasp['contacts'], grasp['hand_joint_state'])
+
+
+def test_auto_with_hand_computes_reach_of_the_largest_faces_only(monkeypatch):
+    from formclosure_core.documents import request_problem
+    monkeypatch.setattr(request_problem, 'MAX_REACH_FACES', 3)
+    result = plan(example(free_faces='auto', free_fingers=['thumb']))
+    choice = result['face_choice']
+    assert choice['left_out'] == 3  # of the cube's 6 faces
+    assert choice['faces'] + choice['unreached'] == 3
+    assert result['status'] == 'ok', result['message']  # the bottom face is among them
+    assert [g['faces'] for g in result['grasps']] == [[2]]

@@ -34,6 +34,11 @@ AUTO_FIELDS = ('free_fingers', 'max_grasps', 'exclude_faces', 'approach_directio
 # Two point contacts cannot resist a torque about the line through them (each force passes
 # through a point of it), so no grasp of fewer than three contacts is form-closure.
 MIN_CONTACTS = 3
+# With a hand and ``auto``: the reach is computed for at most this many allowed faces, the
+# largest (face indices are in area order); the others count as left out (``left_out``). Each
+# reach costs tens of milliseconds to seconds (``HandModel.reachable_polygon``), so a scan with
+# thousands of faces would otherwise spend minutes before the choice begins.
+MAX_REACH_FACES = 64
 
 
 def check_parameters(request):
@@ -205,14 +210,18 @@ def auto_request(request, obj, tol=DEFAULT_TOLERANCES, hand=None):
     if not allowed:
         raise InvalidParameter(f'no face is left for the free fingers: exclude_faces and the '
                                f'approach cone rule out all {len(obj.faces)} planar faces')
-    table, unreached = None, 0
+    table, unreached, beyond = None, 0, 0
     if hand is not None:
+        # the largest allowed faces only: a finger's reach of a face costs up to seconds
+        allowed, beyond = tuple(sorted(allowed)[:MAX_REACH_FACES]), max(
+            0, len(allowed) - MAX_REACH_FACES)
         table = reach_table(hand, [obj.faces[i] for i in allowed], hand.free_fingers)
         reached = reached_faces(table, allowed, hand.free_fingers)
         if not reached:
             raise InvalidParameter(_unreached_message(table, allowed, hand.free_fingers))
         allowed, unreached = reached, len(allowed) - len(reached)
     candidates, left_out = candidate_faces(allowed, count)
+    left_out += beyond
     template = _problem(request, obj, fixed_contacts(obj, request, tol, hand),
                         (obj.faces[candidates[0]],) * count, hand)
     return FaceChoiceRequest(template, candidates, count, request.get('max_grasps', 1), left_out,

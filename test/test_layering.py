@@ -49,7 +49,7 @@ BACK_ARROWS = [
     ('closure/quality.py', '\ndef _f():\n    import std_msgs.msg  # noqa',
      'formclosure_core never imports ROS BROKEN'),
     ('problem.py', 'from formclosure_core.closure import lp',
-     'The base modules (problem, errors, tolerances, limits) import no wing BROKEN'),
+     'The base modules (problem, errors, tolerances, limits, budget) import no wing BROKEN'),
     # the hand wing sits beside closure: neither imports the other, and it never imports synthesis
     ('hand/ik.py', 'from formclosure_core.closure import lp',
      'formclosure_core.hand.ik -> formclosure_core.closure.lp'),

@@ -17,7 +17,8 @@ EXTRA_NAMES = {'solver_processes',  # beyond the issue's list: burst throughput 
                'slip_tolerance',  # the contact-regions issue (#13)
                'solver_grace_s',  # issue 19: a deadline for the solver child processes
                'mesh_cache_bytes',  # issue 20: the mesh cache bounded by memory, not count
-               'contact_model', 'torsional_friction'}  # issue 23: contact models
+               'contact_model', 'torsional_friction',  # issue 23: contact models
+               'robot_description_topic', 'joint_states_topic'}  # issue 21: hands
 
 
 def complete(tmp_path, **changes):
@@ -29,7 +30,8 @@ def complete(tmp_path, **changes):
 
 def test_specs_issue_list_exactly_declared():
     assert {spec.name for spec in SPECS} == ISSUE_NAMES | EXTRA_NAMES
-    assert [spec.name for spec in SPECS if spec.read_only] == ['solver_processes']
+    assert [spec.name for spec in SPECS if spec.read_only] == [
+        'solver_processes', 'robot_description_topic', 'joint_states_topic']
     assert all(spec.description.endswith('.') for spec in SPECS)
 
 

@@ -221,14 +221,14 @@ class HandModel:
         to_base = rigid_inverse(base_pose)
         radius = finger.tip_radius if radius is None else float(radius)
         q_full = self._check_full(q_full)
-        accept = None
-        if mesh is not None:
-            def accept(targets):
-                _, residual, depth = self._collision_free_ik(finger, base_pose, q_full, targets,
-                                                             mesh, touching)
-                return (residual <= ik.REACHED * finger.length) & (depth == 0.0)
+
+        def collision_free(targets):
+            _, residual, depth = self._collision_free_ik(finger, base_pose, q_full, targets,
+                                                         mesh, touching)
+            return (residual <= ik.REACHED * finger.length) & (depth == 0.0)
         return reach.reachable_polygon(finger, to_base, face, radius,
-                                       q_full[finger.joint_indices], accept)
+                                       q_full[finger.joint_indices],
+                                       None if mesh is None else collision_free)
 
     # --- collisions -----------------------------------------------------------------------
 

@@ -313,6 +313,43 @@ def test_coplanar_groups_fine_cylinder_fast_agrees_with_reference(sections):
         _partition(coplanar_groups_reference(mesh, TOL, length))
 
 
+SCAN_OBJECTS = Path(__file__).resolve().parents[1] / 'benchmarks' / 'objects'
+
+
+@pytest.mark.parametrize('name', ['torus_scan.obj', 'union4_coacd.obj', 'capsule_vhacd.obj'])
+def test_coplanar_groups_scalar_grower_agrees_with_array_grower(name, monkeypatch):
+    # the fast path's region growing in Python floats labels exactly as the numpy grower does,
+    # on a noised curved scan and on the unions of decompositions (thousands of grown faces)
+    model = object_from_mesh(load_mesh(SCAN_OBJECTS / name))
+    args = (model.mesh, TOL, model.characteristic_length)
+    fast = coplanar_groups(*args)
+    monkeypatch.setattr(faces_module, '_ScalarGrower', faces_module._Grower)
+    np.testing.assert_array_equal(fast, coplanar_groups(*args))
+    assert len(np.unique(fast)) > 100
+
+
+def _neighbour_loop(pairs, count, allowed=None):
+    """The plain loop the adjacency lists replaced."""
+    neighbours = [[] for _ in range(count)]
+    for a, b in pairs.tolist():
+        if allowed is None or (allowed[a] and allowed[b]):
+            neighbours[a].append(b)
+            neighbours[b].append(a)
+    return neighbours
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 40).flatmap(lambda n: st.tuples(
+    st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=80),
+    st.lists(st.booleans(), min_size=n, max_size=n))))
+def test_neighbour_lists_keep_the_order_of_the_pairs(case):
+    count, pairs, allowed = case
+    pairs, allowed = np.array(pairs, dtype=np.int64).reshape(-1, 2), np.array(allowed)
+    assert faces_module._neighbour_lists(pairs, count) == _neighbour_loop(pairs, count)
+    assert (faces_module._neighbour_lists(pairs, count, allowed)
+            == _neighbour_loop(pairs, count, allowed))
+
+
 def _random_motion(rng):
     rotation = trimesh.transformations.random_rotation_matrix(rng.uniform(size=3))
     rotation[:3, 3] = rng.uniform(-5.0, 5.0, size=3)

@@ -507,14 +507,90 @@ class _Grower:
         return np.array(sorted(seen), dtype=np.int64)
 
 
+class _ScalarGrower(_Grower):
+    """
+    ``_Grower`` with the breadth-first growth in Python floats (the fast path's grower).
+
+    ``_Grower.grow`` calls numpy on one triangle at a time, where a call costs more than the
+    arithmetic: here the running plane and the fit test of each neighbour (the same formulas as
+    ``fits_plane``) are plain floats, on lists made once. ``coplanar_groups_reference`` keeps
+    ``_Grower``; a test compares the two.
+    """
+
+    def __init__(self, tri, normals, areas, neighbours, tol, length):
+        super().__init__(tri, normals, areas, neighbours, tol, length)
+        # flat lists (triangle u at 9 u, normal and centroid at 3 u): nested ones cost 5x as much
+        self._tri, self._normals = tri.ravel().tolist(), normals.ravel().tolist()
+        self._areas, self._centroids = areas.tolist(), self.centroids.ravel().tolist()
+        self._cos = math.cos(tol.coplanar_angle)
+        self._eps = tol.coplanar_distance * length
+
+    def run(self, candidates, labels, next_label):
+        """Label every triangle of ``candidates`` (in seed order); return the next free label."""
+        self._done = (labels >= 0).tolist()
+        for seed in candidates.tolist():
+            while not self._done[seed]:
+                members = self.settle(self.grow(seed, labels))
+                labels[members] = next_label
+                for m in members.tolist():
+                    self._done[m] = True
+                next_label += 1
+        return next_label
+
+    def grow(self, seed, labels):
+        """Grow breadth-first from ``seed``, testing each triangle against the running plane."""
+        done, tri, normals, areas, centroids = (self._done, self._tri, self._normals,
+                                                self._areas, self._centroids)
+        members, taken = [seed], {seed}
+        a, i = areas[seed], 3 * seed
+        w0, w1, w2 = a * normals[i], a * normals[i + 1], a * normals[i + 2]
+        m0, m1, m2 = a * centroids[i], a * centroids[i + 1], a * centroids[i + 2]
+        total = a
+        queue = deque([seed])
+        while queue:
+            for u in self.neighbours[queue.popleft()]:
+                if done[u] or u in taken:
+                    continue
+                scale = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+                n0, n1, n2 = w0 / scale, w1 / scale, w2 / scale
+                c0, c1, c2 = m0 / total, m1 / total, m2 / total
+                i, j = 3 * u, 9 * u
+                x0, x1, x2 = normals[i], normals[i + 1], normals[i + 2]
+                if x0 * n0 + x1 * n1 + x2 * n2 <= self._cos:
+                    continue
+                if max(abs((tri[j] - c0) * n0 + (tri[j + 1] - c1) * n1 + (tri[j + 2] - c2) * n2),
+                       abs((tri[j + 3] - c0) * n0 + (tri[j + 4] - c1) * n1
+                           + (tri[j + 5] - c2) * n2),
+                       abs((tri[j + 6] - c0) * n0 + (tri[j + 7] - c1) * n1
+                           + (tri[j + 8] - c2) * n2)) > self._eps:
+                    continue
+                members.append(u)
+                taken.add(u)
+                queue.append(u)
+                a = areas[u]
+                w0, w1, w2 = w0 + a * x0, w1 + a * x1, w2 + a * x2
+                m0, m1, m2 = (m0 + a * centroids[i], m1 + a * centroids[i + 1],
+                              m2 + a * centroids[i + 2])
+                total += a
+        return np.array(members, dtype=np.int64)
+
+
 def _neighbour_lists(pairs, count, allowed=None):
-    """Return adjacency lists over ``pairs``, keeping only pairs inside the ``allowed`` mask."""
-    neighbours = [[] for _ in range(count)]
-    for a, b in pairs.tolist():
-        if allowed is None or (allowed[a] and allowed[b]):
-            neighbours[a].append(b)
-            neighbours[b].append(a)
-    return neighbours
+    """
+    Return adjacency lists over ``pairs``, keeping only pairs inside the ``allowed`` mask.
+
+    Each list holds a triangle's neighbours in the order of ``pairs`` (the order the growth
+    visits them), built by one stable sort instead of a Python loop over the pairs.
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    if allowed is not None:
+        pairs = pairs[allowed[pairs[:, 0]] & allowed[pairs[:, 1]]]
+    source = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    target = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    order = np.lexsort((np.tile(np.arange(len(pairs)), 2), source))
+    bounds = np.searchsorted(source[order], np.arange(count + 1)).tolist()
+    flat = target[order].tolist()
+    return [flat[bounds[k]:bounds[k + 1]] for k in range(count)]
 
 
 def coplanar_groups_reference(mesh, tol, length):
@@ -563,8 +639,8 @@ def coplanar_groups(mesh, tol, length):
         allowed = bad_comp[comp]
         neighbours = _neighbour_lists(pairs, len(tri), allowed)
         order = _seed_order(areas)
-        _Grower(tri, normals, areas, neighbours, tol, length).run(order[allowed[order]], labels,
-                                                                  count)
+        _ScalarGrower(tri, normals, areas, neighbours, tol, length).run(
+            order[allowed[order]], labels, count)
     return labels
 
 

@@ -12,6 +12,7 @@ import json
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 import trimesh
 
 from asset_cases import (box, cut_apart, EXAMPLES, FIXTURES, l_block, largest_faces_request,
@@ -20,7 +21,11 @@ import formclosure_core
 from formclosure_core.errors import UnknownFace
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object, object_from_mesh
-from formclosure_core.geometry.pieces import convex_intersection, PieceRules
+from formclosure_core.geometry.mesh_io import load_mesh
+from formclosure_core.geometry.pieces import (convex_intersection, convex_intersection_reference,
+                                              PieceRules, planar_polygons,
+                                              planar_polygons_reference)
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 EXTENTS = np.array([3.0, 1.0, 2.0])
 DIAGONAL = float(np.linalg.norm(EXTENTS))
@@ -300,3 +305,65 @@ def test_pieces_cut_at_an_eighth_of_the_height_keeps_the_faces_but_a_last_sliver
     assert slivers in ([], [len(united.faces) - 1])
     kept = [f.area for f in united.faces if f.index not in slivers]
     np.testing.assert_allclose(kept, [f.area for f in whole.faces], rtol=1e-6)
+
+
+def _polygons(points, normals, starts):
+    """Split ``planar_polygons``' arrays into (corners, normal) per polygon."""
+    ends = np.append(starts[1:], len(points))
+    return [(points[a:b], n) for a, b, n in zip(starts, ends, normals)]
+
+
+def assert_same_polygons(fast, reference):
+    """The same polygons in the same order, each the same corners from some first corner."""
+    fast, reference = _polygons(*fast), _polygons(*reference)
+    assert len(fast) == len(reference)
+    for (corners, normal), (expected, expected_normal) in zip(fast, reference):
+        assert len(corners) == len(expected)
+        np.testing.assert_allclose(normal, expected_normal, rtol=0.0, atol=1e-15)
+        assert any(np.allclose(np.roll(corners, r, axis=0), expected, rtol=0.0, atol=1e-12)
+                   for r in range(len(corners)))
+
+
+@pytest.mark.parametrize('name', ['l_block_coacd.obj', 'torus_fine_coacd.obj', 'cup_coacd.obj'])
+def test_pieces_planar_polygons_fast_agrees_with_reference_on_decompositions(name):
+    mesh = trimesh.load(FIXTURES / name, force='mesh')
+    length = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    for piece in mesh.split(only_watertight=False):
+        args = (piece, DEFAULT_TOLERANCES, length)
+        assert_same_polygons(planar_polygons(*args), planar_polygons_reference(*args))
+
+
+@pytest.mark.parametrize('name', ['l_block.obj', 'cylinder.stl', 'two_boxes_overlap.obj'])
+def test_pieces_planar_polygons_fast_agrees_with_reference_on_non_convex_solids(name):
+    mesh = load_mesh(EXAMPLES / name)
+    args = (mesh, DEFAULT_TOLERANCES, float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))))
+    assert_same_polygons(planar_polygons(*args), planar_polygons_reference(*args))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(5, 40))
+def test_pieces_planar_polygons_fast_agrees_with_reference_on_random_hulls(seed, count):
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(count, 3)) * rng.uniform(0.1, 3.0, size=3)
+    if rng.uniform() < 0.5:  # a cut hull: a large planar face with many corners
+        points = np.vstack([points[points[:, 2] < 0.0], points * [1.0, 1.0, 0.0]])
+    hull = trimesh.convex.convex_hull(points)
+    args = (hull, DEFAULT_TOLERANCES, float(np.linalg.norm(np.ptp(hull.vertices, axis=0))))
+    assert_same_polygons(planar_polygons(*args), planar_polygons_reference(*args))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(['random', 'same', 'reversed', 'inside']))
+def test_pieces_convex_intersection_fast_gives_the_reference_points(seed, kind):
+    # the clip on Python floats does the reference's arithmetic: the same points, bit for bit
+    rng = np.random.default_rng(seed)
+    hull = ConvexHull(rng.normal(size=(rng.integers(3, 14), 2)))
+    p = hull.points[hull.vertices]
+    q = {'random': lambda: rng.normal(size=(12, 2)) * rng.uniform(0.2, 2.0) + rng.normal(size=2),
+         'same': lambda: p.copy(), 'reversed': lambda: p[::-1].copy(),
+         'inside': lambda: 0.5 * p + 0.25 * p.mean(axis=0)}[kind]()
+    q = q[ConvexHull(q).vertices]
+    fast, reference = convex_intersection(p, q), convex_intersection_reference(p, q)
+    assert (fast is None) == (reference is None)
+    if reference is not None:
+        np.testing.assert_array_equal(fast, reference)

@@ -39,8 +39,10 @@ from scipy.spatial import ConvexHull
 import trimesh
 
 from formclosure_core.errors import MeshError
-from formclosure_core.geometry.faces import (coplanar_groups, group_planes, signed_area,
-                                             triangle_normals)
+from formclosure_core.geometry.face_table import _boundary_loops
+from formclosure_core.geometry.faces import (CONVEX_TURN, coplanar_groups, group_planes,
+                                             signed_area, triangle_normals)
+from formclosure_core.geometry.vectors import cross
 
 # Default ``piece_gap``: slits narrower than this fraction of the bounding-box diagonal are
 # closed (decompositions of real assets: 90 % of their gaps are below 4e-4 of the diagonal).
@@ -299,7 +301,7 @@ def slit_fillers(pieces, gap, tol, length):
 
     """
     boxes = np.array([piece.bounds for piece in pieces])
-    polygons = {}  # planar_polygons of each piece, computed once
+    polygons = {}  # _Polygons of each piece, made once, for pieces with a near neighbour only
     fillers = []
     for i in range(len(pieces)):
         for j in range(i + 1, len(pieces)):
@@ -308,39 +310,150 @@ def slit_fillers(pieces, gap, tol, length):
             if near:
                 for k in (i, j):
                     if k not in polygons:
-                        polygons[k] = planar_polygons(pieces[k], tol, length)
+                        polygons[k] = _Polygons(*planar_polygons(pieces[k], tol, length))
                 fillers.extend(_pair_fillers(polygons[i], polygons[j], gap, tol))
     return fillers
 
 
+class _Polygons:
+    """A piece's ``planar_polygons`` with each polygon's plane offset and bounding box."""
+
+    def __init__(self, points, normals, starts):
+        self.points, self.normals, self.starts = points, normals, starts
+        self.ends = np.append(starts[1:], len(points))
+        self.offsets = np.sum(normals * points[starts], axis=1)
+        self.low = np.minimum.reduceat(points, starts)
+        self.high = np.maximum.reduceat(points, starts)
+
+    def near(self, low, high, gap):
+        """Return the polygons whose boxes come within ``gap`` of the box [low, high], (q,) int."""
+        return np.flatnonzero(np.all((self.low - gap <= high) & (low - gap <= self.high), axis=1))
+
+    def polygon(self, i):
+        """Return polygon i's corners, (c, 3) float."""
+        return self.points[self.starts[i]:self.ends[i]]
+
+
 def _pair_fillers(a, b, gap, tol):
-    """Return the fillers between two pieces (their ``planar_polygons``): one per facing pair."""
-    points_a, normals_a, starts_a = a
-    points_b, normals_b, starts_b = b
-    offsets = np.sum(normals_a * points_a[starts_a], axis=1)
+    """
+    Return the fillers between two pieces (their ``_Polygons``): one per facing pair.
+
+    Only polygons whose boxes come within ``gap`` of the other piece's box can face one of its
+    polygons, so the pairs are sought among those (the same pairs, in the same order, as over
+    every polygon).
+    """
+    rows = a.near(b.low.min(axis=0), b.high.max(axis=0), gap)
+    cols = b.near(a.low.min(axis=0), a.high.max(axis=0), gap)
+    if not len(rows) or not len(cols):
+        return []
+    normals_a, normals_b = a.normals[rows], b.normals[cols]
     # B's polygon j in front of A's polygon i: opposite normals, B's corners at heights in
     # [-gap, gap] above A's plane, boxes within gap of each other
     opposite = normals_a @ normals_b.T <= -np.cos(tol.coplanar_angle)
-    heights = normals_a @ points_b.T - offsets[:, None]
+    corners = np.concatenate([np.arange(b.starts[j], b.ends[j]) for j in cols])
+    starts_b = np.cumsum(np.concatenate([[0], (b.ends - b.starts)[cols][:-1]]))
+    heights = normals_a @ b.points[corners].T - a.offsets[rows, None]
     near = ((np.minimum.reduceat(heights, starts_b, axis=1) >= -gap)
             & (np.maximum.reduceat(heights, starts_b, axis=1) <= gap))
-    low_a = np.minimum.reduceat(points_a, starts_a)
-    high_a = np.maximum.reduceat(points_a, starts_a)
-    low_b = np.minimum.reduceat(points_b, starts_b)
-    high_b = np.maximum.reduceat(points_b, starts_b)
-    boxes = np.all((low_a[:, None] - gap <= high_b[None]) & (low_b[None] - gap <= high_a[:, None]),
-                   axis=2)
-    ends_a, ends_b = np.append(starts_a[1:], len(points_a)), np.append(starts_b[1:], len(points_b))
+    boxes = np.all((a.low[rows, None] - gap <= b.high[None, cols])
+                   & (b.low[None, cols] - gap <= a.high[rows, None]), axis=2)
     fillers = []
     for i, j in zip(*np.nonzero(opposite & near & boxes)):
-        prism = _filler(points_a[starts_a[i]:ends_a[i]], normals_a[i],
-                        points_b[starts_b[j]:ends_b[j]], normals_b[j], gap)
+        prism = _filler(a.polygon(rows[i]), normals_a[i], b.polygon(cols[j]), normals_b[j], gap)
         if prism is not None:
             fillers.append(prism)
     return fillers
 
 
 def planar_polygons(piece, tol, length):
+    """
+    Return a closed piece's surface as planar convex polygons (fast path of the reference).
+
+    The same polygons as ``planar_polygons_reference``, in the same order, without a Qhull call
+    per face: the outlines of all faces come from ``face_table._boundary_loops`` at once, and a
+    face whose outline is one loop turning counter-clockwise at every corner (a convex polygon:
+    every face of a convex piece) is that loop without its straight vertices, projected onto the
+    face's plane (its corners may start at another corner than Qhull's). Any other face takes the
+    reference's per-face test.
+
+    Returns
+    -------
+    points, normals, starts
+        As ``planar_polygons_reference``.
+
+    """
+    triangles = np.asarray(piece.triangles, dtype=float)
+    normals, areas = triangle_normals(piece, tol, length)
+    labels = coplanar_groups(piece, tol, length)
+    _, labels = np.unique(labels, return_inverse=True)
+    count = int(labels.max()) + 1
+    plane_normals, centres = group_planes(triangles, normals, areas, labels, count)
+    outlines = [None] * count
+    vertices = np.asarray(piece.vertices, dtype=float)
+    for groups, loops in _boundary_loops(np.asarray(piece.faces, dtype=np.int64), labels,
+                                         count).values():
+        for group, outline in zip(groups.tolist(), _convex_loops(
+                vertices[loops], plane_normals[groups], centres[groups])):
+            outlines[group] = outline
+    order = np.argsort(labels, kind='stable')
+    bounds = np.searchsorted(labels[order], np.arange(count + 1))
+    polygons, polygon_normals = [], []
+    for group in range(count):
+        outline = outlines[group]
+        members = order[bounds[group]:bounds[group + 1]]
+        if outline is None:
+            normal, centre = plane_normals[group], centres[group]
+            flat = triangles[members] - np.sum((triangles[members] - centre) * normal, axis=-1,
+                                               keepdims=True) * normal
+            outline = _convex_outline(flat, normal)
+        if outline is not None:
+            polygons.append(outline)
+            polygon_normals.append(plane_normals[group])
+            continue
+        polygons.extend(triangles[members])
+        polygon_normals.extend(normals[members])
+    starts = np.cumsum([0] + [len(p) for p in polygons[:-1]])
+    return np.vstack(polygons), np.array(polygon_normals), starts
+
+
+def _convex_loops(points, normals, centres):
+    """
+    Return the convex outline of each face from its boundary loop, or None where not convex.
+
+    Parameters
+    ----------
+    points : (k, q, 3) float
+        Each face's boundary loop (counter-clockwise about its outward normal).
+    normals, centres : (k, 3) float
+        Each face's plane.
+
+    Returns
+    -------
+    list of (c, 3) float arrays or None
+        The loop projected onto the plane without its straight vertices (turn sine at most
+        ``faces.CONVEX_TURN``, as ``face_table._hull_rings`` drops them), where every other turn
+        is counter-clockwise, the loop winds once and keeps at least three corners.
+
+    """
+    flat = points - np.einsum('kqj,kj->kq', points - centres[:, None, :], normals)[..., None] \
+        * normals[:, None, :]
+    first = flat[:, 1] - flat[:, 0]
+    u = first - np.einsum('kj,kj->k', first, normals)[:, None] * normals
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = cross(normals, u)
+    lam = np.stack([np.einsum('kqj,kj->kq', flat, u), np.einsum('kqj,kj->kq', flat, v)], axis=-1)
+    incoming = lam - np.roll(lam, 1, axis=1)
+    outgoing = np.roll(lam, -1, axis=1) - lam
+    turns = incoming[..., 0] * outgoing[..., 1] - incoming[..., 1] * outgoing[..., 0]
+    scale = np.linalg.norm(incoming, axis=-1) * np.linalg.norm(outgoing, axis=-1)
+    corner = np.abs(turns) > CONVEX_TURN * scale
+    winding = np.arctan2(turns, np.einsum('kqa,kqa->kq', incoming, outgoing)).sum(axis=1)
+    convex = ((np.abs(winding - 2.0 * np.pi) <= 1e-6) & np.all(~corner | (turns > 0.0), axis=1)
+              & (corner.sum(axis=1) >= 3))
+    return [flat[row][corner[row]] if ok else None for row, ok in enumerate(convex.tolist())]
+
+
+def planar_polygons_reference(piece, tol, length):
     """
     Return a closed piece's surface as planar convex polygons, one after another.
 
@@ -452,7 +565,53 @@ def convex_intersection(p, q):
     Sutherland-Hodgman clipping of ``p`` by every edge of ``q``, hand-written because none of
     the core's dependencies clips polygons (trimesh's path module needs shapely). Both are
     oriented counter-clockwise first; the result is counter-clockwise. Returns None when the
-    intersection has (nearly) no area: less than 1e-12 of the smaller polygon's.
+    intersection has (nearly) no area: less than 1e-12 of the smaller polygon's. The clip runs
+    on Python floats (numpy's per-element indexing costs more than the arithmetic on polygons
+    of a few corners), with the arithmetic of ``convex_intersection_reference``: the same
+    points.
+    """
+    p, area_p = _counter_clockwise_area(p)
+    q, area_q = _counter_clockwise_area(q)
+    out = p.tolist()
+    corners = q.tolist()
+    for k in range(len(corners)):
+        if not out:
+            return None
+        (ax, ay), (bx, by) = corners[k], corners[(k + 1) % len(corners)]
+        ex, ey = bx - ax, by - ay
+        side = [ex * (y - ay) - ey * (x - ax) for x, y in out]  # > 0: inside
+        clipped = []
+        for m, (x, y) in enumerate(out):
+            s_cur, s_nxt = side[m], side[(m + 1) % len(out)]
+            if s_cur >= 0.0:
+                clipped.append((x, y))
+            if (s_cur >= 0.0) != (s_nxt >= 0.0):
+                nx, ny = out[(m + 1) % len(out)]
+                t = s_cur / (s_cur - s_nxt)
+                clipped.append((x + (nx - x) * t, y + (ny - y) * t))
+        out = clipped
+    out = np.array(out, dtype=float).reshape(-1, 2)
+    if len(out) < 3 or signed_area(out) <= 1e-12 * min(area_p, area_q):
+        return None
+    return out
+
+
+def _counter_clockwise_area(polygon):
+    """Return a 2-D polygon counter-clockwise and its area (one shoelace sum)."""
+    polygon = np.asarray(polygon, dtype=float)
+    area = signed_area(polygon)
+    return (polygon, area) if area >= 0.0 else (polygon[::-1], -area)
+
+
+def convex_intersection_reference(p, q):
+    """
+    Return the intersection of two convex polygons (2-D, (n, 2) float), or None when thin.
+
+    Sutherland-Hodgman clipping of ``p`` by every edge of ``q``, hand-written because none of
+    the core's dependencies clips polygons (trimesh's path module needs shapely). Both are
+    oriented counter-clockwise first; the result is counter-clockwise. Returns None when the
+    intersection has (nearly) no area: less than 1e-12 of the smaller polygon's. The plain
+    per-vertex loop: the reference of ``convex_intersection``.
     """
     p, q = _counter_clockwise(p), _counter_clockwise(q)
     out = p

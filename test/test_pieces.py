@@ -16,14 +16,14 @@ from scipy.spatial import ConvexHull
 import trimesh
 
 from asset_cases import (box, cut_apart, EXAMPLES, FIXTURES, l_block, largest_faces_request,
-                         matched_faces, slabs, stretched, stretched_points, write_pieces)
+                         matched_faces, ROOT, slabs, stretched, stretched_points, write_pieces)
 import formclosure_core
 from formclosure_core.errors import UnknownFace
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object, object_from_mesh
 from formclosure_core.geometry.mesh_io import load_mesh
 from formclosure_core.geometry.pieces import (convex_intersection, convex_intersection_reference,
-                                              PieceRules, planar_polygons,
+                                              PieceRules, planar_polygons, planar_polygons_of,
                                               planar_polygons_reference)
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
@@ -331,6 +331,17 @@ def test_pieces_planar_polygons_fast_agrees_with_reference_on_decompositions(nam
     for piece in mesh.split(only_watertight=False):
         args = (piece, DEFAULT_TOLERANCES, length)
         assert_same_polygons(planar_polygons(*args), planar_polygons_reference(*args))
+
+
+@pytest.mark.parametrize('name', ['union4_coacd.obj', 'torus_vhacd.obj'])
+def test_pieces_planar_polygons_of_all_pieces_at_once_agrees_with_each_alone(name):
+    # one pass over the stacked pieces gives each piece the polygons of the reference on it
+    mesh = trimesh.load(ROOT / 'benchmarks' / 'objects' / name, force='mesh')
+    length = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    pieces = mesh.split(only_watertight=False)
+    assert len(pieces) > 10
+    for piece, arrays in zip(pieces, planar_polygons_of(pieces, DEFAULT_TOLERANCES, length)):
+        assert_same_polygons(arrays, planar_polygons_reference(piece, DEFAULT_TOLERANCES, length))
 
 
 @pytest.mark.parametrize('name', ['l_block.obj', 'cylinder.stl', 'two_boxes_overlap.obj'])

@@ -301,17 +301,16 @@ def slit_fillers(pieces, gap, tol, length):
 
     """
     boxes = np.array([piece.bounds for piece in pieces])
-    polygons = {}  # _Polygons of each piece, made once, for pieces with a near neighbour only
+    near = (np.all(boxes[:, None, 0] - gap <= boxes[None, :, 1], axis=2)
+            & np.all(boxes[None, :, 0] - gap <= boxes[:, None, 1], axis=2))
+    pairs = [(i, j) for i, j in zip(*np.nonzero(np.triu(near, 1)))]
+    # the polygons of the pieces with a near neighbour only, all in one pass
+    used = sorted({k for pair in pairs for k in pair})
+    polygons = dict(zip(used, (_Polygons(*arrays) for arrays in planar_polygons_of(
+        [pieces[k] for k in used], tol, length))))
     fillers = []
-    for i in range(len(pieces)):
-        for j in range(i + 1, len(pieces)):
-            near = (np.all(boxes[i, 0] - gap <= boxes[j, 1])
-                    and np.all(boxes[j, 0] - gap <= boxes[i, 1]))
-            if near:
-                for k in (i, j):
-                    if k not in polygons:
-                        polygons[k] = _Polygons(*planar_polygons(pieces[k], tol, length))
-                fillers.extend(_pair_fillers(polygons[i], polygons[j], gap, tol))
+    for i, j in pairs:
+        fillers.extend(_pair_fillers(polygons[i], polygons[j], gap, tol))
     return fillers
 
 
@@ -369,6 +368,15 @@ def planar_polygons(piece, tol, length):
     """
     Return a closed piece's surface as planar convex polygons (fast path of the reference).
 
+    ``planar_polygons_of`` for one piece: see there.
+    """
+    return planar_polygons_of([piece], tol, length)[0]
+
+
+def planar_polygons_of(pieces, tol, length):
+    """
+    Return each closed piece's surface as planar convex polygons (fast path of the reference).
+
     The same polygons as ``planar_polygons_reference``, in the same order, without a Qhull call
     per face: the outlines of all faces come from ``face_table._boundary_loops`` at once, and a
     face whose outline is one loop turning counter-clockwise at every corner (a convex polygon:
@@ -376,29 +384,61 @@ def planar_polygons(piece, tol, length):
     face's plane (its corners may start at another corner than Qhull's). Any other face takes the
     reference's per-face test.
 
+    All pieces are grouped in one pass, as one mesh of disjoint pieces: faces never span two
+    pieces, and within each piece the groups, their order and their arithmetic are those of the
+    piece alone (``coplanar_groups`` labels components by their lowest triangle and grows in
+    seed order, and trimesh lists adjacent triangles in the order of their shared edge's vertex
+    indices: stacking the pieces keeps all three orders within each piece).
+
+    Parameters
+    ----------
+    pieces : list of trimesh.Trimesh
+        Closed, outward oriented, mesh units.
+    tol : Tolerances
+    length : float
+        Mesh units: the length the coplanarity tolerance is relative to.
+
     Returns
     -------
-    points, normals, starts
-        As ``planar_polygons_reference``.
+    list of (points, normals, starts)
+        Per piece, as ``planar_polygons_reference``.
 
     """
-    triangles = np.asarray(piece.triangles, dtype=float)
-    normals, areas = triangle_normals(piece, tol, length)
-    labels = coplanar_groups(piece, tol, length)
-    _, labels = np.unique(labels, return_inverse=True)
+    if not pieces:
+        return []
+    sizes = [len(piece.vertices) for piece in pieces]
+    offsets = np.cumsum([0] + sizes[:-1])
+    stacked = trimesh.Trimesh(
+        np.vstack([np.asarray(piece.vertices, dtype=float) for piece in pieces]),
+        np.vstack([np.asarray(piece.faces, dtype=np.int64) + offset
+                   for piece, offset in zip(pieces, offsets)]), process=False)
+    piece_of = np.repeat(np.arange(len(pieces)), [len(piece.faces) for piece in pieces])
+    triangles = np.asarray(stacked.triangles, dtype=float)
+    normals, areas = triangle_normals(stacked, tol, length)
+    _, labels = np.unique(coplanar_groups(stacked, tol, length), return_inverse=True)
     count = int(labels.max()) + 1
     plane_normals, centres = group_planes(triangles, normals, areas, labels, count)
     outlines = [None] * count
-    vertices = np.asarray(piece.vertices, dtype=float)
-    for groups, loops in _boundary_loops(np.asarray(piece.faces, dtype=np.int64), labels,
+    vertices = np.asarray(stacked.vertices, dtype=float)
+    for groups, loops in _boundary_loops(np.asarray(stacked.faces, dtype=np.int64), labels,
                                          count).values():
         for group, outline in zip(groups.tolist(), _convex_loops(
                 vertices[loops], plane_normals[groups], centres[groups])):
             outlines[group] = outline
     order = np.argsort(labels, kind='stable')
     bounds = np.searchsorted(labels[order], np.arange(count + 1))
+    group_piece = np.zeros(count, dtype=np.int64)
+    group_piece[labels] = piece_of
+    arrays = (triangles, normals, plane_normals, centres, outlines, order, bounds)
+    return [_piece_polygons(np.flatnonzero(group_piece == k), arrays)
+            for k in range(len(pieces))]
+
+
+def _piece_polygons(groups, arrays):
+    """Return one piece's polygons from its groups (ascending labels) of the stacked mesh."""
+    triangles, normals, plane_normals, centres, outlines, order, bounds = arrays
     polygons, polygon_normals = [], []
-    for group in range(count):
+    for group in groups.tolist():
         outline = outlines[group]
         members = order[bounds[group]:bounds[group + 1]]
         if outline is None:

@@ -178,6 +178,18 @@ def test_inscribed_polygon_lies_inside_the_exact_intersection_and_nearly_fills_i
         assert 0.95 * polygon_area(exact) <= polygon_area(inner) <= polygon_area(exact) + 1e-9
 
 
+def test_inscribed_polygon_dual_rays_agree_with_the_per_ray_quotients():
+    # the fast path (one product of the dual points) against the plain per-ray quotients
+    for A, b in random_half_planes(3):
+        fast = regions.inscribed_polygon(A, b, OUTLINE)
+        plain = regions.inscribed_polygon_reference(A, b, OUTLINE)
+        assert fast.shape == plain.shape
+        np.testing.assert_allclose(fast, plain, rtol=1e-12, atol=1e-15)
+    far = np.array([[1.0, 0.0]]), np.array([1e9])  # beyond the cap: every ray stops at it
+    np.testing.assert_allclose(regions.inscribed_polygon(*far, OUTLINE),
+                               regions.inscribed_polygon_reference(*far, OUTLINE), rtol=1e-12)
+
+
 def polygon_area(points):
     x, y = points[:, 0], points[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
@@ -189,6 +201,19 @@ def test_ridges_closed_sees_a_missing_facet():
     simplices = ConvexHull(points).simplices
     assert regions.ridges_closed(simplices)
     assert not regions.ridges_closed(simplices[1:])
+    assert not regions.ridges_closed(np.vstack([simplices, simplices[:1]]))  # a ridge in three
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(7, 16), st.integers(0, 3))
+def test_ridges_closed_counts_as_numpy_unique(seed, count, dropped):
+    from scipy.spatial import ConvexHull
+    simplices = ConvexHull(np.random.default_rng(seed).normal(size=(count, 6))).simplices
+    simplices = np.vstack([simplices[dropped:], simplices[:dropped // 2]])
+    base = int(simplices.max()) + 1
+    ridges = np.sort(simplices, axis=1)[:, [[k for k in range(6) if k != r] for r in range(6)]]
+    _, seen = np.unique(ridges @ base ** np.arange(4, -1, -1), return_counts=True)
+    assert regions.ridges_closed(simplices) == bool(np.all(seen == 2))
 
 
 def test_lp_ball_radius_is_a_lower_bound_of_epsilon(solved):

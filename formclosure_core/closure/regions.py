@@ -59,6 +59,7 @@ reference test. Where the floor reaches epsilon itself the regions are the conta
 """
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Tuple
 
 import numpy as np
@@ -272,9 +273,11 @@ def ridges_closed(simplices):
     base = int(simplices.max()) + 1
     kept = np.array([np.delete(np.arange(d), r) for r in range(d)])  # ridge r drops vertex r
     digits = np.sort(simplices, axis=1)[:, kept]  # (F, d, d - 1), each ridge sorted
-    keys = digits @ (base ** np.arange(d - 2, -1, -1, dtype=np.int64))
-    _, seen = np.unique(keys.reshape(-1), return_counts=True)
-    return bool(np.all(seen == 2))
+    keys = np.sort((digits @ (base ** np.arange(d - 2, -1, -1, dtype=np.int64))).reshape(-1))
+    # every key twice: sorted, the keys pair up (0 with 1, 2 with 3, ...) and no pair repeats
+    # the one before it (the counts of ``numpy.unique`` without its bookkeeping)
+    return bool(len(keys) % 2 == 0 and np.all(keys[0::2] == keys[1::2])
+                and np.all(keys[2::2] != keys[1:-1:2]))
 
 
 def facet_half_planes(W, hulled, m, faces, equations, simplices, length, floor):
@@ -298,12 +301,14 @@ def facet_half_planes(W, hulled, m, faces, equations, simplices, length, floor):
     values = np.einsum('rd,dr->r', normals, hulled[:, vertex]) - floor
     turn = cross(W[:3, vertex].T, normals[:, 3:]) / float(length)  # s x tau_k, (r, 3)
     contact = vertex // m
-    rows = []
-    for i, face in enumerate(faces):
-        mine = contact == i
-        A = -turn[mine] @ np.asarray(face.axes, dtype=float)[:2].T
-        rows.append((A, values[mine]))
-    return rows
+    # all rows at once, grouped by contact in their order (a stable sort), then split
+    order = np.argsort(contact, kind='stable')
+    axes = np.array([np.asarray(face.axes, dtype=float)[:2] for face in faces])  # (n, 2, 3)
+    A = -np.einsum('rk,rjk->rj', turn[order], axes[contact[order]])
+    bounds = np.searchsorted(contact[order], np.arange(len(faces) + 1))
+    values = values[order]
+    return [(A[bounds[i]:bounds[i + 1]], values[bounds[i]:bounds[i + 1]])
+            for i in range(len(faces))]
 
 
 def disk_half_planes(radius, sides=32):
@@ -357,6 +362,21 @@ def inscribed_polygon(A, b, outline, directions=RAY_DIRECTIONS):
     (directions, 2) float
 
     """
+    rays = _rays(directions)
+    cap = 2.0 * float(np.sqrt(np.max(np.einsum('qd,qd->q', outline, outline)))) or 1.0
+    # ray u stops at min over A_r . u > 0 of b_r / (A_r . u) = 1 / max_r (A_r / b_r) . u: one
+    # product of the dual points A_r / b_r that reach within the cap (the others stop no ray
+    # before it) and one maximum
+    dual = A / b[:, None]
+    dual = dual[np.einsum('rd,rd->r', dual, dual) * cap * cap > 1.0]
+    rate = (dual @ rays).max(axis=0, initial=0.0)
+    reach = np.full(directions, cap)
+    np.divide(1.0, rate, out=reach, where=rate > 1.0 / cap)
+    return without_straight_corners((reach * rays).T)
+
+
+def inscribed_polygon_reference(A, b, outline, directions=RAY_DIRECTIONS):
+    """Return ``inscribed_polygon``'s polygon by the per-ray quotients (the plain path)."""
     angles = 2.0 * np.pi * np.arange(directions) / directions
     rays = np.stack([np.cos(angles), np.sin(angles)])  # (2, directions)
     cap = 2.0 * float(np.max(np.linalg.norm(outline, axis=1))) or 1.0
@@ -367,6 +387,15 @@ def inscribed_polygon(A, b, outline, directions=RAY_DIRECTIONS):
     np.divide(b[:, None], rate, out=steps, where=rate > 0.0)
     reach = np.minimum(steps.min(axis=0, initial=np.inf), cap)
     return without_straight_corners((reach * rays).T)
+
+
+@lru_cache(maxsize=8)
+def _rays(directions):
+    """Return ``directions`` unit rays turning counter-clockwise from +x, (2, d), read-only."""
+    angles = 2.0 * np.pi * np.arange(directions) / directions
+    rays = np.stack([np.cos(angles), np.sin(angles)])
+    rays.setflags(write=False)
+    return rays
 
 
 def without_straight_corners(polygon, relative=1e-12):
@@ -495,10 +524,10 @@ def clip_polygon(polygon, A, b, slack=0.0):
         live = worst > slack
         if not live.any():
             break
-        A, b, worst = A[live], b[live], worst[live]
         k = int(np.argmax(worst))
         polygon = cut(polygon, A[k], b[k])
-        A, b = np.delete(A, k, axis=0), np.delete(b, k)
+        live[k] = False
+        A, b = A[live], b[live]
     return polygon if len(polygon) >= 3 else np.zeros((0, 2))
 
 

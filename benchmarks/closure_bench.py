@@ -22,7 +22,9 @@ median wall time (``time.perf_counter``) of each method gives tests per second. 
 rates, their ratios
 to the LP, the agreement counts against the LP, the largest difference between the batched and
 the LP margins; then the mixed stacks (``mixed_stacks``: every shape of 3 to 6 contacts x 4 to 8
-edges, 150 grasps each, one batched call per stack) against the peers a user would pick, run in
+edges, 150 grasps each, one batched call per stack, and ``padded``: ``batched_closure_stacks``,
+the stacks padded to widths of multiples of 10 columns, one call per width; the ratios are the
+faster one's) against the peers a user would pick, run in
 turn in the same rounds: the reference LP, a per-grasp ``scipy.optimize.linprog`` (HiGHS, the
 margin LP in its plainest form: ``linprog_closure``) and a per-grasp ``scipy.spatial.ConvexHull``
 test (``qhull_closure``), with their agreement counts; the load averages
@@ -43,7 +45,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
-from formclosure_core.closure.batched import batched_closure
+from formclosure_core.closure.batched import batched_closure, batched_closure_stacks
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.quality import hull_closure
 from formclosure_core.closure.wrench import wrench_matrix
@@ -205,8 +207,9 @@ def print_agreement(outputs, tol):
     """Print how many grasps the reference LP calls closure and each test's agreement with it."""
     margin = np.array([v.margin for v in outputs['lp']])
     lp = np.array([v.form_closure for v in outputs['lp']])
-    verdicts = {'batched': np.concatenate([v.form_closure for v in outputs['batched']]),
-                'linprog': np.array(outputs['linprog']), 'qhull': np.array(outputs['qhull'])}
+    verdicts = {name: np.concatenate([v.form_closure for v in outputs[name]])
+                for name in ('batched', 'padded') if name in outputs}
+    verdicts.update(linprog=np.array(outputs['linprog']), qhull=np.array(outputs['qhull']))
     print(f'  closure by lp: {np.count_nonzero(lp)} of {len(lp)}')
     for name, verdict in verdicts.items():
         print(agreement_line(name, verdict, lp, margin, tol.agreement_band))
@@ -281,12 +284,13 @@ def main(argv=None):
 
 
 def run_mixed(args, tol):
-    """Time the mixed stacks (one batched call per stack); print and return batched's ratios."""
+    """Time the mixed stacks (per stack, and padded); print and return the faster one's ratios."""
     stacks = mixed_stacks(args.seed)
     grasps = [w for stack in stacks for w in stack]
     print(f'mixed stacks: {len(stacks)} shapes (3-6 contacts x 4-8 edges) x {MIXED_PER_SHAPE} '
           f'grasps = {len(grasps)}')
     methods = {'batched': lambda _: [batched_closure(s, tol) for s in stacks],
+               'padded': lambda _: batched_closure_stacks(stacks, tol),
                'lp': lambda _: [reference_closure(w, tol) for w in grasps],
                'linprog': lambda _: [linprog_closure(w, tol) for w in grasps],
                'qhull': lambda _: [qhull_closure(w, tol) for w in grasps]}
@@ -305,8 +309,16 @@ def run_mixed(args, tol):
         print(f'  {name:8s}: {len(grasps) / seconds[name]:12.1f} tests/s  '
               f'(median {seconds[name]:.4f} s; {per_grasp_us:.1f} us a grasp)')
     print_agreement(outputs, tol)
-    ratios = {name: seconds[name] / seconds['batched'] for name in ('lp', 'linprog', 'qhull')}
-    print('  batched is ' + ', '.join(f'{r:.1f}x {n}' for n, r in ratios.items()))
+    return batched_ratios(seconds)
+
+
+def batched_ratios(seconds):
+    """Print and return the faster batched way's ratios (one call per shape, or ``padded``)."""
+    best = min(('batched', 'padded'), key=seconds.__getitem__)
+    ratios = {name: seconds[name] / seconds[best] for name in ('lp', 'linprog', 'qhull')}
+    print(f'  padded (batched_closure_stacks) is {seconds["batched"] / seconds["padded"]:.2f}x '
+          f'one call per shape; {best} is ' + ', '.join(f'{r:.1f}x {n}'
+                                                         for n, r in ratios.items()))
     return ratios
 
 

@@ -34,7 +34,9 @@ infeasible
     third kind) names no face of the file, so no document can carry it;
 batched closure
     grasps drawn from the files' faces (3 to 6 contacts x 4 to 8 edges, ``--grasps`` each, one
-    batched call per shape) against per-grasp reference LP, ``scipy.optimize.linprog`` and
+    batched call per shape, and ``padded``: ``batched_closure_stacks``, one call per padded
+    width; the ratios are the faster one's) against per-grasp reference LP,
+    ``scipy.optimize.linprog`` and
     ``scipy.spatial.ConvexHull`` (``closure_bench``'s peers), interleaved rounds;
 node (``--node``)
     ``ros_bench.main``: round trips and a burst of 500 of the paper's request
@@ -558,12 +560,13 @@ def object_grasps(models, rng, per_shape):
 
 def time_closure(stacks, repeats):
     """Return ({method: median s}, {method: outputs}) of interleaved rounds (after a warm-up)."""
-    from formclosure_core.closure.batched import batched_closure
+    from formclosure_core.closure.batched import batched_closure, batched_closure_stacks
     from formclosure_core.closure.lp import reference_closure
     from formclosure_core.tolerances import DEFAULT_TOLERANCES as tol
     import closure_bench
     grasps = [w for stack in stacks for w in stack]
     methods = {'batched': lambda s, g: [batched_closure(stack, tol) for stack in s],
+               'padded': lambda s, g: batched_closure_stacks(s, tol),
                'lp': lambda s, g: [reference_closure(w, tol) for w in g],
                'linprog': lambda s, g: [closure_bench.linprog_closure(w, tol) for w in g],
                'qhull': lambda s, g: [closure_bench.qhull_closure(w, tol) for w in g]}
@@ -590,9 +593,7 @@ def report_closure(models, args):
     for name, s in seconds.items():
         print(f'  {name:8s} {count / s:10.1f} tests/s ({1e6 * s / count:7.1f} us a grasp)')
     closure_bench.print_agreement(outputs, tol)
-    ratios = {name: seconds[name] / seconds['batched'] for name in ('lp', 'linprog', 'qhull')}
-    print('  batched is ' + ', '.join(f'{r:.1f}x {n}' for n, r in ratios.items()))
-    return ratios
+    return closure_bench.batched_ratios(seconds)
 
 
 # --- the node ---------------------------------------------------------------------------------

@@ -11,8 +11,8 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from formclosure_core.closure import batched as closure_batched
-from formclosure_core.closure.batched import (batched_closure, reference_batched_closure,
-                                              verify_certificates)
+from formclosure_core.closure.batched import (batched_closure, batched_closure_stacks,
+                                              reference_batched_closure, verify_certificates)
 from formclosure_core.closure.lp import reference_closure, verify_certificate
 from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
@@ -172,6 +172,45 @@ def test_batched_weights_are_the_verified_certificates(agreement_suite):
         assert np.all(alpha[closure].min(axis=1)
                       >= verdict.margin[closure] - TOL.certificate_alpha_slack)
         assert np.all(np.isnan(alpha[np.isneginf(verdict.margin)]))
+
+
+def test_padded_stacks_give_the_verdicts_of_one_call_per_stack(agreement_suite):
+    # 36 shapes (3 to 6 contacts x 4, 6, 8 edges) padded by copies of their own columns into a
+    # few calls: the same verdicts and ranks as one call per stack outside the band
+    groups, fast, slow = agreement_suite
+    padded = batched_closure_stacks(groups, TOL)
+    assert len({W.shape[2] for W in groups}) > len({-(-W.shape[2] // 10) for W in groups})
+    for verdict, plain, reference in zip(padded, fast, slow):
+        outside = np.abs(reference.margin) > TOL.agreement_band
+        np.testing.assert_array_equal(verdict.form_closure[outside], plain.form_closure[outside])
+        np.testing.assert_array_equal(verdict.rank, plain.rank)
+    assert sum(np.count_nonzero(v.form_closure) for v in padded) >= MIN_CLASS_COUNT
+
+
+def test_padded_stacks_margins_bound_the_margin_and_weights_certify_the_own_columns(
+        agreement_suite):
+    # t' in [t* / 2, t*] (at most 2 copies of a column); the copies' weights summed are a
+    # certificate of the unpadded W: W alpha = 0, sum 1, every weight at least t'
+    groups, fast, _ = agreement_suite
+    for W, verdict, plain in zip(groups, batched_closure_stacks(groups, TOL), fast):
+        both = verdict.form_closure & plain.form_closure
+        assert np.all(verdict.margin[both] <= plain.margin[both] + 1e-9)
+        assert np.all(verdict.margin[both] >= plain.margin[both] / 2.0 - 1e-9)
+        alpha = verdict.weights[verdict.form_closure]
+        assert alpha.shape[1] == W.shape[2]
+        np.testing.assert_allclose(np.einsum('bdn,bn->bd', W[verdict.form_closure], alpha), 0.0,
+                                   atol=1e-9)
+        np.testing.assert_allclose(alpha.sum(axis=1), 1.0, atol=1e-9)
+        assert np.all(alpha.min(axis=1) >= verdict.margin[verdict.form_closure]
+                      - TOL.certificate_alpha_slack)
+
+
+def test_padded_stacks_of_six_columns_or_empty_are_left_as_they_are():
+    rng = np.random.default_rng(5)
+    stacks = [rng.normal(size=(4, 6, 6)), np.zeros((0, 6, 12)), rng.normal(size=(3, 6, 7))]
+    verdicts = batched_closure_stacks(stacks, TOL)
+    assert [len(v) for v in verdicts] == [4, 0, 3]
+    assert not verdicts[0].form_closure.any()
 
 
 def test_batched_seven_frictionless_cube_contacts_closure_with_known_margin():

@@ -83,6 +83,11 @@ LOGGER = logging.getLogger(__name__)
 # on the next. Measured on 4 x 8 grasps, B = 8,192 (us per grasp, interleaved runs): chunks of
 # 512: 10.1, 1024: 8.2, 2048: 7.5, 4096: 7.6, one chunk: 9.5.
 BATCH_CHUNK = 2048
+# ``batched_closure_stacks``: stacks are padded to widths that are multiples of this (columns);
+# measured on the mixed stacks of real_objects_bench (3 to 6 contacts x 4 to 8 edges): 14 us a
+# grasp with widths of 10s, against 15 us with 16, 24, 32, 48, 22 us with all at 48 and 22 us
+# with one call per shape (CPU time, one maths thread).
+PAD_STEP = 10
 
 # The fast rank test accepts rank 6 only when its lower bound on s_min / s_max exceeds the rank
 # cut-off (``tol.rank_relative``) by this factor, so rounding cannot put it on the wrong side of
@@ -1178,6 +1183,55 @@ def batched_closure(W, tol=DEFAULT_TOLERANCES):
                      'certificate check)', np.count_nonzero(~converged), batch,
                      np.count_nonzero(failed))
     return BatchVerdict(closure, margin, rank, converged, alpha)
+
+
+def batched_closure_stacks(stacks, tol=DEFAULT_TOLERANCES, step=PAD_STEP):
+    """
+    Decide form-closure of stacks of different shapes in few calls, by padding columns.
+
+    Each call of ``batched_closure`` pays a fixed cost (about a dozen rounds of array steps)
+    however many grasps it decides, so stacks of many shapes (3 to 6 contacts x 4 to 8 edges)
+    are decided together: a stack of N wrenches is padded to the next multiple of ``step``
+    columns with copies of its own columns (column j again at N + j, cyclically) and every
+    stack of the same padded width goes into one call. Copies change no verdict outside the
+    agreement band: the padded LP's margin t' lies in [t* / c, t*] (c, the most copies of one
+    column: at most 2 for N >= 7 and ``step`` 10, against a band of 100 closure margins), with
+    the same sign, and the rank is unchanged. ``batched_closure`` on each stack is the plain
+    path (a test compares them).
+
+    Parameters
+    ----------
+    stacks : sequence of (B_i, 6, N_i) float
+    tol : Tolerances
+    step : int
+        Padded widths are multiples of ``step`` (stacks of at most 6 columns are not padded).
+
+    Returns
+    -------
+    list of BatchVerdict
+        One per stack, for its own columns: ``form_closure``, ``rank`` and ``converged`` as
+        ``batched_closure``'s outside the band; ``weights`` the padded LP's alpha summed over
+        each column's copies (a closure certificate of the stack's own W: sum 1, W alpha = 0)
+        and ``margin`` the padded LP's t', a lower bound of t* with its sign.
+
+    """
+    stacks = [_check_batch(stack) for stack in stacks]
+    # at most 6 columns take the plain form (``_lp_form``): left as they are
+    widths = [n if n <= 6 else -(-n // step) * step for n in (s.shape[2] for s in stacks)]
+    out = [None] * len(stacks)
+    for width in sorted(set(widths)):
+        members = [i for i, w in enumerate(widths) if w == width]
+        padded = [stacks[i][:, :, np.arange(width) % stacks[i].shape[2]] for i in members]
+        verdict = batched_closure(np.concatenate(padded), tol)
+        bounds = np.cumsum([0] + [len(p) for p in padded])
+        for i, start, end in zip(members, bounds[:-1], bounds[1:]):
+            n = stacks[i].shape[2]
+            merge = np.arange(width)[:, None] % n == np.arange(n)[None, :]  # copy -> column
+            weights = None if verdict.weights is None else verdict.weights[start:end] @ merge
+            out[i] = BatchVerdict(verdict.form_closure[start:end], verdict.margin[start:end],
+                                  verdict.rank[start:end], verdict.converged[start:end],
+                                  weights)
+    return out
 
 
 def _decide_chunk(W, tol):

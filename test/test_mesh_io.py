@@ -11,7 +11,7 @@ import trimesh
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
 from formclosure_core.geometry import mesh_io
 from formclosure_core.geometry.mesh_io import (load_body, load_mesh, merge_vertices, prepare_mesh,
-                                               read_mesh)
+                                               read_mesh, unique_rows)
 from formclosure_core.geometry.pieces import PieceRules
 
 EXAMPLES = Path(__file__).resolve().parents[1] / 'examples'
@@ -297,3 +297,20 @@ def test_read_mesh_instanced_scene_counts_faces_before_expanding(tmp_path):
         read_mesh(path, max_faces=599)
     _, faces, _ = read_mesh(path, max_faces=600)
     assert len(faces) == 600
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 60), st.integers(1, 4),
+       st.sampled_from([3, 40, 2**40]))
+def test_unique_rows_is_numpy_unique_of_rows(seed, count, width, spread):
+    # packed keys where the ranges allow (3, 40), lexsort beyond (2**40 in 4 columns)
+    rows = np.random.default_rng(seed).integers(-spread, spread, size=(count, width))
+    first, inverse, counts = unique_rows(rows)
+    if count == 0:
+        assert len(first) == len(inverse) == len(counts) == 0
+        return
+    _, expected_first, expected_inverse, expected_counts = np.unique(
+        rows, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    np.testing.assert_array_equal(first, expected_first)
+    np.testing.assert_array_equal(inverse, expected_inverse.reshape(-1))
+    np.testing.assert_array_equal(counts, expected_counts)

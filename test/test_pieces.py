@@ -356,7 +356,9 @@ def test_pieces_planar_polygons_fast_agrees_with_reference_on_non_convex_solids(
 def test_pieces_planar_polygons_fast_agrees_with_reference_on_random_hulls(seed, count):
     rng = np.random.default_rng(seed)
     points = rng.normal(size=(count, 3)) * rng.uniform(0.1, 3.0, size=3)
-    if rng.uniform() < 0.5:  # a cut hull: a large planar face with many corners
+    if rng.uniform() < 0.5 and np.count_nonzero(points[:, 2] < 0.0) >= 4:
+        # a cut hull (points below the plane z = 0 and their shadows on it): a large planar
+        # face with many corners
         points = np.vstack([points[points[:, 2] < 0.0], points * [1.0, 1.0, 0.0]])
     hull = trimesh.convex.convex_hull(points)
     args = (hull, DEFAULT_TOLERANCES, float(np.linalg.norm(np.ptp(hull.vertices, axis=0))))

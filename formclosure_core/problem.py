@@ -353,14 +353,14 @@ class Problem:
         if self.work_budget is not None:
             set_(self, 'work_budget', int(check_field('work_budget', self.work_budget)))
         check_method_models(self.method, self.models)
+        if self.hand is not None and len(self.hand.free_fingers) != len(self.free_faces):
+            raise InvalidParameter(f'{len(self.free_faces)} free faces but '
+                                   f'{len(self.hand.free_fingers)} free fingers of the hand')
 
     @property
     def models(self):
         """Return every contact's ``ContactModel``: the fixed contacts', then the free fingers'."""
         return tuple(c.model for c in self.fixed_contacts) + (self.contact_model,) * self.n_free
-        if self.hand is not None and len(self.hand.free_fingers) != len(self.free_faces):
-            raise InvalidParameter(f'{len(self.free_faces)} free faces but '
-                                   f'{len(self.hand.free_fingers)} free fingers of the hand')
 
     @property
     def n_free(self):

@@ -421,3 +421,15 @@ def test_auto_with_hand_computes_reach_of_the_largest_faces_only(monkeypatch):
     assert choice['faces'] + choice['unreached'] == 3
     assert result['status'] == 'ok', result['message']  # the bottom face is among them
     assert [g['faces'] for g in result['grasps']] == [[2]]
+
+
+def test_problem_refuses_a_hand_with_another_number_of_free_fingers():
+    from formclosure_core.errors import InvalidParameter
+    from formclosure_core.problem import HandSetup, Problem
+    request = example()
+    model, base = hand_of(request)
+    obj = object_of(request)
+    hand = HandSetup(model, base, np.zeros(len(model.joint_names)), ('thumb',))
+    Problem(obj, (), obj.faces[:1], 0.5, 8, hand=hand)  # one face, one finger: accepted
+    with pytest.raises(InvalidParameter, match='3 free faces but 1 free fingers'):
+        Problem(obj, (), obj.faces[:3], 0.5, 8, hand=hand)

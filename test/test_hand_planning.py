@@ -433,3 +433,29 @@ def test_problem_refuses_a_hand_with_another_number_of_free_fingers():
     Problem(obj, (), obj.faces[:1], 0.5, 8, hand=hand)  # one face, one finger: accepted
     with pytest.raises(InvalidParameter, match='3 free faces but 1 free fingers'):
         Problem(obj, (), obj.faces[:3], 0.5, 8, hand=hand)
+
+
+def test_reachable_part_of_a_face_with_a_hole_keeps_the_hole():
+    import trimesh
+    from formclosure_core.geometry.object_model import object_from_mesh
+    from formclosure_core.synthesis.reach import face_without, reachable_face, shrunk_face
+    plate = trimesh.creation.box(bounds=[[0, 0, 0], [4, 4, 1]])
+    drill = trimesh.creation.box(bounds=[[1.5, 1.5, -1], [2.5, 2.5, 2]])
+    model = object_from_mesh(trimesh.boolean.difference([plate, drill], engine='manifold'))
+    top = model.select_face({'normal': [0, 0, 1], 'point': [0.5, 0.5, 1.0]})
+    hole_centre, solid = top.lam([[2.0, 2.0, 1.0], [0.7, 2.0, 1.0]])
+    outer = np.asarray(top.loops_2d[0])
+    part = reachable_face(top, outer)  # a reach polygon around the hole
+    assert len(part.loops_2d) == 2 and not part.is_convex
+    np.testing.assert_allclose(part.area, top.area, rtol=1e-6)
+    assert not part.contains(hole_centre) and part.contains(solid)
+    # a part beside the hole has none of it
+    side = reachable_face(top, top.lam([[0.2, 0.2, 1], [1.2, 0.2, 1], [1.2, 3.8, 1], [0.2, 3.8, 1]]))
+    assert len(side.loops_2d) == 1 and side.is_convex
+    # shrunk about the centre the part still holds the whole hole; a cut through the hole is
+    # refused (None), not made into a face over the hole
+    smaller = shrunk_face(part, 0.6)
+    assert len(smaller.loops_2d) == 2 and not smaller.contains(hole_centre)
+    corner = top.lam([[0.0, 0.0, 1.0]])[0]
+    assert face_without(part, corner, keep=0.55) is None
+    assert face_without(part, corner, keep=0.2) is not None  # beyond the hole: a convex part

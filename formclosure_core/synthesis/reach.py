@@ -254,27 +254,88 @@ def reachable_face(face, polygon):
     Returns
     -------
     PlanarFace
-        ``loops_2d`` the polygon (counter-clockwise), ``loops_3d`` its corners in the object
-        frame, its area and centroid; convex, ``G @ lam <= h`` its edges; ``triangles`` the
-        face's (the mesh triangles it lies on).
+        ``loops_2d`` the polygon (counter-clockwise), then the face's holes inside it
+        (clockwise), ``loops_3d`` the same in the object frame, its area and centroid; convex
+        when no hole is inside, ``G @ lam <= h`` the polygon's edges; ``triangles`` the face's
+        (the mesh triangles it lies on).
+
+    Raises
+    ------
+    HoleCrossed
+        When the polygon's boundary crosses a hole of the face (``hand.reach``'s polygons never
+        do; a shrunk or cut one may).
 
     """
     ring = np.asarray(polygon, dtype=float).reshape(-1, 2)
     if signed_area(ring) < 0.0:
         ring = ring[::-1]
     G, h = hull_constraints(ring)
-    area = abs(signed_area(ring))
+    holes = _holes_inside(face, ring, G, h)
+    loops = (ring,) + holes
+    areas = [signed_area(loop) for loop in loops]  # holes clockwise: negative
+    centroid = sum(a * _centroid(loop) for a, loop in zip(areas, loops)) / sum(areas)
     return PlanarFace(index=face.index, normal=face.normal, origin=face.origin, axes=face.axes,
-                      area=area, centroid=face.point(_centroid(ring)),
-                      triangles=face.triangles, loops_3d=(face.point(ring),), loops_2d=(ring,),
-                      is_convex=True, G=G, h=h)
+                      area=float(sum(areas)), centroid=face.point(centroid),
+                      triangles=face.triangles, loops_3d=tuple(face.point(lp) for lp in loops),
+                      loops_2d=loops, is_convex=not holes, G=G, h=h)
+
+
+def _holes_inside(face, ring, G, h):
+    """
+    Return the face's holes (clockwise (q, 2) loops) inside the convex ``ring`` (``G lam <= h``).
+
+    A hole wholly inside stays a hole of the reachable face, so that no placement or region lies
+    over it; one wholly outside is dropped. The reach polygon of ``hand.reach`` never crosses
+    the face's boundary, but a shrunk or cut one may cross a hole: then ``HoleCrossed``.
+    """
+    holes = []
+    for loop in face.loops_2d[1:]:
+        loop = np.asarray(loop, dtype=float)
+        inside = np.all(G @ loop.T <= h[:, None], axis=0)
+        if inside.all():
+            holes.append(loop)
+        elif inside.any() or _edges_cross(ring, loop) or _inside_loop(ring[0], loop):
+            raise HoleCrossed(f'the reachable part of face {face.index} crosses a hole')
+    return tuple(holes)
+
+
+class HoleCrossed(ValueError):
+    """A convex part of a face whose boundary crosses one of the face's holes."""
+
+
+def _edges_cross(ring, loop):
+    """Return whether an edge of ``ring`` (q, 2) properly crosses an edge of ``loop`` (p, 2)."""
+    a, b = ring, np.roll(ring, -1, axis=0)
+    c, d = loop, np.roll(loop, -1, axis=0)
+
+    def side(p, q, r):  # sign of the turn p -> q -> r, broadcast (q, p)
+        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                       - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+    A, B, C, D = a[:, None], b[:, None], c[None], d[None]
+    return bool(np.any((side(A, B, C) * side(A, B, D) < 0) & (side(C, D, A) * side(C, D, B) < 0)))
+
+
+def _inside_loop(point, loop):
+    """Return whether ``point`` (2,) lies inside the simple polygon ``loop`` (even-odd rule)."""
+    x, y = point
+    a, b = loop, np.roll(loop, -1, axis=0)
+    up = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool(np.count_nonzero(up & (x < at)) % 2)
 
 
 def shrunk_face(face, factor=SHRINK):
-    """Return a convex ``reachable_face`` shrunk about its centroid by ``factor`` (0, 1)."""
+    """
+    Return ``reachable_face`` shrunk about its centroid by ``factor`` (0, 1), None when the
+    shrunk part would cross a hole of the face.
+    """
     ring = np.asarray(face.loops_2d[0], dtype=float)
     centre = _centroid(ring)
-    return reachable_face(face, centre + factor * (ring - centre))
+    try:
+        return reachable_face(face, centre + factor * (ring - centre))
+    except HoleCrossed:
+        return None
 
 
 def face_without(face, lam, keep=CUT_KEEP):
@@ -285,7 +346,8 @@ def face_without(face, lam, keep=CUT_KEEP):
     polygon's vertex farthest from it, at ``1 - keep`` of the way along d: the part towards that
     vertex (a ``keep`` share of the polygon's extent along d) is kept. So the next search looks
     away from where the check failed, wherever in the polygon that was (a shrink about the
-    centroid would keep a failed centroid). None when nothing of positive area is left.
+    centroid would keep a failed centroid). None when nothing of positive area is left, or when
+    the part would cross a hole of the face.
     """
     ring = np.asarray(face.loops_2d[0], dtype=float)
     lam = np.asarray(lam, dtype=float)
@@ -298,7 +360,10 @@ def face_without(face, lam, keep=CUT_KEEP):
     part = clip_half_plane(ring, d, offset)
     if len(part) < 3 or abs(signed_area(part)) <= 1e-12 * max(1.0, reach_along) ** 2:
         return None
-    return reachable_face(face, part)
+    try:
+        return reachable_face(face, part)
+    except HoleCrossed:
+        return None
 
 
 def clip_half_plane(ring, direction, offset):

@@ -312,8 +312,11 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
         failed = faces[check.failed]
         cut = reach.face_without(failed, result.contacts[fixed + check.failed].lam) \
             if check.penetrates else None
-        faces[check.failed] = cut if cut is not None else reach.shrunk_face(failed)
+        smaller = cut if cut is not None else reach.shrunk_face(failed)
         result = None
+        if smaller is None:  # nothing left, or the smaller part would cross a hole
+            break
+        faces[check.failed] = smaller
     return _timed(_hand_failure(problem, result, reaches, failures, stats), timings, start)
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from formclosure_core.errors import MeshNotFound, PathNotAllowed
 from formclosure_core.hand import pose_matrix
 from formclosure_core.hand.collision import signed_distance, winding_numbers
 from hand_cases import allegro, three_finger
@@ -97,6 +98,31 @@ def test_hand_collision_mesh_becomes_its_bounding_box(tmp_path):
     (shape, pose), = [(s, p) for s, p in hand.placed_shapes(np.eye(4), [0.0]) if s.kind == 'box']
     assert shape.size == pytest.approx((0.04, 0.04, 0.06))
     np.testing.assert_allclose(pose[:3, 3], [0, 0, 0.05], atol=1e-12)
-    with pytest.raises(HandError, match="cannot read collision mesh 'link.stl'"):
+    with pytest.raises(MeshNotFound, match='link.stl'):
         HandModel.from_urdf(text, {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)},
                             base_dir=tmp_path / 'elsewhere')
+    (tmp_path / 'bad.stl').write_bytes(b'solid nothing but noise')
+    with pytest.raises(HandError, match="cannot read collision mesh 'bad.stl'"):
+        HandModel.from_urdf(text.replace('link.stl', 'bad.stl'),
+                            {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)}, base_dir=tmp_path)
+
+
+def test_hand_collision_meshes_are_read_through_the_callers_opener(tmp_path):
+    from formclosure_core.geometry.mesh_cache import ConfinedOpener
+    from formclosure_core.hand import FingerSpec, HandModel
+    allowed, outside = tmp_path / 'allowed', tmp_path / 'outside'
+    allowed.mkdir(), outside.mkdir()
+    trimesh.creation.box((0.02, 0.04, 0.06)).export(outside / 'link.stl')
+    (allowed / 'link.stl').symlink_to(outside / 'link.stl')  # a link out of the folder
+    fingers = {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)}
+    for name in (str(outside / 'link.stl'), 'link.stl', '../outside/link.stl',
+                 f'file://{outside / "link.stl"}'):
+        text = f'''<robot name="m"><link name="a"/><link name="b">
+        <collision><geometry><mesh filename="{name}"/></geometry></collision></link>
+        <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/>
+        <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'''
+        opener = ConfinedOpener((str(allowed.resolve()),))
+        with pytest.raises(PathNotAllowed, match='outside the allowed folders'):
+            HandModel.from_urdf(text, fingers, base_dir=allowed, opener=opener)
+        assert opener.opened == []
+        HandModel.from_urdf(text, fingers, base_dir=allowed)  # unconfined: any path

@@ -118,6 +118,41 @@ def test_node_hand_urdf_outside_allowed_dirs_is_refused(hand_harness, tmp_path):
     assert result['error']['code'] == 'path_not_allowed', result['message']
 
 
+def test_node_hand_urdf_naming_a_mesh_outside_allowed_dirs_is_refused_and_node_answers_on(
+        ros_context, ros_namespace, tmp_path):
+    import trimesh
+    allowed, outside = tmp_path / 'allowed', tmp_path / 'outside'
+    allowed.mkdir(), outside.mkdir()
+    trimesh.creation.box((0.01, 0.01, 0.01)).export(outside / 'palm.stl')
+    text = Path(hand_request('x')['hand']['urdf']).read_text().replace(
+        '<link name="base_link">', '<link name="base_link"><collision><geometry><mesh filename='
+        f'"{outside / "palm.stl"}"/></geometry></collision>', 1)
+    (allowed / 'hand.urdf').write_text(text)
+    harness = Harness(ros_context, ros_namespace,
+                      {'allowed_mesh_dirs': [str(EXAMPLES), str(allowed)]})
+    try:
+        from_file = hand_request('mesh-outside-file')
+        from_file['hand']['urdf'] = str(allowed / 'hand.urdf')
+        result, _, flag, _ = harness.answer(from_file)
+        validate(result, 'grasp_result')
+        assert result['error']['code'] == 'path_not_allowed' and flag.data is False
+        assert 'palm.stl' in result['error']['message']
+        description = harness.probe.create_publisher(String, 'robot_description',
+                                                     DESCRIPTION_QOS)
+        assert harness.wait(lambda: description.get_subscription_count() > 0)
+        description.publish(String(data=text))
+        assert harness.wait(lambda: harness.node.hand_inputs({'hand': {}})[
+            'robot_description'] == text)
+        from_topic = hand_request('mesh-outside-topic')
+        from_topic['hand'].pop('urdf')
+        result, _, flag, _ = harness.answer(from_topic)
+        assert result['error']['code'] == 'path_not_allowed' and flag.data is False
+        result, _, flag, _ = harness.answer(hand_request('after-refusals'))  # still serving
+        assert result['status'] == 'ok' and flag.data, result['message']
+    finally:
+        harness.close()
+
+
 def test_joint_state_message_and_pads_only_for_hand_results():
     header = Header(frame_id='object')
     assert joint_state_message({'status': 'ok'}, header) is None

@@ -26,8 +26,8 @@ from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
 from formclosure_core.problem import Contact, frozen_array, HandSetup
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
-# Hand models kept (by URDF text digest, fingers, folder and scale): a node serving one hand
-# parses its URDF once.
+# Hand models kept (by URDF text digest, fingers, folder, scale and the opener's confinement): a
+# node serving one hand parses its URDF once.
 MODEL_CACHE_ENTRIES = 16
 # A quaternion's norm must be within this of 1 (it is then normalized), as a unit normal's.
 QUATERNION_NORM = 1e-3
@@ -40,15 +40,21 @@ class _ModelCache:
         self.entries, self.models = entries, collections.OrderedDict()
         self.lock = threading.Lock()
 
-    def get(self, text, specs, base_dir, scale):
+    def get(self, text, specs, base_dir, scale, opener=open_file):
+        """Return the model, read with ``opener`` (collision meshes) when not already kept.
+
+        The key holds the opener's confinement (``allowed_dirs``, ``max_bytes``): a model read
+        without limits is never handed to a confined caller, whose opener must see the meshes.
+        """
+        confinement = (getattr(opener, 'allowed_dirs', None), getattr(opener, 'max_bytes', None))
         key = (hashlib.sha256(text.encode('utf-8')).hexdigest(), base_dir, float(scale),
                tuple((n, s.tip_link, tuple(s.tip_offset), float(s.tip_radius))
-                     for n, s in specs.items()))
+                     for n, s in specs.items()), confinement)
         with self.lock:
             if key in self.models:
                 self.models.move_to_end(key)
                 return self.models[key]
-        model = HandModel.from_urdf(text, specs, base_dir=base_dir, scale=scale)
+        model = HandModel.from_urdf(text, specs, base_dir=base_dir, scale=scale, opener=opener)
         with self.lock:
             self.models[key] = model
             while len(self.models) > self.entries:
@@ -61,11 +67,13 @@ MODELS = _ModelCache()
 
 def urdf_opener(mesh_loader):
     """
-    Return how to open a hand's URDF file: with the confinement of ``mesh_loader``'s cache.
+    Return how to open a hand's URDF file and its collision meshes: with the confinement of
+    ``mesh_loader``'s cache.
 
-    A loader that is a ``MeshCache``'s ``load`` (the node's) confines the URDF to the same
-    allowed folders and size limit as meshes; any other opens any path (the Python API and the
-    command line, as for meshes).
+    A loader that is a ``MeshCache``'s ``load`` (the node's) confines the URDF and every mesh it
+    names (from a request's file or from ``robot_description``) to the same allowed folders and
+    size limit as object meshes; any other opens any path (the Python API and the command line,
+    as for meshes).
     """
     cache = getattr(mesh_loader, '__self__', None)
     if cache is not None and hasattr(cache, 'allowed_dirs'):
@@ -199,7 +207,8 @@ def hand_setup(request, robot_description=None, joint_defaults=None, opener=open
         return None
     block = request['hand']
     text, base_dir = hand_description(block, robot_description, opener)
-    model = MODELS.get(text, finger_specs(block), base_dir, float(block.get('scale', 1.0)))
+    model = MODELS.get(text, finger_specs(block), base_dir, float(block.get('scale', 1.0)),
+                       opener)
     fixed = tuple(entry.get('finger') for entry in request.get('fixed_contacts', []))
     for i, name in enumerate(fixed):
         if name is not None:

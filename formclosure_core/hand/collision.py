@@ -4,7 +4,9 @@ Collision shapes of a hand and their penetration into an object.
 Shapes come from the URDF's ``<collision>`` elements: boxes, spheres, cylinders (capsules are
 written as a cylinder and two spheres), and meshes, which are replaced by their axis-aligned
 bounding box in the mesh's frame (larger than the mesh: a collision found may be a near miss,
-never the other way round); plus each finger's pad sphere.
+never the other way round); plus each finger's pad sphere. Mesh files are read through the
+caller's ``opener`` (``path -> binary file``: the node's ``ConfinedOpener``, so that a hand URDF
+cannot make it read a file outside its allowed folders), as an object URDF's meshes are.
 
 Penetration (mesh units) is measured in two stages. python-fcl first tells, for each shape, whether
 it meets the object (a boolean test; exact for these primitives against the object's triangles).
@@ -23,6 +25,7 @@ the points in Python, 100 times slower here, and its fast path needs rtree, not 
 """
 
 from dataclasses import dataclass
+import io
 import os
 
 import numpy as np
@@ -83,8 +86,14 @@ def _cylinder_samples(radius, length):
     return np.concatenate([axis, barrel]), np.concatenate([axis_radii, np.zeros(len(barrel))])
 
 
-def link_shapes(link, base_dir, scale):
-    """Return the Shapes of a yourdfpy link (lengths times scale); HandError if unusable."""
+def link_shapes(link, base_dir, scale, opener=None):
+    """
+    Return the Shapes of a yourdfpy link (lengths times scale); HandError if unusable.
+
+    ``opener(path) -> binary file`` reads collision mesh files (default ``mesh_io.open_file``:
+    any path); its own errors (``PathNotAllowed``, ``MeshNotFound``, ``MeshTooLarge``,
+    ``MeshError``) pass through unchanged.
+    """
     shapes = []
     for collision in link.collisions:
         origin = np.eye(4) if collision.origin is None else np.array(collision.origin, float)
@@ -100,7 +109,7 @@ def link_shapes(link, base_dir, scale):
             sizes = _positive([geometry.cylinder.radius, geometry.cylinder.length], 2, link)
             shapes.append(make_shape(link.name, 'cylinder', origin, sizes * scale))
         elif geometry.mesh is not None:
-            shapes.append(_mesh_box(link, origin, geometry.mesh, base_dir, scale))
+            shapes.append(_mesh_box(link, origin, geometry.mesh, base_dir, scale, opener))
         else:
             raise HandError(f'link {link.name!r}: a collision of an unsupported geometry type')
     return shapes
@@ -117,18 +126,25 @@ def _positive(values, count, link):
     return sizes
 
 
-def _mesh_box(link, origin, mesh, base_dir, scale):
+def _mesh_box(link, origin, mesh, base_dir, scale, opener=None):
     import trimesh
+    from formclosure_core.geometry.mesh_io import open_file
     from formclosure_core.geometry.urdf import resolve_filename
+    opener = open_file if opener is None else opener
     folder = os.getcwd() if base_dir is None else str(base_dir)
+    path = resolve_filename(mesh.filename, folder)  # MeshNotFound: an unknown package
+    with opener(path) as handle:  # confinement first: nothing is parsed before it is checked
+        data = io.BytesIO(handle.read())
     try:
-        path = resolve_filename(mesh.filename, folder)
-        loaded = trimesh.load(path, force='mesh')
-    except Exception as exc:  # missing file, package not found, unreadable mesh
+        loaded = trimesh.load(data, file_type=os.path.splitext(path)[1].lstrip('.').lower(),
+                              force='mesh')
+        low, high = np.asarray(loaded.bounds, float)
+    except Exception as exc:  # trimesh's parsers raise many types on bad bytes
         raise HandError(f'link {link.name!r}: cannot read collision mesh {mesh.filename!r}: '
-                        f'{exc}') from exc
+                        f'{type(exc).__name__}: {exc}') from exc
     factors = np.broadcast_to(1.0 if mesh.scale is None else mesh.scale, (3,)) * scale
-    low, high = loaded.bounds * factors
+    low, high = np.minimum(low * factors, high * factors), np.maximum(low * factors,
+                                                                      high * factors)
     centre = np.eye(4)
     centre[:3, 3] = (low + high) / 2
     return make_shape(link.name, 'box', origin @ centre, np.maximum(high - low, 1e-9))

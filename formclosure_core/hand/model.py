@@ -37,7 +37,7 @@ class IKSolution:
 class HandModel:
     """A hand: its movable joints, their limits, fingers and collision shapes (module docstring)."""
 
-    def __init__(self, robot, fingers, base_dir=None, scale=1.0):
+    def __init__(self, robot, fingers, base_dir=None, scale=1.0, opener=None):
         if not (np.isfinite(scale) and scale > 0):
             raise HandError(f'the hand scale must be positive, got {scale!r}')
         self.scale = float(scale)
@@ -52,7 +52,7 @@ class HandModel:
         self._link_chains = {}
         self._shapes = []
         for link in robot.links:
-            shapes = collision.link_shapes(link, base_dir, self.scale)
+            shapes = collision.link_shapes(link, base_dir, self.scale, opener)
             if shapes:
                 self._link_chains[link.name] = self._chain(robot, link.name, index_of)
                 self._shapes.extend(shapes)
@@ -63,14 +63,17 @@ class HandModel:
 
     @classmethod
     def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
-                  scale=1.0):
+                  scale=1.0, opener=None):
         """
         Read a hand from its URDF text (or the path of a .urdf file).
 
         ``fingers`` maps each name to its ``FingerSpec``; ``base_dir`` resolves relative collision
         mesh names (default: the file's folder, or the current one for a text); ``scale``
-        multiplies every URDF length (URDF units to mesh units). Raises HandError for a
-        malformed URDF, an unknown tip link, a finger without joints, two fingers sharing a joint.
+        multiplies every URDF length (URDF units to mesh units); ``opener`` (``path -> binary
+        file``, e.g. ``mesh_cache.ConfinedOpener``) reads the collision meshes (default: any
+        path). Raises HandError for a malformed URDF, an unknown tip link, a finger without
+        joints, two fingers sharing a joint; the opener's errors (``PathNotAllowed``, ...) as
+        they are.
         """
         if isinstance(urdf_text, str) and '<' not in urdf_text and urdf_text.strip():
             path = urdf_text.strip()
@@ -82,7 +85,7 @@ class HandModel:
             if base_dir is None:
                 import os
                 base_dir = os.path.dirname(os.path.abspath(path))
-        return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale)
+        return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale, opener)
 
     def _fingers(self, robot, specs, index_of, limits):
         if not specs:

@@ -11,6 +11,7 @@ import trimesh
 from formclosure_core.errors import MeshNotFound, PathNotAllowed
 from formclosure_core.hand import pose_matrix
 from formclosure_core.hand.collision import signed_distance, winding_numbers
+from asset_cases import EXAMPLES
 from hand_cases import allegro, three_finger
 
 BOX = trimesh.creation.box((0.05, 0.05, 0.05))   # a 5 cm cube at the origin
@@ -126,3 +127,36 @@ def test_hand_collision_meshes_are_read_through_the_callers_opener(tmp_path):
             HandModel.from_urdf(text, fingers, base_dir=allowed, opener=opener)
         assert opener.opened == []
         HandModel.from_urdf(text, fingers, base_dir=allowed)  # unconfined: any path
+
+
+@pytest.mark.parametrize('touching, only', [((), None), (('index', 'thumb'), None),
+                                            (('thumb',), ('thumb',)), (('middle',), ('index',))])
+def test_hand_batched_penetrations_equal_the_reference_per_posture(touching, only):
+    # random postures of the Allegro hand about the 5 cm box: most put some link into it
+    hand = allegro()
+    rng = np.random.default_rng(3)
+    postures = hand.lower + rng.random((120, len(hand.joint_names))) * (hand.upper - hand.lower)
+    base = pose_matrix([-0.09, 0.0, -0.03], [0, 0, 0, 1])
+    reference = np.array([hand.penetration(base, q, BOX, touching, only) for q in postures])
+    batched = hand.penetrations(base, postures, BOX, touching, only)
+    assert 0.0 < np.mean(reference > 0) < 1.0  # both kinds of posture are present
+    np.testing.assert_allclose(batched, reference, rtol=0, atol=1e-12)
+    assert np.array_equal(batched == 0.0, reference == 0.0)
+
+
+def test_hand_fast_inside_and_depths_equal_the_winding_numbers_on_convex_and_non_convex():
+    from formclosure_core.hand.collision import inside_points, make_shape, shape_depths
+    l_block = trimesh.load(EXAMPLES / 'l_block.obj', force='mesh')
+    rng = np.random.default_rng(5)
+    for mesh in (BOX, l_block):
+        low, high = mesh.bounds
+        points = low - 0.2 * (high - low) + rng.random((4000, 3)) * 1.4 * (high - low)
+        assert np.array_equal(inside_points(mesh, points, fast=True), inside_points(mesh, points))
+        size = 0.3 * float(np.max(high - low))
+        shapes = [make_shape('l', kind, np.eye(4), dims) for kind, dims in
+                  (('box', (size, size / 2, size / 3)), ('sphere', (size / 2,)),
+                   ('cylinder', (size / 4, size)))] * 20
+        poses = [pose_matrix(low + rng.random(3) * (high - low), q / np.linalg.norm(q))
+                 for q in rng.normal(size=(len(shapes), 4))]
+        np.testing.assert_allclose(shape_depths(mesh, shapes, poses, fast=True),
+                                   shape_depths(mesh, shapes, poses), rtol=0, atol=1e-12)

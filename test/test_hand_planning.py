@@ -421,3 +421,34 @@ def test_auto_with_hand_computes_reach_of_the_largest_faces_only(monkeypatch):
     assert choice['faces'] + choice['unreached'] == 3
     assert result['status'] == 'ok', result['message']  # the bottom face is among them
     assert [g['faces'] for g in result['grasps']] == [[2]]
+
+
+def _cold_reaches():
+    from formclosure_core.synthesis import reach
+    reach.REACHES.items.clear()
+    return reach.REACHES
+
+
+def test_time_budget_counts_the_reach_and_stops_it_with_a_clear_answer():
+    reaches = _cold_reaches()
+    result = plan(example(time_budget_s=1e-6))
+    assert result['status'] == 'no_solution'
+    assert "ended while computing the reach of finger 'thumb'" in result['message']
+    assert result['hand_reach'] == [] and len(reaches.items) == 0  # nothing unfinished kept
+    again = plan(example())  # the next request with a budget computes it and answers
+    assert again['status'] == 'ok', again['message']
+    assert again['timings']['reach_s'] < example()['time_budget_s']
+
+
+def test_with_a_work_budget_the_reach_runs_to_its_end_and_the_answer_is_the_clocks_free():
+    _cold_reaches()
+    cold = plan(example(work_budget=400))
+    assert cold['status'] == 'ok', cold['message']
+    warm = plan(example(work_budget=400))   # the reaches cached: the same answer
+    assert [c['position'] for c in cold['contacts']] == [c['position'] for c in warm['contacts']]
+    assert cold['hand_joint_state'] == warm['hand_joint_state']
+    _cold_reaches()
+    # a clock budget shorter than the reach: with work_budget the reach is not cut short
+    short = plan(example(work_budget=400, time_budget_s=1e-6))
+    assert short['hand_reach'] == cold['hand_reach']
+    assert 'while computing the reach' not in short['message']

@@ -119,3 +119,60 @@ def test_hand_reach_on_a_non_convex_face_stays_inside_it():
             target = bottom.point(lam) + finger.tip_radius * bottom.normal
             assert hand.solve_ik(name, base, q, target).reached
     assert reached == 2   # finger_2 bends towards the palm's axis, under the notch
+
+
+# the fast path (nearest workspace sample as an IK start, stalled starts stopped) against the
+# reference path: the same part of the face, to this share of its area
+FAST_AGREEMENT = 0.01
+
+
+@pytest.mark.parametrize('name, normal', [('middle', [0, 0, 1]), ('thumb', [0, 0, -1]),
+                                          ('index', [0, 1, 0]), ('ring', [-1, 0, 0]),
+                                          ('thumb', [0, -1, 0])])
+def test_hand_reach_fast_path_agrees_with_the_reference(cube, name, normal):
+    hand, q = allegro_open()
+    base = pose_matrix(-np.asarray(CUBE_IN_BASE), [0, 0, 0, 1])
+    face = face_with_normal(cube, normal)
+    fast = hand.reachable_polygon(name, base, q, face)
+    reference = hand.reachable_polygon(name, base, q, face, fast=False)
+    assert abs(fast.fraction - reference.fraction) <= FAST_AGREEMENT
+    assert (fast.fraction > 0) == (reference.fraction > 0)
+    if reference.fraction > 0:
+        overlap = _intersection_area(fast.polygon_lam, reference.polygon_lam) / face.area
+        assert overlap >= reference.fraction - FAST_AGREEMENT
+
+
+def test_hand_reach_with_mesh_fast_path_agrees_with_the_reference():
+    import json
+    from formclosure_core.hand import FingerSpec, HandModel
+    from hand_cases import HANDS
+    document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
+    block = document['hand']
+    hand = HandModel.from_urdf(str(HANDS / block['urdf']),
+                               {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
+    base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
+    cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
+    q = hand.full_posture(block['joint_positions'])
+    touching = tuple(document['fixed_contacts'])
+    fast = hand.reachable_polygon('middle', base, q, cube.faces[0], mesh=cube.mesh,
+                                  touching=touching)
+    reference = hand.reachable_polygon('middle', base, q, cube.faces[0], mesh=cube.mesh,
+                                       touching=touching, fast=False)
+    assert 0 < reference.fraction < hand.reachable_polygon('middle', base, q,
+                                                           cube.faces[0]).fraction
+    assert abs(fast.fraction - reference.fraction) <= FAST_AGREEMENT
+    # every vertex of the fast answer: reached with the finger's links out of the cube
+    finger = hand.fingers['middle']
+    for lam in fast.polygon_lam:
+        target = cube.faces[0].point(lam) + finger.tip_radius * cube.faces[0].normal
+        solution = hand.solve_ik('middle', base, q, target, mesh=cube.mesh, touching=touching)
+        assert solution.reached and solution.penetration == 0.0
+
+
+def _intersection_area(a, b):
+    """The area of the intersection of two convex counter-clockwise polygons (clip a by b)."""
+    from formclosure_core.hand.reach import _area, _clip
+    edges = np.roll(b, -1, axis=0) - b
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward for counter-clockwise
+    clipped = _clip(a, normals, np.einsum('ij,ij->i', normals, b))
+    return _area(clipped) if len(clipped) >= 3 else 0.0

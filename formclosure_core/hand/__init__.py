@@ -11,8 +11,10 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 
 - ``FingerSpec(name, tip_link, tip_offset (3,) in the tip link's frame, tip_radius)``: the pad
   sphere; offset and radius in the URDF's units (scaled with the hand).
-- ``HandModel.from_urdf(urdf_text, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0)``:
-  ``urdf_text`` is the URDF's text or a file's path. ``HandError`` (``errors``, code
+- ``HandModel.from_urdf(urdf_text, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0,
+  opener=None)``: ``urdf_text`` is the URDF's text or a file's path; ``opener`` (added: ``path ->
+  binary file``, e.g. the node's ``ConfinedOpener``) reads the collision meshes, its errors
+  (``PathNotAllowed``, ``MeshNotFound``, ...) passing through. ``HandError`` (``errors``, code
   ``hand_error``) for a malformed URDF, an unknown tip link, a finger without joints, two fingers
   sharing a joint, a mimic joint, a movable joint without limits. Attributes: ``joint_names``
   (every movable joint, URDF order), ``lower``, ``upper`` (n,), ``fingers`` (name -> ``Finger``
@@ -31,18 +33,24 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   ``touching`` may touch) miss the mesh, else the shallowest; ``penetration`` its depth (None
   without a mesh). Added beyond the first contract: ``mesh``, ``touching``, ``penetration``.
 - ``HandModel.reachable_polygon(finger, base_pose, q_full, face, radius=None, mesh=None,
-  touching=())`` -> ``Reach
+  touching=(), fast=True, stop=None)`` -> ``Reach
   (polygon_lam (q, 2) counter-clockwise or (0, 2), fraction)``: convex, inside the face's convex
   hull (and every checked point inside the face itself), every vertex and 3 points per edge
   reached by IK; interior points are not all checked (see ``reach``). ``radius`` defaults to the
   finger's ``tip_radius`` (scaled). With ``mesh``, the checked points must also be reached with
-  the finger's links out of the object (``solve_ik``'s mesh test; seconds, not milliseconds: about
-  2 s for the Allegro middle finger on the cube fixture's face).
+  the finger's links out of the object (``solve_ik``'s mesh test, batched: ``penetrations``).
+  ``fast`` (added): the workspace kept per finger, the nearest workspace sample as one more IK
+  start, stalled starts stopped; ``fast=False`` is the reference path (the same polygon within
+  1 % of the face in ``test_hand_reach``). Cold, one finger on one face: 1-80 ms without a mesh,
+  about 0.3 s with one (the Allegro middle finger on the cube fixture's face;
+  ``benchmarks/hand_bench.py --baseline``). ``stop`` (added): ``stop() -> bool`` asked before
+  each refinement round; True ends the work and the answer is None (a caller's deadline).
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
   ``only`` (finger names): just the shapes those fingers' joints move. ``placed_shapes`` lists
-  what is checked.
+  what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
+  (added): the same for many postures at once, equal to the per-posture calls.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).
 

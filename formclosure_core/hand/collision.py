@@ -46,6 +46,15 @@ class Shape:
     samples: np.ndarray  # (s, 3) points in the shape's frame
     radii: np.ndarray    # (s,) the radius of a ball about each sample inside the shape
 
+    @property
+    def bound(self):
+        """The radius of a ball about the shape's origin holding it (mesh units)."""
+        if self.kind == 'sphere':
+            return self.size[0]
+        if self.kind == 'box':
+            return 0.5 * float(np.linalg.norm(self.size))
+        return float(np.hypot(self.size[0], 0.5 * self.size[1]))
+
     def fcl_geometry(self):
         """Return the python-fcl geometry of this shape."""
         import fcl
@@ -188,17 +197,64 @@ def signed_distance(mesh, points):
     return np.where(inside, distance, -distance)
 
 
-def shape_depths(mesh, shapes, transforms):
-    """Return the sampled penetration depth (>= 0) of each shape placed at its (4, 4) transform."""
+def inside_points(mesh, points, fast=False):
+    """
+    Return whether each point is inside a closed mesh, (P,) bool.
+
+    Plain: the generalized winding number > 0.5. ``fast``: points outside the mesh's bounding box
+    are outside without it, and a convex mesh (``trimesh``'s ``is_convex``) is tested against its
+    face planes (``_convex_depth``); the winding number is left for the rest.
+    """
+    points = np.asarray(points, float).reshape(-1, 3)
+    if not fast:
+        return winding_numbers(mesh, points) > 0.5
+    if mesh.is_convex:
+        return _convex_depth(mesh, points) > 0.0
+    low, high = mesh.bounds
+    boxed = np.all((points >= low) & (points <= high), axis=1)
+    inside = np.zeros(len(points), bool)
+    if boxed.any():
+        inside[boxed] = winding_numbers(mesh, points[boxed]) > 0.5
+    return inside
+
+
+def _convex_depth(mesh, points):
+    """Return min over the face planes of (offset - n . x): the distance to the surface of a
+    convex mesh for a point inside (> 0), <= 0 outside (outward face normals)."""
+    normals = np.asarray(mesh.face_normals, float)
+    offsets = np.einsum('fi,fi->f', normals, np.asarray(mesh.triangles[:, 0], float))
+    return (offsets[None, :] - points @ normals.T).min(axis=1)
+
+
+def shape_depths(mesh, shapes, transforms, fast=False):
+    """
+    Return the sampled penetration depth (>= 0) of each shape placed at its (4, 4) transform.
+
+    ``fast`` (``HandModel.penetrations``) gives the same depths (to rounding) with less work:
+    ``inside_points``'s fast test, on a convex mesh the inside points' distance from the face
+    planes, and no surface distance for an outside ball farther from the bounding box than its
+    radius (it adds nothing).
+    """
     points = np.concatenate([t[:3, :3] @ s.samples.T for s, t in zip(shapes, transforms)], axis=1)
     offsets = np.concatenate([np.repeat(t[None, :3, 3], len(s.samples), 0)
                               for s, t in zip(shapes, transforms)])
     points = points.T + offsets
     radii = np.concatenate([s.radii for s in shapes])
-    inside = winding_numbers(mesh, points) > 0.5
+    inside = inside_points(mesh, points, fast)
     # an outside sample without a ball about it adds nothing: its distance is not needed
     need = inside | (radii > 0)
     depth = np.zeros(len(points))
+    if fast:
+        low, high = mesh.bounds
+        gap = np.linalg.norm(np.maximum(0.0, np.maximum(low - points, points - high)), axis=1)
+        need &= inside | (gap < radii)
+        convex = mesh.is_convex
+    else:
+        convex = False
+    if convex:
+        inner = need & inside
+        depth[inner] = _convex_depth(mesh, points[inner]) + radii[inner]
+        need &= ~inside
     distance = surface_distance(mesh, points[need])
     depth[need] = np.where(inside[need], distance, -distance) + radii[need]
     bounds = np.cumsum([0] + [len(s.samples) for s in shapes])

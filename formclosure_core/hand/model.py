@@ -180,24 +180,37 @@ class HandModel:
         return IKSolution(q[0], float(residual[0]), reached,
                           0.0 if reached else float(residual[0]), depth)
 
-    def _collision_free_ik(self, finger, base_pose, q_full, targets, mesh, touching=()):
+    def _collision_free_ik(self, finger, base_pose, q_full, targets, mesh, touching=(),
+                           extra=None, stall=0, batched=True):
         """Return q (T, j), residual (T,), penetration (T,): per target, a reached start whose
-        links miss the mesh if there is one (best residual first), else the shallowest."""
-        q, residual = ik.solve_starts(finger, targets, q_full[finger.joint_indices])
+        links miss the mesh if there is one (best residual first), else the shallowest (inf:
+        not reached). ``extra``, ``stall``: ``ik``'s options; ``batched``: every candidate's
+        penetration in one ``penetrations`` call, else one ``penetration`` call each until a
+        clear one (the reference path; both choose the same)."""
+        q, residual = ik.solve_starts(finger, targets, q_full[finger.joint_indices],
+                                      extra=extra, stall=stall)
         allowed = tuple(touching) + (finger.spec.name,)
-        best_q, best_r, best_d = q[:, 0].copy(), residual[:, 0].copy(), np.full(len(q), np.inf)
-        for t in range(len(q)):
-            order = np.argsort(residual[t])
-            if residual[t, order[0]] > ik.REACHED * finger.length:
-                best_q[t], best_r[t] = q[t, order[0]], residual[t, order[0]]
-                continue
-            tried = []
-            for k in order:
-                if residual[t, k] > ik.REACHED * finger.length:
-                    break
-                if any(np.abs(q[t, k] - other).max() < 1e-3 for other in tried):
-                    continue   # the same solution from another start
-                tried.append(q[t, k])
+        rows = np.arange(len(q))
+        first = np.argmin(residual, axis=1)
+        best_q, best_r, best_d = q[rows, first], residual[rows, first], np.full(len(q), np.inf)
+        candidates = [self._distinct_reached(finger, q[t], residual[t]) for t in rows]
+        if batched:
+            flat = [(t, k) for t in rows for k in candidates[t]]
+            if not flat:
+                return best_q, best_r, best_d
+            trials = np.broadcast_to(q_full, (len(flat), len(q_full))).copy()
+            trials[:, finger.joint_indices] = [q[t, k] for t, k in flat]
+            depths = self.penetrations(base_pose, trials, mesh, touching=allowed,
+                                       only=(finger.spec.name,))
+            by_target = {}
+            for (t, k), depth in zip(flat, depths):
+                by_target.setdefault(t, []).append((k, depth))
+            for t, tried in by_target.items():
+                k, depth = min(tried, key=lambda item: item[1])  # the first of the shallowest
+                best_q[t], best_r[t], best_d[t] = q[t, k], residual[t, k], depth
+            return best_q, best_r, best_d
+        for t in rows:
+            for k in candidates[t]:
                 trial = q_full.copy()
                 trial[finger.joint_indices] = q[t, k]
                 depth = self.penetration(base_pose, trial, mesh, touching=allowed,
@@ -208,8 +221,20 @@ class HandModel:
                     break
         return best_q, best_r, best_d
 
+    @staticmethod
+    def _distinct_reached(finger, q, residual):
+        """Return the starts (indices) that reached their target, best residual first, one of
+        each solution (starts within 1e-3 in every joint found the same one)."""
+        kept = []
+        for k in np.argsort(residual, kind='stable'):
+            if residual[k] > ik.REACHED * finger.length:
+                break
+            if not any(np.abs(q[k] - q[other]).max() < 1e-3 for other in kept):
+                kept.append(int(k))
+        return kept
+
     def reachable_polygon(self, finger_name, base_pose, q_full, face, radius=None, mesh=None,
-                          touching=()):
+                          touching=(), fast=True, stop=None):
         """
         Return the ``Reach`` of a finger on a ``PlanarFace``: the convex part of the face (lam
         coordinates, mesh units, counter-clockwise) whose contacts p have p + radius * normal
@@ -217,7 +242,10 @@ class HandModel:
         an under-approximation whose vertices and edge samples are checked by IK). ``radius``
         defaults to the finger's pad radius. With a ``mesh`` (the object, object frame) a checked
         point counts only when ``solve_ik(..., mesh, touching)`` finds a posture whose links miss
-        the mesh (slower: a penetration test per checked point and IK solution).
+        the mesh (slower: a penetration test per checked point and IK solution, batched:
+        ``penetrations``). ``fast=False`` is the reference path (``reach``'s docstring).
+        ``stop() -> bool``, asked before each refinement round, ends the work early: the answer
+        is then None (a caller's deadline).
         """
         finger = self.finger(finger_name)
         base_pose = check_pose(base_pose)
@@ -225,13 +253,13 @@ class HandModel:
         radius = finger.tip_radius if radius is None else float(radius)
         q_full = self._check_full(q_full)
 
-        def collision_free(targets):
+        def collision_free(targets, extra=None, stall=0):
             _, residual, depth = self._collision_free_ik(finger, base_pose, q_full, targets,
-                                                         mesh, touching)
+                                                         mesh, touching, extra, stall, fast)
             return (residual <= ik.REACHED * finger.length) & (depth == 0.0)
         return reach.reachable_polygon(finger, to_base, face, radius,
                                        q_full[finger.joint_indices],
-                                       None if mesh is None else collision_free)
+                                       None if mesh is None else collision_free, fast, stop)
 
     # --- collisions -----------------------------------------------------------------------
 
@@ -316,6 +344,88 @@ class HandModel:
         depths = collision.shape_depths(mesh, [placed[i][0] for i in hits],
                                         [placed[i][1] for i in hits])
         return float(depths.max())
+
+    def penetrations(self, base_pose, q_fulls, mesh, touching=(), only=None):
+        """
+        Return ``penetration`` of each of many postures q_fulls (P, n), (P,) float >= 0.
+
+        The same shapes, tests and depths as ``penetration`` (the reference path, one posture a
+        call; ``test_hand_collision`` holds that they agree), batched: forward kinematics of each
+        link for all postures in one call, the wholly-inside test of every placed shape's centre
+        in one call, python-fcl's boolean test only for shapes whose bounding sphere meets the
+        object's bounding box, and the sampled depths of all hits at once (``collision``'s fast
+        inside test and depths: face planes on a convex object, equal to rounding).
+        """
+        import fcl
+        base_pose = check_pose(base_pose)
+        q_fulls = np.asarray(q_fulls, float)
+        if q_fulls.ndim != 2 or q_fulls.shape[1] != len(self.joint_names):
+            raise HandError(f'hand postures are (P, {len(self.joint_names)}); got shape '
+                            f'{q_fulls.shape}')
+        shapes, poses, kept = self._placed_batch(base_pose, q_fulls, touching, only)
+        count = len(q_fulls)
+        if not shapes:
+            return np.zeros(count)
+        centres = poses[:, :, :3, 3]                                     # (S, P, 3)
+        inside = collision.inside_points(mesh, centres.reshape(-1, 3), fast=True).reshape(
+            centres.shape[:2]) & kept
+        low, high = mesh.bounds
+        gap = np.linalg.norm(np.maximum(0.0, np.maximum(low - centres, centres - high)), axis=2)
+        near = kept & ~inside & (gap <= np.array([s.bound for s in shapes])[:, None])
+        hits = inside.copy()
+        target, request = self._object_bvh(mesh), fcl.CollisionRequest()
+        for i, p in zip(*np.nonzero(near)):
+            pose = poses[i, p]
+            body = fcl.CollisionObject(shapes[i].fcl_geometry(),
+                                       fcl.Transform(pose[:3, :3], pose[:3, 3]))
+            hits[i, p] = fcl.collide(body, target, request, fcl.CollisionResult()) > 0
+        out = np.zeros(count)
+        pairs = list(zip(*np.nonzero(hits)))
+        if pairs:
+            depths = collision.shape_depths(mesh, [shapes[i] for i, _ in pairs],
+                                            [poses[i, p] for i, p in pairs], fast=True)
+            np.maximum.at(out, [p for _, p in pairs], depths)
+        return out
+
+    def _placed_batch(self, base_pose, q_fulls, touching=(), only=None):
+        """Return (shapes, poses (S, P, 4, 4), kept (S, P) bool): ``placed_shapes`` for many
+        postures (a collision sphere inside a touching pad is not kept in that posture)."""
+        chosen = None if only is None else {name: self.finger(name) for name in only}
+        links = None if only is None else set().union(
+            *(self._moved_links(finger) for finger in chosen.values()))
+        touching_fingers = [self.finger(name) for name in touching]
+        wanted = None if links is None else links | {f.spec.tip_link for f in touching_fingers}
+        frames = {}
+        for link, (steps, indices) in self._link_chains.items():
+            if wanted is None or link in wanted:
+                _, end = chains.chain_frames(steps, q_fulls[:, indices], with_joints=False)
+                frames[link] = base_pose @ end
+        pads = [(frames[f.spec.tip_link][:, :3, :3] @ f.tip_offset
+                 + frames[f.spec.tip_link][:, :3, 3], f) for f in touching_fingers]
+        shapes, poses, kept = [], [], []
+        for shape in self._shapes:
+            if links is not None and shape.link not in links:
+                continue
+            pose = frames[shape.link] @ shape.origin
+            out = np.zeros(len(q_fulls), bool)
+            if shape.kind == 'sphere':
+                for centre, finger in pads:
+                    out |= (np.linalg.norm(pose[:, :3, 3] - centre, axis=1) + shape.size[0]
+                            <= finger.tip_radius + 1e-6 * finger.length)
+            shapes.append(shape), poses.append(pose), kept.append(~out)
+        for name, finger in self.fingers.items():
+            if name in touching or finger.tip_radius <= 0 or (chosen is not None
+                                                               and name not in chosen):
+                continue
+            pad = np.eye(4)
+            pad[:3, 3] = finger.tip_offset
+            shapes.append(collision.make_shape(finger.spec.tip_link, 'sphere', pad,
+                                               (finger.tip_radius,)))
+            poses.append(frames[finger.spec.tip_link] @ pad)
+            kept.append(np.ones(len(q_fulls), bool))
+        if not shapes:
+            return [], np.zeros((0, len(q_fulls), 4, 4)), np.zeros((0, len(q_fulls)), bool)
+        return shapes, np.stack(poses), np.stack(kept)
 
     def _object_bvh(self, mesh):
         import fcl

@@ -17,6 +17,12 @@ A contact p on a face (outward normal n) is reachable when IK puts the pad centr
    polygon) is checked again, until every checked point passes or ``ROUNDS`` rounds are spent
    (then the answer is empty).
 
+The checks run fast by default: each checked point's IK gets one more start, the workspace
+sample whose pad is nearest its target (a k-d tree over the samples of stage 1), and a start that
+stops progressing stops (``ik``'s ``extra`` and ``stall``). ``fast=False`` is the reference path
+(``ik``'s plain starts, every start run to its end); ``test_hand_reach`` holds that both give the
+same polygon within a small share of the face.
+
 So every vertex and every checked edge point of the answer is reachable; points strictly inside
 are not checked (a workspace may have holes). On the bundled hands' answers in ``test_hand_reach``
 (four faces) every one of 60 random interior points a face is reached, and the test holds that.
@@ -35,6 +41,7 @@ MAX_BAND = 0.08
 EDGE_POINTS = 3
 SHRINK = 0.15
 ROUNDS = 25
+STALL = 12  # the fast path: a start whose residual stalls this many IK steps stops
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,8 @@ def joint_grid(finger, samples=SAMPLES):
     return np.stack(np.meshgrid(*axes, indexing='ij'), -1).reshape(-1, j)
 
 
-def reachable_polygon(finger, to_base, face, radius, q_current, accept=None):
+def reachable_polygon(finger, to_base, face, radius, q_current, accept=None, fast=True,
+                      stop=None):
     """
     Return the ``Reach`` of a finger on a face (see the module docstring).
 
@@ -72,12 +80,22 @@ def reachable_polygon(finger, to_base, face, radius, q_current, accept=None):
     q_current : (j,) float
         The finger's current joints (IK's first start).
     accept : callable, optional
-        ``accept(targets (T, 3) base frame) -> (T,) bool`` replaces the IK test of the checked
-        points (``HandModel`` passes one that also wants the finger's links out of the object).
+        ``accept(targets (T, 3) base frame, extra (T, j) or None, stall int) -> (T,) bool``
+        replaces the IK test of the checked points (``HandModel`` passes one that also wants the
+        finger's links out of the object); ``extra`` and ``stall`` are ``ik``'s options.
+    fast : bool
+        The nearest sample's start and the stall stop (the module docstring); False: the
+        reference path.
+    stop : callable, optional
+        ``stop() -> bool``, asked before each refinement round: True ends the work and the
+        answer is None (unfinished; a caller's deadline).
 
     """
     from_base = np.linalg.inv(to_base)
-    pads = finger.pads(joint_grid(finger)) @ from_base[:3, :3].T + from_base[:3, 3]
+    grid, in_base, tree = _workspace(finger) if fast else (joint_grid(finger), None, None)
+    if in_base is None:
+        in_base = finger.pads(grid)
+    pads = in_base @ from_base[:3, :3].T + from_base[:3, 3]
     height = (pads - face.origin) @ face.normal - radius
     for band in _bands(finger.length):
         near = np.abs(height) <= band
@@ -85,15 +103,48 @@ def reachable_polygon(finger, to_base, face, radius, q_current, accept=None):
             break
     lam = face.lam(pads[near])
     polygon = _clip(_hull(lam), face.G, face.h)
+    check = _checker(finger, q_current, accept, (grid, tree) if fast else None)
     for _ in range(ROUNDS):
         if len(polygon) < 3:
             return EMPTY
-        failing, anchor = _failing_edges(finger, to_base, face, radius, q_current, polygon,
-                                         accept)
+        if stop is not None and stop():
+            return None
+        failing, anchor = _failing_edges(finger, to_base, face, radius, polygon, check)
         if not failing.any():
             return Reach(polygon, min(1.0, _area(polygon) / face.area))
         polygon = _shrink(polygon, failing, anchor)
     return EMPTY
+
+
+def _workspace(finger):
+    """Return the finger's joint grid, its pads (base frame) and their k-d tree, computed once
+    per finger (they depend on it alone: the fast path's reaches on many faces share them)."""
+    cached = finger.__dict__.get('_workspace')
+    if cached is None:
+        from scipy.spatial import cKDTree
+        grid = joint_grid(finger)
+        pads = finger.pads(grid)
+        for array in (grid, pads):
+            array.setflags(write=False)
+        cached = (grid, pads, cKDTree(pads))
+        object.__setattr__(finger, '_workspace', cached)  # a frozen dataclass: its own cache
+    return cached
+
+
+def _checker(finger, q_current, accept, samples):
+    """Return ``check(targets (T, 3) base frame) -> (T,) bool``: IK (or ``accept``) per target."""
+    if samples is not None:
+        grid, tree = samples
+    reached = ik.REACHED * finger.length
+
+    def check(targets):
+        extra = None if samples is None else grid[tree.query(targets)[1]]
+        stall = 0 if samples is None else STALL
+        if accept is not None:
+            return np.asarray(accept(targets, extra, stall), bool)
+        _, residual = ik.solve_many(finger, targets, q_current, extra=extra, stall=stall)
+        return residual <= reached
+    return check
 
 
 def _bands(length):
@@ -144,16 +195,11 @@ def _check_points(polygon):
     return points, owners
 
 
-def _failing_edges(finger, to_base, face, radius, q_current, polygon, accept=None):
+def _failing_edges(finger, to_base, face, radius, polygon, check):
     """Return per polygon vertex whether it must move, and where to (the passing points' mean)."""
     points, owners = _check_points(polygon)
     centres = face.point(points) + radius * face.normal
-    targets = centres @ to_base[:3, :3].T + to_base[:3, 3]
-    if accept is None:
-        _, residual = ik.solve_many(finger, targets, q_current)
-        passed = residual <= ik.REACHED * finger.length
-    else:
-        passed = np.asarray(accept(targets), bool)
+    passed = check(centres @ to_base[:3, :3].T + to_base[:3, 3])
     bad = ~passed | ~face.contains(points, margin=-1e-9 * finger.length)
     move = np.zeros(len(polygon), bool)
     if not face.is_convex:  # an edge may cross a notch or hole between its checked points

@@ -212,20 +212,29 @@ class _ReachCache:
 REACHES = _ReachCache()
 
 
-def finger_reach(hand, finger, face):
-    """Return the ``FingerReach`` of one finger on one ``PlanarFace`` (cached: ``REACHES``)."""
+def finger_reach(hand, finger, face, stop=None):
+    """
+    Return the ``FingerReach`` of one finger on one ``PlanarFace`` (cached: ``REACHES``).
+
+    ``stop() -> bool`` (a deadline) may end an uncached reach early: the answer is then None,
+    and nothing is cached.
+    """
     cached = REACHES.get(hand, finger, face)
     if cached is not None:
         return cached
-    found = _finger_reach(hand, finger, face)
-    REACHES.put(hand, finger, face, found)
+    found = _finger_reach(hand, finger, face, stop)
+    if found is not None:
+        REACHES.put(hand, finger, face, found)
     return found
 
 
-def _finger_reach(hand, finger, face):
-    """Return the ``FingerReach`` of one finger on one face (``HandModel.reachable_polygon``)."""
+def _finger_reach(hand, finger, face, stop=None):
+    """Return the ``FingerReach`` of one finger on one face (``HandModel.reachable_polygon``),
+    or None when ``stop`` ended it."""
     reach = hand.model.reachable_polygon(finger, hand.base_pose, hand.posture, face,
-                                         tip_radius(hand, finger))
+                                         tip_radius(hand, finger), stop=stop)
+    if reach is None:
+        return None
     polygon = np.asarray(reach.polygon_lam, dtype=float).reshape(-1, 2)
     if len(polygon) >= 3 and signed_area(polygon) < 0.0:
         polygon = polygon[::-1]
@@ -235,10 +244,20 @@ def _finger_reach(hand, finger, face):
     return FingerReach(finger, int(face.index), fraction, polygon)
 
 
-def face_reaches(hand, faces):
-    """Return the ``FingerReach`` of each free finger on its face, in ``free_faces`` order."""
-    return tuple(finger_reach(hand, finger, face)
-                 for finger, face in zip(hand.free_fingers, faces))
+def face_reaches(hand, faces, stop=None):
+    """
+    Return the ``FingerReach`` of each free finger on its face, in ``free_faces`` order.
+
+    With ``stop`` (a deadline: ``finger_reach``) the tuple ends early, shorter than ``faces``,
+    at the first reach it ended.
+    """
+    found = []
+    for finger, face in zip(hand.free_fingers, faces):
+        item = finger_reach(hand, finger, face, stop)
+        if item is None:
+            break
+        found.append(item)
+    return tuple(found)
 
 
 def reachable_face(face, polygon):

@@ -268,9 +268,14 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     passes (inverse kinematics within ``tol.ik_residual`` of each finger's length, joint
     limits, no penetration); otherwise the failing finger's part is shrunk (or, after a
     penetration, cut away from the failed placement: ``reach.face_without``) and the search runs
-    again, ``reach.HAND_ATTEMPTS`` times in all within the time budget (counted after the
-    clipping, as the search's). ``infeasible`` on the
-    clipped faces is reported as ``no_solution`` (the reach is sampled, an under-approximation).
+    again, ``reach.HAND_ATTEMPTS`` times in all. ``infeasible`` on the clipped faces is reported
+    as ``no_solution`` (the reach is sampled, an under-approximation).
+
+    The budget: without ``work_budget``, ``time_budget_s`` bounds the whole solve, the reach
+    included: the reach stops between its refinement rounds once the budget is spent (then
+    ``no_solution`` saying so; nothing unfinished is cached), and the search gets what is left.
+    With ``work_budget`` the reach, geometry and not counted work, always runs to its end (the
+    answer must not depend on the clock) and the clock, the safety net, starts after it.
 
     Returns
     -------
@@ -281,9 +286,17 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     """
     start = time.perf_counter()
     hand, fixed = problem.hand, len(problem.fixed_contacts)
-    reaches = reach.face_reaches(hand, problem.free_faces)
+    by_time = problem.work_budget is None
+    deadline = start + problem.time_budget_s
+    reaches = reach.face_reaches(hand, problem.free_faces,
+                                 (lambda: time.perf_counter() >= deadline) if by_time else None)
     timings = {'reach_s': time.perf_counter() - start, 'hand_check_s': 0.0}
     stats = SearchStats(problem.method, 0, 0, 'reach of the free fingers')
+    if len(reaches) < len(problem.free_faces):
+        timings['total_s'] = time.perf_counter() - start
+        return Result(Status.NO_SOLUTION, (), None, stats, _reach_timeout_message(
+            problem, reaches, timings['reach_s']), timings, (), fixed,
+            hand=reach.HandAnswer(reaches, (), None, hand.fixed_fingers))
     if not all(r.reachable for r in reaches):
         timings['total_s'] = time.perf_counter() - start
         return Result(Status.NO_SOLUTION, (), None, stats, reach.out_of_reach_message(reaches),
@@ -292,7 +305,8 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     faces = [reach.reachable_face(face, r.polygon)
              for face, r in zip(problem.free_faces, reaches)]
     failures, result = [], None
-    searching = time.perf_counter()  # the reach is preparation, as loading is: not budgeted
+    # by time, the reach counted; by work, the safety net's clock starts after it
+    searching = start if by_time else time.perf_counter()
     for _ in range(reach.HAND_ATTEMPTS):
         left = problem.time_budget_s - (time.perf_counter() - searching)
         if left <= 0.0:
@@ -315,6 +329,15 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
         faces[check.failed] = cut if cut is not None else reach.shrunk_face(failed)
         result = None
     return _timed(_hand_failure(problem, result, reaches, failures, stats), timings, start)
+
+
+def _reach_timeout_message(problem, reaches, seconds):
+    """Say that the time budget ended while the free fingers' reach was computed."""
+    finger = problem.hand.free_fingers[len(reaches)]
+    face = problem.free_faces[len(reaches)].index
+    return (f'the time budget ({problem.time_budget_s:g} s) ended while computing the reach of '
+            f'finger {finger!r} on face {face} ({seconds:.3g} s spent on the reach; reaches '
+            'finished are kept for the next request)')
 
 
 def _hand_failure(problem, result, reaches, failures, stats):

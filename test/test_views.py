@@ -399,3 +399,79 @@ def test_cli_show_picks_a_line_of_an_output(tmp_path, capsys, monkeypatch):
     assert main(['show', path, '--line', '2', '-o', 'view.glb']) == 0
     assert main(['show', path, '--line', '3', '-o', 'view.glb']) == 2
     assert 'no JSON on line 3' in error_of(capsys)['message']
+
+
+# --- a hand answer ------------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def hand_answer():
+    """examples/plan_hand.json's answer (the cube held by three Allegro fingers, thumb free)."""
+    document = json.loads((EXAMPLES / 'plan_hand.json').read_text())
+    document['mesh_path'] = str(ROOT / document['mesh_path'])
+    document['hand']['urdf'] = str(ROOT / document['hand']['urdf'])
+    answer = answers.load_answer(document)
+    assert answer.result['status'] == 'ok' and answer.hand is not None
+    return document, answer
+
+
+def test_scene_of_a_hand_answer_draws_the_hand_at_its_joint_state(hand_answer):
+    from formclosure_core.documents.scene import HAND_COLOUR, PAD_COLOUR
+    from formclosure_core.tolerances import DEFAULT_TOLERANCES
+    document, answer = hand_answer
+    model, base = answer.hand
+    result = answer.result
+    state = result['hand_joint_state']
+    q = model.full_posture(dict(zip(state['name'], state['position'])))
+    scene = build_scene(result, answer.obj, hand=answer.hand)
+    parts = scene.group('hand')
+    pads = {part.name[len('pad '):]: part for part in parts if part.name.startswith('pad ')}
+    shapes = [part for part in parts if part.name.startswith('hand ')]
+    assert sorted(pads) == sorted(model.fingers) and len(pads) + len(shapes) == len(parts)
+    placed = model.placed_shapes(base, q, tuple(model.fingers))
+    assert len(shapes) == len(placed) > 10
+    for part, (shape, pose) in zip(shapes, placed):   # each shape where FK puts it
+        assert part.colour == HAND_COLOUR and part.name.split()[1] == shape.link
+        np.testing.assert_allclose(part.origin, pose[:3, 3], rtol=0, atol=1e-15)
+        centre = 0.5 * (part.vertices.min(axis=0) + part.vertices.max(axis=0))
+        np.testing.assert_allclose(centre, 0.0, atol=1e-9)
+    length = result['characteristic_length']
+    for contact in result['contacts']:  # each pad sphere on its contact, outside the object
+        pad, finger = pads[contact['finger_name']], model.fingers[contact['finger_name']]
+        assert pad.colour == PAD_COLOUR
+        radius = np.linalg.norm(pad.vertices, axis=1)
+        np.testing.assert_allclose(radius, finger.tip_radius)
+        np.testing.assert_allclose(pad.origin, model.pad_centres(
+            contact['finger_name'], base, q[finger.joint_indices]), rtol=0, atol=1e-15)
+        centre = np.add(contact['position'], finger.tip_radius * np.array(contact['normal']))
+        limit = (1e-4 * finger.length if contact['role'] == 'free'
+                 else DEFAULT_TOLERANCES.on_surface_distance * length)
+        assert np.linalg.norm(pad.origin - centre) <= limit
+    # no hand without the hand, nor for a result without a joint state
+    assert build_scene(result, answer.obj).group('hand') == []
+    plain = {k: v for k, v in result.items() if k != 'hand_joint_state'}
+    assert build_scene(plain, answer.obj, hand=answer.hand).group('hand') == []
+
+
+def test_hand_answer_glb_has_a_hand_node_and_png_shows_hand_and_pads(hand_answer, tmp_path):
+    document, answer = hand_answer
+    request = tmp_path / 'hand.json'
+    request.write_text(json.dumps(document))
+    glb = tmp_path / 'hand.glb'
+    assert main(['show', str(request), '-o', str(glb)]) == 0
+    loaded = trimesh.load(glb, force='scene')
+    children = loaded.graph.transforms.children
+    assert 'hand' in children[loaded.graph.base_frame]
+    scene = build_scene(answer.result, answer.obj, hand=answer.hand)
+    assert sorted(children['hand']) == sorted(part.name for part in scene.group('hand'))
+    with_hand, without = tmp_path / 'hand.png', tmp_path / 'plain.png'
+    views.write_answer_view(answer.result, answer.obj, with_hand, hand=answer.hand,
+                            view=(-100.0, -20.0))
+    views.write_answer_view(answer.result, answer.obj, without, view=(-100.0, -20.0))
+
+    def purple_and_green(path):
+        r, g, b = np.moveaxis(pixels_of(path), -1, 0)
+        return np.mean((r - g > 0.05) & (b - g > 0.1)), np.mean((g - r > 0.2) & (g - b > 0.1))
+    hand_purple, hand_green = purple_and_green(with_hand)
+    plain_purple, plain_green = purple_and_green(without)
+    assert hand_purple > 0.05 and plain_purple < 1e-3
+    assert hand_green > 2e-3 and plain_green < 1e-4

@@ -15,16 +15,19 @@ Objects are loaded as ``plan`` loads them (``objects.load_document_object``, the
 cache, relative paths against the current folder, the request's centre of mass). Before a
 result is drawn on an object, its contacts must lie on that object's surface (within
 ``on_surface_distance * L``, the planner's own test), so that a result is never drawn on the
-wrong object or at the wrong scale.
+wrong object or at the wrong scale. A hand answer (``hand_joint_state``) whose request names its
+hand's URDF also carries the hand, drawn at that joint state.
 """
 
 from dataclasses import dataclass
 import os
 import sys
+from typing import Optional
 
 import numpy as np
 
 from formclosure_core.documents import schemas
+from formclosure_core.documents.hand_request import hand_of_request
 from formclosure_core.documents.objects import load_document_object
 from formclosure_core.documents.plan import plan
 from formclosure_core.documents.schemas import parse_json
@@ -48,12 +51,16 @@ class Answer:
         The object it was planned on (its contacts checked to lie on it).
     name : str
         For titles: the request id, or the line's key.
+    hand : (HandModel, (4, 4) base pose) or None
+        The hand of a hand answer whose request is known and names its URDF
+        (``hand_request.hand_of_request``): the scene draws it at ``hand_joint_state``.
 
     """
 
     result: dict
     obj: object
     name: str
+    hand: Optional[tuple] = None
 
 
 def read_document(path, line=None):
@@ -171,7 +178,8 @@ def load_answer(document, *, request=None, mesh=None, scale=None, mesh_loader=No
                               '[--scale S])')
     obj = object_of(request, mesh_loader, tol)
     check_contacts_on(result, obj, tol)
-    return Answer(result, obj, name)
+    hand = hand_of_request(request, mesh_loader) if result.get('hand_joint_state') else None
+    return Answer(result, obj, name, hand)
 
 
 def object_of(request, mesh_loader=None, tol=DEFAULT_TOLERANCES):

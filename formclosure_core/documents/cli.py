@@ -140,7 +140,7 @@ def _command_show(args):
         answer = answers.load_answer(answers.read_document(args.document, args.line),
                                      request=request, mesh=args.mesh, scale=args.scale)
         scene = views.write_answer_view(answer.result, answer.obj, args.out, name=answer.name,
-                                        grasp=args.grasp, view=args.view)
+                                        grasp=args.grasp, view=args.view, hand=answer.hand)
     except FormClosureError as exc:
         _print(error_document(exc))
         return EXIT_ERROR

@@ -218,6 +218,25 @@ def hand_setup(request, robot_description=None, joint_defaults=None, opener=open
                      free_fingers=free_finger_names(request, model), fixed_fingers=fixed)
 
 
+def hand_of_request(request, mesh_loader=None):
+    """
+    Return ``(HandModel, base pose (4, 4))`` of a request's hand block, for drawing the hand of
+    its answer (``formclosure show``), or None: no ``hand`` block, or one without ``urdf`` (the
+    node's ``robot_description``, which a file does not hold).
+
+    Read as ``hand_setup`` reads it (the loader's confinement; the model cache). Raises as
+    ``hand_description``, ``finger_specs`` and ``base_pose``.
+    """
+    block = request.get('hand') if isinstance(request, dict) else None
+    if not isinstance(block, dict) or 'urdf' not in block:
+        return None
+    opener = urdf_opener(mesh_loader)
+    text, base_dir = hand_description(block, None, opener)
+    model = MODELS.get(text, finger_specs(block), base_dir, float(block.get('scale', 1.0)),
+                       opener)
+    return model, base_pose(block)
+
+
 def _refuse_fingers(request):
     """Raise ``InvalidDocument`` when a request without a hand names a finger."""
     named = [f'fixed_contacts[{i}]' for i, e in enumerate(request.get('fixed_contacts', []))

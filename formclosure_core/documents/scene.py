@@ -15,7 +15,11 @@ Every ``Part`` is a triangle mesh in the object frame (mesh units), placed at it
   the first edge towards ``lambda1_axis``, as the planner builds it), drawn outside the object
   with its apex at the contact: the lines along which the fingertip may push;
 - ``regions``: the contact's certified region, a convex polygon lifted a little off its face
-  (``outline`` is set: its vertices in order are the polygon's corners).
+  (``outline`` is set: its vertices in order are the polygon's corners);
+- ``hand`` (a hand answer, when the caller gives its hand: ``hand_parts``): the hand at the
+  result's ``hand_joint_state``, every collision shape of its URDF placed by forward kinematics
+  (boxes, spheres, cylinders; a collision mesh as the bounding box the planner checks), in a
+  translucent colour of its own, and each finger's pad sphere in another.
 
 Sizes are fractions of the object's characteristic length L. The view is given as (azimuth,
 elevation) in degrees, matplotlib's convention: the camera lies in the direction
@@ -30,12 +34,15 @@ import trimesh
 
 from formclosure_core.closure.friction import pyramid_edges
 
-GROUPS = ('object', 'contacts', 'normals', 'cones', 'regions')
+GROUPS = ('object', 'contacts', 'normals', 'cones', 'regions', 'hand')
 OBJECT_COLOUR = (0.74, 0.76, 0.80, 1.0)
 FIXED_COLOUR = (0.13, 0.36, 0.85, 1.0)   # blue
 FREE_COLOUR = (0.95, 0.45, 0.05, 1.0)    # orange
 NORMAL_COLOUR = (0.15, 0.15, 0.15, 1.0)
 CONE_ALPHA, REGION_ALPHA = 0.30, 0.55
+HAND_COLOUR = (0.55, 0.30, 0.70, 0.30)   # translucent purple: the contacts show through
+PAD_COLOUR = (0.10, 0.62, 0.30, 0.85)    # green
+CYLINDER_SECTIONS = 16
 # Glyph sizes, fractions of L: big enough to see on the whole object, small beside its faces.
 SPHERE_RADIUS, ARROW_LENGTH, ARROW_RADIUS = 0.035, 0.36, 0.006
 CONE_HEIGHT, REGION_LIFT = 0.22, 0.004
@@ -142,7 +149,7 @@ def grasp_contacts(result, grasp=0):
     return grasps[grasp]['contacts'], grasps[grasp]['quality']
 
 
-def build_scene(result, obj, *, grasp=0, name=None, view=None, max_triangles=None):
+def build_scene(result, obj, *, grasp=0, name=None, view=None, max_triangles=None, hand=None):
     """
     Return the ``Scene`` of one grasp of a ``grasp_result`` document on its object.
 
@@ -160,6 +167,9 @@ def build_scene(result, obj, *, grasp=0, name=None, view=None, max_triangles=Non
         Degrees; default ``best_view`` of the contacts' outward normals.
     max_triangles : int, optional
         Decimate the object's mesh to at most this many triangles (pictures only).
+    hand : (HandModel, (4, 4) base pose), optional
+        The hand of a hand answer (``hand_request.hand_of_request``): drawn at the result's
+        ``hand_joint_state`` (grasp 0 only: the other grasps carry no joint state).
 
     Raises
     ------
@@ -185,6 +195,8 @@ def build_scene(result, obj, *, grasp=0, name=None, view=None, max_triangles=Non
     edges = int(result.get('cone_edges', DEFAULT_EDGES))
     for index, contact in enumerate(contacts):
         parts += contact_parts(index, contact, mu, edges, length)
+    if hand is not None and grasp == 0 and result.get('hand_joint_state'):
+        parts += hand_parts(hand[0], hand[1], result['hand_joint_state'])
     normals = [contact['normal'] for contact in contacts]
     error = result.get('error') or {}
     title = scene_title(result, name, contacts, quality, grasp, (len(obj.mesh.faces), len(faces)))
@@ -232,6 +244,48 @@ def contact_parts(index, contact, mu, edges, length):
         parts.append(Part(f'region {index}', 'regions', lifted, fan,
                           colour[:3] + (REGION_ALPHA,), position, outline=True))
     return parts
+
+
+def hand_parts(model, base_pose, joint_state):
+    """
+    Return the parts of a hand at a joint state: its collision shapes, then its pad spheres.
+
+    Parameters
+    ----------
+    model : HandModel
+    base_pose : (4, 4) float
+        The hand's base link in the object frame (the request's ``hand.base_pose``).
+    joint_state : dict
+        ``{'name': [...], 'position': [...]}`` naming every movable joint of the hand (a
+        result's ``hand_joint_state``).
+
+    Each part sits at its shape's place (``origin``, object frame), its vertices turned by the
+    shape's rotation; a pad sphere is centred on the pad (``HandModel.pad_centres``).
+    """
+    q_full = model.full_posture(dict(zip(joint_state['name'], joint_state['position'])))
+    parts = []
+    fingers = tuple(model.fingers)
+    for index, (shape, pose) in enumerate(model.placed_shapes(base_pose, q_full, fingers)):
+        mesh = _shape_mesh(shape)
+        parts.append(Part(f'hand {shape.link} {index}', 'hand',
+                          np.asarray(mesh.vertices) @ pose[:3, :3].T, np.asarray(mesh.faces),
+                          HAND_COLOUR, pose[:3, 3].copy()))
+    for name, finger in model.fingers.items():
+        centre = model.pad_centres(name, base_pose, q_full[finger.joint_indices])
+        sphere = trimesh.creation.icosphere(subdivisions=2, radius=finger.tip_radius)
+        parts.append(Part(f'pad {name}', 'hand', np.asarray(sphere.vertices),
+                          np.asarray(sphere.faces), PAD_COLOUR, np.asarray(centre, float)))
+    return parts
+
+
+def _shape_mesh(shape):
+    """Return a collision shape (``hand.collision.Shape``) as a mesh in its own frame."""
+    if shape.kind == 'box':
+        return trimesh.creation.box(extents=shape.size)
+    if shape.kind == 'sphere':
+        return trimesh.creation.icosphere(subdivisions=2, radius=shape.size[0])
+    return trimesh.creation.cylinder(radius=shape.size[0], height=shape.size[1],
+                                     sections=CYLINDER_SECTIONS)
 
 
 def pyramid(inward_normal, first_tangent, mu, edges, height):

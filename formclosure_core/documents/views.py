@@ -10,7 +10,7 @@ Files of a scene: a PNG picture, a glTF scene (GLB) or a self-contained HTML pag
   drawn after it. Meshes above ``PICTURE.triangles`` triangles are decimated by ``build_scene``
   (``max_triangles``), which the title says;
 - ``.glb``: trimesh's glTF exporter. Root nodes ``object`` (the mesh) and ``contacts``,
-  ``normals``, ``cones``, ``regions`` (empty nodes whose children are one part each, e.g.
+  ``normals``, ``cones``, ``regions``, with a hand ``hand`` (empty nodes whose children are one part each, e.g.
   ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries its placement
   (a contact sphere's translation is the contact position, in double precision), materials
   are glTF PBR colours, translucent ones blended; a camera looks from the scene's view;
@@ -28,6 +28,7 @@ import numpy as np
 
 from formclosure_core.documents.closure_map import PlotUnavailable
 from formclosure_core.documents.scene import build_scene, FIXED_COLOUR, FREE_COLOUR
+from formclosure_core.documents.scene import HAND_COLOUR, PAD_COLOUR
 from formclosure_core.documents.scene import view_direction
 from formclosure_core.errors import FormClosureError, InvalidParameter
 
@@ -95,7 +96,7 @@ def view_format(path):
                            f'{", ".join(SUFFIXES)}')
 
 
-def write_answer_view(result, obj, path, *, name=None, grasp=0, view=None):
+def write_answer_view(result, obj, path, *, name=None, grasp=0, view=None, hand=None):
     """
     Draw one grasp of a result on its object into ``path`` (format by suffix); return the scene.
 
@@ -112,7 +113,8 @@ def write_answer_view(result, obj, path, *, name=None, grasp=0, view=None):
     """
     limit = PICTURE.triangles if view_format(path) == 'png' else None
     try:
-        scene = build_scene(result, obj, grasp=grasp, name=name, view=view, max_triangles=limit)
+        scene = build_scene(result, obj, grasp=grasp, name=name, view=view, max_triangles=limit,
+                            hand=hand)
     except IndexError as exc:
         raise InvalidParameter(str(exc)) from None
     write_view(scene, path)
@@ -206,6 +208,11 @@ def _legend(scene):
     if scene.group('regions'):
         handles.append(Patch(facecolor=(0.8, 0.8, 0.8), edgecolor=(0.4, 0.4, 0.4),
                              label='certified region'))
+    if scene.group('hand'):
+        handles.append(Patch(facecolor=HAND_COLOUR, edgecolor=HAND_COLOUR[:3],
+                             label='hand at its joint targets'))
+        handles.append(Line2D([], [], marker='o', linestyle='none', color=PAD_COLOUR[:3],
+                              label='finger pad'))
     return handles
 
 

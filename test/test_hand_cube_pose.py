@@ -1,5 +1,6 @@
 """
-The bundled Allegro cube grasp (examples/hands/allegro_cube_pose.json, for examples/plan_hand.json):
+The bundled Allegro cube fixture (examples/hands/allegro_cube_pose.json; not the pose of
+examples/plan_hand.json: examples/hands/README.md tells the two apart):
 the three fixed fingers' pads touch their cube faces, no link penetrates the cube, the free finger
 reaches a fourth face, and the fixed contacts with a contact on that face can be form-closure.
 """

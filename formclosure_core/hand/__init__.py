@@ -41,8 +41,8 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   the finger's links out of the object (``solve_ik``'s mesh test, batched: ``penetrations``).
   ``fast`` (added): the workspace kept per finger, the nearest workspace sample as one more IK
   start, stalled starts stopped; ``fast=False`` is the reference path (the same polygon within
-  1 % of the face in ``test_hand_reach``). Cold, one finger on one face: 1-80 ms without a mesh,
-  about 0.3 s with one (the Allegro middle finger on the cube fixture's face;
+  1 % of the face in ``test_hand_reach``). Cold, one finger on one face: 1-135 ms without a mesh,
+  0.4-0.7 s with one (the Allegro middle finger on the cube fixture's face;
   ``benchmarks/hand_bench.py --baseline``). ``stop`` (added): ``stop() -> bool`` asked before
   each refinement round; True ends the work and the answer is None (a caller's deadline).
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the

@@ -68,3 +68,23 @@ def test_hand_ik_refuses_a_target_that_needs_joints_beyond_their_limits():
     solution = hand.solve_ik('finger_0', np.eye(4), np.zeros(len(hand.joint_names)), behind)
     assert not solution.reached and solution.distance > 1e-3
     assert np.all(solution.q >= finger.lower) and np.all(solution.q <= finger.upper)
+
+
+def test_hand_ik_extra_starts_and_stall_keep_reached_targets_and_honest_residuals():
+    # the reach's options: a start per target (here a posture near the one that made it) and
+    # the stop of stalled starts; targets beyond the finger stay unreached, their residual true
+    from formclosure_core.hand import ik
+    hand = allegro()
+    finger = hand.fingers['index']
+    postures = random_postures(finger.lower, finger.upper, 30, seed=11)
+    near = np.clip(postures + 0.05, finger.lower, finger.upper)
+    targets = finger.pads(postures)
+    far = targets[:5] * 3.0   # three times as far from the base: out of reach
+    goal = np.concatenate([targets, far])
+    q, residual = ik.solve_many(finger, goal, 0.5 * (finger.lower + finger.upper),
+                                extra=np.concatenate([near, near[:5]]), stall=12)
+    np.testing.assert_allclose(residual, np.linalg.norm(finger.pads(q) - goal, axis=1),
+                               rtol=0, atol=1e-15)
+    assert np.all(residual[:30] <= REACHED * finger.length)
+    assert np.all(residual[30:] > 0.01)
+    assert np.all(q >= finger.lower) and np.all(q <= finger.upper)

@@ -176,3 +176,31 @@ def _intersection_area(a, b):
     normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward for counter-clockwise
     clipped = _clip(a, normals, np.einsum('ij,ij->i', normals, b))
     return _area(clipped) if len(clipped) >= 3 else 0.0
+
+
+def test_collision_free_ik_batched_chooses_as_the_reference_loop():
+    import json
+    from formclosure_core.hand import FingerSpec, HandModel
+    from formclosure_core.hand.poses import rigid_inverse
+    from hand_cases import HANDS
+    document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
+    block = document['hand']
+    hand = HandModel.from_urdf(str(HANDS / block['urdf']),
+                               {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
+    base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
+    cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
+    q = hand.full_posture(block['joint_positions'])
+    face, finger = cube.faces[0], hand.fingers['middle']
+    lam = np.random.default_rng(2).uniform(-0.03, 0.03, (40, 2))  # some beyond the face
+    centres = face.point(lam) + finger.tip_radius * face.normal
+    to_base = rigid_inverse(base)
+    targets = centres @ to_base[:3, :3].T + to_base[:3, 3]
+    touching = tuple(document['fixed_contacts'])
+    fast = hand._collision_free_ik(finger, base, q, targets, cube.mesh, touching)
+    plain = hand._collision_free_ik(finger, base, q, targets, cube.mesh, touching,
+                                    batched=False)
+    depth = fast[2]
+    assert np.any(depth == 0.0) and np.any(np.isfinite(depth) & (depth > 0.0))
+    assert np.any(np.isinf(depth))  # every kind of target: clear, penetrating, unreached
+    for a, b in zip(fast, plain):
+        np.testing.assert_array_equal(a, b)

@@ -10,8 +10,8 @@ Files of a scene: a PNG picture, a glTF scene (GLB) or a self-contained HTML pag
   drawn after it. Meshes above ``PICTURE.triangles`` triangles are decimated by ``build_scene``
   (``max_triangles``), which the title says;
 - ``.glb``: trimesh's glTF exporter. Root nodes ``object`` (the mesh) and ``contacts``,
-  ``normals``, ``cones``, ``regions``, with a hand ``hand`` (empty nodes whose children are one part each, e.g.
-  ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries its placement
+  ``normals``, ``cones``, ``regions`` and, with a hand, ``hand`` (empty nodes whose children are
+  one part each, e.g. ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries its placement
   (a contact sphere's translation is the contact position, in double precision), materials
   are glTF PBR colours, translucent ones blended; a camera looks from the scene's view;
 - ``.html``: trimesh's viewer page (``trimesh.viewer.notebook.scene_to_html``: three.js, its glTF

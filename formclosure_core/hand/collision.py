@@ -4,7 +4,9 @@ Collision shapes of a hand and their penetration into an object.
 Shapes come from the URDF's ``<collision>`` elements: boxes, spheres, cylinders (capsules are
 written as a cylinder and two spheres), and meshes, which are replaced by their axis-aligned
 bounding box in the mesh's frame (larger than the mesh: a collision found may be a near miss,
-never the other way round); plus each finger's pad sphere.
+never the other way round); plus each finger's pad sphere. Mesh files are read through the
+caller's ``opener`` (``path -> binary file``: the node's ``ConfinedOpener``, so that a hand URDF
+cannot make it read a file outside its allowed folders), as an object URDF's meshes are.
 
 Penetration (mesh units) is measured in two stages. python-fcl first tells, for each shape, whether
 it meets the object (a boolean test; exact for these primitives against the object's triangles).
@@ -23,6 +25,7 @@ the points in Python, 100 times slower here, and its fast path needs rtree, not 
 """
 
 from dataclasses import dataclass
+import io
 import os
 
 import numpy as np
@@ -42,6 +45,15 @@ class Shape:
     size: tuple
     samples: np.ndarray  # (s, 3) points in the shape's frame
     radii: np.ndarray    # (s,) the radius of a ball about each sample inside the shape
+
+    @property
+    def bound(self):
+        """The radius of a ball about the shape's origin holding it (mesh units)."""
+        if self.kind == 'sphere':
+            return self.size[0]
+        if self.kind == 'box':
+            return 0.5 * float(np.linalg.norm(self.size))
+        return float(np.hypot(self.size[0], 0.5 * self.size[1]))
 
     def fcl_geometry(self):
         """Return the python-fcl geometry of this shape."""
@@ -83,8 +95,14 @@ def _cylinder_samples(radius, length):
     return np.concatenate([axis, barrel]), np.concatenate([axis_radii, np.zeros(len(barrel))])
 
 
-def link_shapes(link, base_dir, scale):
-    """Return the Shapes of a yourdfpy link (lengths times scale); HandError if unusable."""
+def link_shapes(link, base_dir, scale, opener=None):
+    """
+    Return the Shapes of a yourdfpy link (lengths times scale); HandError if unusable.
+
+    ``opener(path) -> binary file`` reads collision mesh files (default ``mesh_io.open_file``:
+    any path); its own errors (``PathNotAllowed``, ``MeshNotFound``, ``MeshTooLarge``,
+    ``MeshError``) pass through unchanged.
+    """
     shapes = []
     for collision in link.collisions:
         origin = np.eye(4) if collision.origin is None else np.array(collision.origin, float)
@@ -100,7 +118,7 @@ def link_shapes(link, base_dir, scale):
             sizes = _positive([geometry.cylinder.radius, geometry.cylinder.length], 2, link)
             shapes.append(make_shape(link.name, 'cylinder', origin, sizes * scale))
         elif geometry.mesh is not None:
-            shapes.append(_mesh_box(link, origin, geometry.mesh, base_dir, scale))
+            shapes.append(_mesh_box(link, origin, geometry.mesh, base_dir, scale, opener))
         else:
             raise HandError(f'link {link.name!r}: a collision of an unsupported geometry type')
     return shapes
@@ -117,18 +135,25 @@ def _positive(values, count, link):
     return sizes
 
 
-def _mesh_box(link, origin, mesh, base_dir, scale):
+def _mesh_box(link, origin, mesh, base_dir, scale, opener=None):
     import trimesh
+    from formclosure_core.geometry.mesh_io import open_file
     from formclosure_core.geometry.urdf import resolve_filename
+    opener = open_file if opener is None else opener
     folder = os.getcwd() if base_dir is None else str(base_dir)
+    path = resolve_filename(mesh.filename, folder)  # MeshNotFound: an unknown package
+    with opener(path) as handle:  # confinement first: nothing is parsed before it is checked
+        data = io.BytesIO(handle.read())
     try:
-        path = resolve_filename(mesh.filename, folder)
-        loaded = trimesh.load(path, force='mesh')
-    except Exception as exc:  # missing file, package not found, unreadable mesh
+        loaded = trimesh.load(data, file_type=os.path.splitext(path)[1].lstrip('.').lower(),
+                              force='mesh')
+        low, high = np.asarray(loaded.bounds, float)
+    except Exception as exc:  # trimesh's parsers raise many types on bad bytes
         raise HandError(f'link {link.name!r}: cannot read collision mesh {mesh.filename!r}: '
-                        f'{exc}') from exc
+                        f'{type(exc).__name__}: {exc}') from exc
     factors = np.broadcast_to(1.0 if mesh.scale is None else mesh.scale, (3,)) * scale
-    low, high = loaded.bounds * factors
+    low, high = np.minimum(low * factors, high * factors), np.maximum(low * factors,
+                                                                      high * factors)
     centre = np.eye(4)
     centre[:3, 3] = (low + high) / 2
     return make_shape(link.name, 'box', origin @ centre, np.maximum(high - low, 1e-9))
@@ -172,17 +197,64 @@ def signed_distance(mesh, points):
     return np.where(inside, distance, -distance)
 
 
-def shape_depths(mesh, shapes, transforms):
-    """Return the sampled penetration depth (>= 0) of each shape placed at its (4, 4) transform."""
+def inside_points(mesh, points, fast=False):
+    """
+    Return whether each point is inside a closed mesh, (P,) bool.
+
+    Plain: the generalized winding number > 0.5. ``fast``: points outside the mesh's bounding box
+    are outside without it, and a convex mesh (``trimesh``'s ``is_convex``) is tested against its
+    face planes (``_convex_depth``); the winding number is left for the rest.
+    """
+    points = np.asarray(points, float).reshape(-1, 3)
+    if not fast:
+        return winding_numbers(mesh, points) > 0.5
+    if mesh.is_convex:
+        return _convex_depth(mesh, points) > 0.0
+    low, high = mesh.bounds
+    boxed = np.all((points >= low) & (points <= high), axis=1)
+    inside = np.zeros(len(points), bool)
+    if boxed.any():
+        inside[boxed] = winding_numbers(mesh, points[boxed]) > 0.5
+    return inside
+
+
+def _convex_depth(mesh, points):
+    """Return min over the face planes of (offset - n . x): the distance to the surface of a
+    convex mesh for a point inside (> 0), <= 0 outside (outward face normals)."""
+    normals = np.asarray(mesh.face_normals, float)
+    offsets = np.einsum('fi,fi->f', normals, np.asarray(mesh.triangles[:, 0], float))
+    return (offsets[None, :] - points @ normals.T).min(axis=1)
+
+
+def shape_depths(mesh, shapes, transforms, fast=False):
+    """
+    Return the sampled penetration depth (>= 0) of each shape placed at its (4, 4) transform.
+
+    ``fast`` (``HandModel.penetrations``) gives the same depths (to rounding) with less work:
+    ``inside_points``'s fast test, on a convex mesh the inside points' distance from the face
+    planes, and no surface distance for an outside ball farther from the bounding box than its
+    radius (it adds nothing).
+    """
     points = np.concatenate([t[:3, :3] @ s.samples.T for s, t in zip(shapes, transforms)], axis=1)
     offsets = np.concatenate([np.repeat(t[None, :3, 3], len(s.samples), 0)
                               for s, t in zip(shapes, transforms)])
     points = points.T + offsets
     radii = np.concatenate([s.radii for s in shapes])
-    inside = winding_numbers(mesh, points) > 0.5
+    inside = inside_points(mesh, points, fast)
     # an outside sample without a ball about it adds nothing: its distance is not needed
     need = inside | (radii > 0)
     depth = np.zeros(len(points))
+    if fast:
+        low, high = mesh.bounds
+        gap = np.linalg.norm(np.maximum(0.0, np.maximum(low - points, points - high)), axis=1)
+        need &= inside | (gap < radii)
+        convex = mesh.is_convex
+    else:
+        convex = False
+    if convex:
+        inner = need & inside
+        depth[inner] = _convex_depth(mesh, points[inner]) + radii[inner]
+        need &= ~inside
     distance = surface_distance(mesh, points[need])
     depth[need] = np.where(inside[need], distance, -distance) + radii[need]
     bounds = np.cumsum([0] + [len(s.samples) for s in shapes])

@@ -490,3 +490,21 @@ def test_with_a_work_budget_the_reach_runs_to_its_end_and_the_answer_is_the_cloc
     short = plan(example(work_budget=400, time_budget_s=1e-6))
     assert short['hand_reach'] == cold['hand_reach']
     assert 'while computing the reach' not in short['message']
+
+
+def test_hand_attempts_share_one_work_budget_and_report_all_their_work(monkeypatch):
+    from formclosure_core.budget import current_meter, metered
+    from formclosure_core.synthesis import reach
+    calls = []
+
+    def failing_check(problem, free_contacts, tol, reaches):  # every placement refused
+        calls.append(current_meter().units)
+        return reach.PlacementCheck(None, 0, 'forced failure')
+    monkeypatch.setattr(reach, 'check_placement', failing_check)
+    with metered() as meter:
+        result = plan(example(work_budget=5, time_budget_s=30.0))
+    assert result['status'] == 'no_solution' and calls  # the check ran, and refused
+    assert result['search']['work_units'] == meter.units  # all attempts' work, not the last's
+    assert meter.units <= 5 + 3  # one budget for all attempts (a few units past it at most)
+    twice = plan(example(work_budget=5, time_budget_s=30.0))
+    assert twice['message'] == result['message']  # deterministic under a work budget

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from formclosure_core.budget import metered
+from formclosure_core.budget import Budget, metered
 from formclosure_core.closure.quality import centroid_index, epsilon_quality
 from formclosure_core.closure.regions import FACETS
 from formclosure_core.problem import Contact, ContactRegion, POINT_CONTACT, Quality, Regions
@@ -275,7 +275,9 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     included: the reach stops between its refinement rounds once the budget is spent (then
     ``no_solution`` saying so; nothing unfinished is cached), and the search gets what is left.
     With ``work_budget`` the reach, geometry and not counted work, always runs to its end (the
-    answer must not depend on the clock) and the clock, the safety net, starts after it.
+    answer must not depend on the clock) and the clock, the safety net, starts after it. The
+    attempts share one ``budget.Budget`` (each gets what the earlier ones left, on the scope's
+    safety clock), and ``search.work_units`` counts them all.
 
     Returns
     -------
@@ -305,14 +307,17 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
     faces = [reach.reachable_face(face, r.polygon)
              for face, r in zip(problem.free_faces, reaches)]
     failures, result = [], None
-    # by time, the reach counted; by work, the safety net's clock starts after it
-    searching = start if by_time else time.perf_counter()
+    # One budget for every attempt (each gets what the earlier ones left): by time what the
+    # reach left; by work the request's units, the safety net's clock starting after the reach.
+    seconds = problem.time_budget_s - (time.perf_counter() - start if by_time else 0.0)
+    budget = Budget.start(seconds, problem.work_budget)
     for _ in range(reach.HAND_ATTEMPTS):
-        left = problem.time_budget_s - (time.perf_counter() - searching)
-        if left <= 0.0:
+        seconds, units = budget.seconds_left(), budget.work_left()
+        if seconds <= 0.0 or units == 0:
             break
         result = _solve_on_faces(replace(problem, free_faces=tuple(faces), hand=None,
-                                         time_budget_s=left), tol)
+                                         time_budget_s=seconds, work_budget=units), tol)
+        result = replace(result, search=replace(result.search, work_units=budget.spent))
         if result.status is not Status.OK:
             break
         begin = time.perf_counter()
@@ -331,7 +336,9 @@ def solve_with_hand(problem, tol=DEFAULT_TOLERANCES):
         if smaller is None:  # nothing left, or the smaller part would cross a hole
             break
         faces[check.failed] = smaller
-    return _timed(_hand_failure(problem, result, reaches, failures, stats), timings, start)
+    stats = replace(stats, work_units=budget.spent)
+    return _timed(_hand_failure(problem, result, reaches, failures, stats, budget), timings,
+                  start)
 
 
 def _reach_timeout_message(problem, reaches, seconds):
@@ -343,7 +350,7 @@ def _reach_timeout_message(problem, reaches, seconds):
             'finished are kept for the next request)')
 
 
-def _hand_failure(problem, result, reaches, failures, stats):
+def _hand_failure(problem, result, reaches, failures, stats, budget):
     """The ``no_solution`` Result of a hand problem without a checked answer."""
     fixed = len(problem.fixed_contacts)
     answer = reach.HandAnswer(reaches, (), None, problem.hand.fixed_fingers)
@@ -355,8 +362,9 @@ def _hand_failure(problem, result, reaches, failures, stats):
         return Result(Status.NO_SOLUTION, (), None, result.search if result else stats,
                       message, {'total_s': 0.0}, (), fixed, hand=answer)
     if result is None:
-        return Result(Status.NO_SOLUTION, (), None, stats, 'the time budget ended before a '
-                      f'placement on the reachable parts was found ({share})', {'total_s': 0.0},
+        ended = 'the work budget' if budget.work_exhausted() else 'the time budget'
+        return Result(Status.NO_SOLUTION, (), None, stats, f'{ended} ended before a placement '
+                      f'on the reachable parts was found ({share})', {'total_s': 0.0},
                       (), fixed, hand=answer)
     message = result.message
     if result.status is Status.INFEASIBLE:

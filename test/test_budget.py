@@ -121,7 +121,9 @@ def test_work_budget_ends_the_paper_method_one_same_twice():
 
 
 def test_work_budget_large_enough_gives_the_time_budget_answer():
-    timed, bounded = plan(CUBE_REQUEST), plan({**CUBE_REQUEST, 'work_budget': 1000})
+    # a time budget far beyond what the cube needs (about 10 ms), so that load cannot end it
+    roomy = {**CUBE_REQUEST, 'time_budget_s': 60.0}
+    timed, bounded = plan(roomy), plan({**roomy, 'work_budget': 1000})
     assert timed['status'] == bounded['status'] == 'ok'
     assert timed['contacts'] == bounded['contacts']
     assert timed['search'] == bounded['search']  # work_units counted either way

@@ -450,7 +450,8 @@ def test_reachable_part_of_a_face_with_a_hole_keeps_the_hole():
     np.testing.assert_allclose(part.area, top.area, rtol=1e-6)
     assert not part.contains(hole_centre) and part.contains(solid)
     # a part beside the hole has none of it
-    side = reachable_face(top, top.lam([[0.2, 0.2, 1], [1.2, 0.2, 1], [1.2, 3.8, 1], [0.2, 3.8, 1]]))
+    beside = [[0.2, 0.2, 1], [1.2, 0.2, 1], [1.2, 3.8, 1], [0.2, 3.8, 1]]
+    side = reachable_face(top, top.lam(beside))
     assert len(side.loops_2d) == 1 and side.is_convex
     # shrunk about the centre the part still holds the whole hole; a cut through the hole is
     # refused (None), not made into a face over the hole

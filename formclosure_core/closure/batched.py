@@ -1199,7 +1199,8 @@ def batched_closure_stacks(stacks, tol=DEFAULT_TOLERANCES, step=PAD_STEP):
     agreement band: the padded LP's margin t' lies in [t* / c, t*] (c, the most copies of one
     column: at most 2 for N >= 7 and ``step`` 10, against a band of 100 closure margins), with
     the same sign, and the rank is unchanged. ``batched_closure`` on each stack is the plain
-    path (a test compares them).
+    path (a test compares them). Today the benchmarks' mixed stacks use it (``closure_bench``,
+    ``real_objects_bench``): the synthesis decides stacks of one shape.
 
     Parameters
     ----------

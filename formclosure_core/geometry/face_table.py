@@ -134,7 +134,7 @@ def face_table(mesh, tol, length):
     starts = np.searchsorted(face_of[members], np.arange(count + 1))
     arrays = _face_arrays(tri, normals, areas, face_of, members, starts, count)
     arrays.update(triangle_face=face_of, members=members, starts=starts)
-    loops = _boundary_loops(np.asarray(mesh.faces, dtype=np.int64), face_of, count)
+    loops = boundary_loops_of_faces(np.asarray(mesh.faces, dtype=np.int64), face_of, count)
     vertices = np.asarray(mesh.vertices, dtype=float)
     batches, where = [], np.full((count, 2), -1, dtype=np.int64)
     for _, (indices, loop) in sorted(loops.items()):
@@ -185,7 +185,7 @@ def _face_arrays(tri, normals, areas, face_of, members, starts, count):
             'origins': np.zeros((count, 3))}
 
 
-def _boundary_loops(triangles, face_of, count):
+def boundary_loops_of_faces(triangles, face_of, count):
     """
     Return the outline of every simple face: {q: (faces (k,), vertex loops (k, q))}.
 
@@ -236,7 +236,7 @@ def _bulk_frames(points, loops, normals, eps):
     Parameters
     ----------
     points : (k, q, 3) float
-        Each face's outline (``_boundary_loops``), object frame.
+        Each face's outline (``boundary_loops_of_faces``), object frame.
     loops : (k, q) int
         Its mesh vertex indices.
     normals : (k, 3) float

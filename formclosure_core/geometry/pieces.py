@@ -39,7 +39,7 @@ from scipy.spatial import ConvexHull
 import trimesh
 
 from formclosure_core.errors import MeshError
-from formclosure_core.geometry.face_table import _boundary_loops
+from formclosure_core.geometry.face_table import boundary_loops_of_faces
 from formclosure_core.geometry.faces import (CONVEX_TURN, coplanar_groups, group_planes,
                                              signed_area, triangle_normals)
 from formclosure_core.geometry.vectors import cross
@@ -378,11 +378,11 @@ def planar_polygons_of(pieces, tol, length):
     Return each closed piece's surface as planar convex polygons (fast path of the reference).
 
     The same polygons as ``planar_polygons_reference``, in the same order, without a Qhull call
-    per face: the outlines of all faces come from ``face_table._boundary_loops`` at once, and a
-    face whose outline is one loop turning counter-clockwise at every corner (a convex polygon:
-    every face of a convex piece) is that loop without its straight vertices, projected onto the
-    face's plane (its corners may start at another corner than Qhull's). Any other face takes the
-    reference's per-face test.
+    per face: the outlines of all faces come from ``face_table.boundary_loops_of_faces`` at once,
+    and a face whose outline is one loop turning counter-clockwise at every corner (a convex
+    polygon: every face of a convex piece) is that loop without its straight vertices, projected
+    onto the face's plane (its corners may start at another corner than Qhull's). Any other face
+    takes the reference's per-face test.
 
     All pieces are grouped in one pass, as one mesh of disjoint pieces: faces never span two
     pieces, and within each piece the groups, their order and their arithmetic are those of the
@@ -420,8 +420,8 @@ def planar_polygons_of(pieces, tol, length):
     plane_normals, centres = group_planes(triangles, normals, areas, labels, count)
     outlines = [None] * count
     vertices = np.asarray(stacked.vertices, dtype=float)
-    for groups, loops in _boundary_loops(np.asarray(stacked.faces, dtype=np.int64), labels,
-                                         count).values():
+    corners = np.asarray(stacked.faces, dtype=np.int64)  # vertex indices of each triangle
+    for groups, loops in boundary_loops_of_faces(corners, labels, count).values():
         for group, outline in zip(groups.tolist(), _convex_loops(
                 vertices[loops], plane_normals[groups], centres[groups])):
             outlines[group] = outline

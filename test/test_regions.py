@@ -202,6 +202,11 @@ def test_ridges_closed_sees_a_missing_facet():
     assert regions.ridges_closed(simplices)
     assert not regions.ridges_closed(simplices[1:])
     assert not regions.ridges_closed(np.vstack([simplices, simplices[:1]]))  # a ridge in three
+    # a facet listed three times: its ridges come four times, an even count of equal pairs
+    # (the pairs check alone passes), and only the check that no pair repeats the one before it
+    # sees it
+    quadruple = np.vstack([simplices, simplices[:1], simplices[:1]])
+    assert not regions.ridges_closed(quadruple)
 
 
 @settings(max_examples=50, deadline=None)

@@ -21,6 +21,7 @@ import sys
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
+from scipy.integrate import trapezoid
 
 from formclosure_core import check, plan
 from formclosure_core.closure import regions
@@ -473,7 +474,7 @@ def test_patch_radius_gives_the_hertzian_torsional_friction():
     r = np.linspace(0.0, a, 200001)
     pressure = np.sqrt(np.clip(1.0 - (r / a) ** 2, 0.0, None))
     ring = 2.0 * np.pi * r * pressure
-    gamma = mu * np.trapezoid(ring * r, r) / np.trapezoid(ring, r)
+    gamma = mu * trapezoid(ring * r, r) / trapezoid(ring, r)  # scipy's: numpy 1.26 has none
     request = pinch_request('soft', patch_radius=a)
     del request['torsional_friction']
     result = plan(request)

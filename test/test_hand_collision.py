@@ -160,3 +160,32 @@ def test_hand_fast_inside_and_depths_equal_the_winding_numbers_on_convex_and_non
                  for q in rng.normal(size=(len(shapes), 4))]
         np.testing.assert_allclose(shape_depths(mesh, shapes, poses, fast=True),
                                    shape_depths(mesh, shapes, poses), rtol=0, atol=1e-12)
+
+
+PLATE_HAND = '''<robot name="plate"><link name="palm">
+<collision><geometry><box size="0.2 0.2 0.02"/></geometry></collision></link>
+<link name="b"/>
+<joint name="j" type="revolute"><parent link="palm"/><child link="b"/><origin xyz="0 0 -0.3"/>
+<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'''
+
+
+def corner_into_plate(depth):
+    """A 5 cm cube, a corner pointing down, that corner ``depth`` into the plate's top face
+    (z = 0.01) at x = y = 0.0167: midway between the plate's surface samples (0.0333 apart)."""
+    cube = trimesh.creation.box((0.05, 0.05, 0.05))
+    cube.apply_transform(trimesh.geometry.align_vectors([1.0, 1.0, 1.0], [0.0, 0.0, 1.0]))
+    corner = cube.vertices[np.argmin(cube.vertices[:, 2])]
+    cube.apply_translation(np.array([0.0167, 0.0167, 0.01 - depth]) - corner)
+    return cube
+
+
+def test_hand_a_corner_poking_into_a_box_link_between_its_samples_is_penetration():
+    from formclosure_core.hand import FingerSpec, HandModel
+    hand = HandModel.from_urdf(PLATE_HAND, {'f': FingerSpec('f', 'b', (0, 0, -0.05), 0.01)})
+    cube = corner_into_plate(0.005)
+    assert hand.penetration(np.eye(4), [0.0], cube) > 0.0
+    assert hand.penetrations(np.eye(4), [[0.0], [0.0]], cube).min() > 0.0
+    # the same cube 5 mm above the plate is clear
+    clear = corner_into_plate(-0.005)
+    assert hand.penetration(np.eye(4), [0.0], clear) == 0.0
+    assert hand.penetrations(np.eye(4), [[0.0]], clear)[0] == 0.0

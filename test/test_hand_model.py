@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import yourdfpy
 import io
+import sys
 
 from formclosure_core.errors import HandError
 from formclosure_core.hand import FingerSpec, HandModel
@@ -84,3 +85,10 @@ def test_hand_parametric_generator_gives_the_joint_counts_asked(fingers, joints)
 
 def test_hand_parametric_bundled_file_is_the_generators_default():
     assert THREE_FINGER.read_text() == parametric_hand_urdf()
+
+
+def test_hand_without_python_fcl_is_a_hand_error_naming_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, 'fcl', None)  # `import fcl` now raises ImportError
+    with pytest.raises(HandError, match=r"pip install '\.\[hand\]'") as caught:
+        HandModel.from_urdf(TWO_LINKS, {'f': FingerSpec('f', 'c')})
+    assert 'python-fcl' in caught.value.message

@@ -490,3 +490,13 @@ def test_with_a_work_budget_the_reach_runs_to_its_end_and_the_answer_is_the_cloc
     short = plan(example(work_budget=400, time_budget_s=1e-6))
     assert short['hand_reach'] == cold['hand_reach']
     assert 'while computing the reach' not in short['message']
+
+
+def test_hand_request_without_python_fcl_is_an_error_document_naming_the_extra(monkeypatch):
+    request = example()
+    # a text no other test uses: the model cache holds no model of it
+    text = (ROOT / request['hand'].pop('urdf')).read_text() + '<!-- without fcl -->\n'
+    monkeypatch.setitem(sys.modules, 'fcl', None)
+    result = plan(request, robot_description=text)
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert "pip install '.[hand]'" in result['error']['message']

@@ -48,7 +48,9 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
-  ``only`` (finger names): just the shapes those fingers' joints move. ``placed_shapes`` lists
+  ``only`` (finger names): just the shapes those fingers' joints move. Sound: a shape python-fcl
+  finds meeting the object has depth > 0 (a box or cylinder whose samples see none: its sample
+  spacing, ``collision.hit_depths``), so 0 means no link meets it (the allowed pads aside). ``placed_shapes`` lists
   what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
   (added): the same for many postures at once, equal to the per-posture calls.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
@@ -61,7 +63,7 @@ FK of 10,000 postures 18 ms here against 24 ms for Pinocchio's per-posture calls
 batched call), one IK solve 1.1 against 0.8 ms, loading the hand 11 against 0.7 ms, installed size
 17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions:
 python-fcl (the ``hand`` extra) for the boolean test, sampled signed distances for the depth
-(``collision``).
+(``collision``); without python-fcl, building a ``HandModel`` raises HandError naming the extra.
 """
 
 from formclosure_core.hand.fingers import Finger, FingerSpec

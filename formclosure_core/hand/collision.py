@@ -15,7 +15,11 @@ the depth is ``max(signed_distance(s) + radius(s))`` over sample points s of the
 centre with its radius (exact for a sphere: r - d outside, r + d inside), points along a
 cylinder's axis with the radius of the largest ball about them in the cylinder, and a grid on the
 surface of boxes and cylinders with radius 0 (a lower bound, short of the true depth by at most
-about the grid's spacing, a sixth of the shape's longest side). Measured alternative: fcl's own
+about the grid's spacing, a sixth of the shape's longest side). A box or cylinder that fcl says
+meets the object while its samples see no depth (an object's corner poking into a face between
+the samples) gets the grid's spacing (``Shape.spacing``) as its depth (``hit_depths``): a
+collision is never reported as depth 0, so "no link penetrates the object" holds; a sphere keeps
+its exact depth. Measured alternative: fcl's own
 contact depths for primitives against a mesh were wrong in sign and size on a 2 x 2 x 2 cube
 (a sphere 0.2 deep: -0.2; a box 0.05 deep: 0.141; a capsule 0.05 deep: 0.064), so they are not used.
 The signed distance is positive inside: the generalized winding number says inside (the mesh
@@ -33,6 +37,16 @@ import numpy as np
 from formclosure_core.errors import HandError
 
 GRID = 6  # samples per side of a box face or along a cylinder
+
+
+def require_fcl():
+    """Return the ``fcl`` module (python-fcl); HandError naming the ``hand`` extra without it."""
+    try:
+        import fcl
+    except ImportError as exc:  # None in sys.modules gives ImportError too
+        raise HandError("hands need python-fcl for their collision tests: install the 'hand' "
+                        "extra (pip install '.[hand]')") from exc
+    return fcl
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +68,17 @@ class Shape:
         if self.kind == 'box':
             return 0.5 * float(np.linalg.norm(self.size))
         return float(np.hypot(self.size[0], 0.5 * self.size[1]))
+
+    @property
+    def spacing(self):
+        """The largest gap between neighbouring samples (mesh units; 0 for a sphere, whose one
+        sample gives its exact depth): the sampled depth is short of the true one by at most
+        about this."""
+        if self.kind == 'sphere':
+            return 0.0
+        if self.kind == 'box':
+            return max(self.size) / GRID
+        return max(self.size[1] / GRID, np.pi * self.size[0] / GRID)
 
     def fcl_geometry(self):
         """Return the python-fcl geometry of this shape."""
@@ -224,6 +249,17 @@ def _convex_depth(mesh, points):
     normals = np.asarray(mesh.face_normals, float)
     offsets = np.einsum('fi,fi->f', normals, np.asarray(mesh.triangles[:, 0], float))
     return (offsets[None, :] - points @ normals.T).min(axis=1)
+
+
+def hit_depths(mesh, shapes, transforms, fast=False):
+    """
+    Return the penetration depth (> 0 but for a sphere just touching) of each shape known to meet
+    the object (fcl's test, or wholly inside): ``shape_depths``, or ``Shape.spacing`` where the
+    samples saw none (a box or cylinder that fcl finds in collision penetrates, however little).
+    """
+    depths = shape_depths(mesh, shapes, transforms, fast)
+    floors = np.array([shape.spacing for shape in shapes])
+    return np.where(depths > 0.0, depths, floors)
 
 
 def shape_depths(mesh, shapes, transforms, fast=False):

@@ -40,6 +40,7 @@ class HandModel:
     def __init__(self, robot, fingers, base_dir=None, scale=1.0, opener=None):
         if not (np.isfinite(scale) and scale > 0):
             raise HandError(f'the hand scale must be positive, got {scale!r}')
+        collision.require_fcl()  # before any work: the collision tests need it
         self.scale = float(scale)
         self.base_link = chains.root_link(robot)
         movable = [j for j in robot.joints if j.type in chains.MOVABLE]
@@ -341,8 +342,8 @@ class HandModel:
                 hits.append(i)
         if not hits:
             return 0.0
-        depths = collision.shape_depths(mesh, [placed[i][0] for i in hits],
-                                        [placed[i][1] for i in hits])
+        depths = collision.hit_depths(mesh, [placed[i][0] for i in hits],
+                                      [placed[i][1] for i in hits])
         return float(depths.max())
 
     def penetrations(self, base_pose, q_fulls, mesh, touching=(), only=None):
@@ -382,8 +383,8 @@ class HandModel:
         out = np.zeros(count)
         pairs = list(zip(*np.nonzero(hits)))
         if pairs:
-            depths = collision.shape_depths(mesh, [shapes[i] for i, _ in pairs],
-                                            [poses[i, p] for i, p in pairs], fast=True)
+            depths = collision.hit_depths(mesh, [shapes[i] for i, _ in pairs],
+                                          [poses[i, p] for i, p in pairs], fast=True)
             np.maximum.at(out, [p for _, p in pairs], depths)
         return out
 

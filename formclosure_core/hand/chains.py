@@ -13,15 +13,17 @@ reference path) to 1e-9.
 
 from dataclasses import dataclass
 import io
-import logging
 from typing import Tuple
 
 import numpy as np
 
 from formclosure_core.errors import HandError
+# yourdfpy logs a parse error before raising it (the HandError says it): importing
+# ``geometry.urdf`` puts its filter on yourdfpy's logger, which turns those lines into debug lines
+# (a filter, not a level set and restored around each parse: the node parses on several threads)
+import formclosure_core.geometry.urdf  # noqa: F401
 
 MOVABLE = ('revolute', 'continuous', 'prismatic')
-_YOURDFPY_LOGS = logging.getLogger('yourdfpy.urdf')
 
 
 @dataclass(frozen=True)
@@ -51,15 +53,11 @@ def parse_urdf(urdf_text):
     import yourdfpy  # only hands need it (and lxml)
     if not isinstance(urdf_text, str) or not urdf_text.strip():
         raise HandError('the hand URDF is empty')
-    level = _YOURDFPY_LOGS.level
-    _YOURDFPY_LOGS.setLevel(logging.CRITICAL)  # yourdfpy logs parse errors before raising
     try:
         robot = yourdfpy.URDF.load(io.StringIO(urdf_text), build_scene_graph=False,
                                    load_meshes=False, load_collision_meshes=False).robot
     except Exception as exc:  # yourdfpy and lxml raise many types on bad XML
         raise HandError(f'cannot read the hand URDF: {type(exc).__name__}: {exc}') from exc
-    finally:
-        _YOURDFPY_LOGS.setLevel(level)
     if not robot.links:
         raise HandError('the hand URDF has no link')
     return robot

@@ -7,6 +7,8 @@ Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: 
 """
 
 from dataclasses import dataclass
+import os
+import threading
 from types import MappingProxyType
 from typing import Mapping, Optional
 
@@ -60,7 +62,8 @@ class HandModel:
         for finger in self.fingers.values():
             self._link_chains.setdefault(finger.spec.tip_link, self._chain(
                 robot, finger.spec.tip_link, index_of))
-        self._fcl = {}
+        self._fcl = {}  # id(mesh) -> (mesh, its fcl object), at most 4; a node plans on threads
+        self._fcl_lock = threading.Lock()
 
     @classmethod
     def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
@@ -432,14 +435,15 @@ class HandModel:
         import fcl
         import trimesh.collision
         key = id(mesh)
-        cached = self._fcl.get(key)
-        if cached is None or cached[0] is not mesh:
-            if len(self._fcl) >= 4:
-                self._fcl.pop(next(iter(self._fcl)))
-            cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
-                                                fcl.Transform()))
-            self._fcl[key] = cached
-        return cached[1]
+        with self._fcl_lock:  # the node's threads share models (``documents.hand_request``)
+            cached = self._fcl.get(key)
+            if cached is None or cached[0] is not mesh:
+                if len(self._fcl) >= 4:
+                    self._fcl.pop(next(iter(self._fcl)))
+                cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
+                                                    fcl.Transform()))
+                self._fcl[key] = cached
+            return cached[1]
 
 
 def _inside_pad(shape, pose, centre, finger):

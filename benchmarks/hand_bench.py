@@ -141,7 +141,9 @@ class Reacher:
         """Return (seconds, fraction) of one cold reach (a fresh model: no workspace kept)."""
         from formclosure_core.hand import HandModel
         block, specs, base, obj = self.scenes[scene]
-        model = HandModel.from_urdf(block['urdf'], specs)
+        # a baseline revision may predate from_urdf_file (its from_urdf took a path too)
+        read = getattr(HandModel, 'from_urdf_file', HandModel.from_urdf)
+        model = read(block['urdf'], specs)
         q = model.full_posture(block['joint_positions'])
         touching = tuple(n for n in specs if n != finger)
         options = {'mesh': obj.mesh, 'touching': touching} if mesh else {}

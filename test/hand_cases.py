@@ -25,13 +25,13 @@ def allegro_fingers():
 @functools.lru_cache(maxsize=None)
 def allegro():
     """Return the bundled Allegro hand (metres)."""
-    return HandModel.from_urdf(str(ALLEGRO), allegro_fingers())
+    return HandModel.from_urdf_file(str(ALLEGRO), allegro_fingers())
 
 
 @functools.lru_cache(maxsize=None)
 def three_finger():
     """Return the bundled parametric three-finger hand (metres)."""
-    return HandModel.from_urdf(str(THREE_FINGER), parametric_fingers(3))
+    return HandModel.from_urdf_file(str(THREE_FINGER), parametric_fingers(3))
 
 
 def random_postures(lower, upper, count, seed):

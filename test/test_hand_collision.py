@@ -94,7 +94,7 @@ def test_hand_collision_mesh_becomes_its_bounding_box(tmp_path):
     <joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/>
     <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'''
     (tmp_path / 'hand.urdf').write_text(text)
-    hand = HandModel.from_urdf(str(tmp_path / 'hand.urdf'),
+    hand = HandModel.from_urdf_file(str(tmp_path / 'hand.urdf'),
                                {'f': FingerSpec('f', 'b', (0, 0, 0.1), 0.01)})
     (shape, pose), = [(s, p) for s, p in hand.placed_shapes(np.eye(4), [0.0]) if s.kind == 'box']
     assert shape.size == pytest.approx((0.04, 0.04, 0.06))

@@ -24,7 +24,7 @@ POSE = HANDS / 'allegro_cube_pose.json'
 def scene():
     document = json.loads(POSE.read_text())
     block = document['hand']
-    hand = HandModel.from_urdf(str(HANDS / block['urdf']),
+    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
                                {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
     base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
     cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])

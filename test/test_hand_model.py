@@ -8,7 +8,7 @@ import yourdfpy
 import io
 import sys
 
-from formclosure_core.errors import HandError
+from formclosure_core.errors import HandError, MeshNotFound
 from formclosure_core.hand import FingerSpec, HandModel
 from formclosure_core.hand.parametric import parametric_fingers, parametric_hand_urdf
 from hand_cases import THREE_FINGER, allegro
@@ -22,7 +22,8 @@ TWO_LINKS = '''<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
 
 @pytest.mark.parametrize('text, fingers, words', [
     ('<robot name="r"><link name="a"/>', {'f': FingerSpec('f', 'a')}, 'cannot read'),
-    ('not xml at all <', {'f': FingerSpec('f', 'a')}, 'cannot read'),
+    ('not xml at all <', {'f': FingerSpec('f', 'a')}, 'not XML'),
+    ('<robot name="r\x00"><link name="a"/></robot>', {'f': FingerSpec('f', 'a')}, 'cannot read'),
     ('', {'f': FingerSpec('f', 'a')}, 'empty'),
     (TWO_LINKS, {'f': FingerSpec('f', 'nowhere')}, "no link 'nowhere'"),
     (TWO_LINKS, {'f': FingerSpec('f', 'a')}, 'no movable joint'),
@@ -39,8 +40,8 @@ def test_hand_bad_urdf_or_fingers_raise_hand_error(text, fingers, words):
 
 
 def test_hand_error_for_a_missing_file_and_unknown_names():
-    with pytest.raises(HandError, match='cannot read the hand URDF'):
-        HandModel.from_urdf('no/such/hand.urdf', {'f': FingerSpec('f', 'a')})
+    with pytest.raises(MeshNotFound, match='no/such/hand.urdf'):
+        HandModel.from_urdf_file('no/such/hand.urdf', {'f': FingerSpec('f', 'a')})
     hand = allegro()
     with pytest.raises(HandError, match="no finger 'pinky'"):
         hand.pad_centres('pinky', np.eye(4), np.zeros(4))
@@ -92,3 +93,17 @@ def test_hand_without_python_fcl_is_a_hand_error_naming_the_extra(monkeypatch):
     with pytest.raises(HandError, match=r"pip install '\.\[hand\]'") as caught:
         HandModel.from_urdf(TWO_LINKS, {'f': FingerSpec('f', 'c')})
     assert 'python-fcl' in caught.value.message
+
+
+@pytest.mark.parametrize('text', [str(THREE_FINGER), 'examples/hands/three_finger.urdf\n',
+                                  'hand\x00.urdf'])
+def test_hand_urdf_text_that_is_not_xml_is_a_hand_error_and_no_file_is_opened(text, monkeypatch):
+    import builtins
+    opened = []
+    real_open = builtins.open
+    monkeypatch.setattr(builtins, 'open', lambda *a, **k: opened.append(a[0]) or real_open(*a, **k))
+    with pytest.raises(HandError, match='not XML') as caught:
+        HandModel.from_urdf(text, {'f': FingerSpec('f', 'finger_0_tip')})
+    assert caught.value.code == 'hand_error'
+    assert opened == []
+    assert HandModel.from_urdf_file(THREE_FINGER, {'f': FingerSpec('f', 'finger_0_tip')}).fingers

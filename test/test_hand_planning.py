@@ -500,3 +500,70 @@ def test_hand_request_without_python_fcl_is_an_error_document_naming_the_extra(m
     result = plan(request, robot_description=text)
     assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
     assert "pip install '.[hand]'" in result['error']['message']
+
+
+@pytest.fixture
+def confined(tmp_path, monkeypatch):
+    """An allowed folder with the example's cube and a hand URDF whose content is a path, a
+    valid hand URDF outside it, a node-like confined loader, and every path opened recorded."""
+    import builtins
+    import os
+    import shutil
+    from formclosure_core.geometry.mesh_cache import MeshCache
+    allowed, outside = tmp_path / 'allowed', tmp_path / 'outside'
+    allowed.mkdir(), outside.mkdir()
+    shutil.copy(ROOT / 'examples' / 'cube.obj', allowed / 'cube.obj')
+    secret = outside / 'hand.urdf'
+    secret.write_text((ROOT / 'examples' / 'hands' / 'allegro_right.urdf').read_text())
+    (allowed / 'pointer.urdf').write_text(str(secret))
+    opened = []
+    real_open, real_os_open = builtins.open, os.open
+    monkeypatch.setattr(builtins, 'open',
+                        lambda file, *a, **k: opened.append(str(file)) or real_open(file, *a, **k))
+    monkeypatch.setattr(os, 'open',
+                        lambda file, *a, **k: opened.append(str(file)) or real_os_open(file, *a,
+                                                                                        **k))
+    request = example(mesh_path=str(allowed / 'cube.obj'))
+    loader = MeshCache(allowed_dirs=[str(allowed)]).load
+    return request, loader, secret, outside, opened
+
+
+def test_a_robot_description_that_is_a_path_is_an_error_and_opens_nothing(confined):
+    request, loader, secret, outside, opened = confined
+    del request['hand']['urdf']
+    result = plan(request, mesh_loader=loader, robot_description=str(secret))
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert 'not XML' in result['error']['message']
+    assert not [path for path in opened if str(outside) in path]
+
+
+def test_a_hand_urdf_file_holding_a_path_is_an_error_and_opens_nothing_else(confined):
+    request, loader, secret, outside, opened = confined
+    request['hand']['urdf'] = str(secret.parents[1] / 'allowed' / 'pointer.urdf')
+    result = plan(request, mesh_loader=loader)
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert not [path for path in opened if str(outside) in path]
+    # the hand file itself outside the folders: refused before it is opened
+    request['hand']['urdf'] = str(secret)
+    result = plan(request, mesh_loader=loader)
+    assert result['error']['code'] == 'path_not_allowed', result
+    assert not [path for path in opened if str(outside) in path]
+
+
+def test_a_loader_of_unknown_confinement_reads_no_hand_file(confined):
+    from formclosure_core.geometry.mesh_cache import ConfinedOpener
+    request, loader, secret, outside, opened = confined
+    request['hand']['urdf'] = str(secret)
+
+    def custom(*args, **kwargs):  # says nothing of the folders it allows
+        return loader(*args, **kwargs)
+
+    result = plan(request, mesh_loader=custom)
+    assert result['error']['code'] == 'path_not_allowed', result
+    assert 'no hand file is read' in result['error']['message']
+    assert not [path for path in opened if str(outside) in path]
+    # with an opener it says which: that opener reads the hand file
+    custom.opener = ConfinedOpener((str(outside.resolve()),))
+    result = plan(request, mesh_loader=custom)
+    assert result['status'] == 'ok', result['message']
+    assert [path for path in opened if str(outside) in path]

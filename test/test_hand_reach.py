@@ -148,7 +148,7 @@ def test_hand_reach_with_mesh_fast_path_agrees_with_the_reference():
     from hand_cases import HANDS
     document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
     block = document['hand']
-    hand = HandModel.from_urdf(str(HANDS / block['urdf']),
+    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
                                {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
     base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
     cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
@@ -185,7 +185,7 @@ def test_collision_free_ik_batched_chooses_as_the_reference_loop():
     from hand_cases import HANDS
     document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
     block = document['hand']
-    hand = HandModel.from_urdf(str(HANDS / block['urdf']),
+    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
                                {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
     base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
     cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])

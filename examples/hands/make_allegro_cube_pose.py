@@ -84,7 +84,7 @@ def free_contact(hand, cube, base, q, name, face, reach):
 
 def main():
     fingers = {n: FingerSpec(n, t, (0.0, 0.0, 0.0), PAD_RADIUS) for n, t in TIPS.items()}
-    hand = HandModel.from_urdf(str(HERE / 'allegro_right.urdf'), fingers)
+    hand = HandModel.from_urdf_file(str(HERE / 'allegro_right.urdf'), fingers)
     cube = load_object(HERE.parent / 'cube.obj', scale=MESH_SCALE)
     # the cube's pose in the base frame, inverted: base_pose maps base-frame points to the cube's
     cube_in_base = pose_matrix(CUBE_IN_BASE, [np.sin(CUBE_TURN / 2), 0.0, 0.0,

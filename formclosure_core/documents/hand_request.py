@@ -2,7 +2,7 @@
 A grasp request's ``hand`` block -> ``problem.HandSetup``, and the contacts that name a finger.
 
 The block (``msg_schemas/grasp_request.schema.json``): ``urdf`` (a path, read with the mesh
-loader's confinement), ``scale`` (URDF units to mesh units), ``base_pose`` {position,
+loader's confinement: ``urdf_opener``), ``scale`` (URDF units to mesh units), ``base_pose`` {position,
 orientation [x, y, z, w]} (the hand's base link in the object frame, geometry_msgs/Pose),
 ``fingers`` name -> {tip_link, tip_offset, tip_radius} (a fingertip is a sphere about its pad
 centre) and ``joint_positions`` name -> value. A caller (the ROS node) may give the URDF text
@@ -19,7 +19,7 @@ import threading
 
 import numpy as np
 
-from formclosure_core.errors import ContactOffSurface, HandError, InvalidDocument
+from formclosure_core.errors import ContactOffSurface, HandError, InvalidDocument, PathNotAllowed
 from formclosure_core.geometry.mesh_cache import ConfinedOpener
 from formclosure_core.geometry.mesh_io import open_file
 from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
@@ -43,10 +43,12 @@ class _ModelCache:
     def get(self, text, specs, base_dir, scale, opener=open_file):
         """Return the model, read with ``opener`` (collision meshes) when not already kept.
 
-        The key holds the opener's confinement (``allowed_dirs``, ``max_bytes``): a model read
-        without limits is never handed to a confined caller, whose opener must see the meshes.
+        The key holds the opener's confinement (``allowed_dirs``, ``max_bytes``; an opener
+        without them: the opener itself): a model read without limits is never handed to a
+        confined caller, whose opener must see the meshes.
         """
-        confinement = (getattr(opener, 'allowed_dirs', None), getattr(opener, 'max_bytes', None))
+        confinement = ((opener.allowed_dirs, getattr(opener, 'max_bytes', None))
+                       if hasattr(opener, 'allowed_dirs') else opener)
         key = (hashlib.sha256(text.encode('utf-8')).hexdigest(), base_dir, float(scale),
                tuple((n, s.tip_link, tuple(s.tip_offset), float(s.tip_radius))
                      for n, s in specs.items()), confinement)
@@ -67,18 +69,38 @@ MODELS = _ModelCache()
 
 def urdf_opener(mesh_loader):
     """
-    Return how to open a hand's URDF file and its collision meshes: with the confinement of
-    ``mesh_loader``'s cache.
+    Return how to open a hand's URDF file and its collision meshes: confined as ``mesh_loader``
+    confines its meshes.
 
-    A loader that is a ``MeshCache``'s ``load`` (the node's) confines the URDF and every mesh it
-    names (from a request's file or from ``robot_description``) to the same allowed folders and
-    size limit as object meshes; any other opens any path (the Python API and the command line,
-    as for meshes).
+    - None (the Python API's and the command line's default, ``mesh_cache.shared_loader``: any
+      folder): any path, as for their meshes.
+    - A ``MeshCache``'s bound ``load`` (the node's): a ``ConfinedOpener`` with the cache's
+      allowed folders and size limit, for the URDF and every mesh it names (from a request's
+      file or from ``robot_description``).
+    - A loader with an ``opener`` attribute (``path -> binary file``, e.g. a ``ConfinedOpener``):
+      that opener.
+    - Any other loader: its confinement is unknown, so hand files are refused
+      (``PathNotAllowed``): a hand ``urdf`` path, and the collision meshes a URDF names.
+
+    The URDF's text is never taken for a path (``HandModel.from_urdf`` refuses a text that is not
+    XML), so a path can reach the file system only through this opener.
     """
+    if mesh_loader is None:
+        return open_file
     cache = getattr(mesh_loader, '__self__', None)
     if cache is not None and hasattr(cache, 'allowed_dirs'):
         return ConfinedOpener(cache.allowed_dirs, getattr(cache, 'max_bytes', None))
-    return open_file
+    opener = getattr(mesh_loader, 'opener', None)
+    if callable(opener):
+        return opener
+    return _refuse_hand_files
+
+
+def _refuse_hand_files(path):
+    """The opener for a mesh loader of unknown confinement: no hand file is read."""
+    raise PathNotAllowed(f'hand file {os.fspath(path)!r}: this mesh loader says nothing of the '
+                         'folders it allows (give it an opener attribute, path -> binary file, '
+                         'or use a MeshCache), so no hand file is read through it')
 
 
 def hand_description(block, robot_description=None, opener=open_file):

@@ -12,10 +12,13 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 - ``FingerSpec(name, tip_link, tip_offset (3,) in the tip link's frame, tip_radius)``: the pad
   sphere; offset and radius in the URDF's units (scaled with the hand).
 - ``HandModel.from_urdf(urdf_text, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0,
-  opener=None)``: ``urdf_text`` is the URDF's text or a file's path; ``opener`` (added: ``path ->
-  binary file``, e.g. the node's ``ConfinedOpener``) reads the collision meshes, its errors
-  (``PathNotAllowed``, ``MeshNotFound``, ...) passing through. ``HandError`` (``errors``, code
-  ``hand_error``) for a malformed URDF, an unknown tip link, a finger without joints, two fingers
+  opener=None)``: ``urdf_text`` is the URDF's text, never a path (changed: a text that is not
+  XML is a HandError, so a document's string cannot name a file); ``HandModel.from_urdf_file(path,
+  fingers, base_dir=None, scale=1.0, opener=None)`` (added, the Python API) reads a file, through
+  ``opener`` too. ``opener`` (added: ``path -> binary file``, e.g. the node's ``ConfinedOpener``)
+  reads the collision meshes, its errors (``PathNotAllowed``, ``MeshNotFound``, ...) passing
+  through. ``HandError`` (``errors``, code ``hand_error``) for python-fcl missing, a text that is
+  not XML, a malformed URDF, an unknown tip link, a finger without joints, two fingers
   sharing a joint, a mimic joint, a movable joint without limits. Attributes: ``joint_names``
   (every movable joint, URDF order), ``lower``, ``upper`` (n,), ``fingers`` (name -> ``Finger``
   with ``.spec``, ``.joint_names``, ``.joint_indices`` into ``joint_names``, ``.length`` (mesh

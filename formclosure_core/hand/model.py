@@ -69,27 +69,46 @@ class HandModel:
     def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
                   scale=1.0, opener=None):
         """
-        Read a hand from its URDF text (or the path of a .urdf file).
+        Read a hand from its URDF text (never a path: ``from_urdf_file`` reads a file).
 
         ``fingers`` maps each name to its ``FingerSpec``; ``base_dir`` resolves relative collision
-        mesh names (default: the file's folder, or the current one for a text); ``scale``
-        multiplies every URDF length (URDF units to mesh units); ``opener`` (``path -> binary
-        file``, e.g. ``mesh_cache.ConfinedOpener``) reads the collision meshes (default: any
-        path). Raises HandError for a malformed URDF, an unknown tip link, a finger without
-        joints, two fingers sharing a joint; the opener's errors (``PathNotAllowed``, ...) as
-        they are.
+        mesh names (default: the current folder); ``scale`` multiplies every URDF length (URDF
+        units to mesh units); ``opener`` (``path -> binary file``, e.g.
+        ``mesh_cache.ConfinedOpener``) reads the collision meshes (default: any path). Raises
+        HandError for a text that is not XML (a path given as the text too), a malformed URDF,
+        an unknown tip link, a finger without joints, two fingers sharing a joint; the opener's
+        errors (``PathNotAllowed``, ...) as they are.
         """
-        if isinstance(urdf_text, str) and '<' not in urdf_text and urdf_text.strip():
-            path = urdf_text.strip()
-            try:
-                with open(path, encoding='utf-8') as handle:
-                    urdf_text = handle.read()
-            except OSError as exc:
-                raise HandError(f'cannot read the hand URDF {path!r}: {exc.strerror}') from exc
-            if base_dir is None:
-                import os
-                base_dir = os.path.dirname(os.path.abspath(path))
+        if isinstance(urdf_text, str) and urdf_text.strip() and \
+                not urdf_text.lstrip('\ufeff \t\r\n').startswith('<'):
+            shown = urdf_text.strip()[:60]
+            raise HandError(f'the hand URDF text is not XML (it begins {shown!r}); a URDF is '
+                            'given as its text, a file by the request\'s hand.urdf')
         return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale, opener)
+
+    @classmethod
+    def from_urdf_file(cls, path, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0,
+                       opener=None):
+        """
+        Read a hand from a .urdf file (the Python API; documents read the file themselves,
+        confined, and give ``from_urdf`` its text).
+
+        ``opener`` (``path -> binary file``; default ``mesh_io.open_file``: any path) reads the
+        file and its collision meshes; ``base_dir`` defaults to the file's folder. Raises as
+        ``from_urdf``, HandError for a file that is not UTF-8, the opener's errors
+        (``MeshNotFound``, ``PathNotAllowed``, ...) as they are.
+        """
+        from formclosure_core.geometry.mesh_io import open_file
+        path = os.fspath(path)
+        with (open_file if opener is None else opener)(path) as handle:
+            data = handle.read()
+        try:
+            text = data.decode('utf-8')
+        except UnicodeDecodeError:
+            raise HandError(f'the hand URDF {path!r} is not UTF-8 text') from None
+        if base_dir is None:
+            base_dir = os.path.dirname(os.path.abspath(path))
+        return cls.from_urdf(text, fingers, base_dir, scale, opener)
 
     def _fingers(self, robot, specs, index_of, limits):
         if not specs:

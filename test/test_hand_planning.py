@@ -567,3 +567,28 @@ def test_a_loader_of_unknown_confinement_reads_no_hand_file(confined):
     result = plan(request, mesh_loader=custom)
     assert result['status'] == 'ok', result['message']
     assert [path for path in opened if str(outside) in path]
+
+
+@pytest.mark.parametrize('count', [5, 6, 7])
+def test_finger_assignment_of_many_frictionless_fingers_matches_enumeration(count):
+    from formclosure_core.synthesis import reach
+    rng = np.random.default_rng(count)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    fingers = tuple(f'f{k}' for k in range(count))
+    for trial in range(20):
+        faces = tuple(int(i) for i in rng.integers(0, count + 2, count))
+        table = {}
+        for face in set(faces):
+            for finger in fingers:
+                fraction = float(rng.random()) if rng.random() < 0.6 else 0.0
+                table[(face, finger)] = reach.FingerReach(finger, face, fraction,
+                                                          square if fraction else np.zeros((0, 2)))
+        fast = reach.assign_fingers(table, faces, fingers)
+        slow = reach.assign_by_enumeration(table, faces, fingers)
+        assert (fast is None) == (slow is None)
+        if slow is not None:
+            assert sorted(fast) == sorted(fingers)
+            assert all(table[(f, g)].reachable for f, g in zip(faces, fast))
+            total = [sum(table[(f, g)].fraction for f, g in zip(faces, order))
+                     for order in (fast, slow)]
+            assert total[0] == pytest.approx(total[1], abs=1e-12)

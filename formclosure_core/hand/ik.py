@@ -21,10 +21,13 @@ steps; without it they run all ``ITERATIONS``). A stalled start counts as not re
 
 import numpy as np
 
+from formclosure_core.tolerances import DEFAULT_TOLERANCES
+
 STARTS = 8          # the current posture, the middle of the limits, and random ones
 ITERATIONS = 150
 MAX_STEP = 0.4      # rad (prismatic: this fraction of the finger's length)
-REACHED = 1e-4      # a target is reached when the residual is <= REACHED * finger.length
+# a target is reached when the residual is <= REACHED * finger.length: the planner's tolerance
+REACHED = DEFAULT_TOLERANCES.ik_residual
 STALL_PROGRESS = 0.1  # with ``stall``: the least fall of a start's residual (times the tolerance)
 
 

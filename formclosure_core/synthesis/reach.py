@@ -609,14 +609,40 @@ def reached_faces(table, candidates, fingers):
                  if any(table[(int(i), f)].reachable for f in fingers))
 
 
+# Assignments of at most this many fingers are enumerated (4! = 24: every frictional request);
+# more (frictionless contacts allow 7 free fingers: 5,040 orders) are solved as an assignment
+# problem (scipy's ``linear_sum_assignment``), the same best total.
+ENUMERATED_FINGERS = 4
+# The cost of an unreachable (face, finger) pair: more than any total of fractions (each <= 1)
+UNREACHED_COST = 1e6
+
+
 def assign_fingers(table, faces, fingers):
     """
     Return the fingers for ``faces`` (in order), each reaching its face, or None.
 
-    Of the assignments of distinct ``fingers`` to the faces (k <= 4: at most 24 tried, so
-    enumeration is the clear way), the one with the largest total reached fraction; ties go to
-    the first in ``itertools.permutations`` order, so the answer is deterministic.
+    Of the assignments of distinct ``fingers`` to the faces, the one with the largest total
+    reached fraction. For ``len(faces) <= ENUMERATED_FINGERS`` (at most 24 orders) every
+    assignment is tried, ties going to the first in ``itertools.permutations`` order
+    (``assign_by_enumeration``, the reference); for more (up to 7 frictionless fingers: 5,040
+    orders, per face tuple) scipy's ``linear_sum_assignment`` finds one of the same best total
+    (``test_hand_planning`` holds that they agree). Both are deterministic.
     """
+    if len(faces) <= ENUMERATED_FINGERS:
+        return assign_by_enumeration(table, faces, fingers)
+    from scipy.optimize import linear_sum_assignment
+    reaches = [[table[(int(face), finger)] for finger in fingers] for face in faces]
+    cost = np.array([[-r.fraction if r.reachable else UNREACHED_COST for r in row]
+                     for row in reaches])
+    rows, columns = linear_sum_assignment(cost)
+    if len(rows) < len(faces) or not all(reaches[i][j].reachable
+                                          for i, j in zip(rows, columns)):
+        return None
+    return tuple(fingers[j] for j in columns)
+
+
+def assign_by_enumeration(table, faces, fingers):
+    """``assign_fingers`` by trying every order of the fingers (the reference path)."""
     best, best_total = None, -1.0
     for order in itertools.permutations(fingers, len(faces)):
         reaches = [table[(int(face), finger)] for face, finger in zip(faces, order)]

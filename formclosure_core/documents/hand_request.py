@@ -2,11 +2,11 @@
 A grasp request's ``hand`` block -> ``problem.HandSetup``, and the contacts that name a finger.
 
 The block (``msg_schemas/grasp_request.schema.json``): ``urdf`` (a path, read with the mesh
-loader's confinement: ``urdf_opener``), ``scale`` (URDF units to mesh units), ``base_pose`` {position,
-orientation [x, y, z, w]} (the hand's base link in the object frame, geometry_msgs/Pose),
-``fingers`` name -> {tip_link, tip_offset, tip_radius} (a fingertip is a sphere about its pad
-centre) and ``joint_positions`` name -> value. A caller (the ROS node) may give the URDF text
-(``robot_description``) when the block has no ``urdf``, and joint values (``joint_states``) for
+loader's confinement: ``urdf_opener``), ``scale`` (URDF units to mesh units), ``base_pose``
+{position, orientation [x, y, z, w]} (the hand's base link in the object frame,
+geometry_msgs/Pose), ``fingers`` name -> {tip_link, tip_offset, tip_radius} (a fingertip is a
+sphere about its pad centre) and ``joint_positions`` name -> value. A caller (the ROS node) may
+give the URDF text (``robot_description``: text, never a path) when the block has no ``urdf``, and joint values (``joint_states``) for
 the joints the block leaves out. A fixed contact ``{"finger": name}`` is that finger's pad at the
 current posture, projected onto the surface (``finger_contact``); a free face names the finger
 that goes there; with ``free_faces: "auto"``, ``free_fingers`` lists the fingers to place.

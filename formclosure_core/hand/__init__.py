@@ -53,8 +53,8 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
   ``only`` (finger names): just the shapes those fingers' joints move. Sound: a shape python-fcl
   finds meeting the object has depth > 0 (a box or cylinder whose samples see none: its sample
-  spacing, ``collision.hit_depths``), so 0 means no link meets it (the allowed pads aside). ``placed_shapes`` lists
-  what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
+  spacing, ``collision.hit_depths``), so 0 means no link meets it (the allowed pads aside).
+  ``placed_shapes`` lists what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
   (added): the same for many postures at once, equal to the per-posture calls.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).

@@ -509,3 +509,105 @@ def test_hand_attempts_share_one_work_budget_and_report_all_their_work(monkeypat
     assert meter.units <= 5 + 3  # one budget for all attempts (a few units past it at most)
     twice = plan(example(work_budget=5, time_budget_s=30.0))
     assert twice['message'] == result['message']  # deterministic under a work budget
+
+
+def test_hand_request_without_python_fcl_is_an_error_document_naming_the_extra(monkeypatch):
+    request = example()
+    # a text no other test uses: the model cache holds no model of it
+    text = (ROOT / request['hand'].pop('urdf')).read_text() + '<!-- without fcl -->\n'
+    monkeypatch.setitem(sys.modules, 'fcl', None)
+    result = plan(request, robot_description=text)
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert "pip install '.[hand]'" in result['error']['message']
+
+
+@pytest.fixture
+def confined(tmp_path, monkeypatch):
+    """An allowed folder with the example's cube and a hand URDF whose content is a path, a
+    valid hand URDF outside it, a node-like confined loader, and every path opened recorded."""
+    import builtins
+    import os
+    import shutil
+    from formclosure_core.geometry.mesh_cache import MeshCache
+    allowed, outside = tmp_path / 'allowed', tmp_path / 'outside'
+    allowed.mkdir(), outside.mkdir()
+    shutil.copy(ROOT / 'examples' / 'cube.obj', allowed / 'cube.obj')
+    secret = outside / 'hand.urdf'
+    secret.write_text((ROOT / 'examples' / 'hands' / 'allegro_right.urdf').read_text())
+    (allowed / 'pointer.urdf').write_text(str(secret))
+    opened = []
+    real_open, real_os_open = builtins.open, os.open
+    monkeypatch.setattr(builtins, 'open',
+                        lambda file, *a, **k: opened.append(str(file)) or real_open(file, *a, **k))
+    monkeypatch.setattr(os, 'open',
+                        lambda file, *a, **k: opened.append(str(file)) or real_os_open(file, *a,
+                                                                                        **k))
+    request = example(mesh_path=str(allowed / 'cube.obj'))
+    loader = MeshCache(allowed_dirs=[str(allowed)]).load
+    return request, loader, secret, outside, opened
+
+
+def test_a_robot_description_that_is_a_path_is_an_error_and_opens_nothing(confined):
+    request, loader, secret, outside, opened = confined
+    del request['hand']['urdf']
+    result = plan(request, mesh_loader=loader, robot_description=str(secret))
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert 'not XML' in result['error']['message']
+    assert not [path for path in opened if str(outside) in path]
+
+
+def test_a_hand_urdf_file_holding_a_path_is_an_error_and_opens_nothing_else(confined):
+    request, loader, secret, outside, opened = confined
+    request['hand']['urdf'] = str(secret.parents[1] / 'allowed' / 'pointer.urdf')
+    result = plan(request, mesh_loader=loader)
+    assert result['status'] == 'error' and result['error']['code'] == 'hand_error', result
+    assert not [path for path in opened if str(outside) in path]
+    # the hand file itself outside the folders: refused before it is opened
+    request['hand']['urdf'] = str(secret)
+    result = plan(request, mesh_loader=loader)
+    assert result['error']['code'] == 'path_not_allowed', result
+    assert not [path for path in opened if str(outside) in path]
+
+
+def test_a_loader_of_unknown_confinement_reads_no_hand_file(confined):
+    from formclosure_core.geometry.mesh_cache import ConfinedOpener
+    request, loader, secret, outside, opened = confined
+    request['hand']['urdf'] = str(secret)
+
+    def custom(*args, **kwargs):  # says nothing of the folders it allows
+        return loader(*args, **kwargs)
+
+    result = plan(request, mesh_loader=custom)
+    assert result['error']['code'] == 'path_not_allowed', result
+    assert 'no hand file is read' in result['error']['message']
+    assert not [path for path in opened if str(outside) in path]
+    # with an opener it says which: that opener reads the hand file
+    custom.opener = ConfinedOpener((str(outside.resolve()),))
+    result = plan(request, mesh_loader=custom)
+    assert result['status'] == 'ok', result['message']
+    assert [path for path in opened if str(outside) in path]
+
+
+@pytest.mark.parametrize('count', [5, 6, 7])
+def test_finger_assignment_of_many_frictionless_fingers_matches_enumeration(count):
+    from formclosure_core.synthesis import reach
+    rng = np.random.default_rng(count)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    fingers = tuple(f'f{k}' for k in range(count))
+    for trial in range(20):
+        faces = tuple(int(i) for i in rng.integers(0, count + 2, count))
+        table = {}
+        for face in set(faces):
+            for finger in fingers:
+                fraction = float(rng.random()) if rng.random() < 0.6 else 0.0
+                table[(face, finger)] = reach.FingerReach(finger, face, fraction,
+                                                          square if fraction else np.zeros((0, 2)))
+        fast = reach.assign_fingers(table, faces, fingers)
+        slow = reach.assign_by_enumeration(table, faces, fingers)
+        assert (fast is None) == (slow is None)
+        if slow is not None:
+            assert sorted(fast) == sorted(fingers)
+            assert all(table[(f, g)].reachable for f, g in zip(faces, fast))
+            total = [sum(table[(f, g)].fraction for f, g in zip(faces, order))
+                     for order in (fast, slow)]
+            assert total[0] == pytest.approx(total[1], abs=1e-12)

@@ -12,10 +12,13 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 - ``FingerSpec(name, tip_link, tip_offset (3,) in the tip link's frame, tip_radius)``: the pad
   sphere; offset and radius in the URDF's units (scaled with the hand).
 - ``HandModel.from_urdf(urdf_text, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0,
-  opener=None)``: ``urdf_text`` is the URDF's text or a file's path; ``opener`` (added: ``path ->
-  binary file``, e.g. the node's ``ConfinedOpener``) reads the collision meshes, its errors
-  (``PathNotAllowed``, ``MeshNotFound``, ...) passing through. ``HandError`` (``errors``, code
-  ``hand_error``) for a malformed URDF, an unknown tip link, a finger without joints, two fingers
+  opener=None)``: ``urdf_text`` is the URDF's text, never a path (changed: a text that is not
+  XML is a HandError, so a document's string cannot name a file); ``HandModel.from_urdf_file(path,
+  fingers, base_dir=None, scale=1.0, opener=None)`` (added, the Python API) reads a file, through
+  ``opener`` too. ``opener`` (added: ``path -> binary file``, e.g. the node's ``ConfinedOpener``)
+  reads the collision meshes, its errors (``PathNotAllowed``, ``MeshNotFound``, ...) passing
+  through. ``HandError`` (``errors``, code ``hand_error``) for python-fcl missing, a text that is
+  not XML, a malformed URDF, an unknown tip link, a finger without joints, two fingers
   sharing a joint, a mimic joint, a movable joint without limits. Attributes: ``joint_names``
   (every movable joint, URDF order), ``lower``, ``upper`` (n,), ``fingers`` (name -> ``Finger``
   with ``.spec``, ``.joint_names``, ``.joint_indices`` into ``joint_names``, ``.length`` (mesh
@@ -48,8 +51,10 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
 - ``HandModel.penetration(base_pose, q_full, mesh, touching=(), only=None)`` -> float >= 0: the
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
-  ``only`` (finger names): just the shapes those fingers' joints move. ``placed_shapes`` lists
-  what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
+  ``only`` (finger names): just the shapes those fingers' joints move. Sound: a shape python-fcl
+  finds meeting the object has depth > 0 (a box or cylinder whose samples see none: its sample
+  spacing, ``collision.hit_depths``), so 0 means no link meets it (the allowed pads aside).
+  ``placed_shapes`` lists what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
   (added): the same for many postures at once, equal to the per-posture calls.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).
@@ -61,7 +66,7 @@ FK of 10,000 postures 18 ms here against 24 ms for Pinocchio's per-posture calls
 batched call), one IK solve 1.1 against 0.8 ms, loading the hand 11 against 0.7 ms, installed size
 17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions:
 python-fcl (the ``hand`` extra) for the boolean test, sampled signed distances for the depth
-(``collision``).
+(``collision``); without python-fcl, building a ``HandModel`` raises HandError naming the extra.
 """
 
 from formclosure_core.hand.fingers import Finger, FingerSpec

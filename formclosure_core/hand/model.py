@@ -7,6 +7,8 @@ Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: 
 """
 
 from dataclasses import dataclass
+import os
+import threading
 from types import MappingProxyType
 from typing import Mapping, Optional
 
@@ -40,6 +42,7 @@ class HandModel:
     def __init__(self, robot, fingers, base_dir=None, scale=1.0, opener=None):
         if not (np.isfinite(scale) and scale > 0):
             raise HandError(f'the hand scale must be positive, got {scale!r}')
+        collision.require_fcl()  # before any work: the collision tests need it
         self.scale = float(scale)
         self.base_link = chains.root_link(robot)
         movable = [j for j in robot.joints if j.type in chains.MOVABLE]
@@ -59,33 +62,53 @@ class HandModel:
         for finger in self.fingers.values():
             self._link_chains.setdefault(finger.spec.tip_link, self._chain(
                 robot, finger.spec.tip_link, index_of))
-        self._fcl = {}
+        self._fcl = {}  # id(mesh) -> (mesh, its fcl object), at most 4; a node plans on threads
+        self._fcl_lock = threading.Lock()
 
     @classmethod
     def from_urdf(cls, urdf_text: str, fingers: Mapping[str, FingerSpec], base_dir=None,
                   scale=1.0, opener=None):
         """
-        Read a hand from its URDF text (or the path of a .urdf file).
+        Read a hand from its URDF text (never a path: ``from_urdf_file`` reads a file).
 
         ``fingers`` maps each name to its ``FingerSpec``; ``base_dir`` resolves relative collision
-        mesh names (default: the file's folder, or the current one for a text); ``scale``
-        multiplies every URDF length (URDF units to mesh units); ``opener`` (``path -> binary
-        file``, e.g. ``mesh_cache.ConfinedOpener``) reads the collision meshes (default: any
-        path). Raises HandError for a malformed URDF, an unknown tip link, a finger without
-        joints, two fingers sharing a joint; the opener's errors (``PathNotAllowed``, ...) as
-        they are.
+        mesh names (default: the current folder); ``scale`` multiplies every URDF length (URDF
+        units to mesh units); ``opener`` (``path -> binary file``, e.g.
+        ``mesh_cache.ConfinedOpener``) reads the collision meshes (default: any path). Raises
+        HandError for a text that is not XML (a path given as the text too), a malformed URDF,
+        an unknown tip link, a finger without joints, two fingers sharing a joint; the opener's
+        errors (``PathNotAllowed``, ...) as they are.
         """
-        if isinstance(urdf_text, str) and '<' not in urdf_text and urdf_text.strip():
-            path = urdf_text.strip()
-            try:
-                with open(path, encoding='utf-8') as handle:
-                    urdf_text = handle.read()
-            except OSError as exc:
-                raise HandError(f'cannot read the hand URDF {path!r}: {exc.strerror}') from exc
-            if base_dir is None:
-                import os
-                base_dir = os.path.dirname(os.path.abspath(path))
+        if isinstance(urdf_text, str) and urdf_text.strip() and \
+                not urdf_text.lstrip('\ufeff \t\r\n').startswith('<'):
+            shown = urdf_text.strip()[:60]
+            raise HandError(f'the hand URDF text is not XML (it begins {shown!r}); a URDF is '
+                            'given as its text, a file by the request\'s hand.urdf')
         return cls(chains.parse_urdf(urdf_text), fingers, base_dir, scale, opener)
+
+    @classmethod
+    def from_urdf_file(cls, path, fingers: Mapping[str, FingerSpec], base_dir=None, scale=1.0,
+                       opener=None):
+        """
+        Read a hand from a .urdf file (the Python API; documents read the file themselves,
+        confined, and give ``from_urdf`` its text).
+
+        ``opener`` (``path -> binary file``; default ``mesh_io.open_file``: any path) reads the
+        file and its collision meshes; ``base_dir`` defaults to the file's folder. Raises as
+        ``from_urdf``, HandError for a file that is not UTF-8, the opener's errors
+        (``MeshNotFound``, ``PathNotAllowed``, ...) as they are.
+        """
+        from formclosure_core.geometry.mesh_io import open_file
+        path = os.fspath(path)
+        with (open_file if opener is None else opener)(path) as handle:
+            data = handle.read()
+        try:
+            text = data.decode('utf-8')
+        except UnicodeDecodeError:
+            raise HandError(f'the hand URDF {path!r} is not UTF-8 text') from None
+        if base_dir is None:
+            base_dir = os.path.dirname(os.path.abspath(path))
+        return cls.from_urdf(text, fingers, base_dir, scale, opener)
 
     def _fingers(self, robot, specs, index_of, limits):
         if not specs:
@@ -341,8 +364,8 @@ class HandModel:
                 hits.append(i)
         if not hits:
             return 0.0
-        depths = collision.shape_depths(mesh, [placed[i][0] for i in hits],
-                                        [placed[i][1] for i in hits])
+        depths = collision.hit_depths(mesh, [placed[i][0] for i in hits],
+                                      [placed[i][1] for i in hits])
         return float(depths.max())
 
     def penetrations(self, base_pose, q_fulls, mesh, touching=(), only=None):
@@ -382,8 +405,8 @@ class HandModel:
         out = np.zeros(count)
         pairs = list(zip(*np.nonzero(hits)))
         if pairs:
-            depths = collision.shape_depths(mesh, [shapes[i] for i, _ in pairs],
-                                            [poses[i, p] for i, p in pairs], fast=True)
+            depths = collision.hit_depths(mesh, [shapes[i] for i, _ in pairs],
+                                          [poses[i, p] for i, p in pairs], fast=True)
             np.maximum.at(out, [p for _, p in pairs], depths)
         return out
 
@@ -431,14 +454,15 @@ class HandModel:
         import fcl
         import trimesh.collision
         key = id(mesh)
-        cached = self._fcl.get(key)
-        if cached is None or cached[0] is not mesh:
-            if len(self._fcl) >= 4:
-                self._fcl.pop(next(iter(self._fcl)))
-            cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
-                                                fcl.Transform()))
-            self._fcl[key] = cached
-        return cached[1]
+        with self._fcl_lock:  # the node's threads share models (``documents.hand_request``)
+            cached = self._fcl.get(key)
+            if cached is None or cached[0] is not mesh:
+                if len(self._fcl) >= 4:
+                    self._fcl.pop(next(iter(self._fcl)))
+                cached = (mesh, fcl.CollisionObject(trimesh.collision.mesh_to_BVH(mesh),
+                                                    fcl.Transform()))
+                self._fcl[key] = cached
+            return cached[1]
 
 
 def _inside_pad(shape, pose, centre, finger):

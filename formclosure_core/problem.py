@@ -300,16 +300,21 @@ class Problem:
         1 <= w <= 1e9) that bound the search, with ``time_budget_s`` as the safety net; None:
         the time budget alone.
     contact_model : ContactModel
-        The free fingers' contact model (the request's default; fixed contacts carry their own).
+        The request's default contact model: every free finger's, unless ``free_models`` gives
+        its own (fixed contacts carry their own, ``Contact.model``).
     hand : HandSetup or None
         The hand whose fingers hold the grasp: each free face's finger must reach its contact
         (``synthesis.reach``). None: fingertips anywhere on the faces (no kinematics).
+    free_models : tuple of ContactModel
+        Each free finger's own model, in ``free_faces`` order; empty: every free finger has
+        ``contact_model``. ``finger_models`` gives them either way, ``models`` every contact's.
 
     Raises
     ------
     InvalidParameter
         mu, m, the number of free fingers or the time budget outside ``limits.FIELD_RANGES``
-        or not finite, an unknown method or objective.
+        or not finite, an unknown method or objective; ``free_models`` neither empty nor one
+        per free face; a hand whose free fingers are not one per free face.
     InvalidDocument
         A method of ``POINT_ONLY_METHODS`` with a contact that is not a point contact.
 
@@ -330,18 +335,27 @@ class Problem:
     work_budget: Optional[int] = None
     contact_model: ContactModel = POINT_CONTACT
     hand: Optional['HandSetup'] = None
+    free_models: Tuple[ContactModel, ...] = ()
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
         set_ = object.__setattr__
         set_(self, 'fixed_contacts', tuple(self.fixed_contacts))
         set_(self, 'free_faces', tuple(self.free_faces))
+        set_(self, 'free_models', tuple(self.free_models))
+        if self.free_models and len(self.free_models) != len(self.free_faces):
+            raise InvalidParameter(f'{len(self.free_models)} free-finger contact models for '
+                                   f'{len(self.free_faces)} free faces')
+        if self.hand is not None and len(self.hand.free_fingers) != len(self.free_faces):
+            raise InvalidParameter(f'{len(self.free_faces)} free faces but '
+                                   f'{len(self.hand.free_fingers)} free fingers of the hand')
         set_(self, 'options', types.MappingProxyType(dict(self.options)))
         set_(self, 'mu', _finite_number(self.mu, 'friction_coefficient'))
         set_(self, 'time_budget_s', _finite_number(self.time_budget_s, 'time_budget_s'))
         check_field('friction_coefficient', self.mu)
         set_(self, 'm', int(check_field('cone_edges', self.m)))
-        check_free_fingers(len(self.free_faces), self.contact_model.name == FRICTIONLESS)
+        check_free_fingers(len(self.free_faces),
+                           all(model.name == FRICTIONLESS for model in self.finger_models))
         if self.method not in METHODS:
             raise InvalidParameter(f'method must be one of {METHODS}, got {self.method!r}')
         if self.objective not in OBJECTIVES:
@@ -355,12 +369,14 @@ class Problem:
         check_method_models(self.method, self.models)
 
     @property
+    def finger_models(self):
+        """Return each free finger's ``ContactModel``, in ``free_faces`` order."""
+        return self.free_models or (self.contact_model,) * self.n_free
+
+    @property
     def models(self):
         """Return every contact's ``ContactModel``: the fixed contacts', then the free fingers'."""
-        return tuple(c.model for c in self.fixed_contacts) + (self.contact_model,) * self.n_free
-        if self.hand is not None and len(self.hand.free_fingers) != len(self.free_faces):
-            raise InvalidParameter(f'{len(self.free_faces)} free faces but '
-                                   f'{len(self.hand.free_fingers)} free fingers of the hand')
+        return tuple(c.model for c in self.fixed_contacts) + self.finger_models
 
     @property
     def n_free(self):

@@ -500,8 +500,9 @@ def test_affine_wrenches_agree_with_the_rebuilt_plain_path(model):
     # the fast path (W affine in lam: the torsion constant, only the forces' moments move) and
     # the plain path (every column rebuilt from the contact positions) give the same W
     from formclosure_core.synthesis.context import grasp_wrenches, prepare
+    third = {'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [0.0, 1.0, 0.2]}]}
     problem = plan_problem(frictionless_request() if model is FRICTIONLESS else
-                           pinch_request(model.name))
+                           pinch_request(model.name, **(third if model is POINT else {})))
     ctx = prepare(problem)
     rng = np.random.default_rng(2)
     for _ in range(5):
@@ -526,3 +527,136 @@ def test_frictionless_infeasible_needs_no_cone_proof():
     result = plan(request)
     assert result['status'] == 'infeasible', result['message']
     assert 'proved for the friction cone (frictionless' in result['message']
+
+
+# --- each free finger its own model ----------------------------------------------------------
+
+def finger(normal, **model):
+    """A free face of the cube by its outward normal, with the finger's own model fields."""
+    return {'normal': normal, 'point': normal, **model}
+
+
+def mixed_request(**fields):
+    """A soft and a point free finger pinching the cube (no fixed contacts), point default."""
+    return {'request_id': 'mixed', 'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0],
+            'free_faces': [finger([1.0, 0.0, 0.0], contact_model='soft', torsional_friction=0.1),
+                           finger([-1.0, 0.0, 0.0])],
+            'friction_coefficient': 0.5, 'cone_edges': 8, 'time_budget_s': 5.0, **fields}
+
+
+def test_a_soft_and_a_point_free_finger_plan_ok_each_with_its_model():
+    result = plan(mixed_request())
+    assert_confirmed(result)  # the reference LP on W rebuilt with each contact's model
+    assert [c['contact_model'] for c in result['contacts']] == ['soft', 'point']
+    assert [c['torsional_friction'] for c in result['contacts']] == [0.1, 0.0]
+
+
+def test_the_same_two_free_fingers_as_point_contacts_are_refused_before_any_search():
+    request = mixed_request(mesh_path=str(ROOT / 'no_such_mesh.obj'))
+    request['free_faces'][0] = finger([1.0, 0.0, 0.0])
+    result = plan(request)  # the mesh is never opened: not mesh_not_found
+    assert result['error']['code'] == 'invalid_request'
+    assert '0 fixed contact(s) and 2 free finger(s) make 2 contact(s)' in result['message']
+    assert 'two point contacts cannot resist a torque about the line through them' in \
+        result['message']
+
+
+@pytest.mark.parametrize('selector', ['index', 'face_object'])
+def test_every_free_face_form_carries_its_model(selector):
+    obj = load_object(CUBE)
+    plus_x = obj.select_face({'normal': [1.0, 0.0, 0.0], 'point': [1.0, 0.0, 0.0]}).index
+    minus_x = obj.select_face({'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}).index
+    soft = {'face': plus_x, 'contact_model': 'soft', 'patch_radius': 0.4}
+    other = minus_x if selector == 'index' else {'face': minus_x}
+    result = plan(mixed_request(free_faces=[soft, other]))
+    assert_confirmed(result)
+    assert [c['contact_model'] for c in result['contacts']] == ['soft', 'point']
+    assert result['contacts'][0]['torsional_friction'] == pytest.approx(3 * np.pi * 0.5 * 0.4 / 16)
+
+
+def test_a_soft_and_a_frictionless_free_finger_beside_a_point_one_plan_ok():
+    # uneven column counts 16, 8 and 1 through the default method's context, seeds and prover
+    request = mixed_request()
+    request['free_faces'].append(finger([0.0, 0.0, 1.0], contact_model='frictionless'))
+    for objective in ('centroid', 'robust'):
+        result = plan({**request, 'objective': objective})
+        assert_confirmed(result)
+        assert [c['contact_model'] for c in result['contacts']] == \
+            ['soft', 'point', 'frictionless']
+
+
+def test_the_request_default_applies_to_free_fingers_without_their_own():
+    request = mixed_request(contact_model='soft', torsional_friction=0.05)
+    request['free_faces'][0]['contact_model'] = 'point'
+    del request['free_faces'][0]['torsional_friction']
+    result = plan(request)
+    assert_confirmed(result)
+    assert [(c['contact_model'], c['torsional_friction']) for c in result['contacts']] == \
+        [('point', 0.0), ('soft', 0.05)]
+
+
+def test_mixed_free_fingers_affine_wrenches_agree_with_the_rebuilt_plain_path():
+    from formclosure_core.synthesis.context import grasp_wrenches, prepare
+    request = mixed_request()
+    request['free_faces'].append(finger([0.0, 0.0, 1.0], contact_model='frictionless'))
+    problem = plan_problem(request)
+    assert problem.finger_models == (SOFT, POINT, FRICTIONLESS)
+    assert problem.models == problem.finger_models  # no fixed contacts
+    ctx = prepare(problem)
+    assert ctx.wrenches.base.shape == (6, 16 + 8 + 1)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        lam = ctx.fingers.clip(rng.uniform(-2.0, 2.0, 2 * ctx.k))
+        plain = grasp_wrenches(problem, ctx.fingers, lam)
+        np.testing.assert_allclose(ctx.wrenches.at(lam), plain, rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(ctx.rebuilt_wrenches(lam), plain)
+
+
+def test_mixed_free_fingers_direction_seeds_are_closure_where_they_lie_on_the_faces():
+    from formclosure_core.synthesis.context import prepare
+    from formclosure_core.synthesis.direction_seeds import corner_matrices, deep_points
+    from formclosure_core.synthesis.direction_seeds import finger_directions
+    request = mixed_request(fixed_contacts=[{'position': [0.0, 0.3, 1.0]}])
+    problem = plan_problem(request)
+    ctx = prepare(problem)
+    deep, _, margins = deep_points(ctx, ctx.start)
+    assert deep.shape == (2, 17, 4)  # the soft finger's 16 columns and its normal
+    assert np.all(np.isnan(deep[1, 9:]))  # the point finger has 9 directions
+    for i, q in enumerate((16, 8)):
+        W, _ = corner_matrices(ctx, ctx.start, i, finger_directions(q))
+        assert W.shape[:2] == (q + 1, 6)
+    checked = 0
+    for lam in deep.reshape(-1, 4):
+        if np.isfinite(lam[0]) and ctx.fingers.contains(lam):
+            assert reference_closure(ctx.rebuilt_wrenches(lam)).form_closure
+            checked += 1
+    assert checked > 0 and np.isfinite(margins).sum() >= checked
+
+
+def test_free_finger_limit_is_seven_only_when_every_free_finger_is_frictionless():
+    faces = [finger(n) for n in ([0, -1, 0], [0, 0, 1], [0, 0, -1], [1, 0, 0], [-1, 0, 0])]
+    request = {'request_id': 'five', 'mesh_path': str(CUBE), 'center_of_mass': [0, 0, 0],
+               'fixed_contacts': [{'position': p} for p in SEVEN[:2].tolist()],
+               'free_faces': [dict(f, contact_model='frictionless') for f in faces],
+               'time_budget_s': 5.0}
+    assert_confirmed(plan(request))  # 5 frictionless free fingers (and 2 fixed point ones)
+    request['free_faces'][0]['contact_model'] = 'point'
+    result = plan(request)
+    assert result['error']['code'] == 'invalid_parameter' and 'free fingers' in result['message']
+
+
+def test_branch_and_prune_on_mixed_free_fingers_finds_a_closure_witness():
+    from formclosure_core.synthesis.context import prepare
+    from formclosure_core.synthesis.prover import branch_and_prune
+    request = mixed_request()
+    request['free_faces'].append(finger([0.0, 0.0, 1.0], contact_model='frictionless'))
+    ctx = prepare(plan_problem(request))
+    proof = branch_and_prune(ctx, ctx.budget)
+    assert proof.status == 'witness', proof
+    assert reference_closure(ctx.rebuilt_wrenches(proof.witness)).form_closure
+    # and the same fingers all on one face: every box is pruned (the forces cannot span R^3)
+    request['free_faces'] = [dict(f, normal=[1.0, 0.0, 0.0], point=[1.0, 0.0, 0.0])
+                             for f in request['free_faces']]
+    ctx = prepare(plan_problem(request))
+    proof = branch_and_prune(ctx, ctx.budget)
+    assert proof.status == 'infeasible' and proof.pruned == proof.boxes

@@ -33,6 +33,16 @@ def cube_request(**fields):
     return request
 
 
+def with_two_valid_contacts(first):
+    """
+    Return ``[first]`` and the bundled cube request's last two fixed contacts (valid ones).
+
+    A request needs three contacts (two point contacts are refused before the mesh is loaded),
+    so a test of a bad first contact keeps two good ones beside it and the free finger.
+    """
+    return [first] + cube_request()['fixed_contacts'][1:]
+
+
 def assert_result(document):
     validate(document, 'grasp_result')
     return document
@@ -230,7 +240,7 @@ def test_plan_unexpected_exception_internal_error_logged(caplog):
     {'free_faces': [6]},
     {'free_faces': [-1]},
     {'free_faces': [{'normal': [0.6, 0.8, 0.0], 'point': [0.0, 0.0, 0.0]}]},
-    {'fixed_contacts': [{'position': [2.0, 0.0, 0.0], 'face': 17}]},
+    {'fixed_contacts': with_two_valid_contacts({'position': [2.0, 0.0, 0.0], 'face': 17})},
 ])
 def test_plan_unknown_face(fields):
     result = assert_error(plan(cube_request(**fields)), 'unknown_face')
@@ -253,7 +263,8 @@ def test_plan_ambiguous_selector_lists_candidates(tmp_path):
     trimesh.util.concatenate(boxes).export(path)
     tops = sorted(f.index for f in load_object(path).faces if f.normal[2] > 0.5)
     request = {'request_id': 'tie', 'mesh_path': str(path),
-               'fixed_contacts': [{'position': [0.0, 0.5, 0.5]}],
+               'fixed_contacts': [{'position': [0.0, 0.5, 0.5]}, {'position': [3.0, 0.5, 0.5]},
+                                  {'position': [0.5, 0.0, 0.5]}],
                'free_faces': [{'normal': [0.0, 0.0, 1.0], 'point': [1.5, 0.5, 1.0]}]}
     result = assert_error(plan(request), 'ambiguous_face')
     assert f'faces {tops}' in result['message']
@@ -265,7 +276,8 @@ def test_plan_ambiguous_selector_lists_candidates(tmp_path):
     {'position': [2.0, 0.0, 0.0], 'face': 1},
 ])
 def test_plan_contact_off_surface(contact):
-    result = assert_error(plan(cube_request(fixed_contacts=[contact])), 'contact_off_surface')
+    result = assert_error(plan(cube_request(fixed_contacts=with_two_valid_contacts(contact))),
+                          'contact_off_surface')
     assert 'fixed_contacts[0]' in result['message']
 
 
@@ -275,7 +287,8 @@ def test_plan_contact_off_surface(contact):
     ({'cone_edges': 65}, 'cone_edges'),
     ({'free_faces': [0, 1, 2, 3, 4]}, 'free fingers'),
     ({'time_budget_s': 0.0}, 'time_budget_s'),
-    ({'fixed_contacts': [{'position': [2.0, 0.0, 0.0], 'normal': [2.0, 0.0, 0.0]}]}, 'unit'),
+    ({'fixed_contacts': with_two_valid_contacts({'position': [2.0, 0.0, 0.0],
+                                                 'normal': [2.0, 0.0, 0.0]})}, 'unit'),
     ({'free_faces': [{'normal': [0.0, -0.5, 0.0], 'point': [0.0, -2.0, 0.0]}]}, 'unit'),
 ])
 def test_plan_bad_parameter_invalid_parameter(fields, words):

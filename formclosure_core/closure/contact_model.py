@@ -28,7 +28,9 @@ pressure of Hertz contact, K. L. Johnson, *Contact Mechanics*, 1985, ch. 4; a un
 would give ``2 mu a / 3``).
 
 Column layout of W (``wrench.model_wrench_matrix``): contact i's q_i columns one after another,
-in contact order (``column_counts``); for point contacts that is ``wrench``'s ``i*m + j``.
+in contact order (``column_counts``); for point contacts that is ``wrench``'s ``i*m + j``. The
+free fingers of a synthesis may each have their own model: ``finger_columns`` lays out their
+columns the same way, finger after finger (``FingerColumns``).
 """
 
 import math
@@ -37,6 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from formclosure_core.closure.friction import pyramid_edges
+from formclosure_core.geometry.vectors import cross
 from formclosure_core.problem import FRICTIONLESS, POINT, POINT_CONTACT, SOFT
 
 
@@ -133,3 +136,109 @@ def contact_columns(inward_normals, mu, m, model=POINT_CONTACT, first_tangents=N
                                               keepdims=True) * n[..., None, :]
     return Columns(np.concatenate([edges, edges], axis=-2),
                    np.concatenate([twist, -twist], axis=-2))
+
+
+class FingerColumns(NamedTuple):
+    """
+    The columns of k contacts whose models may differ, finger after finger (``finger_columns``).
+
+    Attributes
+    ----------
+    forces : (Q, 3) float
+        Unit force directions, object frame; Q = sum of the fingers' q_i.
+    torsions : (Q, 3) float
+        Their position-independent torques (mesh units per unit force), as in ``Columns``.
+    starts : (k + 1,) int
+        Finger i's columns are ``starts[i]:starts[i + 1]``.
+
+    """
+
+    forces: np.ndarray
+    torsions: np.ndarray
+    starts: np.ndarray
+
+    @property
+    def owners(self):
+        """Return the finger of every column, ``(Q,) int`` (ascending)."""
+        return np.repeat(np.arange(len(self.starts) - 1), np.diff(self.starts))
+
+    def block(self, finger):
+        """Return finger ``finger``'s column slice (of these columns, not of W)."""
+        return slice(int(self.starts[finger]), int(self.starts[finger + 1]))
+
+    def of(self, finger):
+        """Return finger ``finger``'s ``Columns``, ``(q_i, 3)`` each."""
+        block = self.block(finger)
+        return Columns(self.forces[block], self.torsions[block])
+
+
+def finger_columns(inward_normals, mu, m, models, first_tangents=None):
+    """
+    Return the ``FingerColumns`` of k contacts, contact i with ``models[i]``.
+
+    Parameters
+    ----------
+    inward_normals : (k, 3) float
+        Unit inward normals, object frame.
+    mu : float
+    m : int
+    models : sequence of ContactModel
+        One per contact.
+    first_tangents : (k, 3) float, optional
+
+    Examples
+    --------
+    >>> from formclosure_core.problem import ContactModel
+    >>> c = finger_columns([[0.0, 0.0, 1.0]] * 2, 0.5, 4,
+    ...                    [ContactModel('soft', 0.1), ContactModel('frictionless')])
+    >>> c.forces.shape, c.starts.tolist(), c.owners.tolist()[-2:]
+    ((9, 3), [0, 8, 9], [0, 1])
+
+    """
+    normals = np.asarray(inward_normals, dtype=float).reshape(-1, 3)
+    tangents = None if first_tangents is None else \
+        np.asarray(first_tangents, dtype=float).reshape(-1, 3)
+    starts = np.concatenate([[0], np.cumsum(column_counts(models, m))]).astype(int)
+    if len(set(models)) <= 1:  # one model: one vectorized call (the stacked (k, q, 3) columns)
+        model = models[0] if len(models) else POINT_CONTACT
+        stacked = contact_columns(normals, mu, m, model, tangents)
+        return FingerColumns(stacked.forces.reshape(-1, 3), stacked.torsions.reshape(-1, 3),
+                             starts)
+    parts = [contact_columns(normals[i], mu, m, model,
+                             None if tangents is None else tangents[i])
+             for i, model in enumerate(models)]
+    return FingerColumns(np.concatenate([p.forces for p in parts]).reshape(-1, 3),
+                         np.concatenate([p.torsions for p in parts]).reshape(-1, 3), starts)
+
+
+def finger_wrenches(positions, columns, center, length):
+    """
+    Return the wrench columns of k contacts at ``positions`` with ``FingerColumns``.
+
+    Parameters
+    ----------
+    positions : (..., k, 3) float
+        Contact points, object frame, mesh units.
+    columns : FingerColumns
+    center : (3,) float
+        Centre of mass, object frame.
+    length : float
+        L, mesh units (dividing the torques).
+
+    Returns
+    -------
+    (..., 6, Q) float
+        Column j: ``(f_j, ((p_i - c) x f_j + tau_j) / L)`` with i the finger of column j: the
+        same numbers, bit for bit, as ``wrench.column_wrenches`` (and so ``model_wrench_matrix``)
+        gives each contact.
+
+    """
+    p = np.asarray(positions, dtype=float) - np.asarray(center, dtype=float)
+    p = p[..., columns.owners, :]                                         # (..., Q, 3)
+    forces = np.broadcast_to(columns.forces, p.shape)
+    torques = cross(p, forces) / float(length)
+    W = np.swapaxes(np.concatenate([forces, torques], axis=-1), -1, -2)  # (..., 6, Q)
+    t = np.asarray(columns.torsions, dtype=float) / float(length)
+    if np.any(t):
+        W[..., 3:, :] += t.T
+    return W

@@ -68,8 +68,9 @@ def check_parameters(request):
     InvalidDocument
         An ``auto`` request's fields misused (``free_finger_count``); a soft or frictionless
         contact with ``search`` or ``potential`` (``problem.check_method_models``); fewer than
-        ``MIN_WRENCHES`` primitive wrenches in all (``check_wrench_count``: fewer than 7
-        frictionless contacts).
+        ``MIN_CONTACTS`` contacts (``MIN_SOFT_CONTACTS`` with a soft one) or fewer than
+        ``MIN_WRENCHES`` primitive wrenches in all (``check_contact_count``,
+        ``check_wrench_count``: fewer than 7 frictionless contacts).
 
     """
     for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
@@ -80,6 +81,7 @@ def check_parameters(request):
     m, count = request['cone_edges'], free_finger_count(request)
     models = request_models(request, count)
     check_method_models(request['method'], models)
+    check_contact_count(models, len(request.get('fixed_contacts', [])))
     check_wrench_count(models, m)
     columns = int(sum(column_counts(models, m)))
     if columns > MAX_WRENCH_COLUMNS:
@@ -98,8 +100,11 @@ def contact_model_of(entry, request):
     Return the ``ContactModel`` of a contact entry: its own fields, else the request's defaults.
 
     ``contact_model`` and ``torsional_friction`` (or ``patch_radius``) of a ``fixed_contacts``
-    entry override the request's; ``{}`` gives the free fingers' model (the request's).
+    entry or of a ``free_faces`` selector object override the request's; ``{}`` (or a face
+    index) gives the request's default.
     """
+    if not isinstance(entry, dict):  # a free face by its index: the request's default
+        entry = {}
     return ContactModel(entry.get('contact_model', request['contact_model']),
                         torsional_friction_of(entry, request))
 
@@ -141,7 +146,41 @@ def check_torsion_fields(fields, what):
 def request_models(request, count):
     """Return every contact's model: the fixed contacts', then ``count`` free fingers'."""
     fixed = [contact_model_of(entry, request) for entry in request.get('fixed_contacts', [])]
-    return fixed + [contact_model_of({}, request)] * count
+    return fixed + list(free_models(request, count))
+
+
+def free_models(request, count):
+    """
+    Return each free finger's model: its ``free_faces`` entry's own, else the request's.
+
+    With ``free_faces: "auto"``, ``count`` fingers with the request's default.
+    """
+    if is_auto(request):
+        return (contact_model_of({}, request),) * count
+    return tuple(contact_model_of(entry, request) for entry in request['free_faces'])
+
+
+def check_contact_count(models, fixed):
+    """
+    Raise unless there are enough contacts for form-closure: 3, or 2 when one is soft.
+
+    ``models`` every contact's (``request_models``), the first ``fixed`` of them fixed.
+
+    Raises
+    ------
+    InvalidDocument
+        Fewer than ``MIN_CONTACTS`` contacts, ``MIN_SOFT_CONTACTS`` when one is soft (two point
+        contacts cannot resist a torque about the line through them).
+
+    """
+    soft = any(model.name == SOFT for model in models)
+    needed = MIN_SOFT_CONTACTS if soft else MIN_CONTACTS
+    if len(models) >= needed:
+        return
+    raise InvalidDocument(f'{fixed} fixed contact(s) and {len(models) - fixed} free finger(s) '
+                          f'make {len(models)} contact(s): form-closure needs at least {needed}, '
+                          'since two point contacts cannot resist a torque about the line '
+                          'through them (two soft contacts can)')
 
 
 def check_wrench_count(models, m):
@@ -178,11 +217,10 @@ def free_finger_count(request):
     ------
     InvalidDocument
         ``AUTO_FIELDS`` without ``free_faces: "auto"``, ``auto`` without ``free_fingers``,
-        ``approach_direction`` without ``approach_cone`` or the other way round, fewer than
-        ``MIN_CONTACTS`` contacts in all (``MIN_SOFT_CONTACTS`` when one is soft).
+        ``approach_direction`` without ``approach_cone`` or the other way round.
     InvalidParameter
         ``free_fingers``, ``max_grasps`` or ``approach_cone`` outside ``limits.FIELD_RANGES``
-        (``free_fingers`` up to 7 when the free fingers are frictionless).
+        (up to 7 when every free finger is frictionless).
 
     """
     if not is_auto(request):
@@ -202,19 +240,14 @@ def free_finger_count(request):
                               'allowed inward face normals about the direction')
     if 'approach_cone' in request:
         check_field('approach_cone', request['approach_cone'])
-    fixed = len(request.get('fixed_contacts', []))
-    soft = any(model.name == SOFT for model in request_models(request, count))
-    if fixed + count < (MIN_SOFT_CONTACTS if soft else MIN_CONTACTS):
-        raise InvalidDocument(f'{fixed} fixed contact(s) and {count} free finger(s) make '
-                              f'{fixed + count} contact(s): form-closure needs at least '
-                              f'{MIN_SOFT_CONTACTS if soft else MIN_CONTACTS}, since two point '
-                              'contacts cannot resist a torque about the line through them '
-                              '(two soft contacts can)')
     return count
 
 
 def _frictionless_fingers(request):
-    return request['contact_model'] == FRICTIONLESS
+    """Return whether every free finger is frictionless (their limit is 7, not 4)."""
+    if is_auto(request):
+        return request['contact_model'] == FRICTIONLESS
+    return all(model.name == FRICTIONLESS for model in free_models(request, 0))
 
 
 def load_request_object(request, mesh_loader, tol, timings):
@@ -271,13 +304,16 @@ def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES, hand=None):
 
 
 def _problem(request, obj, fixed, faces, hand=None):
+    """Return the ``Problem``; each free finger's own model unless ``free_faces`` is auto."""
+    models = () if is_auto(request) else free_models(request, len(faces))
     return Problem(obj=obj, fixed_contacts=fixed, free_faces=faces,
                    mu=request['friction_coefficient'], m=request['cone_edges'],
                    method=request['method'], objective=request['objective'],
                    time_budget_s=request['time_budget_s'], work_budget=request.get('work_budget'),
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
                    request_id=request['request_id'], frame_id=request.get('frame_id'),
-                   contact_model=contact_model_of({}, request), hand=hand)
+                   contact_model=contact_model_of({}, request), hand=hand,
+                   free_models=models)
 
 
 def auto_request(request, obj, tol=DEFAULT_TOLERANCES, hand=None):

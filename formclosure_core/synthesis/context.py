@@ -7,8 +7,9 @@ finger i at ``face_i.origin + lam1_i axes_i[0] + lam2_i axes_i[1]`` (object fram
 free fingers' inward normals, and so their pyramid edges, are constant on a face: only the torque
 rows of their wrench columns change with lam, affinely, ``W(lam) = W0 + sum_j lam_j dW_j``
 (``AffineWrenches``; columns: fixed contacts in order, each with its model's columns, then free
-fingers, q each: m for point contacts, 2m soft, 1 frictionless, ``closure.contact_model``; a soft
-contact's torsion does not move with it, so the slopes are the forces' alone).
+fingers one after another, each with its own model's q_i columns: m for point contacts, 2m soft, 1
+frictionless, ``closure.contact_model.FingerColumns``; a soft contact's torsion does not move with
+it, so the slopes are the forces' alone).
 
 The objective u is a convex quadratic ``u(lam) = |J lam + r|^2`` (mesh units squared), either the
 paper's 3.4.1 index (``centroid``: squared distance of the centroid of all contacts from the centre
@@ -34,11 +35,11 @@ import numpy as np
 
 from formclosure_core.budget import Budget
 from formclosure_core.closure.batched import batched_closure
-from formclosure_core.closure.contact_model import Columns, contact_columns
+from formclosure_core.closure.contact_model import finger_columns, finger_wrenches, FingerColumns
 from formclosure_core.closure.lp import lp_margin, reference_closure, wrench_rank
 from formclosure_core.closure.quality import centroid_index, com_projection_index
 from formclosure_core.closure.reduction import MAX_REQUEST_COLUMNS, reduce_forces
-from formclosure_core.closure.wrench import column_wrenches, model_wrench_matrix
+from formclosure_core.closure.wrench import model_wrench_matrix
 from formclosure_core.geometry.vectors import cross
 from formclosure_core.problem import FRICTIONLESS, MAX_CONE_EDGES, POINT
 from formclosure_core.synthesis.prover import branch_and_prune
@@ -186,10 +187,10 @@ def constant_parts(problem, fingers):
     -------
     fixed : (6, sum q_i) float
         The fixed contacts' columns (``wrench.model_wrench_matrix``, each with its own model).
-    columns : contact_model.Columns
-        The free fingers' columns, ``(k, q, 3)`` forces and torsions (``problem.contact_model``;
-        q = m for point contacts, whose forces are the pyramid edges): their faces' normals are
-        fixed, and the torsions do not depend on the position.
+    columns : contact_model.FingerColumns
+        The free fingers' columns, finger after finger, each with its own model
+        (``problem.finger_models``; q_i = m for a point contact, whose forces are the pyramid
+        edges): their faces' normals are fixed, and the torsions do not depend on the position.
 
     """
     obj = problem.obj
@@ -197,8 +198,8 @@ def constant_parts(problem, fingers):
     fixed = model_wrench_matrix(positions, normals, problem.mu, problem.m,
                                 np.asarray(obj.center_of_mass, float), obj.characteristic_length,
                                 [c.model for c in problem.fixed_contacts], tangents)
-    columns = contact_columns(fingers.inward_normals, problem.mu, problem.m,
-                              problem.contact_model, fingers.first_tangents)
+    columns = finger_columns(fingers.inward_normals, problem.mu, problem.m,
+                             problem.finger_models, fingers.first_tangents)
     return fixed, columns
 
 
@@ -221,14 +222,16 @@ def affine_wrenches(problem, fingers, parts=None):
     obj = problem.obj
     center, length = np.asarray(obj.center_of_mass, float), float(obj.characteristic_length)
     fixed, columns = constant_parts(problem, fingers) if parts is None else parts
-    free = column_wrenches(fingers.origins, columns, center, length)
+    free = finger_wrenches(fingers.origins, columns, center, length)
     base = np.concatenate([fixed, free], axis=1)
     slopes = np.zeros((2 * fingers.k,) + base.shape)
-    offset, q = fixed.shape[1], columns.forces.shape[-2]
+    offset = fixed.shape[1]
     for i in range(fingers.k):
-        block = slice(offset + i * q, offset + (i + 1) * q)
+        own = columns.block(i)
+        block = slice(offset + own.start, offset + own.stop)
         for a in range(2):  # the torsions do not move with the finger
-            slopes[2 * i + a, 3:, block] = cross(fingers.axes[i, a], columns.forces[i]).T / length
+            slopes[2 * i + a, 3:, block] = cross(fingers.axes[i, a], columns.forces[own]).T \
+                / length
     return AffineWrenches(base, slopes)
 
 
@@ -242,6 +245,35 @@ def grasp_wrenches(problem, fingers, lam):
     return model_wrench_matrix(positions, normals, problem.mu, problem.m,
                                np.asarray(obj.center_of_mass, float), obj.characteristic_length,
                                problem.models, tangents)
+
+
+def corner_wrenches(points, columns, finger, center, length):
+    """
+    Return finger ``finger``'s columns with the finger at each of ``points``.
+
+    Parameters
+    ----------
+    points : (V, 3) float
+        Positions of the finger, object frame, mesh units.
+    columns : contact_model.FingerColumns
+    finger : int
+    center : (3,) float
+    length : float
+        L, mesh units.
+
+    Returns
+    -------
+    (6, V * q_i) float
+        Point after point, the finger's q_i columns at each.
+
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    own = columns.of(finger)
+    q = len(own.forces)
+    at = FingerColumns(np.tile(own.forces, (len(points), 1)), np.tile(own.torsions,
+                                                                      (len(points), 1)),
+                       q * np.arange(len(points) + 1))
+    return finger_wrenches(points, at, center, length)
 
 
 @dataclass(frozen=True)
@@ -452,7 +484,7 @@ class SearchContext:
             if 'constant parts' not in self.cache:  # ``prepare`` puts them there
                 self.cache['constant parts'] = constant_parts(self.problem, self.fingers)
             fixed, columns = self.cache['constant parts']
-            free = column_wrenches(self.fingers.positions_reference(lam), columns,
+            free = finger_wrenches(self.fingers.positions_reference(lam), columns,
                                    self.problem.obj.center_of_mass,
                                    self.problem.obj.characteristic_length)
             W = np.concatenate([fixed, free], axis=1)
@@ -534,9 +566,7 @@ def relaxed_wrenches(problem, fingers):
     blocks = [fixed]
     for i, face in enumerate(fingers.faces):
         corners = np.asarray(face.loops_3d[0], dtype=float)
-        repeated = Columns(*(np.broadcast_to(part[i], (len(corners),) + part[i].shape)
-                             for part in columns))
-        blocks.append(column_wrenches(corners, repeated, center, length))
+        blocks.append(corner_wrenches(corners, columns, i, center, length))
     return np.concatenate(blocks, axis=1)
 
 

@@ -34,7 +34,7 @@ LP on the whole grasp, and ``solve.confirm`` checks the answer with the referenc
 import numpy as np
 
 from formclosure_core.closure.batched import batched_closure
-from formclosure_core.closure.contact_model import column_count
+from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.screen import margin_reaches
 
@@ -48,17 +48,25 @@ ONE_BY_ONE = 2
 
 
 def free_columns(ctx):
-    """Return the number of columns q of each free finger (``contact_model.column_count``)."""
-    return column_count(ctx.problem.contact_model, ctx.problem.m)
+    """Return the number of columns q_i of every free finger, ``(k,) int`` (its own model's)."""
+    return column_counts(ctx.problem.finger_models, ctx.problem.m)
+
+
+def finger_block(ctx, finger):
+    """Return the slice of W's columns that are free finger ``finger``'s (after the fixed)."""
+    counts = free_columns(ctx)
+    start = ctx.wrenches.base.shape[1] - int(counts[finger:].sum())
+    return slice(start, start + int(counts[finger]))
 
 
 def finger_directions(m):
     """
     Return the pushing directions tried, as weights over a finger's m columns, (m + 1, m).
 
-    Rows 0 .. m - 1 are the columns (the pyramid's edges; for a soft finger, each edge with either
-    torsion), row m the inward normal (all columns equally: their sum is along the normal, and a
-    soft finger's torsions cancel).
+    m is the finger's own number of columns (``free_columns``). Rows 0 .. m - 1 are the
+    columns (the pyramid's edges; for a soft finger, each edge with either torsion; for a
+    frictionless one, its normal), row m the inward normal (all columns equally: their sum is
+    along the normal, and a soft finger's torsions cancel).
     """
     return np.vstack([np.eye(m), np.full((1, m), 1.0 / m)])
 
@@ -74,21 +82,19 @@ def corner_matrices(ctx, lam, finger, directions):
         Where the other free fingers stay (their columns join the fixed contacts').
     finger : int
         The free finger that pushes along ``directions``.
-    directions : (D, m) float
-        Weights over that finger's edge columns.
+    directions : (D, q_f) float
+        Weights over that finger's q_f columns (its model's: ``free_columns``).
 
     Returns
     -------
-    W : (D, 6, N - m + q) float
-        The other N - m columns of W(lam), then w_f(v_i) at q vertices of the finger's face's
+    W : (D, 6, N - q_f + q) float
+        The other N - q_f columns of W(lam), then w_f(v_i) at q vertices of the finger's face's
         outer loop (all of them, or every j-th when there are more than ``MAX_CORNERS``).
     corners : (q, 2) float
         Those vertices, the face's lam frame (mesh units).
 
     """
-    m = free_columns(ctx)
-    start = ctx.wrenches.base.shape[1] - (ctx.k - finger) * m
-    block = slice(start, start + m)
+    block = finger_block(ctx, finger)
     others = np.delete(ctx.wrenches.at(lam), block, axis=1)
     loop = np.asarray(ctx.fingers.faces[finger].loops_2d[0], dtype=float)
     corners = loop[::-(-len(loop) // MAX_CORNERS)]  # every j-th vertex: a polygon in the face
@@ -104,9 +110,12 @@ def deep_points(ctx, lam):
     """
     Return the deep point of every finger's and direction's region, and the tests run.
 
-    Finger i pushes along each ``finger_directions`` row with the other free fingers at ``lam``;
-    the corner lists of different faces are padded to one length by repeating a vertex (a
-    repeated column changes no verdict and no point).
+    Finger i pushes along each ``finger_directions`` row with the other free fingers at ``lam``.
+    The corner matrices of all fingers are made one width, for one screen and one batched test:
+    the corner lists of different faces are padded to one length by repeating a vertex, and
+    where fingers have different numbers of columns (their models), the other contacts' columns
+    of a finger with fewer are padded by repeating the first of them (a repeated column changes
+    no verdict and no point: its weight may be split between the copies).
 
     Parameters
     ----------
@@ -116,40 +125,48 @@ def deep_points(ctx, lam):
 
     Returns
     -------
-    deep : (k, m + 1, 2k) float
-        ``lam`` with finger i at lam_i = sum_j g_j v_j / sum_j g_j from the corner matrix's
-        verified LP weights (in the face's convex hull, not clipped); nan where the corner
-        matrix fails the screen or is not form-closure. The LP's optimal weights need not be
+    deep : (k, d, 2k) float
+        d = the largest number of directions of a finger (q_i + 1). ``lam`` with finger i at
+        lam_i = sum_j g_j v_j / sum_j g_j from the corner matrix's verified LP weights (in the
+        face's convex hull, not clipped); nan where the corner matrix fails the screen or is not
+        form-closure, and past a finger's own directions. The LP's optimal weights need not be
         unique (only the smallest is fixed), so the reference LP and the batched test may give
         different deep points of one region.
     tests : int
         Screens (one per corner matrix) and LPs (one per matrix that passed).
-    margins : (k, m + 1) float
+    margins : (k, d) float
         The corner matrices' LP margins where ``deep`` is finite, else nan.
 
     """
-    directions = finger_directions(free_columns(ctx))
-    blocks = [corner_matrices(ctx, lam, i, directions) for i in range(ctx.k)]
+    counts = free_columns(ctx)
+    blocks = [corner_matrices(ctx, lam, i, finger_directions(int(counts[i])))
+              for i in range(ctx.k)]
     q = max(len(corners) for _, corners in blocks)
-    W = np.concatenate([np.concatenate([w, np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)
-                        for w, c in blocks])
+    others = [w.shape[2] - len(c) for w, c in blocks]
+    most = max(others)
+    W = np.concatenate([np.concatenate([w[:, :, :1].repeat(most - o, axis=2), w,
+                                        np.repeat(w[:, :, -1:], q - len(c), axis=2)], axis=2)
+                        for (w, c), o in zip(blocks, others)])
     corners = np.stack([np.vstack([c, np.repeat(c[-1:], q - len(c), axis=0)]) for _, c in blocks])
+    rows = counts + 1  # directions of each finger
+    finger_of = np.repeat(np.arange(ctx.k), rows)
+    direction_of = np.concatenate([np.arange(r) for r in rows])
     passed = np.flatnonzero([margin_reaches(w, ctx.tol.agreement_band).reached for w in W])
     weights, margins = _verified_weights(ctx, W[passed])
-    d = len(directions)
-    deep = np.tile(ctx.fingers.split(lam), (ctx.k, d, 1, 1))  # (k, d, k, 2)
-    moved = np.full((ctx.k * d, 2), np.nan)
+    moved = np.full((len(W), 2), np.nan)
     corner_weights = weights[:, W.shape[2] - q:]
-    moved[passed] = (np.einsum('pq,pqa->pa', corner_weights, corners[passed // d])
+    moved[passed] = (np.einsum('pq,pqa->pa', corner_weights, corners[finger_of[passed]])
                      / corner_weights.sum(axis=1, keepdims=True))
-    deep[np.arange(ctx.k), :, np.arange(ctx.k)] = moved.reshape(ctx.k, d, 2)
-    deep = deep.reshape(ctx.k, d, 2 * ctx.k)
-    found = np.isfinite(moved[:, 0])
-    deep[~found.reshape(ctx.k, d)] = np.nan
-    all_margins = np.full(ctx.k * d, np.nan)
+    found = np.flatnonzero(np.isfinite(moved[:, 0]))
+    d = int(rows.max())
+    deep = np.full((ctx.k, d, ctx.k, 2), np.nan)
+    deep[finger_of[found], direction_of[found]] = ctx.fingers.split(lam)
+    deep[finger_of[found], direction_of[found], finger_of[found]] = moved[found]
+    all_margins = np.full(len(W), np.nan)
     all_margins[passed] = margins
-    all_margins[~found] = np.nan
-    return deep, len(W) + len(passed), all_margins.reshape(ctx.k, d)
+    kept = np.full((ctx.k, d), np.nan)
+    kept[finger_of[found], direction_of[found]] = all_margins[found]
+    return deep.reshape(ctx.k, d, 2 * ctx.k), len(W) + len(passed), kept
 
 
 def _verified_weights(ctx, W):

@@ -347,7 +347,7 @@ def contact_forces(problem):
     pyramid edges (twice for a soft contact), the inward normal for a frictionless one.
     """
     fixed, columns = constant_parts(problem, FreeFingers.from_faces(problem.free_faces))
-    return np.concatenate([fixed[:3], columns.forces.reshape(-1, 3).T], axis=1)
+    return np.concatenate([fixed[:3], columns.forces.T], axis=1)
 
 
 def refutation(problem, tol=DEFAULT_TOLERANCES):

@@ -71,8 +71,7 @@ from scipy.spatial import ConvexHull
 
 from formclosure_core.budget import Budget, spend
 from formclosure_core.closure.lp import lp_margin_dual, reference_closure
-from formclosure_core.closure.contact_model import Columns
-from formclosure_core.closure.wrench import column_wrenches
+from formclosure_core.closure.contact_model import FingerColumns, finger_wrenches
 from formclosure_core.geometry.faces import signed_area
 
 # ``grow``: a vertex with ``1 + n1 . n2`` below this (a turn sharper than about 151 degrees)
@@ -136,19 +135,19 @@ class _Search:
 
     ctx: object
     fixed: np.ndarray   # (6, sum q_i) the fixed contacts' columns
-    edges: Columns      # (k, q, 3) the fingers' forces and torsions (``contact_model``)
+    edges: FingerColumns  # the fingers' forces and torsions, q_i each (``contact_model``)
     length: float
     boxes: int = 0
     pruned_measure: float = 0.0
     kinds: dict = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
 
     def corner_wrenches(self, finger, points):
-        """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q) float."""
+        """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q_i) float."""
         fingers = self.ctx.fingers
         positions = fingers.origins[finger] + points @ fingers.axes[finger]
-        repeated = Columns(*(np.broadcast_to(part[finger], (len(points), 1) + part[finger].shape)
-                             for part in self.edges))
-        return column_wrenches(positions[:, None, :], repeated,
+        own = self.edges.of(finger)
+        alone = FingerColumns(own.forces, own.torsions, np.array([0, len(own.forces)]))
+        return finger_wrenches(positions[:, None, :], alone,
                                self.ctx.problem.obj.center_of_mass, self.length)
 
 
@@ -356,7 +355,7 @@ def _relaxation(search, box):
     """Return the vertex relaxation of a box: fixed columns, then each finger at each corner."""
     blocks = [search.fixed]
     for finger, cell in enumerate(box):
-        corners = search.corner_wrenches(finger, cell)  # (V, 6, m)
+        corners = search.corner_wrenches(finger, cell)  # (V, 6, q_i)
         blocks.append(np.moveaxis(corners, 1, 0).reshape(6, -1))
     return np.concatenate(blocks, axis=1)
 
@@ -502,7 +501,7 @@ def lift(search, box, finger):
         if other == finger:
             blocks.append(_lifted_own(search, finger, cell, corners))
         else:
-            own = search.corner_wrenches(other, box[other])  # (Vg, 6, m)
+            own = search.corner_wrenches(other, box[other])  # (Vg, 6, q_g)
             w = np.moveaxis(own, 1, 0)  # (6, Vg, m)
             lifted = _lifted_affine(w[:, :, None, :], corners)  # (18, Vg, V, m)
             blocks.append(lifted.reshape(18, -1, w.shape[-1]))
@@ -529,9 +528,9 @@ def _lifted_own(search, finger, cell, corners):
     pairs = [(i, (i + 1) % len(cell)) for i in range(len(cell))]
     pairs += [(0, j) for j in range(2, len(cell) - 1)]  # the fan's diagonals
     first, second = np.array(pairs).T
-    at_corners = search.corner_wrenches(finger, cell)  # (V, 6, m)
+    at_corners = search.corner_wrenches(finger, cell)  # (V, 6, q_i)
     middles = 0.5 * (cell[first] + cell[second])
-    at_middles = search.corner_wrenches(finger, middles)  # (E, 6, m)
+    at_middles = search.corner_wrenches(finger, middles)  # (E, 6, q_i)
 
     def part(deltas, w):  # F = delta (x) w: (P, 12, m)
         return np.concatenate([deltas[:, 0, None, None] * w, deltas[:, 1, None, None] * w], axis=1)

@@ -63,13 +63,19 @@ def confirm(ctx, candidates):
     return None, None
 
 
-def free_contacts(fingers, lam, model=POINT_CONTACT):
-    """Return the free fingers at ``lam (2k,)`` as ``Contact`` objects (``model``), in order."""
+def free_contacts(fingers, lam, models=None):
+    """
+    Return the free fingers at ``lam (2k,)`` as ``Contact`` objects, in order.
+
+    ``models`` gives each finger's ``ContactModel`` (``Problem.finger_models``); None: point
+    contacts.
+    """
     per = fingers.split(lam)
     positions = fingers.positions_reference(lam)
+    models = (POINT_CONTACT,) * fingers.k if models is None else tuple(models)
     return tuple(Contact(position=positions[i], inward_normal=fingers.inward_normals[i],
                          face=face.index, lam=per[i], first_tangent=fingers.first_tangents[i],
-                         model=model)
+                         model=models[i])
                  for i, face in enumerate(fingers.faces))
 
 
@@ -195,7 +201,7 @@ def _ok_result(ctx, problem, outcome, settled, stats, timings, start):
     """Return the ``ok`` Result of a settled placement (quality, regions, warnings, timings)."""
     chosen = settled.placement
     contacts = problem.fixed_contacts + free_contacts(ctx.fingers, chosen.lam,
-                                                      problem.contact_model)
+                                                      problem.finger_models)
     begin = time.perf_counter()
     quality = quality_of(ctx, chosen, problem.objective)
     regions = regions_of(ctx, contacts, chosen)

@@ -112,6 +112,86 @@ def test_scene_regions_are_the_certified_polygons_lifted_outwards(cube):
         assert part.outline and len(part.faces) == len(corners) - 2
 
 
+def models_request():
+    """A frictionless fixed contact, a soft and a point free finger on the bundled cube [-1, 1]^3."""
+    return {'request_id': 'models', 'mesh_path': str(EXAMPLES / 'cube.obj'),
+            'center_of_mass': [0, 0, 0],
+            'fixed_contacts': [{'position': [0.0, 0.3, 1.0], 'contact_model': 'frictionless'}],
+            'free_faces': [{'normal': [1, 0, 0], 'point': [1, 0, 0], 'contact_model': 'soft',
+                            'torsional_friction': 0.2},
+                           {'normal': [-1, 0, 0], 'point': [-1, 0, 0]}],
+            'friction_coefficient': 0.5, 'cone_edges': 8, 'time_budget_s': 5.0}
+
+
+@pytest.fixture(scope='module')
+def models():
+    """The answer of ``models_request`` (frictionless, soft and point contacts) and its object."""
+    answer = answers.load_answer(models_request())
+    assert answer.result['status'] == 'ok', answer.result['message']
+    assert [c['contact_model'] for c in answer.result['contacts']] == \
+        ['frictionless', 'soft', 'point']
+    return answer
+
+
+def test_scene_draws_each_contact_by_its_model(models):
+    scene = build_scene(models.result, models.obj)
+    assert [part.name for part in scene.group('contacts')] == \
+        ['contact 0 (fixed)', 'contact 1 (free)', 'contact 2 (free)']
+    assert [part.name for part in scene.group('normals')] == ['normal 0', 'normal 1', 'normal 2']
+    # frictionless: its normal arrow only; soft: the pyramid and a torsion ring; point: the pyramid
+    assert [part.name for part in scene.group('cones')] == ['cone 1', 'cone 2']
+    assert [part.name for part in scene.group('torsions')] == ['torsion 1']
+    ring = scene.group('torsions')[0]
+    assert ring.colour == FREE_COLOUR  # the finger's colour, opaque
+    np.testing.assert_array_equal(ring.origin, models.result['contacts'][1]['position'])
+
+
+def test_torsion_ring_lies_about_the_normal_outside_the_face_sized_by_gamma(models):
+    scene = build_scene(models.result, models.obj)
+    ring, contact = scene.group('torsions')[0], models.result['contacts'][1]
+    length = models.obj.characteristic_length
+    outward = np.asarray(contact['normal'])
+    heights = ring.vertices @ outward
+    assert np.all(heights > 0.0)  # outside the face (the ring and its two arrow heads)
+    lift, tube = scene_module.TORSION_LIFT * length, scene_module.TORSION_TUBE * length
+    # distance of each vertex from the circle of radius gamma = 0.2 about the normal at the lift
+    radial = np.linalg.norm(ring.vertices - np.outer(heights, outward), axis=1)
+    from_circle = np.hypot(radial - 0.2, heights - lift)
+    assert np.count_nonzero(np.abs(from_circle - tube) < 1e-9) >= 32 * 8  # the torus
+    assert np.all(from_circle <= 5.0 * tube)  # and the arrow heads on it
+    # gamma below and above the drawable sizes is kept within TORSION_RADII times L
+    low, high = scene_module.TORSION_RADII
+    assert scene_module.torsion_radius(0.0, length) == pytest.approx(low * length)
+    assert scene_module.torsion_radius(1e3, length) == pytest.approx(high * length)
+
+
+def test_glb_has_a_torsions_node_and_no_cone_for_the_frictionless_contact(models, tmp_path):
+    path = tmp_path / 'models.glb'
+    views.write_answer_view(models.result, models.obj, path)
+    loaded = trimesh.load(path, force='scene')
+    children = loaded.graph.transforms.children
+    assert 'torsions' in children[loaded.graph.base_frame]
+    assert children['torsions'] == ['torsion 1']
+    assert sorted(children['cones']) == ['cone 1', 'cone 2']
+
+
+def test_png_of_models_shows_the_torsion_legend(models, tmp_path):
+    pytest.importorskip('matplotlib')
+    scene = build_scene(models.result, models.obj)
+    labels = [handle.get_label() for handle in views._legend(scene)]
+    assert 'torsional friction (soft contact)' in labels
+    assert 'frictionless contact: its normal arrow only' in labels
+    path = tmp_path / 'models.png'
+    views.write_answer_view(models.result, models.obj, path, view=(20.0, 20.0))
+    assert share_near(pixels_of(path), FREE_COLOUR) > 5e-5
+    # the bundled cube's answer (point contacts only) has neither entry
+    plain = build_scene(answers.load_answer(cube_request()).result,
+                        answers.load_answer(cube_request()).obj)
+    plain_labels = [handle.get_label() for handle in views._legend(plain)]
+    assert not {'torsional friction (soft contact)',
+                'frictionless contact: its normal arrow only'} & set(plain_labels)
+
+
 def test_scene_title_has_status_epsilon_and_smallest_free_slip_radius(cube):
     title = build_scene(cube.result, cube.obj).title
     free = min(c['slip_radius'] for c in cube.result['contacts'] if c['role'] == 'free')

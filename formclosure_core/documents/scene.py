@@ -13,7 +13,13 @@ Every ``Part`` is a triangle mesh in the object frame (mesh units), placed at it
 - ``normals``: an arrow along the inward normal, from outside the object to the contact;
 - ``cones``: the friction cone's m-sided pyramid (``friction_coefficient``, ``cone_edges`` and
   the first edge towards ``lambda1_axis``, as the planner builds it), drawn outside the object
-  with its apex at the contact: the lines along which the fingertip may push;
+  with its apex at the contact: the lines along which the fingertip may push. Each contact is
+  drawn by its ``contact_model``: a point contact has its pyramid, a soft one its pyramid and a
+  torsion mark (``torsions``), a frictionless one no pyramid (its normal arrow is its wrench);
+- ``torsions``: a soft contact's torsional friction, a ring about its normal just outside the
+  face with two arrow heads turning either way (the torque it resists in both senses), of radius
+  ``torsional_friction`` (gamma is a length: the torque per unit normal force, the lever of the
+  friction at the rim of an equivalent ring) kept between ``TORSION_RADII`` L so that it shows;
 - ``regions``: the contact's certified region, a convex polygon lifted a little off its face
   (``outline`` is set: its vertices in order are the polygon's corners).
 
@@ -30,7 +36,7 @@ import trimesh
 
 from formclosure_core.closure.friction import pyramid_edges
 
-GROUPS = ('object', 'contacts', 'normals', 'cones', 'regions')
+GROUPS = ('object', 'contacts', 'normals', 'cones', 'torsions', 'regions')
 OBJECT_COLOUR = (0.74, 0.76, 0.80, 1.0)
 FIXED_COLOUR = (0.13, 0.36, 0.85, 1.0)   # blue
 FREE_COLOUR = (0.95, 0.45, 0.05, 1.0)    # orange
@@ -39,6 +45,8 @@ CONE_ALPHA, REGION_ALPHA = 0.30, 0.55
 # Glyph sizes, fractions of L: big enough to see on the whole object, small beside its faces.
 SPHERE_RADIUS, ARROW_LENGTH, ARROW_RADIUS = 0.035, 0.36, 0.006
 CONE_HEIGHT, REGION_LIFT = 0.22, 0.004
+# The torsion ring: its radius gamma kept in these fractions of L, its tube and lift off the face.
+TORSION_RADII, TORSION_TUBE, TORSION_LIFT = (0.05, 0.3), 0.006, 0.02
 # Used only when a result does not echo them (error results): the planner's defaults.
 DEFAULT_MU, DEFAULT_EDGES = 0.5, 8
 # A contact faces away from the camera when cos(normal, camera direction) is at most this.
@@ -195,15 +203,19 @@ def build_scene(result, obj, *, grasp=0, name=None, view=None, max_triangles=Non
 
 def contact_parts(index, contact, mu, edges, length):
     """
-    Return the parts of one contact: its sphere, normal arrow, pyramid and region.
+    Return the parts of one contact: its sphere, normal arrow, pyramid, torsion ring and region.
+
+    By the contact's ``contact_model`` (default ``point``): a point contact has the pyramid, a
+    soft one the pyramid and the ring (``torsion_ring``, radius from its ``torsional_friction``),
+    a frictionless one neither (the normal arrow alone).
 
     Parameters
     ----------
     index : int
         The contact's position in the result.
     contact : dict
-        A result contact (``position``, ``inward_normal``, ``lambda1_axis``, ``role``, and
-        ``region`` when the status is ok).
+        A result contact (``position``, ``inward_normal``, ``lambda1_axis``, ``role``,
+        ``contact_model`` and ``torsional_friction``, and ``region`` when the status is ok).
     mu : float
         Friction coefficient.
     edges : int
@@ -222,9 +234,16 @@ def contact_parts(index, contact, mu, edges, length):
     arrow_v, arrow_f = arrow(inward, ARROW_LENGTH * length, ARROW_RADIUS * length,
                              SPHERE_RADIUS * length)
     parts.append(Part(f'normal {index}', 'normals', arrow_v, arrow_f, NORMAL_COLOUR, position))
-    cone_v, cone_f = pyramid(inward, contact['lambda1_axis'], mu, edges, CONE_HEIGHT * length)
-    parts.append(Part(f'cone {index}', 'cones', cone_v, cone_f, colour[:3] + (CONE_ALPHA,),
-                      position))
+    model = contact.get('contact_model', 'point')
+    if model != 'frictionless':
+        cone_v, cone_f = pyramid(inward, contact['lambda1_axis'], mu, edges,
+                                 CONE_HEIGHT * length)
+        parts.append(Part(f'cone {index}', 'cones', cone_v, cone_f, colour[:3] + (CONE_ALPHA,),
+                          position))
+    if model == 'soft':
+        ring_v, ring_f = torsion_ring(inward, float(contact.get('torsional_friction', 0.0)),
+                                      length)
+        parts.append(Part(f'torsion {index}', 'torsions', ring_v, ring_f, colour, position))
     corners = np.asarray((contact.get('region') or {}).get('points', []), dtype=float)
     if len(corners) >= 3:
         lifted = corners - position - REGION_LIFT * length * inward  # off the face, outwards
@@ -264,6 +283,52 @@ def pyramid(inward_normal, first_tangent, mu, edges, height):
     vertices = np.vstack([np.zeros(3), base])
     faces = np.array([[0, 1 + (j + 1) % edges, 1 + j] for j in range(edges)], dtype=int)
     return vertices, faces
+
+
+def torsion_radius(gamma, length):
+    """Return the torsion ring's radius: gamma (mesh units) kept in ``TORSION_RADII`` times L."""
+    low, high = TORSION_RADII
+    return float(np.clip(gamma, low * length, high * length))
+
+
+def torsion_ring(inward_normal, gamma, length, sections=32):
+    """
+    Return a soft contact's torsion mark as a mesh about the origin (the contact).
+
+    A ring (a thin torus) about the normal, ``TORSION_LIFT * L`` outside the face, of radius
+    ``torsion_radius(gamma, L)``, with two arrow heads on it, at opposite points and pointing the
+    same way in space, so turning opposite ways about the normal: the torque is resisted in both
+    senses, up to gamma times the normal force.
+
+    Parameters
+    ----------
+    inward_normal : (3,) float
+        Unit, object frame.
+    gamma : float
+        The contact's torsional friction, mesh units.
+    length : float
+        The object's L, mesh units.
+
+    Returns
+    -------
+    vertices : (v, 3) float
+    faces : (t, 3) int
+
+    """
+    outward = -np.asarray(inward_normal, dtype=float)
+    radius, tube = torsion_radius(gamma, length), TORSION_TUBE * length
+    ring = trimesh.creation.torus(major_radius=radius, minor_radius=tube,
+                                  major_sections=sections, minor_sections=8)
+    heads = []
+    for x in (radius, -radius):  # both point along +y of the ring's frame
+        head = trimesh.creation.cone(radius=3.0 * tube, height=8.0 * tube, sections=8)
+        turn = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+        turn[:3, 3] = [x, -4.0 * tube, 0.0]  # centred on the ring
+        head.apply_transform(turn)
+        heads.append(head)
+    both = trimesh.util.concatenate([ring] + heads)
+    both.apply_transform(_z_to(outward, TORSION_LIFT * length * outward))
+    return np.asarray(both.vertices), np.asarray(both.faces)
 
 
 def arrow(inward_normal, length, radius, gap=0.0, sides=8):

@@ -10,7 +10,7 @@ Files of a scene: a PNG picture, a glTF scene (GLB) or a self-contained HTML pag
   drawn after it. Meshes above ``PICTURE.triangles`` triangles are decimated by ``build_scene``
   (``max_triangles``), which the title says;
 - ``.glb``: trimesh's glTF exporter. Root nodes ``object`` (the mesh) and ``contacts``,
-  ``normals``, ``cones``, ``regions`` (empty nodes whose children are one part each, e.g.
+  ``normals``, ``cones``, ``torsions``, ``regions`` (empty nodes whose children are one part each, e.g.
   ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries its placement
   (a contact sphere's translation is the contact position, in double precision), materials
   are glTF PBR colours, translucent ones blended; a camera looks from the scene's view;
@@ -28,14 +28,14 @@ import numpy as np
 
 from formclosure_core.documents.closure_map import PlotUnavailable
 from formclosure_core.documents.scene import build_scene, FIXED_COLOUR, FREE_COLOUR
-from formclosure_core.documents.scene import view_direction
+from formclosure_core.documents.scene import NORMAL_COLOUR, view_direction
 from formclosure_core.errors import FormClosureError, InvalidParameter
 
 SUFFIXES = ('.png', '.glb', '.html')
 PNG_SIZE, PNG_DPI = (7.2, 6.0), 110
 EDGE_WIDTH = 0.5           # points
 REGION_RIM = 0.006         # fraction of L: the outline of a region in a PNG
-DEPTH_BIAS = {'regions': 0.06, 'contacts': 0.09}  # fractions of L (``_part_triangles``)
+DEPTH_BIAS = {'regions': 0.06, 'torsions': 0.06, 'contacts': 0.09}  # fractions of L (``_part_triangles``)
 LIGHT_TILT = (20.0, 15.0)  # degrees: the light comes from the camera, turned up and left
 CAMERA_FOV = 45.0          # degrees, vertical
 CAMERA_LINE = 'camera=gltf.cameras[0];'  # in trimesh's page (4.6 to 5.2)
@@ -185,15 +185,16 @@ def render_png(scene, path, size=PNG_SIZE, dpi=PNG_DPI):
         draw_scene(axes, scene, PICTURE)
         figure.text(0.5, 0.975, scene.title, ha='center', va='center', fontsize=8)
         if scene.group('contacts'):
-            figure.legend(handles=_legend(scene), loc='lower center', ncol=4, fontsize=7,
-                          frameon=False)
+            handles = _legend(scene)  # in two rows at most: 4 columns fit the picture's width
+            figure.legend(handles=handles, loc='lower center', ncol=min(4, -(-len(handles) // 2)),
+                          fontsize=7, frameon=False)
         figure.savefig(path)
     finally:
         plt.close(figure)
 
 
 def _legend(scene):
-    """Return the legend's handles: the roles the scene has, the pyramids, the regions."""
+    """Return the legend's handles: the roles and contact models the scene has, the regions."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
     names = [part.name for part in scene.group('contacts')]
@@ -201,8 +202,15 @@ def _legend(scene):
                for role, colour, label in (('(fixed)', FIXED_COLOUR, 'fixed contact'),
                                            ('(free)', FREE_COLOUR, 'free finger'))
                if any(name.endswith(role) for name in names)]
-    handles.append(Patch(facecolor=(0.6, 0.6, 0.6, 0.3), edgecolor=(0.4, 0.4, 0.4),
-                         label='friction pyramid (inward normal: arrow)'))
+    if scene.group('cones'):
+        handles.append(Patch(facecolor=(0.6, 0.6, 0.6, 0.3), edgecolor=(0.4, 0.4, 0.4),
+                             label='friction pyramid (inward normal: arrow)'))
+    if scene.group('torsions'):
+        handles.append(Line2D([], [], marker='$\\circlearrowleft$', linestyle='none',
+                              color=(0.3, 0.3, 0.3), label='torsional friction (soft contact)'))
+    if len(scene.group('cones')) < len(scene.group('contacts')):
+        handles.append(Line2D([], [], color=NORMAL_COLOUR[:3], label='frictionless contact: '
+                              'its normal arrow only'))
     if scene.group('regions'):
         handles.append(Patch(facecolor=(0.8, 0.8, 0.8), edgecolor=(0.4, 0.4, 0.4),
                              label='certified region'))

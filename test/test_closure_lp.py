@@ -327,3 +327,78 @@ def test_reference_verdict_of_non_closure_carries_a_separating_twist():
     verdict = reference_closure(W)
     assert not verdict.form_closure and verdict.margin < 0.0
     assert np.max(verdict.dual @ W) <= verdict.margin + 1e-12 < 0.0
+
+
+# --- degenerate LPs: nearly equal columns (HiGHS's kUnknown, solved again) ---------------------
+
+def _soft_grasp(points, gamma, mu):
+    """W of soft contacts (4 edges) at cube-face points, L = sqrt(3) (test_contact_models)."""
+    from formclosure_core.closure.wrench import model_wrench_matrix
+    from formclosure_core.problem import ContactModel
+    points = np.asarray(points, dtype=float)
+    axis = np.argmax(np.abs(points), axis=1)
+    normals = np.zeros_like(points)
+    normals[np.arange(len(points)), axis] = -np.sign(points[np.arange(len(points)), axis])
+    return model_wrench_matrix(points, normals, mu, 4, np.zeros(3), np.sqrt(3.0),
+                               [ContactModel('soft', gamma)] * len(points))
+
+
+# Found by the hypothesis test of test_contact_models (raising torsional_friction): soft contacts
+# whose +-gamma columns (and, at mu ~ 1e-9, pyramid edges) are nearly equal. The first rank 6,
+# the second rank 3.
+DEGENERATE = [
+    _soft_grasp([[-0.6213592309204774, 1.0, -0.300221518808085],
+                 [-1.0, 0.34089148554556936, -0.769841235753105],
+                 [0.7926187474093609, 0.7162609781678178, 1.0]], gamma=1e-7, mu=0.0),
+    _soft_grasp([[-0.4604265724722594, -0.9180529521276106, 1.0],
+                 [0.6265404784005448, 1.0, 0.21327155153435973]], gamma=1e-9, mu=1e-9),
+]
+
+
+@pytest.mark.parametrize('W', DEGENERATE, ids=['rank-6-gamma-1e-7', 'rank-3-gamma-1e-9'])
+def test_bug_23_nearly_equal_columns_are_answered_not_numerical_failure(W):
+    # with the pinned HiGHS (constraints.txt) the first solve (dual simplex, presolve off) ends
+    # kUnknown on both; before the retries the verdict was numerical_failure with margin nan
+    pytest.importorskip('highspy')
+    solver = closure_lp._thread_solver()
+    verdict = reference_closure(W)
+    assert verdict.status != 'numerical_failure' and not np.isnan(verdict.margin)
+    assert not verdict.form_closure
+    linprog_margin = closure_lp.lp_margin_linprog(W)[0]
+    assert not np.isnan(linprog_margin)
+    assert verdict.margin == pytest.approx(linprog_margin, rel=1e-6) or \
+        verdict.margin == linprog_margin == -np.inf
+    # the retries leave the thread's solver as it was: dual simplex, presolve off
+    for name, value in (('presolve', 'off'), ('solver', 'choose')):
+        got = solver.getOptionValue(name)
+        assert (got[1] if isinstance(got, tuple) else got) == value
+
+
+def test_a_solve_that_ends_unknown_is_tried_again_and_verified(monkeypatch):
+    pytest.importorskip('highspy')
+    from highspy import _core as highs
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])  # closure
+    original, calls = closure_lp._solve, []
+
+    def first_gives_up(solver, model, options=None):
+        calls.append(options)
+        status = original(solver, model, options)
+        return highs.HighsModelStatus.kUnknown if options is None else status
+    monkeypatch.setattr(closure_lp, '_solve', first_gives_up)
+    verdict = reference_closure(W)
+    assert calls == [None, closure_lp.RETRIES[0]]  # the first retry answers
+    assert verdict.form_closure and verdict.status == 'ok'  # its certificate re-checked
+
+
+def test_retries_change_no_lp_the_first_solve_answers():
+    rng = np.random.default_rng(23)
+    for _ in range(20):
+        W = rng.normal(size=(6, 24))
+        solver = closure_lp._thread_solver()
+        model = closure_lp._thread_template(solver, W)
+        model.a_matrix_.value_ = closure_lp._column_values(W)
+        closure_lp._solve(solver, model)
+        first = np.array(solver.getSolution().col_value)
+        margin, alpha = closure_lp.lp_margin_highspy(W)
+        assert margin == first[-1]
+        np.testing.assert_array_equal(alpha, first[:-1] + first[-1])

@@ -17,6 +17,23 @@ checks and sparse-matrix set-up). ``lp_margin`` uses the first when highspy is i
 in ``install_requires``) and the second otherwise, e.g. on a ROS install without it; the tests
 check that they agree.
 
+Nearly equal columns (a soft contact's +-gamma pair at gamma ~ 1e-9 L, or pyramid edges at mu ~
+1e-9) make the LP degenerate: bases pairing two nearly equal columns are nearly singular, and for
+W of rank below 6 its rows are nearly dependent (singular values ~ 1e-9 of the largest). HiGHS's
+dual simplex, presolve off, then stops after a few iterations with model status ``kUnknown``
+(measured: 369 of 7200 random soft grasps on the cube, 4 edges, gamma 1e-9 to 1e-3 and mu 0 to
+1e-6; 338 of them of rank below 6). Those LPs are solved again (``RETRIES``): by HiGHS's interior
+point method with crossover, presolve still off (367 of the 369), else with its presolve (the other
+2; not first: presolve drops matrix entries below ``small_matrix_value``, 1e-9, which changes an
+LP whose columns differ by that much). Merging columns that differ by at most a tolerance before
+the LP was measured and rejected: exact duplicates alone fix 27 of the 369, merging within 1e-8
+fixes 305, and merging changes the LP (its margin scales with the number of columns, and the
+merged cone is another), so no tolerance fixes every case without moving some verdict. Where the
+weights run to 1e7 (columns 1e-9 apart balancing each other) the answers depend on the solvers'
+feasibility tolerances (1e-7): the simplex may find a margin of -3e7 where the interior point
+method calls the same kind of LP infeasible; both are far from closure. The retries change no LP
+that the first solve answers, and their closure claims pass ``verify_certificate`` like any.
+
 The LP's row duals on ``W alpha = 0`` form a twist d (6,) with ``d . w_i <= t*`` for every column,
 with equality where alpha_i > t* (``lp_margin_dual``): for t* < 0 a certificate that W does not
 positively span R^6 (every column lies in the open half-space d . w < 0), and, by the envelope
@@ -43,6 +60,11 @@ except ImportError:  # pragma: no cover - exercised only where highspy is not in
     _highs = None
 
 LP_BACKEND = 'highspy' if _highs is not None else 'scipy.optimize.linprog'
+# HiGHS options of the solves tried again, in turn, when the first (dual simplex, presolve off)
+# ends neither optimal nor infeasible (the module docstring): interior point, then presolve.
+RETRIES = ({'solver': 'ipm'}, {'presolve': 'on'})
+# linprog's methods and options for the same retries.
+LINPROG_RETRIES = (('highs-ipm', {'presolve': False}), ('highs-ds', {'presolve': True}))
 
 
 @dataclass(frozen=True)
@@ -173,6 +195,10 @@ def _margin_linprog(W):
     bounds = [(0.0, None)] * n + [(None, upper_t)]
     res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method='highs',
                   options={'presolve': False})
+    for method, options in LINPROG_RETRIES:  # the degenerate LPs of the module docstring
+        if res.status in (0, 2):
+            break
+        res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method=method, options=options)
     if res.status == 2:
         return -np.inf, None, None
     if res.status != 0:
@@ -249,10 +275,11 @@ def _margin_highspy(W):
     solver = _thread_solver()
     lp = _thread_template(solver, W)
     lp.a_matrix_.value_ = _column_values(W)
-    solver.clearSolver()  # no basis carried over from the previous call: same answer every time
-    solver.passModel(lp)
-    solver.run()
-    status = solver.getModelStatus()
+    status = _solve(solver, lp)
+    for options in RETRIES:  # the degenerate LPs of the module docstring
+        if status in (_highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus.kInfeasible):
+            break
+        status = _solve(solver, lp, options)
     if status == _highs.HighsModelStatus.kInfeasible:
         return -np.inf, None, None
     if status != _highs.HighsModelStatus.kOptimal:
@@ -261,6 +288,30 @@ def _margin_highspy(W):
     x = np.array(solution.col_value)
     t = float(x[-1])
     return t, x[:-1] + t, np.array(solution.row_dual[:-1])
+
+
+def _solve(solver, lp, options=None):
+    """
+    Return HiGHS's model status of ``lp`` solved from scratch, with ``options`` for this solve.
+
+    No basis is carried over from the previous call (same answer every time); the options are
+    set back to the thread solver's own (``_thread_solver``) afterwards.
+    """
+    options = options or {}
+    for name, value in options.items():
+        solver.setOptionValue(name, value)
+    try:
+        solver.clearSolver()
+        solver.passModel(lp)
+        solver.run()
+        return solver.getModelStatus()
+    finally:
+        for name in options:
+            solver.setOptionValue(name, _DEFAULT_OPTIONS[name])
+
+
+# The thread solver's own values of the options ``RETRIES`` change.
+_DEFAULT_OPTIONS = {'presolve': 'off', 'solver': 'choose'}
 
 
 def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):

@@ -33,9 +33,11 @@ three on the mixed stacks).
 
 Contact models (``run_models``, also alone with ``--models-only``): the same grasps (4 contacts x 8
 edges) as point contacts (N = 32) and as soft contacts (N = 64: each edge with +-torsion,
-``closure.contact_model``, gamma = ``SOFT_GAMMA`` L), the batched test on each stack and the
-reference LP per grasp, interleaved; prints tests/s, the soft/point time ratios and the line
-``RESULT models soft_vs_point_batched=<ratio> soft_vs_point_lp=<ratio>``.
+``closure.contact_model``, gamma = ``SOFT_GAMMA`` L), and as many grasps of 8 frictionless
+contacts (N = 8; fewer than 7 are never closure), the batched test on each stack and the
+reference LP per grasp, interleaved; prints tests/s, the soft/point and frictionless/point time
+ratios and the line ``RESULT models soft_vs_point_batched=<ratio> soft_vs_point_lp=<ratio>
+frictionless_vs_point_batched=<ratio> frictionless_vs_point_lp=<ratio>``.
 
 Run from the project root: ``python benchmarks/closure_bench.py [--grasps N] [--seed S]``.
 """
@@ -69,6 +71,8 @@ MIXED_EDGES = (4, 5, 6, 7, 8)
 MIXED_PER_SHAPE = 150
 # Soft contacts' torsional friction in the contact-model section, a fraction of L.
 SOFT_GAMMA = 0.05
+# Frictionless grasps need 7 contacts at least (one column each): their stack has this many.
+FRICTIONLESS_CONTACTS = 8
 
 
 def parse_args(argv=None):
@@ -334,10 +338,15 @@ def run_mixed(args, tol):
 
 
 def model_stacks(seed, count):
-    """Return the same random grasps as point and as soft contacts: {'point': W, 'soft': W}."""
+    """
+    Return random grasps by contact model: {'point': W, 'soft': W, 'frictionless': W}.
+
+    The same grasps of ``CONTACTS`` contacts as point and as soft contacts; frictionless ones
+    of ``FRICTIONLESS_CONTACTS`` contacts (fewer than 7 are never closure), on the same objects.
+    """
     rng = np.random.default_rng(seed)
     polyhedron = rng.normal(size=(POLYHEDRON_POINTS, 3)) * BOX_HALF_EXTENTS
-    stacks = {'point': [], 'soft': []}
+    stacks = {'point': [], 'soft': [], 'frictionless': []}
     for vertices, size in ((box_vertices(), count // 2), (polyhedron, count - count // 2)):
         positions, normals, center, length, mus = random_contacts(rng, vertices, size, CONTACTS)
         for name, model in (('point', ContactModel('point')),
@@ -345,6 +354,12 @@ def model_stacks(seed, count):
             stacks[name] += [model_wrench_matrix(p, n, mu, EDGES, center, length,
                                                  [model] * CONTACTS)
                              for p, n, mu in zip(positions, normals, mus)]
+        positions, normals, center, length, mus = random_contacts(rng, vertices, size,
+                                                                  FRICTIONLESS_CONTACTS)
+        stacks['frictionless'] += [
+            model_wrench_matrix(p, n, mu, EDGES, center, length,
+                                [ContactModel('frictionless')] * FRICTIONLESS_CONTACTS)
+            for p, n, mu in zip(positions, normals, mus)]
     return {name: np.stack(Ws) for name, Ws in stacks.items()}
 
 
@@ -353,7 +368,8 @@ def run_models(args, tol):
     stacks = model_stacks(args.seed, args.grasps)
     print(f'contact models: {args.grasps} grasps, {CONTACTS} contacts x {EDGES} edges, as point '
           f'(N = {stacks["point"].shape[2]}) and soft (N = {stacks["soft"].shape[2]}, gamma '
-          f'{SOFT_GAMMA} L) contacts')
+          f'{SOFT_GAMMA} L) contacts; {args.grasps} grasps of {FRICTIONLESS_CONTACTS} '
+          f'frictionless contacts (N = {stacks["frictionless"].shape[2]})')
     methods = {f'{kind} {name}': (lambda run, W: lambda: run(W))(run, W)
                for name, W in stacks.items()
                for kind, run in (('batched', lambda W: batched_closure(W, tol)),
@@ -369,7 +385,7 @@ def run_models(args, tol):
             times[name].append(time.perf_counter() - start)
     seconds = {name: float(np.median(t)) for name, t in times.items()}
     for name in methods:
-        print(f'  {name:13s}: {args.grasps / seconds[name]:12.1f} tests/s  '
+        print(f'  {name:20s}: {args.grasps / seconds[name]:12.1f} tests/s  '
               f'({1e6 * seconds[name] / args.grasps:.1f} us a grasp)')
     for name in stacks:
         lp = outputs[f'lp {name}']
@@ -380,9 +396,15 @@ def run_models(args, tol):
                                margin, tol.agreement_band)[1:])
     ratios = {kind: seconds[f'{kind} soft'] / seconds[f'{kind} point']
               for kind in ('batched', 'lp')}
+    frictionless = {kind: seconds[f'{kind} frictionless'] / seconds[f'{kind} point']
+                    for kind in ('batched', 'lp')}
     print('  soft / point time: ' + ', '.join(f'{k} {r:.2f}x' for k, r in ratios.items()))
+    print('  frictionless / point time: '
+          + ', '.join(f'{k} {r:.2f}x' for k, r in frictionless.items()))
     print(f'RESULT models soft_vs_point_batched={ratios["batched"]:.2f} '
-          f'soft_vs_point_lp={ratios["lp"]:.2f}')
+          f'soft_vs_point_lp={ratios["lp"]:.2f} '
+          f'frictionless_vs_point_batched={frictionless["batched"]:.2f} '
+          f'frictionless_vs_point_lp={frictionless["lp"]:.2f}')
     return ratios
 
 

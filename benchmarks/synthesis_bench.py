@@ -34,10 +34,13 @@ with the robust objective).
 Contact models (``run_models_pair``, also alone with ``--models-only``): the same generated
 problems as point contacts and with every contact soft (torsional friction ``SOFT_GAMMA`` L, each
 pyramid edge with +-torsion: twice the columns), solved alternately by the default method;
-prints success, medians and the median per-problem soft/point time ratio, then the line
-``RESULT models soft_success=<fraction> soft_median_ms=<ms> point_median_ms=<ms>
-soft_vs_point=<ratio>``. A witness of the point problem is one of the soft problem (the soft
-set contains the point set), so every soft problem is solvable.
+and with every free finger frictionless (``Problem.free_models``; the fixed contacts stay point
+contacts), in turn; prints success, medians and the median per-problem soft/point and
+frictionless/point time ratios, then the line ``RESULT models soft_success=<fraction>
+soft_median_ms=<ms> point_median_ms=<ms> soft_vs_point=<ratio> frictionless_free_ok=<fraction>
+frictionless_free_median_ms=<ms> frictionless_free_vs_point=<ratio>``. A witness of the point
+problem is one of the soft problem (the soft set contains the point set), so every soft problem
+is solvable; the frictionless fingers' problems need not be (their ok and infeasible fractions).
 
     python benchmarks/synthesis_bench.py [--problems 240] [--seed 7] [--budget 1.0]
                                          [--methods default,search,potential] [--repeats 20]
@@ -233,27 +236,45 @@ def soft_version(problem, gamma):
     return replace(problem, fixed_contacts=fixed, contact_model=model)
 
 
+def frictionless_fingers_version(problem):
+    """Return ``problem`` with every free finger frictionless (its own model), the fixed as given."""
+    return replace(problem, free_models=(ContactModel('frictionless'),) * problem.n_free)
+
+
 def run_models_pair(problems):
     """
-    Solve every problem as point and as soft contacts, alternately; print and return the figures.
+    Solve every problem as point contacts, as soft contacts and with frictionless free fingers.
+
+    In turn for each problem; print and return the figures. The frictionless free fingers
+    (``Problem.free_models``: 1 column each beside the fixed contacts' m) are not always
+    solvable: their success is the fraction planned ``ok``, with the fraction proved
+    ``infeasible`` beside it.
 
     Returns
     -------
     (soft ok (n,) bool, soft times (n,), point times (n,)) in seconds
 
     """
-    pairs = [(problem, soft_version(problem, SOFT_GAMMA * problem.obj.characteristic_length))
-             for _, problem in problems]
+    pairs = [(problem, soft_version(problem, SOFT_GAMMA * problem.obj.characteristic_length),
+              frictionless_fingers_version(problem)) for _, problem in problems]
     solve(pairs[0][1])  # warm-up
+    solve(pairs[0][2])
     soft_ok, soft_times, point_times = [], [], []
-    for point, soft in pairs:
-        for timed, problem in ((point_times, point), (soft_times, soft)):
+    bare_status, bare_times = [], []
+    for point, soft, bare in pairs:
+        for timed, problem in ((point_times, point), (soft_times, soft), (bare_times, bare)):
             start = time.perf_counter()
             result = solve(problem)
             timed.append(time.perf_counter() - start)
             if problem is soft:
                 soft_ok.append(result.status is Status.OK)
+            if problem is bare:
+                bare_status.append(result.status)
     soft_ok, soft_times, point_times = map(np.array, (soft_ok, soft_times, point_times))
+    bare_times = np.array(bare_times)
+    bare_ok = np.array([status is Status.OK for status in bare_status])
+    bare_infeasible = np.array([status is Status.INFEASIBLE for status in bare_status])
+    bare_ratio = float(np.median(bare_times / point_times))
     ratio = float(np.median(soft_times / point_times))
     print(f'contact models (default method, {len(pairs)} problems as point and as soft contacts, '
           f'gamma {SOFT_GAMMA} L, alternately): soft success {soft_ok.mean():.3f}, median '
@@ -261,9 +282,16 @@ def run_models_pair(problems):
           f'against point {1e3 * np.median(point_times):.2f} ms (p95 '
           f'{1e3 * np.percentile(point_times, 95):.2f}); median soft / point per problem '
           f'{ratio:.2f}')
+    print(f'  frictionless free fingers (fixed contacts as point contacts): ok '
+          f'{bare_ok.mean():.3f}, infeasible {bare_infeasible.mean():.3f}, median '
+          f'{1e3 * np.median(bare_times):.2f} ms (p95 {1e3 * np.percentile(bare_times, 95):.2f});'
+          f' median frictionless / point per problem {bare_ratio:.2f}')
     print(f'RESULT models soft_success={soft_ok.mean():.4f} '
           f'soft_median_ms={1e3 * np.median(soft_times):.2f} '
-          f'point_median_ms={1e3 * np.median(point_times):.2f} soft_vs_point={ratio:.2f}')
+          f'point_median_ms={1e3 * np.median(point_times):.2f} soft_vs_point={ratio:.2f} '
+          f'frictionless_free_ok={bare_ok.mean():.4f} '
+          f'frictionless_free_median_ms={1e3 * np.median(bare_times):.2f} '
+          f'frictionless_free_vs_point={bare_ratio:.2f}')
     return soft_ok, soft_times, point_times
 
 

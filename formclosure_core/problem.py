@@ -275,8 +275,8 @@ class Problem:
     fixed_contacts : tuple of Contact
         Fingertips already placed, in request order.
     free_faces : tuple of PlanarFace
-        One face per free finger (1 to ``MAX_FREE_FINGERS``; frictionless ones 1 to 7,
-        ``limits.free_finger_range``), in request order; may repeat.
+        One face per free finger (1 to ``MAX_FREE_FINGERS``; 1 to 7 when every free finger is
+        frictionless, ``limits.free_finger_range``), in request order; may repeat.
     mu : float
         Coulomb friction coefficient (``limits.FIELD_RANGES``: 0 <= mu <= 10).
     m : int

@@ -56,20 +56,24 @@ def no_solution_request(request_id):
     """
     Return a request with no solution that the planner cannot rule out before searching.
 
-    Two frictional contacts are never form-closure (no torque about the line through them), but
-    with the free finger at all four corners of its face at once there would be five contacts,
-    so the planner's infeasibility screens pass and it searches until the budget is spent.
+    Two soft contacts without torsion (``torsional_friction`` 0: a point contact's wrenches,
+    each twice) are never form-closure (no torque about the line through them), but the request
+    passes the count of contacts (two, one soft) and with the free finger at all four corners of
+    its face at once there would be five contacts, so the planner's infeasibility screens pass
+    and it searches until the budget is spent. (Two point contacts are refused before any
+    search.)
     """
     return {'request_id': request_id, 'mesh_path': str(CUBE),
             'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
             'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
-            'friction_coefficient': 0.5, 'time_budget_s': 0.2}
+            'friction_coefficient': 0.5, 'time_budget_s': 0.2, 'contact_model': 'soft',
+            'torsional_friction': 0.0}
 
 
 def infeasible_request(request_id):
-    """Return a request no placement can solve: frictionless, two fingers only."""
+    """Return a request no placement can solve: frictionless, nothing pushes along +y or z."""
     return {'request_id': request_id, 'mesh_path': str(CUBE),
-            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}],
+            'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [0.0, 1.0, 0.0]}],
             'free_faces': [{'normal': [-1.0, 0.0, 0.0], 'point': [-1.0, 0.0, 0.0]}],
             'friction_coefficient': 0.0, 'time_budget_s': 1.0}
 
@@ -324,7 +328,8 @@ def test_node_piece_gap_parameter_is_the_requests_default(harness_factory, tmp_p
                   for a, b, c, d in quads]
     (tmp_path / 'apart.obj').write_text('\n'.join(lines) + '\n')
     request = {'request_id': 'gap', 'mesh_path': str(tmp_path / 'apart.obj'),
-               'fixed_contacts': [{'position': [0.0, 0.5, 0.5]}], 'free_faces': [0]}
+               'fixed_contacts': [{'position': [0.0, 0.5, 0.5]}, {'position': [0.5, 0.0, 0.5]},
+                                  {'position': [0.5, 0.5, 0.0]}], 'free_faces': [0]}
     harness = harness_factory({'allowed_mesh_dirs': [str(tmp_path)]})
     default, *_ = harness.answer(request)
     assert any('2 separate shells' in w for w in default['warnings']), default

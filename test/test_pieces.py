@@ -24,6 +24,11 @@ from formclosure_core.geometry.pieces import convex_intersection, PieceRules
 
 EXTENTS = np.array([3.0, 1.0, 2.0])
 DIAGONAL = float(np.linalg.norm(EXTENTS))
+# Two more fixed contacts on the first slab (faces y = 0 and z = 0), whatever the second's shift:
+# a request needs three contacts (two point contacts are refused before the mesh is loaded).
+SLAB_CONTACTS = [{'position': [0.5, 0.0, 1.0]}, {'position': [0.5, 0.5, 0.0]}]
+# The same on examples/two_boxes_overlap.obj (box A = [0, 2]^3, faces x = 0 and y = 0).
+OVERLAP_CONTACTS = [{'position': [0.0, 1.0, 1.0]}, {'position': [1.0, 0.0, 1.0]}]
 FRACTIONS = [1e-6, 1e-5, 1e-4, 9e-4]  # gaps, as fractions of the diagonal: all below 1e-3
 
 
@@ -119,7 +124,7 @@ def test_pieces_open_piece_beside_closed_ones_is_surface_with_closed_centre(tmp_
 def test_pieces_selector_on_a_removed_face_is_unknown_inside_the_united_body(tmp_path, shift):
     path = write_pieces(tmp_path / 'slabs.obj', slabs(EXTENTS, 2, shift))
     request = {'request_id': 'removed', 'mesh_path': str(path),
-               'fixed_contacts': [{'position': [0.0, 0.5, 1.0]}],
+               'fixed_contacts': [{'position': [0.0, 0.5, 1.0]}] + SLAB_CONTACTS,
                'free_faces': [{'normal': [1, 0, 0], 'point': [1.5, 0.5, 1.0]}]}  # the cut face
     result = formclosure_core.plan(request)
     assert result['error']['code'] == 'unknown_face', result.get('error')
@@ -153,16 +158,19 @@ def test_pieces_selector_near_a_closed_slit_allows_the_slits_width(tmp_path):
 def test_pieces_contact_between_pieces_is_inside_the_united_body(tmp_path):
     path = write_pieces(tmp_path / 'slabs.obj', slabs(EXTENTS, 2, 1e-4 * DIAGONAL))
     request = {'request_id': 'inside', 'mesh_path': str(path),
-               'fixed_contacts': [{'position': [1.5, 0.5, 1.0]}],  # the first slab's cut face
+               'fixed_contacts': [{'position': [1.5, 0.5, 1.0]}] + SLAB_CONTACTS,  # the cut face
                'free_faces': [0]}
     result = formclosure_core.plan(request)
     assert result['error']['code'] == 'contact_off_surface'
     assert 'inside the united body' in result['error']['message']
     overlap = {'request_id': 'overlap', 'mesh_path': str(EXAMPLES / 'two_boxes_overlap.obj'),
-               'fixed_contacts': [{'position': [2.0, 1.0, 1.0]}], 'free_faces': [0]}
+               'fixed_contacts': [{'position': [2.0, 1.0, 1.0]}] + OVERLAP_CONTACTS,
+               'free_faces': [0]}
     message = formclosure_core.plan(overlap)['error']['message']
     assert 'inside the united body' in message  # A's face x = 2, inside B
-    outside = formclosure_core.plan({**request, 'fixed_contacts': [{'position': [1.5, 5.0, 1.0]}]})
+    outside = formclosure_core.plan({**request, 'fixed_contacts': [{'position': [1.5, 5.0, 1.0]}]
+                                     + SLAB_CONTACTS})
+    assert outside['error']['code'] == 'contact_off_surface'
     assert 'inside' not in outside['error']['message']
 
 
@@ -265,7 +273,8 @@ def test_pieces_python_api_loads_an_unchanged_file_once(tmp_path, monkeypatch):
         return real(*args, **kwargs)
     monkeypatch.setattr(mesh_cache, 'load_object', counting)
     request = {'request_id': 'once', 'mesh_path': str(path),
-               'fixed_contacts': [{'position': [0.0, 0.5, 1.0]}], 'free_faces': [0]}
+               'fixed_contacts': [{'position': [0.0, 0.5, 1.0]}] + SLAB_CONTACTS,
+               'free_faces': [0]}
     first, second = formclosure_core.plan(request), formclosure_core.plan(request)
     assert first['status'] == second['status'] != 'error'
     assert len(calls) == 1

@@ -150,17 +150,22 @@ class FingerColumns(NamedTuple):
         Their position-independent torques (mesh units per unit force), as in ``Columns``.
     starts : (k + 1,) int
         Finger i's columns are ``starts[i]:starts[i + 1]``.
+    owners : (Q,) int
+        The finger of every column (ascending), ``starts`` spelled out.
 
     """
 
     forces: np.ndarray
     torsions: np.ndarray
     starts: np.ndarray
+    owners: np.ndarray
 
-    @property
-    def owners(self):
-        """Return the finger of every column, ``(Q,) int`` (ascending)."""
-        return np.repeat(np.arange(len(self.starts) - 1), np.diff(self.starts))
+    @classmethod
+    def of_counts(cls, forces, torsions, counts):
+        """Return the columns ``forces``, ``torsions`` (Q, 3) of fingers with ``counts`` each."""
+        counts = np.asarray(counts, dtype=int)
+        starts = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        return cls(forces, torsions, starts, np.repeat(np.arange(len(counts)), counts))
 
     def block(self, finger):
         """Return finger ``finger``'s column slice (of these columns, not of W)."""
@@ -198,17 +203,18 @@ def finger_columns(inward_normals, mu, m, models, first_tangents=None):
     normals = np.asarray(inward_normals, dtype=float).reshape(-1, 3)
     tangents = None if first_tangents is None else \
         np.asarray(first_tangents, dtype=float).reshape(-1, 3)
-    starts = np.concatenate([[0], np.cumsum(column_counts(models, m))]).astype(int)
+    counts = column_counts(models, m)
     if len(set(models)) <= 1:  # one model: one vectorized call (the stacked (k, q, 3) columns)
         model = models[0] if len(models) else POINT_CONTACT
         stacked = contact_columns(normals, mu, m, model, tangents)
-        return FingerColumns(stacked.forces.reshape(-1, 3), stacked.torsions.reshape(-1, 3),
-                             starts)
+        return FingerColumns.of_counts(stacked.forces.reshape(-1, 3),
+                                       stacked.torsions.reshape(-1, 3), counts)
     parts = [contact_columns(normals[i], mu, m, model,
                              None if tangents is None else tangents[i])
              for i, model in enumerate(models)]
-    return FingerColumns(np.concatenate([p.forces for p in parts]).reshape(-1, 3),
-                         np.concatenate([p.torsions for p in parts]).reshape(-1, 3), starts)
+    return FingerColumns.of_counts(np.concatenate([p.forces for p in parts]).reshape(-1, 3),
+                                   np.concatenate([p.torsions for p in parts]).reshape(-1, 3),
+                                   counts)
 
 
 def finger_wrenches(positions, columns, center, length):
@@ -235,9 +241,9 @@ def finger_wrenches(positions, columns, center, length):
     """
     p = np.asarray(positions, dtype=float) - np.asarray(center, dtype=float)
     p = p[..., columns.owners, :]                                         # (..., Q, 3)
-    forces = np.broadcast_to(columns.forces, p.shape)
-    torques = cross(p, forces) / float(length)
-    W = np.swapaxes(np.concatenate([forces, torques], axis=-1), -1, -2)  # (..., 6, Q)
+    W = np.empty(p.shape[:-2] + (6, p.shape[-2]))
+    W[..., :3, :] = columns.forces.T
+    W[..., 3:, :] = np.swapaxes(cross(p, columns.forces) / float(length), -1, -2)
     t = np.asarray(columns.torsions, dtype=float) / float(length)
     if np.any(t):
         W[..., 3:, :] += t.T

@@ -270,9 +270,8 @@ def corner_wrenches(points, columns, finger, center, length):
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     own = columns.of(finger)
     q = len(own.forces)
-    at = FingerColumns(np.tile(own.forces, (len(points), 1)), np.tile(own.torsions,
-                                                                      (len(points), 1)),
-                       q * np.arange(len(points) + 1))
+    at = FingerColumns.of_counts(np.tile(own.forces, (len(points), 1)),
+                                 np.tile(own.torsions, (len(points), 1)), [q] * len(points))
     return finger_wrenches(points, at, center, length)
 
 

@@ -146,7 +146,7 @@ class _Search:
         fingers = self.ctx.fingers
         positions = fingers.origins[finger] + points @ fingers.axes[finger]
         own = self.edges.of(finger)
-        alone = FingerColumns(own.forces, own.torsions, np.array([0, len(own.forces)]))
+        alone = FingerColumns.of_counts(own.forces, own.torsions, [len(own.forces)])
         return finger_wrenches(positions[:, None, :], alone,
                                self.ctx.problem.obj.center_of_mass, self.length)
 

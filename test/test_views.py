@@ -113,7 +113,7 @@ def test_scene_regions_are_the_certified_polygons_lifted_outwards(cube):
 
 
 def models_request():
-    """A frictionless fixed contact, a soft and a point free finger on the bundled cube [-1, 1]^3."""
+    """A frictionless fixed contact, a soft and a point free finger on the cube [-1, 1]^3."""
     return {'request_id': 'models', 'mesh_path': str(EXAMPLES / 'cube.obj'),
             'center_of_mass': [0, 0, 0],
             'fixed_contacts': [{'position': [0.0, 0.3, 1.0], 'contact_model': 'frictionless'}],

@@ -10,10 +10,10 @@ Files of a scene: a PNG picture, a glTF scene (GLB) or a self-contained HTML pag
   drawn after it. Meshes above ``PICTURE.triangles`` triangles are decimated by ``build_scene``
   (``max_triangles``), which the title says;
 - ``.glb``: trimesh's glTF exporter. Root nodes ``object`` (the mesh) and ``contacts``,
-  ``normals``, ``cones``, ``torsions``, ``regions`` (empty nodes whose children are one part each, e.g.
-  ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries its placement
-  (a contact sphere's translation is the contact position, in double precision), materials
-  are glTF PBR colours, translucent ones blended; a camera looks from the scene's view;
+  ``normals``, ``cones``, ``torsions``, ``regions`` (empty nodes whose children are one part
+  each, e.g. ``contact 2 (free)``), so a viewer's outline lists them; each part's node carries
+  its placement (a contact sphere's translation is the contact position, in double precision),
+  materials are glTF PBR colours, translucent ones blended; a camera looks from the scene's view;
 - ``.html``: trimesh's viewer page (``trimesh.viewer.notebook.scene_to_html``: three.js, its glTF
   loader and trackball controls inlined in the page, the GLB inlined as base64), with the title
   line added. It fetches nothing when opened: ``html_page`` refuses a page that would load a
@@ -35,7 +35,8 @@ SUFFIXES = ('.png', '.glb', '.html')
 PNG_SIZE, PNG_DPI = (7.2, 6.0), 110
 EDGE_WIDTH = 0.5           # points
 REGION_RIM = 0.006         # fraction of L: the outline of a region in a PNG
-DEPTH_BIAS = {'regions': 0.06, 'torsions': 0.06, 'contacts': 0.09}  # fractions of L (``_part_triangles``)
+# fractions of L (``_part_triangles``)
+DEPTH_BIAS = {'regions': 0.06, 'torsions': 0.06, 'contacts': 0.09}
 LIGHT_TILT = (20.0, 15.0)  # degrees: the light comes from the camera, turned up and left
 CAMERA_FOV = 45.0          # degrees, vertical
 CAMERA_LINE = 'camera=gltf.cameras[0];'  # in trimesh's page (4.6 to 5.2)

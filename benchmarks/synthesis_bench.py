@@ -237,7 +237,7 @@ def soft_version(problem, gamma):
 
 
 def frictionless_fingers_version(problem):
-    """Return ``problem`` with every free finger frictionless (its own model), the rest as given."""
+    """Return ``problem`` with every free finger frictionless (its own model), the rest kept."""
     return replace(problem, free_models=(ContactModel('frictionless'),) * problem.n_free)
 
 

@@ -402,3 +402,20 @@ def test_retries_change_no_lp_the_first_solve_answers():
         margin, alpha = closure_lp.lp_margin_highspy(W)
         assert margin == first[-1]
         np.testing.assert_array_equal(alpha, first[:-1] + first[-1])
+
+
+def test_a_closure_whose_certificate_fails_is_solved_again_with_tight_tolerances(monkeypatch):
+    W = np.hstack([np.eye(6), -np.ones((6, 1))])  # closure
+    original, calls = closure_lp.lp_margin_dual, []
+
+    def first_overstated(W, options=None):
+        calls.append(options)
+        margin, alpha, dual = original(W, options)
+        if options is None:  # weights 1e-7 below the margin: the certificate refuses them
+            return margin + 1e-7, alpha, dual
+        return margin, alpha, dual
+    monkeypatch.setattr(closure_lp, 'lp_margin_dual', first_overstated)
+    verdict = reference_closure(W)
+    assert calls == [None, closure_lp.REFINED]
+    assert verdict.form_closure and verdict.status == 'ok'
+    assert verify_certificate(W, verdict.alpha, verdict.margin)

@@ -18,7 +18,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -204,6 +204,9 @@ def cube():
 @settings(max_examples=60, deadline=None)  # about a third of them are closure (measured)
 @given(seed=st.integers(0, 2 ** 32 - 1), n=st.integers(2, 5), mu=st.floats(0.2, 1.0),
        gamma=st.floats(0.02, 0.3), mixed=st.booleans())
+# found by hypothesis: two grasps in the regions whose simplex weights lie 6e-8 below their margin
+# (HiGHS's tolerance 1e-7), which the certificate refused; closure.lp's REFINED solve confirms them
+@example(seed=292453067, n=4, mu=0.99999, gamma=0.25, mixed=False)
 def test_regions_of_random_soft_grasps_hold_no_false_closure(cube, seed, n, mu, gamma, mixed):
     # soft contacts (and, mixed, a point and a frictionless one among them): where the reference
     # LP says closure, the certified regions (each contact's own column count) and the batched

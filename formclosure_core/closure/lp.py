@@ -33,6 +33,8 @@ weights run to 1e7 (columns 1e-9 apart balancing each other) the answers depend 
 feasibility tolerances (1e-7): the simplex may find a margin of -3e7 where the interior point
 method calls the same kind of LP infeasible; both are far from closure. The retries change no LP
 that the first solve answers, and their closure claims pass ``verify_certificate`` like any.
+A closure claim whose certificate fails is solved once more at feasibility tolerances 1e-10
+(``REFINED``): the simplex keeps alpha >= t only to 1e-7, the certificate allows 1e-9.
 
 The LP's row duals on ``W alpha = 0`` form a twist d (6,) with ``d . w_i <= t*`` for every column,
 with equality where alpha_i > t* (``lp_margin_dual``): for t* < 0 a certificate that W does not
@@ -63,6 +65,9 @@ LP_BACKEND = 'highspy' if _highs is not None else 'scipy.optimize.linprog'
 # HiGHS options of the solves tried again, in turn, when the first (dual simplex, presolve off)
 # ends neither optimal nor infeasible (the module docstring): interior point, then presolve.
 RETRIES = ({'solver': 'ipm'}, {'presolve': 'on'})
+# Feasibility tolerances of a closure verdict solved again because its certificate failed
+# (``reference_closure``): HiGHS's defaults are 1e-7, the certificate allows alpha 1e-9 below t.
+REFINED = {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10}
 # linprog's methods and options for the same retries.
 LINPROG_RETRIES = (('highs-ipm', {'presolve': False}), ('highs-ds', {'presolve': True}))
 
@@ -159,9 +164,11 @@ def lp_margin(W):
     return lp_margin_dual(W)[:2]
 
 
-def lp_margin_dual(W):
+def lp_margin_dual(W, options=None):
     """
     Solve the margin LP as ``lp_margin``; also return its twist.
+
+    ``options``: HiGHS options of the first solve (e.g. ``REFINED``), the thread's own else.
 
     Returns
     -------
@@ -174,8 +181,8 @@ def lp_margin_dual(W):
     """
     spend(1)  # one unit of search work (``budget``)
     if _highs is not None:
-        return _margin_highspy(W)
-    return _margin_linprog(W)  # pragma: no cover - only where highspy is not installed
+        return _margin_highspy(W, options)
+    return _margin_linprog(W, options)  # pragma: no cover - only where highspy is not installed
 
 
 def lp_margin_linprog(W):
@@ -188,17 +195,17 @@ def lp_margin_highspy(W):
     return _margin_highspy(W)[:2]
 
 
-def _margin_linprog(W):
+def _margin_linprog(W, options=None):
     """Return (margin, alpha, dual) through linprog; see ``lp_margin_dual``."""
     a_eq, b_eq, cost, upper_t = margin_lp(W)
     n = a_eq.shape[1] - 1
     bounds = [(0.0, None)] * n + [(None, upper_t)]
     res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method='highs',
-                  options={'presolve': False})
-    for method, options in LINPROG_RETRIES:  # the degenerate LPs of the module docstring
+                  options={'presolve': False, **(options or {})})
+    for method, retry in LINPROG_RETRIES:  # the degenerate LPs of the module docstring
         if res.status in (0, 2):
             break
-        res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method=method, options=options)
+        res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method=method, options=retry)
     if res.status == 2:
         return -np.inf, None, None
     if res.status != 0:
@@ -267,7 +274,7 @@ def _thread_template(solver, W):
     return lp
 
 
-def _margin_highspy(W):
+def _margin_highspy(W, options=None):
     """Return (margin, alpha, dual) through highspy; see ``lp_margin_dual``."""
     if _highs is None:  # pragma: no cover
         raise RuntimeError('highspy is not installed')
@@ -275,11 +282,11 @@ def _margin_highspy(W):
     solver = _thread_solver()
     lp = _thread_template(solver, W)
     lp.a_matrix_.value_ = _column_values(W)
-    status = _solve(solver, lp)
-    for options in RETRIES:  # the degenerate LPs of the module docstring
+    status = _solve(solver, lp, options)
+    for retry in RETRIES:  # the degenerate LPs of the module docstring
         if status in (_highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus.kInfeasible):
             break
-        status = _solve(solver, lp, options)
+        status = _solve(solver, lp, retry)
     if status == _highs.HighsModelStatus.kInfeasible:
         return -np.inf, None, None
     if status != _highs.HighsModelStatus.kOptimal:
@@ -311,7 +318,8 @@ def _solve(solver, lp, options=None):
 
 
 # The thread solver's own values of the options ``RETRIES`` change.
-_DEFAULT_OPTIONS = {'presolve': 'off', 'solver': 'choose'}
+_DEFAULT_OPTIONS = {'presolve': 'off', 'solver': 'choose', 'primal_feasibility_tolerance': 1e-7,
+                    'dual_feasibility_tolerance': 1e-7}
 
 
 def verify_certificate(W, alpha, margin, tol=DEFAULT_TOLERANCES):
@@ -380,7 +388,23 @@ def reference_closure(W, tol=DEFAULT_TOLERANCES):
         status = 'infeasible' if margin == -np.inf else 'numerical_failure'
         return ClosureVerdict(False, margin, rank, None, status)
     closure = rank == 6 and margin > tol.closure_margin
-    status = 'ok'
     if closure and not verify_certificate(W, alpha, margin, tol):
-        closure, status = False, 'numerical_failure'
-    return ClosureVerdict(closure, margin, rank, alpha, status, dual)
+        return _refined(W, rank, (margin, alpha, dual), tol)
+    return ClosureVerdict(closure, margin, rank, alpha, 'ok', dual)
+
+
+def _refined(W, rank, first, tol):
+    """
+    Return the verdict of a closure LP whose certificate failed, solved again (``REFINED``).
+
+    HiGHS's simplex keeps the bounds alpha >= t to its feasibility tolerance, 1e-7, while the
+    certificate allows 1e-9 (``certificate_alpha_slack``): measured on soft grasps in certified
+    regions (margins 0.023, alpha 6e-8 below t), the same LP at tolerances 1e-10 gives margins
+    1e-9 lower whose certificates hold. When that one fails too, the first answer stands as
+    ``numerical_failure`` (not closure).
+    """
+    margin, alpha, dual = lp_margin_dual(W, REFINED)
+    if alpha is not None and margin > tol.closure_margin and \
+            verify_certificate(W, alpha, margin, tol):
+        return ClosureVerdict(True, margin, rank, alpha, 'ok', dual)
+    return ClosureVerdict(False, first[0], rank, first[1], 'numerical_failure', first[2])

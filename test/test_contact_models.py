@@ -34,6 +34,7 @@ from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import ContactModel, Status
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from reference_check import reference_verdict
 from generated_cases import witness_problem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -322,14 +323,7 @@ def frictionless_request(**fields):
 def assert_confirmed(result):
     """An ``ok`` answer: closure by the reference LP on W rebuilt from the document."""
     assert result['status'] == 'ok', result['message']
-    contacts = result['contacts']
-    W = model_wrench_matrix([c['position'] for c in contacts],
-                            [c['inward_normal'] for c in contacts],
-                            result['friction_coefficient'], result['cone_edges'],
-                            result['center_of_mass'], result['characteristic_length'],
-                            [ContactModel(c['contact_model'], c['torsional_friction'])
-                             for c in contacts], [c['lambda1_axis'] for c in contacts])
-    assert reference_closure(W).form_closure
+    assert reference_verdict(result)
 
 
 def test_soft_pinch_plans_ok_through_the_api():

@@ -10,12 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from formclosure_core.closure.lp import reference_closure
-from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents import generate, schemas
 from formclosure_core.documents.batch import Output, run_batch
 from formclosure_core.documents.engines import ProcessEngine
 from formclosure_core.errors import InvalidDocument
+from reference_check import reference_verdict
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / 'examples'
@@ -29,11 +28,7 @@ FIELDS = {'time_budget_s': 10.0}
 
 def confirmed(result, contacts):
     """Return the reference verdict of contact documents, W rebuilt from scratch."""
-    W = wrench_matrix([c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
-                      result['friction_coefficient'], result['cone_edges'],
-                      result['center_of_mass'], result['characteristic_length'],
-                      [c['lambda1_axis'] for c in contacts])
-    return reference_closure(W).form_closure
+    return reference_verdict(result, contacts)
 
 
 def test_object_items_one_auto_request_per_object_repeats_once(tmp_path):

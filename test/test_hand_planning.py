@@ -18,8 +18,6 @@ import sys
 import numpy as np
 import pytest
 
-from formclosure_core.closure.lp import reference_closure
-from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents import generate
 from formclosure_core.documents.batch import plan_item
 from formclosure_core.documents.plan import plan
@@ -28,6 +26,7 @@ from formclosure_core.geometry.mesh_cache import shared_loader
 from formclosure_core.geometry.pieces import PieceRules
 from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
+from reference_check import reference_verdict
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / 'examples' / 'plan_hand.json'
@@ -63,11 +62,7 @@ def object_of(request):
 
 def confirmed(result, contacts):
     """Return the reference verdict of contact documents, W rebuilt from scratch."""
-    W = wrench_matrix([c['position'] for c in contacts], [c['inward_normal'] for c in contacts],
-                      result['friction_coefficient'], result['cone_edges'],
-                      result['center_of_mass'], result['characteristic_length'],
-                      [c['lambda1_axis'] for c in contacts])
-    return reference_closure(W).form_closure
+    return reference_verdict(result, contacts)
 
 
 def assert_reachable_grasp(request, result, contacts, joint_state):

@@ -29,6 +29,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from reference_check import reference_verdict
 from std_msgs.msg import Bool, String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -366,17 +367,7 @@ def soft_pinch_request(request_id):
 
 
 def confirmed_by_reference_lp(result):
-    from formclosure_core.closure.lp import reference_closure
-    from formclosure_core.closure.wrench import model_wrench_matrix
-    from formclosure_core.problem import ContactModel
-    contacts = result['contacts']
-    W = model_wrench_matrix([c['position'] for c in contacts],
-                            [c['inward_normal'] for c in contacts],
-                            result['friction_coefficient'], result['cone_edges'],
-                            result['center_of_mass'], result['characteristic_length'],
-                            [ContactModel(c['contact_model'], c['torsional_friction'])
-                             for c in contacts], [c['lambda1_axis'] for c in contacts])
-    return reference_closure(W).form_closure
+    return reference_verdict(result)
 
 
 def test_node_soft_contact_request_and_parameters(harness):

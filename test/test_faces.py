@@ -13,7 +13,8 @@ import trimesh
 from formclosure_core.errors import MeshError
 from formclosure_core.geometry.faces import (boundary_loops, clip_to_polygon, coplanar_groups,
                                              coplanar_groups_reference, even_odd,
-                                             even_odd_reference, hull_constraints, planar_faces)
+                                             even_odd_reference, hull_constraints, planar_faces,
+                                             PreparedEdges, SCALAR_EDGES)
 from formclosure_core.geometry.mesh_io import load_mesh
 from formclosure_core.geometry.object_model import object_from_mesh
 from formclosure_core.tolerances import DEFAULT_TOLERANCES as TOL
@@ -268,6 +269,83 @@ def test_even_odd_random_points_agrees_with_reference(seed):
     points = rng.uniform(-1.0, 5.0, size=(40, 2))
     np.testing.assert_array_equal(even_odd(points, face.edges_2d),
                                   even_odd_reference(points, face.edges_2d))
+
+
+def _star(rng, count, radii, centre=(0.0, 0.0)):
+    """Return a star-shaped loop (non-convex for uneven radii) of ``count`` vertices, CCW."""
+    angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, count))
+    radius = rng.uniform(*radii, count)
+    return np.asarray(centre) + radius[:, None] * np.stack([np.cos(angles), np.sin(angles)], 1)
+
+
+def _edges(loops):
+    return np.concatenate([np.stack([lp, np.roll(lp, -1, axis=0)], axis=1) for lp in loops])
+
+
+@st.composite
+def polygons_with_points(draw):
+    """A random polygon (star-shaped outline, maybe non-convex, maybe holes) and query points."""
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    count = draw(st.sampled_from([3, 4, 5, 8, SCALAR_EDGES, SCALAR_EDGES + 1, 60]))
+    loops = [_star(rng, count, (1.0, draw(st.sampled_from([1.0001, 1.5, 3.0]))))]
+    for k in range(draw(st.integers(0, 2))):  # holes inside the outline's inner radius: CW
+        loops.append(_star(rng, draw(st.integers(3, 9)), (0.1, 0.3), (0.5 * (-1) ** k, 0.0))
+                     [::-1])
+    edges = _edges(loops)
+    outer = loops[0]
+    points = np.concatenate([rng.uniform(-3.5, 3.5, size=(40, 2)), outer, edges.mean(axis=1),
+                             outer + rng.normal(scale=1e-9, size=outer.shape)])
+    return edges, points
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=polygons_with_points())
+def test_prepared_edges_agree_with_plain_paths_on_random_polygons(case):
+    """The prepared query, point by point (the scalar branch) and all at once, is the plain one."""
+    edges, points = case
+    prepared = PreparedEdges(edges)
+    foot, distance = faces_module._nearest_on_segments(points, edges)
+    inside = even_odd(points, edges)
+    together = prepared.query(points)
+    singly = [prepared.query(p[None, :]) for p in points]
+    scale = 1e-12 * (1.0 + np.abs(points).max())
+    for verdict, near, dist in (together, [np.concatenate(part) for part in zip(*singly)]):
+        np.testing.assert_array_equal(verdict, inside)
+        np.testing.assert_allclose(near, foot, rtol=0.0, atol=scale)
+        np.testing.assert_allclose(dist, distance, rtol=0.0, atol=scale)
+    np.testing.assert_array_equal(inside, even_odd_reference(points, edges))
+    assert prepared.query(points, inside=False)[0] is None
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(['l_block.obj', 'cylinder.stl']),
+       margin=st.sampled_from([0.0, -1e-9, 0.05]))
+def test_face_queries_one_point_agree_with_plain_paths(seed, name, margin):
+    """clip, contains, outside and boundary distance of one point (scalar branch) = the plain."""
+    rng = np.random.default_rng(seed)
+    if name == 'l_block.obj':
+        faces = object_from_mesh(_plate_with_hole()).faces  # a hole, and non-convex faces
+    else:
+        _, faces = _faces_of(name)
+    face = faces[int(rng.integers(len(faces)))]
+    outer = np.asarray(face.loops_2d[0])
+    low, high = outer.min(axis=0), outer.max(axis=0)
+    points = np.concatenate([rng.uniform(low - (high - low), high + (high - low), (30, 2)),
+                             outer])
+    edges = face.edges_2d
+    foot, distance = faces_module._nearest_on_segments(points, edges)
+    inside = even_odd(points, edges)
+    scale = 1e-12 * (1.0 + np.abs(points).max())
+    for i, p in enumerate(points):
+        np.testing.assert_allclose(face.clip(p), clip_to_polygon(p[None], edges)[0], rtol=0.0,
+                                   atol=scale)
+        np.testing.assert_allclose(face.boundary_distance(p), distance[i], rtol=0.0, atol=scale)
+        np.testing.assert_allclose(face.outside_distance(p), 0.0 if inside[i] else distance[i],
+                                   rtol=0.0, atol=scale)
+        if abs(distance[i] - abs(margin)) > 1e-9:  # on the margin itself: rounding decides
+            plain = (inside[i] & (distance[i] >= margin) if margin > 0
+                     else inside[i] | (distance[i] <= -margin))
+            assert bool(face.contains(p, margin)) == bool(plain)
 
 
 def test_boundary_loops_square_one_loop_in_winding():

@@ -38,6 +38,7 @@ unit outward row normals, Qhull through scipy) are the paper's f(lambda) <= 0; e
 
 from collections import deque
 from dataclasses import dataclass, field
+from functools import cached_property
 import math
 
 import numpy as np
@@ -52,6 +53,11 @@ from formclosure_core.geometry.vectors import cross
 # (on a hull edge; dropped, as Qhull drops collinear points). A hull edge then differs from
 # Qhull's by at most this angle, far below the coplanarity tolerances.
 CONVEX_TURN = 1e-9
+# ``PreparedEdges``: one point against a face of at most this many boundary edges is tested with
+# Python floats, not numpy. A performance knob: the faces of scans and decompositions have 3 to 30
+# edges, where numpy's cost per call (about a microsecond a ufunc, some 25 of them for a clip) is
+# nearly all of the work; the start point clips one point per face up to 60 times a request.
+SCALAR_EDGES = 24
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,11 +198,28 @@ class PlanarFace:
         lam = np.asarray(lam, dtype=float)
         return lam @ self.G.T - self.h
 
+    @cached_property
+    def prepared_edges(self):
+        """Return the boundary edges prepared for point queries (``PreparedEdges``, made once)."""
+        return PreparedEdges(self._edges)
+
+    def _inside_hull(self, flat):
+        """Return which (n, 2) points lie strictly inside every hull edge (nan: not inside)."""
+        if len(flat) == 1:
+            x, y = float(flat[0, 0]), float(flat[0, 1])
+            return np.array([all(gx * x + gy * y - h < 0.0 for (gx, gy), h in self._hull_rows)])
+        return np.max(flat @ self.G.T - self.h, axis=1) < 0.0
+
+    @cached_property
+    def _hull_rows(self):
+        """Return ``(G, h)`` as a list of ((gx, gy), h) Python floats (one-point hull test)."""
+        return list(zip(map(tuple, self.G.tolist()), self.h.tolist()))
+
     def boundary_distance(self, lam):
         """Return the distance from lam to the nearest boundary edge, (...,) float, mesh units."""
         lam = np.asarray(lam, dtype=float)
         flat = lam.reshape(-1, 2)
-        _, distance = _nearest_on_segments(flat, self._edges)
+        _, _, distance = self.prepared_edges.query(flat, inside=False)
         return distance.reshape(lam.shape[:-1])
 
     def contains(self, lam, margin=0.0):
@@ -226,11 +249,9 @@ class PlanarFace:
         result = np.ones(len(flat), dtype=bool)
         rest = np.ones(len(flat), dtype=bool)
         if margin <= 0.0 and self.is_convex and len(self.h):  # strictly inside every hull edge
-            rest = ~(np.max(flat @ self.G.T - self.h, axis=1) < 0.0)  # nan: the general path
+            rest = ~self._inside_hull(flat)  # nan: the general path
         if rest.any():
-            points = flat[rest]
-            inside = even_odd(points, self._edges)
-            _, distance = _nearest_on_segments(points, self._edges)
+            inside, _, distance = self.prepared_edges.query(flat[rest])
             if margin > 0.0:
                 result[rest] = inside & (distance >= margin)
             else:
@@ -241,8 +262,8 @@ class PlanarFace:
         """Return the distance from lam to the face region, 0 inside, (...,) float."""
         lam = np.asarray(lam, dtype=float)
         flat = lam.reshape(-1, 2)
-        _, distance = _nearest_on_segments(flat, self._edges)
-        distance[even_odd(flat, self._edges)] = 0.0
+        inside, _, distance = self.prepared_edges.query(flat)
+        distance[inside] = 0.0
         return distance.reshape(lam.shape[:-1])
 
     def clip(self, lam):
@@ -257,7 +278,8 @@ class PlanarFace:
         -------
         (..., 2) float
             Boundary points are exact projections onto an edge and may test outside by rounding
-            (see ``contains``).
+            (see ``contains``). The same as ``clip_to_polygon`` (the plain path) on the face's
+            edges, through ``prepared_edges``.
 
         """
         lam = np.asarray(lam, dtype=float)
@@ -265,10 +287,90 @@ class PlanarFace:
         out = flat.copy()
         rest = np.ones(len(flat), dtype=bool)
         if self.is_convex and len(self.h):  # strictly inside every hull edge: inside, unmoved
-            rest = ~(np.max(flat @ self.G.T - self.h, axis=1) < 0.0)  # nan: the general path
+            rest = ~self._inside_hull(flat)  # nan: the general path
         if rest.any():
-            out[rest] = clip_to_polygon(flat[rest], self._edges)
+            points = flat[rest]
+            inside, foot, _ = self.prepared_edges.query(points)
+            out[rest] = np.where(inside[:, None], points, foot)
         return out.reshape(lam.shape)
+
+
+class PreparedEdges:
+    """
+    A polygon's edges prepared once for point queries: the fast path of ``even_odd`` and
+    ``_nearest_on_segments`` (the plain paths, which tests compare it with).
+
+    The edge arrays (start, direction, squared length) are split into coordinates once, and one
+    point against at most ``SCALAR_EDGES`` edges is answered with Python floats in one loop: on
+    the few-edged faces of real objects numpy's per-call cost, not the edge count, dominates.
+    Both branches evaluate the plain paths' formulas in the same order, so they give the same
+    verdicts and the same feet (to rounding).
+    """
+
+    def __init__(self, edges):
+        edges = np.asarray(edges, dtype=float).reshape(-1, 2, 2)
+        self.count = len(edges)
+        self.ax, self.ay = edges[:, 0, 0].copy(), edges[:, 0, 1].copy()
+        self.bx, self.by = edges[:, 1, 0].copy(), edges[:, 1, 1].copy()
+        self.dx, self.dy = self.bx - self.ax, self.by - self.ay
+        length2 = self.dx * self.dx + self.dy * self.dy
+        self.length2 = np.where(length2 > 0.0, length2, 1.0)
+        self.rows = (list(zip(self.ax.tolist(), self.ay.tolist(), self.by.tolist(),
+                              self.dx.tolist(), self.dy.tolist(), self.length2.tolist()))
+                     if self.count <= SCALAR_EDGES else None)
+
+    @property
+    def nbytes(self):
+        """Return the bytes of the prepared arrays."""
+        return int(sum(a.nbytes for a in (self.ax, self.ay, self.bx, self.by, self.dx, self.dy,
+                                          self.length2)))
+
+    def query(self, points, inside=True):
+        """
+        Return (even-odd inside (n,) bool, nearest edge point (n, 2), its distance (n,)).
+
+        ``points`` is (n, 2) float. With ``inside=False`` the first is None. Without edges the
+        nearest point is the point itself at an infinite distance, and nothing is inside.
+        """
+        if self.count == 0:
+            return (np.zeros(len(points), dtype=bool) if inside else None, points.copy(),
+                    np.full(len(points), np.inf))
+        if len(points) == 1 and self.rows is not None:
+            verdict, fx, fy, distance = self._one(float(points[0, 0]), float(points[0, 1]))
+            return (np.array([verdict]) if inside else None, np.array([[fx, fy]]),
+                    np.array([distance]))
+        x, y = points[:, 0:1], points[:, 1:2]
+        rx, ry = x - self.ax, y - self.ay
+        t = np.clip((rx * self.dx + ry * self.dy) / self.length2, 0.0, 1.0)
+        fx, fy = self.ax + t * self.dx, self.ay + t * self.dy
+        ex, ey = x - fx, y - fy
+        dist = np.sqrt(ex * ex + ey * ey)
+        best = np.argmin(dist, axis=1)
+        rows = np.arange(len(points))
+        foot = np.stack([fx[rows, best], fy[rows, best]], axis=1)
+        verdict = None
+        if inside:
+            straddle = (self.ay > y) != (self.by > y)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                x_cross = self.ax + (y - self.ay) * self.dx / (self.by - self.ay)
+            verdict = (np.count_nonzero(straddle & (x < x_cross), axis=1) % 2) == 1
+        return verdict, foot, dist[rows, best]
+
+    def _one(self, x, y):
+        """Return (inside, foot x, foot y, distance) of one point, in Python floats."""
+        inside, best, fx, fy = False, None, x, y
+        for ax, ay, by, dx, dy, length2 in self.rows:
+            t = ((x - ax) * dx + (y - ay) * dy) / length2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            px, py = ax + t * dx, ay + t * dy
+            ex, ey = x - px, y - py
+            distance = math.sqrt(ex * ex + ey * ey)
+            # the first nearest edge, as numpy's argmin (which takes the first nan)
+            if best is None or distance < best or (distance != distance and best == best):
+                best, fx, fy = distance, px, py
+            if (ay > y) != (by > y) and x < ax + (y - ay) * dx / (by - ay):
+                inside = not inside
+        return inside, fx, fy, best
 
 
 def clip_to_polygon(points, edges):

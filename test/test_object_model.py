@@ -137,6 +137,37 @@ def test_closest_point_random_points_agree_with_reference(seed, name):
         assert d - 1e-12 <= face_distance(model.faces[f], p) <= d + tie
 
 
+def _mixed_sizes():
+    """A fine noised icosphere on a coarse box: triangles of very different sizes, curved parts."""
+    rng = np.random.default_rng(3)
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.6)
+    ball.vertices += rng.normal(scale=1e-3, size=ball.vertices.shape)
+    ball.apply_translation([0.0, 0.0, 1.2])
+    return object_from_mesh(trimesh.util.concatenate([trimesh.creation.box((2.0, 2.0, 1.0)),
+                                                      ball]))
+
+
+MIXED = _mixed_sizes()
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(['mixed', 'l_block.obj',
+                                                              'cylinder.stl']))
+def test_closest_point_tree_candidates_same_as_bounds_of_every_triangle(seed, name):
+    """The k-d tree path gives exactly the plain path's answers: near, far, on the surface."""
+    rng = np.random.default_rng(seed)
+    model = MIXED if name == 'mixed' else load_object(EXAMPLES / name)
+    lo, hi = model.mesh.bounds
+    surface, _ = trimesh.sample.sample_surface(model.mesh, 20, seed=int(rng.integers(2**31)))
+    points = np.concatenate([rng.uniform(lo - 0.2, hi + 0.2, size=(30, 3)),
+                             rng.uniform(lo - 10.0, hi + 10.0, size=(5, 3)), surface,
+                             model.mesh.vertices[rng.integers(len(model.mesh.vertices), size=5)]])
+    triangles = np.asarray(model.mesh.triangles, dtype=float)
+    for fast, plain in zip(model._closest_block(triangles, points),
+                           model._closest_block_bounds(triangles, points)):
+        np.testing.assert_array_equal(fast, plain)
+
+
 def test_closest_point_many_points_batched_same_as_one_by_one(cube, monkeypatch):
     rng = np.random.default_rng(11)
     points = rng.uniform(-2.0, 2.0, size=(50, 3))

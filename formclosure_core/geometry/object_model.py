@@ -10,8 +10,8 @@ from it); it divides torques in wrenches and scales the geometric tolerances.
 
 Closest points are computed with trimesh's vectorized point-triangle routine
 (``trimesh.triangles.closest_point``) against the triangles that bounds cannot rule out (the
-plane's and a bounding sphere's distance); ``trimesh.proximity.closest_point`` needs rtree,
-which is not a dependency. ``closest_point_reference`` uses trimesh's naive
+plane's and a bounding sphere's distance), found with scipy k-d trees of the triangle centres;
+``trimesh.proximity.closest_point`` needs rtree, which is not a dependency. ``closest_point_reference`` uses trimesh's naive
 routine (one point at a time) and is the reference the fast path is tested against.
 """
 
@@ -23,6 +23,7 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import nnls
+from scipy.spatial import cKDTree
 import trimesh
 
 from formclosure_core.errors import AmbiguousFace, InvalidParameter, UnknownFace
@@ -39,6 +40,11 @@ FACE_OVERHEAD = 1800
 # Point-triangle pairs handled per vectorized batch in ``closest_point`` (bounds memory to about
 # 100 MB of temporaries; a performance knob, not a tolerance).
 CLOSEST_POINT_BATCH = 1 << 18
+# ``ObjectModel._triangle_index``: triangles are put in classes of bounding radius within this
+# factor of each other, at most ``RADIUS_CLASSES`` of them (performance knobs: a ball query is as
+# wide as its class's largest triangle).
+RADIUS_CLASS = 4.0
+RADIUS_CLASSES = 6
 
 SURFACE_COM_WARNING = ('mesh is not closed (watertight): the centre of mass is the area-weighted '
                        'centroid of the surface, not of a solid; pass center_of_mass to override')
@@ -285,12 +291,44 @@ class ObjectModel:
         """
         Return ``closest_point``'s outputs for one batch of points.
 
-        Exact point-triangle distances are computed only for the triangles whose lower bound
-        (``_triangle_bounds``: the distance to the triangle's plane, and to its bounding sphere)
-        is within the tie tolerance of an upper bound (the nearest of the four triangles with the
-        lowest bounds): every triangle that could be nearest, or tie with the nearest, is among
-        them, so the answer is the one all triangles give, at a few triangles' cost on a scan.
+        Exact point-triangle distances are computed only for the triangles that a lower bound
+        cannot rule out: those within the tie tolerance of an upper bound (the nearest of the
+        triangles whose centres are nearest, ``_triangle_index``) by the distance to their
+        bounding sphere, found by ball queries of k-d trees of the triangle centres (one tree per
+        class of radii), then narrowed by the plane's and the sphere's distance. Every triangle
+        that could be nearest, or tie with the nearest, is among them, so the answer is the one
+        all triangles give, at a few triangles' cost. ``_closest_block_bounds`` is the plain
+        path (the bounds of every triangle).
         """
+        rows, tris = self._candidates(triangles, points)
+        return self._nearest_of(triangles, points, rows, tris)
+
+    def _candidates(self, triangles, points):
+        """Return (point row, triangle) pairs that may be nearest, sorted by row then triangle."""
+        centres, radii, normals, offsets = self._triangle_bounds
+        everything, classes = self._triangle_index
+        tie = self.tol.coplanar_distance * self.characteristic_length
+        _, few = everything.query(points, k=min(4, len(triangles)))
+        few = np.asarray(few).reshape(len(points), -1)
+        upper = np.linalg.norm(trimesh.triangles.closest_point(
+            triangles[few].reshape(-1, 3, 3), np.repeat(points, few.shape[1], axis=0))
+            - np.repeat(points, few.shape[1], axis=0), axis=1).reshape(len(points), -1).min(1)
+        rows, tris = [], []
+        for tree, members, radius in classes:
+            for row, hits in enumerate(tree.query_ball_point(points, upper + tie + radius)):
+                rows.append(np.full(len(hits), row, dtype=np.int64))
+                tris.append(members[np.asarray(hits, dtype=np.int64)])
+        rows, tris = np.concatenate(rows), np.concatenate(tris)
+        lower = np.maximum(np.abs(np.einsum('ij,ij->i', points[rows], normals[tris])
+                                  - offsets[tris]),
+                           np.linalg.norm(points[rows] - centres[tris], axis=1) - radii[tris])
+        keep = lower <= upper[rows] + tie
+        rows, tris = rows[keep], tris[keep]
+        order = np.lexsort((tris, rows))
+        return rows[order], tris[order]
+
+    def _closest_block_bounds(self, triangles, points):
+        """Return ``_closest_block``'s outputs bounding every triangle (the plain path)."""
         n = len(points)
         centres, radii, normals, offsets = self._triangle_bounds
         lower = np.maximum(np.abs(points @ normals.T - offsets),
@@ -301,13 +339,41 @@ class ObjectModel:
             triangles[few].reshape(-1, 3, 3), np.repeat(points, few.shape[1], axis=0))
             - np.repeat(points, few.shape[1], axis=0), axis=1).reshape(n, -1).min(axis=1)
         rows, tris = np.nonzero(lower <= upper[:, None] + tie)  # row-major: by point, then index
+        return self._nearest_of(triangles, points, rows, tris)
+
+    def _nearest_of(self, triangles, points, rows, tris):
+        """
+        Return the nearest point, distance and face per point among candidate pairs.
+
+        ``rows`` ascending, every point with at least one candidate; ties: see ``closest_point``.
+        """
+        tie = self.tol.coplanar_distance * self.characteristic_length
         feet = trimesh.triangles.closest_point(triangles[tris], points[rows])
         dist = np.linalg.norm(feet - points[rows], axis=1)
-        starts = np.searchsorted(rows, np.arange(n))
+        starts = np.searchsorted(rows, np.arange(len(points)))
         best = np.minimum.reduceat(dist, starts)
         near = np.where(dist <= best[rows] + tie, self.triangle_face[tris], np.iinfo(np.int64).max)
         first = np.lexsort((tris, dist, rows))[starts]  # nearest, lowest triangle index on ties
         return feet[first], dist[first], np.minimum.reduceat(near, starts)
+
+    @cached_property
+    def _triangle_index(self):
+        """
+        Return a k-d tree of all triangle centres, and [(tree, members, largest radius)] per class.
+
+        The classes split the triangles by bounding radius into factors of ``RADIUS_CLASS`` (the
+        smallest class takes the rest), so that one large triangle does not widen every ball
+        query to the whole mesh.
+        """
+        centres, radii, _, _ = self._triangle_bounds
+        top = float(radii.max())
+        level = np.minimum(np.floor(np.log(top / np.maximum(radii, top * 1e-300))
+                                    / math.log(RADIUS_CLASS)), RADIUS_CLASSES - 1).astype(int)
+        classes = []
+        for k in np.unique(level):
+            members = np.flatnonzero(level == k)
+            classes.append((cKDTree(centres[members]), members, float(radii[members].max())))
+        return cKDTree(centres), classes
 
     @cached_property
     def _triangle_bounds(self):

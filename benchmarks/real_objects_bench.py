@@ -634,6 +634,14 @@ def compare(label, new_rows, old_rows):
     return not changed and all(good == ok for ok, good in checks)
 
 
+def compare_parts(new_rows, old_rows):
+    """Print the medians of the cached requests' parts, new and old (always True)."""
+    new, old = parts(new_rows), parts(old_rows)
+    print('  cached parts, medians new / old (ms): ' + ', '.join(
+        f'{name} {new[name]:.2f} / {old[name]:.2f}' for name in ('solve_s', 'regions_s', 'rest')))
+    return True
+
+
 def report_baseline(rev, loads, files, first, cached, infeasible, budget):
     """Print the baseline comparison; return whether the answers are unchanged and confirmed."""
     print(f'baseline {rev} (old), interleaved with this code (new):')
@@ -642,6 +650,7 @@ def report_baseline(rev, loads, files, first, cached, infeasible, budget):
           f'{max(ratios):.2f} over {len(ratios)} files')
     same = [compare('first requests', first['new'], first['old']),
             compare('cached requests', cached['new'], cached['old']),
+            compare_parts(cached['new'], cached['old']),
             compare('infeasible ladders', infeasible['new'], infeasible['old'])]
     for name in ('new', 'old'):
         median, hits = infeasible_figures(infeasible[name], budget)

@@ -201,6 +201,27 @@ def test_select_face_normal_point_picks_matching_face(cube):
     assert cube.select_face({'normal': tilted, 'point': [0.0, 0.0, 1.0]}) is face
 
 
+@settings(max_examples=40, deadline=None)
+@given(tilt=st.floats(-1e-6, 1e-6), turn=st.floats(0.0, 2.0 * math.pi),
+       model=st.sampled_from(['cube', 'mixed']))
+def test_select_face_normal_at_the_angle_limit_same_as_every_angle_rule(tilt, turn, model):
+    """A selector normal at the angle tolerance (+- 1e-6 rad): the candidates of arccos of all."""
+    model = load_object(EXAMPLES / 'cube.obj') if model == 'cube' else MIXED
+    face = max(model.faces, key=lambda f: f.area)
+    angle = TOL.face_selector_angle + tilt
+    sideways = math.cos(turn) * face.axes[0] + math.sin(turn) * face.axes[1]
+    normal = math.cos(angle) * face.normal + math.sin(angle) * sideways
+    normals = np.array([f.normal for f in model.faces])
+    plain = np.flatnonzero(np.arccos(np.clip(normals @ normal, -1.0, 1.0))
+                           <= TOL.face_selector_angle)
+    try:
+        chosen = model.select_face({'normal': normal.tolist(), 'point': face.centroid.tolist()})
+    except UnknownFace:
+        assert face.index not in plain
+    else:
+        assert chosen.index == face.index in plain
+
+
 def test_select_face_point_beside_the_face_on_its_plane_picks_it(cube):
     top = cube.select_face({'normal': [0, 0, 1], 'point': [0.0, 0.0, 1.0]})
     assert cube.select_face({'normal': [0, 0, 1], 'point': [3.0, -2.0, 1.0]}) is top

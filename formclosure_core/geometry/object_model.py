@@ -45,6 +45,9 @@ CLOSEST_POINT_BATCH = 1 << 18
 # wide as its class's largest triangle).
 RADIUS_CLASS = 4.0
 RADIUS_CLASSES = 6
+# ``select_face``: faces whose normal's cosine with the selector's is below cos(angle) by more than
+# this are not candidates, without their arccos (far above the rounding of a cosine).
+SELECTOR_SLACK = 1e-9
 
 SURFACE_COM_WARNING = ('mesh is not closed (watertight): the centre of mass is the area-weighted '
                        'centroid of the surface, not of a solid; pass center_of_mass to override')
@@ -442,9 +445,14 @@ class ObjectModel:
     def _face_by_normal_point(self, normal, point):
         """Return the face matching ``normal`` on whose plane ``point`` lies (``select_face``)."""
         normals = self._planes[:, 3:]
-        angles = np.arccos(np.clip(normals @ normal, -1.0, 1.0))
-        candidates = np.flatnonzero(angles <= self.tol.face_selector_angle)
+        cosines = normals @ normal
+        # the angle only where the cosine can pass (arccos of every face costs 10x the product);
+        # the slack keeps the rounding of cos(angle) out of the verdict, which arccos decides
+        near = np.flatnonzero(cosines >= math.cos(self.tol.face_selector_angle) - SELECTOR_SLACK)
+        near_angles = np.arccos(np.clip(cosines[near], -1.0, 1.0))
+        candidates = near[near_angles <= self.tol.face_selector_angle]
         if len(candidates) == 0:
+            angles = np.arccos(np.clip(cosines, -1.0, 1.0))
             nearest = np.argsort(angles)[:3]
             listing = ', '.join(f'{i} (normal {np.round(normals[i], 4).tolist()}, '
                                 f'{math.degrees(angles[i]):.1f} deg)' for i in nearest)

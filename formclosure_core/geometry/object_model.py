@@ -295,8 +295,8 @@ class ObjectModel:
         Return ``closest_point``'s outputs for one batch of points.
 
         Exact point-triangle distances are computed only for the triangles that a lower bound
-        cannot rule out: those within the tie tolerance of an upper bound (the nearest of the
-        triangles whose centres are nearest, ``_triangle_index``) by the distance to their
+        cannot rule out: those within the tie tolerance of an upper bound (the distance to the
+        nearest triangle centres plus those triangles' radii, ``_triangle_index``) by the distance to their
         bounding sphere, found by ball queries of k-d trees of the triangle centres (one tree per
         class of radii), then narrowed by the plane's and the sphere's distance. Every triangle
         that could be nearest, or tie with the nearest, is among them, so the answer is the one
@@ -311,16 +311,17 @@ class ObjectModel:
         centres, radii, normals, offsets = self._triangle_bounds
         everything, classes = self._triangle_index
         tie = self.tol.coplanar_distance * self.characteristic_length
-        _, few = everything.query(points, k=min(4, len(triangles)))
-        few = np.asarray(few).reshape(len(points), -1)
-        upper = np.linalg.norm(trimesh.triangles.closest_point(
-            triangles[few].reshape(-1, 3, 3), np.repeat(points, few.shape[1], axis=0))
-            - np.repeat(points, few.shape[1], axis=0), axis=1).reshape(len(points), -1).min(1)
+        # every point of a triangle is within its radius of its centre: an upper bound
+        reach, few = everything.query(points, k=min(4, len(triangles)))
+        upper = np.min(np.reshape(reach, (len(points), -1))
+                       + radii[np.reshape(few, (len(points), -1))], axis=1)
         rows, tris = [], []
         for tree, members, radius in classes:
-            for row, hits in enumerate(tree.query_ball_point(points, upper + tie + radius)):
-                rows.append(np.full(len(hits), row, dtype=np.int64))
-                tris.append(members[np.asarray(hits, dtype=np.int64)])
+            hits = tree.query_ball_point(points, upper + tie + radius, return_sorted=False)
+            counts = [len(h) for h in hits]
+            rows.append(np.repeat(np.arange(len(points)), counts))
+            tris.append(members[np.concatenate(hits).astype(np.int64)] if sum(counts)
+                        else np.zeros(0, dtype=np.int64))
         rows, tris = np.concatenate(rows), np.concatenate(tris)
         lower = np.maximum(np.abs(np.einsum('ij,ij->i', points[rows], normals[tris])
                                   - offsets[tris]),

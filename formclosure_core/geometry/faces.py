@@ -283,6 +283,8 @@ class PlanarFace:
 
         """
         lam = np.asarray(lam, dtype=float)
+        if lam.shape == (2,) and self.prepared_edges.rows is not None:  # one point, few edges
+            return self._clip_one(float(lam[0]), float(lam[1]))
         flat = lam.reshape(-1, 2)
         out = flat.copy()
         rest = np.ones(len(flat), dtype=bool)
@@ -293,6 +295,14 @@ class PlanarFace:
             inside, foot, _ = self.prepared_edges.query(points)
             out[rest] = np.where(inside[:, None], points, foot)
         return out.reshape(lam.shape)
+
+    def _clip_one(self, x, y):
+        """Return ``clip`` of one point (Python floats; ``PreparedEdges._one``), (2,) float."""
+        if self.is_convex and self._hull_rows and all(
+                gx * x + gy * y - h < 0.0 for (gx, gy), h in self._hull_rows):
+            return np.array((x, y))
+        inside, fx, fy, _ = self.prepared_edges._one(x, y)
+        return np.array((x, y) if inside else (fx, fy))
 
 
 class PreparedEdges:

@@ -11,8 +11,10 @@ from it); it divides torques in wrenches and scales the geometric tolerances.
 Closest points are computed with trimesh's vectorized point-triangle routine
 (``trimesh.triangles.closest_point``) against the triangles that bounds cannot rule out (the
 plane's and a bounding sphere's distance), found with scipy k-d trees of the triangle centres;
-``trimesh.proximity.closest_point`` needs rtree, which is not a dependency. ``closest_point_reference`` uses trimesh's naive
-routine (one point at a time) and is the reference the fast path is tested against.
+``trimesh.proximity.closest_point`` needs rtree, which is not a dependency.
+``closest_point_reference`` uses trimesh's naive routine (one point at a time) and is the
+reference the fast path is tested against; ``_closest_block_bounds`` (every triangle's bounds)
+the plain path of the candidate search.
 """
 
 from dataclasses import dataclass, field, replace
@@ -296,12 +298,13 @@ class ObjectModel:
 
         Exact point-triangle distances are computed only for the triangles that a lower bound
         cannot rule out: those within the tie tolerance of an upper bound (the distance to the
-        nearest triangle centres plus those triangles' radii, ``_triangle_index``) by the distance to their
-        bounding sphere, found by ball queries of k-d trees of the triangle centres (one tree per
-        class of radii), then narrowed by the plane's and the sphere's distance. Every triangle
-        that could be nearest, or tie with the nearest, is among them, so the answer is the one
-        all triangles give, at a few triangles' cost. ``_closest_block_bounds`` is the plain
-        path (the bounds of every triangle).
+        nearest triangle centres plus those triangles' radii, ``_triangle_index``) by the
+        distance to their bounding sphere, found by ball queries of k-d trees of the triangle
+        centres (one tree per class of radii), then narrowed by the plane's and the sphere's
+        distance. Every triangle that could be nearest, or tie with the nearest, is among them
+        (any upper bound keeps them), so the answer is the one all triangles give, at a few
+        triangles' cost. ``_closest_block_bounds`` is the plain path (the bounds of every
+        triangle).
         """
         rows, tris = self._candidates(triangles, points)
         return self._nearest_of(triangles, points, rows, tris)

@@ -34,6 +34,8 @@ parallel to the face's plane (within ``tol.coplanar_distance * L`` of it).
 Edge constraints. ``G @ lam <= h`` (one row per edge of the convex hull of the outer boundary, CCW,
 unit outward row normals, Qhull through scipy) are the paper's f(lambda) <= 0; exact when
 ``is_convex``, the convex hull's otherwise. ``contains`` is the exact polygon test (holes too).
+``contains``, ``clip`` and the distances run on the face's ``PreparedEdges`` (made on first use);
+``even_odd``, ``_nearest_on_segments`` and ``clip_to_polygon`` are their plain paths.
 """
 
 from collections import deque
@@ -307,12 +309,13 @@ class PlanarFace:
 
 class PreparedEdges:
     """
-    A polygon's edges prepared once for point queries: the fast path of ``even_odd`` and
-    ``_nearest_on_segments`` (the plain paths, which tests compare it with).
+    A polygon's edges prepared once for point queries (cached on a face: ``prepared_edges``).
 
-    The edge arrays (start, direction, squared length) are split into coordinates once, and one
-    point against at most ``SCALAR_EDGES`` edges is answered with Python floats in one loop: on
-    the few-edged faces of real objects numpy's per-call cost, not the edge count, dominates.
+    The fast path of ``even_odd`` and ``_nearest_on_segments`` (the plain paths, which tests
+    compare it with). The edge arrays (start, direction, squared length) are split into
+    coordinates once, and one point against at most ``SCALAR_EDGES`` edges is answered with
+    Python floats in one loop: on the few-edged faces of real objects numpy's per-call cost, not
+    the edge count, dominates.
     Both branches evaluate the plain paths' formulas in the same order, so they give the same
     verdicts and the same feet (to rounding).
     """

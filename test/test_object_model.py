@@ -137,6 +137,37 @@ def test_closest_point_random_points_agree_with_reference(seed, name):
         assert d - 1e-12 <= face_distance(model.faces[f], p) <= d + tie
 
 
+def _mixed_sizes():
+    """A fine noised icosphere on a coarse box: triangles of very different sizes, curved parts."""
+    rng = np.random.default_rng(3)
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.6)
+    ball.vertices += rng.normal(scale=1e-3, size=ball.vertices.shape)
+    ball.apply_translation([0.0, 0.0, 1.2])
+    return object_from_mesh(trimesh.util.concatenate([trimesh.creation.box((2.0, 2.0, 1.0)),
+                                                      ball]))
+
+
+MIXED = _mixed_sizes()
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), name=st.sampled_from(['mixed', 'l_block.obj',
+                                                              'cylinder.stl']))
+def test_closest_point_tree_candidates_same_as_bounds_of_every_triangle(seed, name):
+    """The k-d tree path gives exactly the plain path's answers: near, far, on the surface."""
+    rng = np.random.default_rng(seed)
+    model = MIXED if name == 'mixed' else load_object(EXAMPLES / name)
+    lo, hi = model.mesh.bounds
+    surface, _ = trimesh.sample.sample_surface(model.mesh, 20, seed=int(rng.integers(2**31)))
+    points = np.concatenate([rng.uniform(lo - 0.2, hi + 0.2, size=(30, 3)),
+                             rng.uniform(lo - 10.0, hi + 10.0, size=(5, 3)), surface,
+                             model.mesh.vertices[rng.integers(len(model.mesh.vertices), size=5)]])
+    triangles = np.asarray(model.mesh.triangles, dtype=float)
+    for fast, plain in zip(model._closest_block(triangles, points),
+                           model._closest_block_bounds(triangles, points)):
+        np.testing.assert_array_equal(fast, plain)
+
+
 def test_closest_point_many_points_batched_same_as_one_by_one(cube, monkeypatch):
     rng = np.random.default_rng(11)
     points = rng.uniform(-2.0, 2.0, size=(50, 3))
@@ -168,6 +199,27 @@ def test_select_face_normal_point_picks_matching_face(cube):
     np.testing.assert_allclose(face.normal, [0.0, 0.0, 1.0], atol=1e-15)
     tilted = [math.sin(math.radians(3.0)), 0.0, math.cos(math.radians(3.0))]
     assert cube.select_face({'normal': tilted, 'point': [0.0, 0.0, 1.0]}) is face
+
+
+@settings(max_examples=40, deadline=None)
+@given(tilt=st.floats(-1e-6, 1e-6), turn=st.floats(0.0, 2.0 * math.pi),
+       model=st.sampled_from(['cube', 'mixed']))
+def test_select_face_normal_at_the_angle_limit_same_as_every_angle_rule(tilt, turn, model):
+    """A selector normal at the angle tolerance (+- 1e-6 rad): the candidates of arccos of all."""
+    model = load_object(EXAMPLES / 'cube.obj') if model == 'cube' else MIXED
+    face = max(model.faces, key=lambda f: f.area)
+    angle = TOL.face_selector_angle + tilt
+    sideways = math.cos(turn) * face.axes[0] + math.sin(turn) * face.axes[1]
+    normal = math.cos(angle) * face.normal + math.sin(angle) * sideways
+    normals = np.array([f.normal for f in model.faces])
+    plain = np.flatnonzero(np.arccos(np.clip(normals @ normal, -1.0, 1.0))
+                           <= TOL.face_selector_angle)
+    try:
+        chosen = model.select_face({'normal': normal.tolist(), 'point': face.centroid.tolist()})
+    except UnknownFace:
+        assert face.index not in plain
+    else:
+        assert chosen.index == face.index in plain
 
 
 def test_select_face_point_beside_the_face_on_its_plane_picks_it(cube):

@@ -13,7 +13,9 @@ Topics (relative, so namespaces and remapping apply):
   (geometry_msgs/PoseArray), ``form_closure`` (std_msgs/Bool), ``grasp_result``
   (std_msgs/String, the result document), with a hand and status ok ``grasp_joint_state``
   (sensor_msgs/JointState: the result's ``hand_joint_state``) and, when ``publish_markers`` is
-  true, ``grasp_markers`` (visualization_msgs/MarkerArray, with the fingers' pad spheres).
+  true, ``grasp_markers`` (visualization_msgs/MarkerArray, with the fingers' pad spheres). The
+  markers are made only while ``grasp_markers`` has a subscriber; one that subscribes later
+  gets the latest result's markers when it matches (as transient local would give them).
 
 The subscription callback only parses the JSON (to read ``request_id``) and queues the request;
 the solver runs on ``worker.RequestWorker``'s thread (with ``solver_processes`` n > 1: n threads,
@@ -34,6 +36,7 @@ holds up the queue (use n >= 2 where that matters).
 import argparse
 import collections
 from dataclasses import dataclass
+import functools
 import signal
 import sys
 import threading
@@ -54,8 +57,10 @@ import numpy as np
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
@@ -189,7 +194,10 @@ class GraspPlannerNode(Node):
         self.contacts_pub = self.create_publisher(PoseArray, 'grasp_contacts', OUTPUT_QOS)
         self.closure_pub = self.create_publisher(Bool, 'form_closure', OUTPUT_QOS)
         self.result_pub = self.create_publisher(String, 'grasp_result', OUTPUT_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, 'grasp_markers', MARKER_QOS)
+        self._unsent_markers = None  # the latest result's markers, made when someone subscribes
+        self.markers_pub = self.create_publisher(
+            MarkerArray, 'grasp_markers', MARKER_QOS,
+            event_callbacks=PublisherEventCallbacks(matched=self.markers_matched_callback))
         self.joint_state_pub = self.create_publisher(JointState, 'grasp_joint_state', OUTPUT_QOS)
         self._hand_lock = threading.Lock()  # the latest description and joints, read per request
         self._robot_description = None
@@ -359,10 +367,26 @@ class GraspPlannerNode(Node):
         if joints is not None:
             messages.append((self.joint_state_pub, joints))
         if settings.publish_markers:
-            # built after the result is out: markers are for RViz and need not delay it
-            messages.append((self.markers_pub, lambda: self._markers(
-                result, document, header, settings, cache)))
+            markers = functools.partial(self._markers, result, document, header, settings, cache)
+            if self.markers_pub.get_subscription_count() > 0:
+                self._unsent_markers = None
+                # built after the result is out: markers are for RViz and need not delay it
+                messages.append((self.markers_pub, markers))
+            else:  # made only if RViz subscribes later (they cost ~3.5 ms, measured)
+                self._unsent_markers = markers
         return messages
+
+    def markers_matched_callback(self, info):
+        """A ``grasp_markers`` subscriber appeared: give it the latest result's markers."""
+        markers, self._unsent_markers = self._unsent_markers, None
+        if markers is None or info.current_count_change <= 0:
+            self._unsent_markers = self._unsent_markers or markers
+            return
+        try:
+            with self._publish_lock:
+                self.markers_pub.publish(markers())
+        except Exception as exc:  # noqa: B902 - callbacks never raise
+            self.get_logger().warning(f'publish failed: {exc!r}')
 
     def _markers(self, result, document, header, settings, cache):
         doc = document if isinstance(document, dict) else {}
@@ -405,13 +429,15 @@ class GraspPlannerNode(Node):
         self._log(result, received)
 
     def _log(self, result, received):
-        ms = 1e3 * (time.perf_counter() - received)
+        logger = self.get_logger()
         rid, status = result.get('request_id', ''), result.get('status')
-        code = result.get('error', {}).get('code') if status == 'error' else None
-        self.get_logger().info(f'request {rid!r}: {status}{" " + code if code else ""} '
-                               f'in {ms:.1f} ms')
-        self.get_logger().debug(f'request {rid!r}: {result.get("message", "")} '
-                                f'timings={result.get("timings")}')
+        if logger.is_enabled_for(LoggingSeverity.INFO):  # the lines are made only when shown
+            ms = 1e3 * (time.perf_counter() - received)
+            code = result.get('error', {}).get('code') if status == 'error' else None
+            logger.info(f'request {rid!r}: {status}{" " + code if code else ""} in {ms:.1f} ms')
+        if logger.is_enabled_for(LoggingSeverity.DEBUG):
+            logger.debug(f'request {rid!r}: {result.get("message", "")} '
+                         f'timings={result.get("timings")}')
 
     def destroy_node(self):
         """

@@ -223,6 +223,64 @@ def test_node_solvable_request_poses_match_document(harness):
     assert all(p.y == pytest.approx(1.0) for p in by_ns['free_faces'].points)
 
 
+def test_node_markers_made_only_for_a_subscriber_and_a_late_one_gets_the_latest(
+        ros_context, ros_namespace):
+    """No grasp_markers subscriber: no markers are made; one that comes later gets the latest."""
+    node = GraspPlannerNode(context=ros_context, namespace=ros_namespace, parameter_overrides=[
+        Parameter('allowed_mesh_dirs', value=[str(EXAMPLES)])])
+    made = []
+    build = node._markers
+    node._markers = lambda *args: made.append(args[0]['request_id']) or build(*args)
+    probe = rclpy.create_node('probe_' + uuid.uuid4().hex[:8], namespace=ros_namespace,
+                              context=ros_context)
+    cond, got = threading.Condition(), {'result': [], 'markers': [], 'poses': []}
+
+    def recorder(key):
+        def record(msg):
+            with cond:
+                got[key].append(msg)
+                cond.notify_all()
+        return record
+
+    def wait(predicate):
+        deadline = time.monotonic() + TIMEOUT_S
+        with cond:
+            while not predicate() and time.monotonic() < deadline:
+                cond.wait(0.05)
+        return predicate()
+
+    probe.create_subscription(String, 'grasp_result', recorder('result'), LISTEN_QOS)
+    probe.create_subscription(PoseArray, 'grasp_contacts', recorder('poses'), LISTEN_QOS)
+    pub = probe.create_publisher(String, 'grasp_request', SEND_QOS)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(probe)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        assert wait(lambda: pub.get_subscription_count() > 0
+                    and probe.count_publishers(ros_namespace + '/grasp_result') > 0)
+        for rid in ('quiet-1', 'quiet-2'):
+            pub.publish(String(data=json.dumps(solvable_request(rid))))
+        assert wait(lambda: len(got['result']) == 2 and len(got['poses']) == 2)
+        assert made == []  # nobody listened: no markers were made
+        probe.create_subscription(MarkerArray, 'grasp_markers', recorder('markers'), LISTEN_QOS)
+        assert wait(lambda: len(got['markers']) >= 1)
+        assert made == ['quiet-2']  # only the latest result's, once
+        markers = got['markers'][0].markers
+        assert markers[0].action == Marker.DELETEALL
+        assert markers[0].header.stamp == got['poses'][1].header.stamp
+        assert {m.ns for m in markers[1:]} >= {'contacts', 'friction_pyramids'}
+        pub.publish(String(data=json.dumps(solvable_request('loud-1'))))
+        assert wait(lambda: len(got['markers']) == 2)  # a listener now: made per request
+        assert made == ['quiet-2', 'loud-1']
+    finally:
+        executor.shutdown()
+        thread.join(TIMEOUT_S)
+        node.destroy_node()
+        probe.destroy_node()
+
+
 def test_node_request_frame_id_overrides_object_frame(harness):
     request = dict(solvable_request('frame-1'), frame_id='cube_link')
     result, poses, _, markers = harness.answer(request)

@@ -15,6 +15,7 @@ import json
 import math
 
 from formclosure_core import DEFAULT_TOLERANCES, pyramid_edges
+from formclosure_core.documents.scene import torsion_radius
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -23,6 +24,7 @@ from std_msgs.msg import Bool, ColorRGBA, Header, String
 from visualization_msgs.msg import Marker, MarkerArray
 
 # Visual sizes as fractions of the marker size handed in (RViz only; no effect on results).
+MARKER_SIZE_FRACTION = 0.04      # contact sphere diameter / characteristic length L (the node's)
 PYRAMID_LENGTH_FRACTION = 3.0   # pyramid edge length / contact sphere diameter
 LINE_WIDTH_FRACTION = 0.1       # pyramid line width / contact sphere diameter
 FACE_ALPHA = 0.35               # opacity of the free faces
@@ -300,6 +302,57 @@ def region_strips(header, contacts, width):
     return strips
 
 
+def torsion_strips(header, contacts, length, width, sections=32):
+    """
+    Return a closed LINE_STRIP circle per soft contact: its torsion ring (ns ``torsion_rings``).
+
+    The circle lies about the contact's normal, in the face plane lifted ``width`` along the
+    outward normal, of radius ``scene.torsion_radius(torsional_friction, length)`` (gamma, mesh
+    units, kept between ``scene.TORSION_RADII`` times L so that it shows); id = the contact's
+    index, coloured by role. Contacts of other models are not drawn.
+    """
+    strips = []
+    for index, contact in enumerate(contacts):
+        if contact.get('contact_model') != 'soft':
+            continue
+        inward = np.asarray(contact['inward_normal'], dtype=float)
+        first = np.asarray(contact['lambda1_axis'], dtype=float)
+        second = np.cross(inward, first)
+        radius = torsion_radius(float(contact.get('torsional_friction', 0.0)), length)
+        angles = np.linspace(0.0, 2.0 * np.pi, sections + 1)  # the last closes the circle
+        centre = np.asarray(contact['position'], dtype=float) - width * inward
+        circle = centre + radius * (np.cos(angles)[:, None] * first
+                                    + np.sin(angles)[:, None] * second)
+        strip = _marker(header, 'torsion_rings', Marker.LINE_STRIP, width)
+        strip.id = index
+        strip.color = _color('free' if contact.get('role') == 'free' else 'fixed')
+        strip.points = _points(circle)
+        strips.append(strip)
+    return strips
+
+
+def normal_arrows(header, contacts, length, width):
+    """
+    Return an ARROW per frictionless contact: its one wrench's force (ns ``contact_normals``).
+
+    From ``position - length * inward_normal`` (outside the object) to the contact, pointing the
+    way the fingertip pushes; shaft diameter ``width``; id = the contact's index.
+    """
+    arrows = []
+    for index, contact in enumerate(contacts):
+        if contact.get('contact_model') != 'frictionless':
+            continue
+        tip = np.asarray(contact['position'], dtype=float)
+        tail = tip - length * np.asarray(contact['inward_normal'], dtype=float)
+        arrow = _marker(header, 'contact_normals', Marker.ARROW, width)
+        arrow.id = index
+        arrow.scale.y, arrow.scale.z = 3.0 * width, 0.25 * length  # head diameter and length
+        arrow.color = _color('pyramid')
+        arrow.points = _points([tail, tip])
+        arrows.append(arrow)
+    return arrows
+
+
 def joint_state_message(result, header):
     """
     Return the result's ``hand_joint_state`` as a ``sensor_msgs/JointState``, or None.
@@ -350,7 +403,11 @@ def pad_markers(header, contacts, pad_radii):
 def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=None,
                       pad_radii=None):
     """
-    Return RViz markers for a result: contacts, friction pyramids and free faces.
+    Return RViz markers for a result: contacts drawn by contact model, regions, free faces.
+
+    By each contact's ``contact_model`` (default ``point``), as ``documents.scene`` draws
+    pictures: a point contact has its friction pyramid, a soft one its pyramid and a torsion
+    ring (``torsion_strips``), a frictionless one only its normal arrow (``normal_arrows``).
 
     Parameters
     ----------
@@ -359,12 +416,13 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     header : std_msgs.msg.Header
         Shared header.
     mu : float
-        Friction coefficient used by the request (a frictionless contact's pyramid is drawn with
-        0: its spokes lie along the inward normal).
+        Friction coefficient used by the request (for the pyramids of point and soft contacts).
     cone_edges : int
         Pyramid edges used by the request.
     size : float
-        Contact sphere diameter, mesh units (pyramids are ``PYRAMID_LENGTH_FRACTION`` longer).
+        Contact sphere diameter, mesh units (pyramids and arrows are
+        ``PYRAMID_LENGTH_FRACTION`` longer); the object's L is the result's
+        ``characteristic_length``, else ``size / MARKER_SIZE_FRACTION`` (the node's sizing).
     face_triangles : Mapping[int, (k, 3, 3) float], optional
         Triangles of each free face (object frame), drawn when the face holds a free contact.
     pad_radii : Mapping[str, float], optional
@@ -374,7 +432,9 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     -------
     MarkerArray
         First a DELETEALL marker (clears the previous request's markers), then namespaces
-        ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST),
+        ``contacts`` (SPHERE_LIST, coloured by role), ``friction_pyramids`` (LINE_LIST, the
+        point and soft contacts'), ``torsion_rings`` (a closed LINE_STRIP per soft contact, id =
+        its index), ``contact_normals`` (an ARROW per frictionless contact, id = its index),
         ``contact_regions`` (one closed LINE_STRIP per contact with a region of several corners,
         id = the contact's index, coloured by role, lifted by one line width along the outward
         normal so that it shows above the face), ``free_faces`` (TRIANGLE_LIST) and
@@ -383,19 +443,25 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     """
     markers = [Marker(header=header, action=Marker.DELETEALL)]
     contacts = result.get('contacts') or []
+    object_length = result.get('characteristic_length') or size / MARKER_SIZE_FRACTION
     if contacts:
         spheres = _marker(header, 'contacts', Marker.SPHERE_LIST, size)
         spheres.points = _points([c['position'] for c in contacts])
         spheres.colors = [_color('free' if c.get('role') == 'free' else 'fixed')
                           for c in contacts]
-        lines = _marker(header, 'friction_pyramids', Marker.LINE_LIST,
-                        LINE_WIDTH_FRACTION * size)
-        lines.color = _color('pyramid')
-        lines.points = _points(np.concatenate([pyramid_segments(
-            [c['position']], [c['inward_normal']], [c['lambda1_axis']],
-            0.0 if c.get('contact_model') == 'frictionless' else mu, cone_edges,
-            PYRAMID_LENGTH_FRACTION * size) for c in contacts]))
-        markers += [spheres, lines] + region_strips(header, contacts, LINE_WIDTH_FRACTION * size)
+        markers.append(spheres)
+        width, length = LINE_WIDTH_FRACTION * size, PYRAMID_LENGTH_FRACTION * size
+        rubbing = [c for c in contacts if c.get('contact_model', 'point') != 'frictionless']
+        if rubbing:  # point and soft contacts: their friction pyramids
+            lines = _marker(header, 'friction_pyramids', Marker.LINE_LIST, width)
+            lines.color = _color('pyramid')
+            lines.points = _points(pyramid_segments(
+                [c['position'] for c in rubbing], [c['inward_normal'] for c in rubbing],
+                [c['lambda1_axis'] for c in rubbing], mu, cone_edges, length))
+            markers.append(lines)
+        markers += torsion_strips(header, contacts, object_length, width)
+        markers += normal_arrows(header, contacts, length, width)
+        markers += region_strips(header, contacts, width)
         markers += pad_markers(header, contacts, pad_radii or {})
     faces = sorted({c['face'] for c in contacts if c.get('role') == 'free' and 'face' in c})
     if face_triangles and faces:

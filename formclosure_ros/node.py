@@ -95,7 +95,7 @@ DESCRIPTION_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
 JOINT_STATES_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE,
                               history=HistoryPolicy.KEEP_LAST, depth=10)
-MARKER_SIZE_FRACTION = 0.04  # contact sphere diameter / characteristic length L (RViz only)
+MARKER_SIZE_FRACTION = conversions.MARKER_SIZE_FRACTION  # sphere diameter / L (RViz only)
 STOP_TIMEOUT_S = 5.0         # how long destroy_node waits for the request being solved
 
 _KIND_TO_TYPE = {'double': ParameterType.PARAMETER_DOUBLE,

@@ -210,18 +210,70 @@ def test_result_to_markers_ok_result_all_namespaces():
     assert all(m.header.stamp.sec == 12 and m.header.frame_id == 'cube' for m in markers)
 
 
-def test_result_to_markers_frictionless_contact_drawn_along_its_normal():
+def marker_points(marker):
+    return np.array([[p.x, p.y, p.z] for p in marker.points])
+
+
+def test_result_to_markers_frictionless_contact_only_its_normal_arrow():
     result = cube_result()
     result['contacts'][1]['contact_model'] = 'frictionless'
     msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=4, size=0.1)
     lines = next(m for m in msg.markers if m.ns == 'friction_pyramids')
-    ends = np.array([[p.x, p.y, p.z] for p in lines.points]).reshape(2, 8, 2, 3)
-    entry = result['contacts'][1]
-    spokes = ends[1, :4, 0] - np.array(entry['position'])  # from the far end to the contact
-    np.testing.assert_allclose(np.cross(spokes, entry['inward_normal']), 0.0, atol=1e-12)
-    near = ends[0, :4, 0] - np.array(result['contacts'][0]['position'])
+    near = marker_points(lines).reshape(2, 4, 2, 3)[:, :, 0] - result['contacts'][0]['position']
+    assert len(lines.points) == 2 * 4 * 2  # only the point contact's pyramid: 4 spokes, 4 rim
     assert np.all(np.linalg.norm(np.cross(near, result['contacts'][0]['inward_normal']),
-                                 axis=1) > 1e-3)  # the point contact's pyramid keeps its width
+                                 axis=-1) > 1e-3)  # its spokes lean out of the normal
+    arrows = [m for m in msg.markers if m.ns == 'contact_normals']
+    assert [(m.id, m.type) for m in arrows] == [(1, Marker.ARROW)]
+    tail, tip = marker_points(arrows[0])
+    entry = result['contacts'][1]
+    np.testing.assert_allclose(tip, entry['position'], atol=1e-12)
+    push = (tip - tail) / np.linalg.norm(tip - tail)
+    np.testing.assert_allclose(push, entry['inward_normal'], atol=1e-12)  # the way it pushes
+    assert not [m for m in msg.markers if m.ns == 'torsion_rings']
+
+
+def test_result_to_markers_soft_contact_pyramid_and_torsion_ring():
+    result = cube_result()
+    gamma = 0.2  # within scene.TORSION_RADII of L = 2: the ring's radius is gamma itself
+    result['contacts'][0].update(contact_model='soft', torsional_friction=gamma)
+    msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=4, size=0.1)
+    lines = next(m for m in msg.markers if m.ns == 'friction_pyramids')
+    assert len(lines.points) == 2 * 2 * 4 * 2  # the soft contact keeps its pyramid
+    rings = [m for m in msg.markers if m.ns == 'torsion_rings']
+    assert [(m.id, m.type) for m in rings] == [(0, Marker.LINE_STRIP)]
+    entry = result['contacts'][0]
+    ring = marker_points(rings[0])
+    np.testing.assert_allclose(ring[0], ring[-1], atol=1e-12)  # closed
+    offset = ring - entry['position']
+    along = offset @ np.asarray(entry['normal'], float)
+    np.testing.assert_allclose(along, rings[0].scale.x, atol=1e-12)  # one width above the face
+    radial = offset - np.outer(along, entry['normal'])
+    np.testing.assert_allclose(np.linalg.norm(radial, axis=1), gamma, atol=1e-12)
+    assert not [m for m in msg.markers if m.ns == 'contact_normals']
+
+
+def test_result_to_markers_torsion_ring_radius_kept_visible():
+    result = cube_result()
+    result['contacts'][1].update(contact_model='soft', torsional_friction=0.0)
+    msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=4, size=0.1)
+    ring = marker_points(next(m for m in msg.markers if m.ns == 'torsion_rings'))
+    radii = np.linalg.norm((ring - result['contacts'][1]['position'])[:, [0, 2]], axis=1)
+    np.testing.assert_allclose(radii, 0.05 * 2.0, atol=1e-12)  # TORSION_RADII[0] * L
+
+
+def test_result_to_markers_point_contacts_no_rings_no_arrows():
+    msg = conversions.result_to_markers(cube_result(), header(), mu=0.5, cone_edges=4, size=0.1)
+    assert not {m.ns for m in msg.markers} & {'torsion_rings', 'contact_normals'}
+
+
+def test_result_to_markers_all_frictionless_no_pyramid_marker():
+    result = cube_result()
+    for entry in result['contacts']:
+        entry['contact_model'] = 'frictionless'
+    msg = conversions.result_to_markers(result, header(), mu=0.5, cone_edges=4, size=0.1)
+    names = [m.ns for m in msg.markers]
+    assert 'friction_pyramids' not in names and names.count('contact_normals') == 2
 
 
 def test_result_to_markers_no_contacts_only_delete_all():

@@ -14,6 +14,7 @@ from pathlib import Path
 from hypothesis import example, given, settings, strategies as st
 import numpy as np
 import pytest
+from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from formclosure_core import plan
@@ -190,6 +191,82 @@ def test_inscribed_polygon_dual_rays_agree_with_the_per_ray_quotients():
                                regions.inscribed_polygon_reference(*far, OUTLINE), rtol=1e-12)
 
 
+def plain_regions(W, m, faces, lams, length):
+    """The facet regions by the plain paths: per-row half-planes, per-ray quotients."""
+    equations, simplices, used, shift = regions.supporting_facets(W.T)
+    epsilon = float(np.min(-equations[:, -1])) - shift
+    delta = max(regions.CERTIFIED_SHARE * epsilon, regions.reference_floor(W))
+    rows = regions.facet_half_planes(W, used.T, m, faces, equations, simplices, length,
+                                     delta + shift)
+    polygons = []
+    for face, lam, (A, b) in zip(faces, lams, rows):
+        outer = np.asarray(face.loops_2d[0])
+        outline = (outer if face.is_convex else outer[ConvexHull(outer).vertices]) - lam
+        polygon = regions.clip_polygon(regions.inscribed_polygon_reference(A, b, outline),
+                                       *regions.edge_half_planes(outline), 1e-12 * length)
+        if not face.is_convex:
+            polygon = regions._inside_face(polygon, np.asarray(face.edges_2d) - lam,
+                                           1e-12 * length)
+        polygons.append(polygon + lam)
+    return rows, polygons
+
+
+def test_batched_dual_points_and_regions_agree_with_the_plain_paths(solved):
+    # the fast path (dense products, the incidence of vertices and facets, the longest dual
+    # points first) against one row at a time and the per-ray quotients
+    for problem, result in solved:
+        faces = [problem.obj.faces[c.face] for c in result.contacts]
+        positions = [c.position for c in result.contacts]
+        lams = np.array([c.lam for c in result.contacts])
+        W = wrenches(problem, positions, result.contacts)
+        L = problem.obj.characteristic_length
+        rows, plain = plain_regions(W, problem.m, faces, lams, L)
+        equations, simplices, used, shift = regions.supporting_facets(W.T)
+        fast = regions.facet_dual_points(W, used.T, problem.m, faces, equations, simplices,
+                                         L, result.regions.certified_epsilon + shift)
+        assert len(fast) == len(rows) == len(result.contacts)
+        # the plain rows come facet by facet (stably grouped by contact), the fast ones vertex by
+        # vertex: put the plain ones in (vertex, facet) order by their integer labels
+        facet = np.repeat(np.arange(len(simplices)), simplices.shape[1])
+        vertex = simplices.reshape(-1)
+        grouped = np.argsort(vertex // problem.m, kind='stable')
+        facet, vertex = facet[grouped], vertex[grouped]
+        start = 0
+        for dual, (A, b) in zip(fast, rows):
+            labels = slice(start, start + len(b))
+            start += len(b)
+            expected = (A / b[:, None])[np.lexsort((facet[labels], vertex[labels]))]
+            assert dual.shape == expected.shape and np.all(b > 0)
+            np.testing.assert_allclose(dual, expected, rtol=1e-9,
+                                       atol=1e-12 * np.max(np.abs(expected)))
+        computed = regions.contact_regions(W, problem.m, faces, lams, L)
+        for polygon, reference, lam in zip(computed.polygons, plain, lams):
+            # the same convex polygon: the same support function (the rows' values carry the
+            # cancellation of a_k . w_v - delta, up to 5e-13 relative on these, so a corner
+            # that is straight to 1e-12 may be kept by one path and not the other)
+            size = float(np.max(np.abs(reference - lam)))
+            np.testing.assert_allclose(support(polygon - lam), support(reference - lam),
+                                       rtol=0.0, atol=1e-9 * size)
+
+
+def support(polygon, directions=360):
+    """The support function of a polygon (q, 2) on evenly turning directions."""
+    angles = 2.0 * np.pi * np.arange(directions) / directions
+    return (polygon @ np.stack([np.cos(angles), np.sin(angles)])).max(axis=0)
+
+
+def test_longest_dual_points_first_change_no_ray():
+    # many dual points, a few of them long: the prefilter must give the plain maxima
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        count = int(rng.integers(100, 3000))
+        dual = rng.normal(size=(count, 2)) * rng.uniform(0.01, 1.0, size=(count, 1)) ** 3
+        fast = regions.inscribed_polygon_of_dual(dual, OUTLINE)
+        plain = regions.inscribed_polygon_reference(dual, np.ones(count), OUTLINE)
+        assert fast.shape == plain.shape
+        np.testing.assert_allclose(fast, plain, rtol=1e-12, atol=1e-15)
+
+
 def polygon_area(points):
     x, y = points[:, 0], points[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
@@ -197,7 +274,6 @@ def polygon_area(points):
 
 def test_ridges_closed_sees_a_missing_facet():
     points = np.vstack([np.eye(6), -np.ones((1, 6))])
-    from scipy.spatial import ConvexHull
     simplices = ConvexHull(points).simplices
     assert regions.ridges_closed(simplices)
     assert not regions.ridges_closed(simplices[1:])
@@ -212,7 +288,6 @@ def test_ridges_closed_sees_a_missing_facet():
 @settings(max_examples=50, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(7, 16), st.integers(0, 3))
 def test_ridges_closed_counts_as_numpy_unique(seed, count, dropped):
-    from scipy.spatial import ConvexHull
     simplices = ConvexHull(np.random.default_rng(seed).normal(size=(count, 6))).simplices
     simplices = np.vstack([simplices[dropped:], simplices[:dropped // 2]])
     base = int(simplices.max()) + 1

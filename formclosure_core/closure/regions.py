@@ -65,7 +65,7 @@ from typing import Tuple
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from formclosure_core.closure.quality import planes_support, SUPPORT_SLACK, WRENCH_DIM
+from formclosure_core.closure.quality import SUPPORT_SLACK, WRENCH_DIM
 from formclosure_core.closure.wrench import checked_wrench_matrix
 from formclosure_core.geometry.vectors import cross
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -167,10 +167,10 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
         delta = max(CERTIFIED_SHARE * epsilon, reference_floor(W, tol))
         if not delta < epsilon:
             return point_regions(lams, max(epsilon, 0.0))
-        rows = facet_half_planes(W, used.T, m, faces, equations, simplices, length,
-                                 delta + shift)
-        polygons = tuple(_region(face, lam, *rows[i], slack)
-                         for i, (face, lam) in enumerate(zip(faces, lams)))
+        duals = facet_dual_points(W, used.T, m, faces, equations, simplices, length,
+                                  delta + shift)
+        polygons = tuple(_region(face, lam, dual, slack)
+                         for face, lam, dual in zip(faces, lams, duals))
         certificate = FACETS
     else:
         epsilon = lp_ball_radius(W, alpha)
@@ -178,7 +178,8 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
         if not delta < epsilon:
             return point_regions(lams, max(epsilon, 0.0))
         radius = (epsilon - delta) * float(length)
-        polygons = tuple(_region(face, lam, *disk_half_planes(radius), slack)
+        A, b = disk_half_planes(radius)
+        polygons = tuple(_region(face, lam, A / b[:, None], slack)
                          for face, lam in zip(faces, lams))
         certificate = BALL
     radii = np.array([slip_radius(p - lam) for p, lam in zip(polygons, lams)])
@@ -231,9 +232,9 @@ def supporting_facets(points):
     Return Qhull's facets of the hull of ``points`` (P, 6), checked, or None.
 
     Qhull without facet merging ('Q0', triangulated by scipy), kept only when every plane
-    supports the points (``quality.planes_support``), every facet's vertices lie on its plane and
-    the facets close up (``ridges_closed``). When Qhull meets precision trouble (points on a
-    common facet plane, as symmetric grasps give), the points are joggled by at most
+    supports the points (the test of ``quality.planes_support``), every facet's vertices lie on
+    its plane and the facets close up (``ridges_closed``). When Qhull meets precision trouble
+    (points on a common facet plane, as symmetric grasps give), the points are joggled by at most
     ``JOGGLE`` of their size in each coordinate (a fixed seed: answers stay reproducible) and
     the joggled hull is used with the same checks; ``contact_regions`` then asks every
     half-plane for ``shift`` more, the most a joggle moves a point (see the module docstring).
@@ -260,9 +261,12 @@ def supporting_facets(points):
         except QhullError:
             continue
         equations, simplices = hull.equations, hull.simplices
-        on_plane = np.einsum('fvd,fd->fv', used[simplices], equations[:, :-1])
-        if planes_support(used, equations) and ridges_closed(simplices) and \
-                np.max(np.abs(on_plane + equations[:, -1:])) <= 1e3 * slack:
+        # every point's value on every plane (P, F), once: the support check reads all of them
+        # (``quality.planes_support``'s test), the on-plane check the facets' own vertices
+        values = used @ equations[:, :-1].T + equations[:, -1]
+        on_plane = values[simplices, np.arange(len(simplices))[:, None]]  # (F, 6)
+        if np.max(values) <= slack and ridges_closed(simplices) and \
+                np.max(np.abs(on_plane)) <= 1e3 * slack:
             return equations, simplices, used, joggle * np.sqrt(WRENCH_DIM)
     return None
 
@@ -276,9 +280,15 @@ def ridges_closed(simplices):
     """
     count, d = simplices.shape
     base = int(simplices.max()) + 1
-    kept = np.array([np.delete(np.arange(d), r) for r in range(d)])  # ridge r drops vertex r
-    digits = np.sort(simplices, axis=1)[:, kept]  # (F, d, d - 1), each ridge sorted
-    keys = np.sort((digits @ (base ** np.arange(d - 2, -1, -1, dtype=np.int64))).reshape(-1))
+    # the facet's sorted digits d_0 < ... < d_{d-1} as one number, sum_j d_j base^(d-1-j); ridge
+    # r (d_r dropped) is sum_{j<r} d_j base^(d-2-j) + sum_{j>r} d_j base^(d-1-j), i.e. with the
+    # prefix sums S_r = sum_{j<r} d_j base^(d-1-j): S_r / base (exact: every term has a factor
+    # base) + S_d - S_{r+1}; the same keys as packing each ridge's digits, in a few (F, d) steps
+    terms = np.sort(simplices, axis=1).astype(np.int64) * base ** np.arange(
+        d - 1, -1, -1, dtype=np.int64)
+    prefix = np.zeros((count, d + 1), dtype=np.int64)
+    np.cumsum(terms, axis=1, out=prefix[:, 1:])
+    keys = np.sort((prefix[:, :-1] // base + prefix[:, -1:] - prefix[:, 1:]).reshape(-1))
     # every key twice: sorted, the keys pair up (0 with 1, 2 with 3, ...) and no pair repeats
     # the one before it (the counts of ``numpy.unique`` without its bookkeeping)
     return bool(len(keys) % 2 == 0 and np.all(keys[0::2] == keys[1::2])
@@ -316,6 +326,36 @@ def facet_half_planes(W, hulled, m, faces, equations, simplices, length, floor):
             for i in range(len(faces))]
 
 
+def facet_dual_points(W, hulled, m, faces, equations, simplices, length, floor):
+    """
+    Return each contact's dual points ``A_r / b_r`` of ``facet_half_planes``' rows, (r_i, 2).
+
+    The same half-planes, by dense products instead of one per row: the values
+    ``a_k . hulled_v`` are the (N, F) product of the points and the facet normals, and since
+    ``axes_j . (s_v x tau_k) = tau_k . (axes_j x s_v)`` the slopes are the (2N, F) product of
+    ``axes_j x s_v / L`` (2 rows a column) with the normals' torque parts. The rows (vertex v,
+    facet k of it) are the incidence's nonzero entries ``v F + k`` in ascending order: grouped by
+    column, hence by contact, without a sort. ``facet_half_planes`` is the plain path (a test
+    compares them); ``inscribed_polygon_of_dual`` takes these.
+    """
+    count, facets = W.shape[1], len(simplices)
+    contact = column_contacts(m, count)
+    axes = np.array([np.asarray(face.axes, dtype=float)[:2] for face in faces])  # (n, 2, 3)
+    turns = cross(axes[contact], W[:3].T[:, None, :]) / float(length)  # (N, 2, 3) axes_j x s_v
+    slopes = turns.reshape(-1, 3) @ equations[:, 3:-1].T  # (2N, F): (axes_j x s_v) . tau_k / L
+    values = (hulled.T @ equations[:, :-1].T).reshape(-1)  # (N F,): a_k . hulled_v at v F + k
+    incidence = np.zeros((count, facets), dtype=bool)
+    incidence[simplices, np.arange(facets)[:, None]] = True
+    rows = np.flatnonzero(incidence)  # v F + k, ascending
+    b = values.take(rows) - floor
+    dual = np.empty((len(rows), 2))
+    np.divide(-slopes[0::2].reshape(-1).take(rows), b, out=dual[:, 0])
+    np.divide(-slopes[1::2].reshape(-1).take(rows), b, out=dual[:, 1])
+    first_columns = np.searchsorted(contact, np.arange(len(faces) + 1))
+    bounds = np.searchsorted(rows, first_columns * facets)
+    return [dual[bounds[i]:bounds[i + 1]] for i in range(len(faces))]
+
+
 def column_contacts(layout, n_columns):
     """
     Return the contact of every column, ``(N,) int``.
@@ -334,18 +374,19 @@ def disk_half_planes(radius, sides=32):
     return A, np.full(sides, radius * np.cos(np.pi / sides))
 
 
-def _region(face, lam, A, b, slack):
+def _region(face, lam, dual, slack):
     """
     Return the region (q, 2) in face coordinates: the half-planes, the face's hull, the face.
 
-    ``A x <= b`` in offsets ``x = lam' - lam`` from the contact, every ``b > 0`` (the contact
-    satisfies each with room): a polygon inscribed in their intersection (``inscribed_polygon``)
-    is cut by the face's convex hull (``clip_polygon``, a few edges), then by a non-convex
-    face's crossing edges (``_inside_face``).
+    The half-planes ``A x <= b`` in offsets ``x = lam' - lam`` from the contact, every ``b > 0``
+    (the contact satisfies each with room), given by their dual points ``A_r / b_r``: a polygon
+    inscribed in their intersection (``inscribed_polygon_of_dual``; its cap is the outer loop's
+    reach, which is its convex hull's) is cut by the face's convex hull (``face.G``, ``face.h``,
+    a few edges; ``clip_polygon``), then by a non-convex face's crossing edges
+    (``_inside_face``).
     """
-    outline = _convex_outline(face) - lam
-    polygon = inscribed_polygon(A, b, outline)
-    polygon = clip_polygon(polygon, *edge_half_planes(outline), slack)
+    polygon = inscribed_polygon_of_dual(dual, np.asarray(face.loops_2d[0]) - lam)
+    polygon = clip_polygon(polygon, face.G, face.h - face.G @ lam, slack)
     if len(polygon) and not face.is_convex:
         polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
     return polygon + lam if len(polygon) else lam[None, :].copy()
@@ -378,13 +419,29 @@ def inscribed_polygon(A, b, outline, directions=RAY_DIRECTIONS):
     (directions, 2) float
 
     """
+    return inscribed_polygon_of_dual(A / b[:, None], outline, directions)
+
+
+def inscribed_polygon_of_dual(dual, outline, directions=RAY_DIRECTIONS):
+    """
+    Return ``inscribed_polygon``'s polygon from the dual points ``A_r / b_r`` (r, 2).
+
+    Ray u stops at ``min b_r / (A_r . u)`` over ``A_r . u > 0``, i.e. at ``1 / max_r dual_r . u``:
+    one product of the dual points that reach within the cap (the others stop no ray before it)
+    and one maximum. Of many points, the ``NEAREST_PLANES`` longest are taken first: a ray whose
+    maximum over them is m(u) has at least that maximum over all, and it stops at the cap unless
+    its maximum exceeds 1 / cap; so a point shorter than ``low = min_u max(m(u), 1 / cap)`` is
+    the maximum of no ray that stops before the cap and is left out, which changes no ray.
+    """
     rays = _rays(directions)
     cap = 2.0 * float(np.sqrt(np.max(np.einsum('qd,qd->q', outline, outline)))) or 1.0
-    # ray u stops at min over A_r . u > 0 of b_r / (A_r . u) = 1 / max_r (A_r / b_r) . u: one
-    # product of the dual points A_r / b_r that reach within the cap (the others stop no ray
-    # before it) and one maximum
-    dual = A / b[:, None]
-    dual = dual[np.einsum('rd,rd->r', dual, dual) * cap * cap > 1.0]
+    reach2 = np.einsum('rd,rd->r', dual, dual)
+    near = reach2 * cap * cap > 1.0
+    dual, reach2 = dual[near], reach2[near]
+    if len(dual) > 2 * NEAREST_PLANES:
+        longest = np.argpartition(reach2, -NEAREST_PLANES)[-NEAREST_PLANES:]
+        low = float(np.min(np.maximum((dual[longest] @ rays).max(axis=0), 1.0 / cap)))
+        dual = dual[reach2 >= low * low * (1.0 - 1e-9)]  # the margin: rounding of d . u
     rate = (dual @ rays).max(axis=0, initial=0.0)
     reach = np.full(directions, cap)
     np.divide(1.0, rate, out=reach, where=rate > 1.0 / cap)
@@ -416,11 +473,11 @@ def _rays(directions):
 
 def without_straight_corners(polygon, relative=1e-12):
     """Return a convex polygon (q, 2) without the corners that lie on the line of their neighbours."""
-    before = np.roll(polygon, 1, axis=0) - polygon
-    after = np.roll(polygon, -1, axis=0) - polygon
+    after = np.concatenate([polygon[1:], polygon[:1]]) - polygon  # to the next corner
+    before = -np.concatenate([after[-1:], after[:-1]])  # to the previous one
     turn = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
-    size = np.linalg.norm(before, axis=1) * np.linalg.norm(after, axis=1)
-    keep = np.abs(turn) > relative * size
+    length = np.sqrt(np.einsum('qd,qd->q', after, after))
+    keep = np.abs(turn) > relative * length * np.concatenate([length[-1:], length[:-1]])
     return polygon[keep] if np.count_nonzero(keep) >= 3 else polygon
 
 
@@ -501,14 +558,6 @@ def edge_half_planes(polygon):
     return normal, np.einsum('qd,qd->q', normal, polygon[good])
 
 
-def _convex_outline(face):
-    """Return the convex hull of the face's outer loop, counter-clockwise, (q, 2)."""
-    outer = np.asarray(face.loops_2d[0], dtype=float)
-    if face.is_convex:
-        return outer
-    return outer[ConvexHull(outer).vertices]  # Qhull's 2-D vertices are counter-clockwise
-
-
 def clip_polygon(polygon, A, b, slack=0.0):
     """
     Return the convex polygon cut by every half-plane ``A x <= b`` (counter-clockwise kept).
@@ -553,8 +602,8 @@ def cut(polygon, a, b):
     after = np.concatenate([polygon[1:], polygon[:1]])
     value_after = np.concatenate([value[1:], value[:1]])
     crossing = ((value < 0.0) & (value_after > 0.0)) | ((value > 0.0) & (value_after < 0.0))
-    with np.errstate(divide='ignore', invalid='ignore'):
-        share = np.where(crossing, value / (value - value_after), 0.0)
+    share = np.zeros(len(value))
+    np.divide(value, value - value_after, out=share, where=crossing)  # the others stay 0
     entry = polygon + share[:, None] * (after - polygon)
     # each vertex when kept, then the crossing on the edge that leaves it, in order
     points = np.stack([polygon, entry], axis=1).reshape(-1, 2)
@@ -608,8 +657,8 @@ def slip_radius(polygon):
     """Return the distance from x = 0 to the boundary of a convex polygon (q, 2), 0 outside."""
     if len(polygon) < 3:
         return 0.0
-    along = np.roll(polygon, -1, axis=0) - polygon
-    length = np.linalg.norm(along, axis=1)
+    along = np.concatenate([polygon[1:], polygon[:1]]) - polygon
+    length = np.sqrt(np.einsum('qd,qd->q', along, along))
     good = length > 0.0
     # counter-clockwise: the inner side of edge (p, q) is on its left; distance of 0 from it
     inside = (polygon[good, 0] * along[good, 1] - polygon[good, 1] * along[good, 0]) / length[good]

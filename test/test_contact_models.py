@@ -661,3 +661,39 @@ def test_branch_and_prune_on_mixed_free_fingers_finds_a_closure_witness():
     ctx = prepare(plan_problem(request))
     proof = branch_and_prune(ctx, ctx.budget)
     assert proof.status == 'infeasible' and proof.pruned == proof.boxes
+
+
+@pytest.mark.parametrize('fixed_model, free_models', [
+    ('soft', ['frictionless']),                   # 4 + 1 dimensions
+    ('point', ['frictionless', 'frictionless']),  # 3 + 1 + 1
+    ('soft', ['frictionless', 'frictionless'])])  # 4 + 1 + 1 = 6: allowed, the control
+def test_contacts_that_cannot_span_wrench_space_are_refused_before_any_search(fixed_model,
+                                                                               free_models):
+    request = pinch_request(fixed_model, mesh_path=str(ROOT / 'no_such_mesh.obj'))
+    faces = ([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    request['free_faces'] = [finger(n, contact_model=model)
+                             for n, model in zip(faces, free_models)]
+    result = plan(request)  # the mesh is never opened: not mesh_not_found, unless allowed
+    if len(free_models) == 2 and fixed_model == 'soft':
+        assert result['error']['code'] == 'mesh_not_found', result['message']
+        return
+    assert result['error']['code'] == 'invalid_request'
+    assert 'spanning at most 5 of the 6 dimensions' in result['message'], result['message']
+
+
+def test_a_soft_contact_without_torsional_friction_counts_as_a_point_contact():
+    # a soft fixed contact with gamma 0 and two frictionless fingers: 3 + 1 + 1 dimensions
+    request = pinch_request('soft', torsional_friction=0.0,
+                            mesh_path=str(ROOT / 'no_such_mesh.obj'))
+    request['free_faces'] = [finger(n, contact_model='frictionless')
+                             for n in ([-1.0, 0.0, 0.0], [0.0, 1.0, 0.0])]
+    result = plan(request)
+    assert result['error']['code'] == 'invalid_request'
+    assert 'spanning at most 5' in result['message']
+    # planned, its answer says why the soft contacts cannot twist
+    answer = plan({**pinch_request('soft', torsional_friction=0.0), 'time_budget_s': 0.2})
+    assert answer['status'] != 'ok'
+    assert any('torsional_friction 0' in w and 'contacts [0, 1]' in w
+               for w in answer['warnings']), answer['warnings']
+    with_torsion = plan(pinch_request('soft'))
+    assert not any('torsional_friction 0' in w for w in with_torsion['warnings'])

@@ -19,11 +19,12 @@ from scipy.spatial.transform import Rotation
 
 from formclosure_core import plan
 from formclosure_core.closure import regions
+from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.quality import epsilon_quality
-from formclosure_core.closure.wrench import wrench_matrix
+from formclosure_core.closure.wrench import model_wrench_matrix, wrench_matrix
 from formclosure_core.geometry.object_model import load_object, object_from_mesh
-from formclosure_core.problem import Status
+from formclosure_core.problem import ContactModel, FRICTIONLESS, Status
 from formclosure_core.synthesis.solve import solve
 from generated_cases import MESHES, witness_problem
 
@@ -211,42 +212,83 @@ def plain_regions(W, m, faces, lams, length):
     return rows, polygons
 
 
-def test_batched_dual_points_and_regions_agree_with_the_plain_paths(solved):
-    # the fast path (dense products, the incidence of vertices and facets, the longest dual
-    # points first) against one row at a time and the per-ray quotients
-    for problem, result in solved:
-        faces = [problem.obj.faces[c.face] for c in result.contacts]
-        positions = [c.position for c in result.contacts]
-        lams = np.array([c.lam for c in result.contacts])
-        W = wrenches(problem, positions, result.contacts)
-        L = problem.obj.characteristic_length
-        rows, plain = plain_regions(W, problem.m, faces, lams, L)
-        equations, simplices, used, shift = regions.supporting_facets(W.T)
-        fast = regions.facet_dual_points(W, used.T, problem.m, faces, equations, simplices,
-                                         L, result.regions.certified_epsilon + shift)
-        assert len(fast) == len(rows) == len(result.contacts)
-        # the plain rows come facet by facet (stably grouped by contact), the fast ones vertex by
-        # vertex: put the plain ones in (vertex, facet) order by their integer labels
-        facet = np.repeat(np.arange(len(simplices)), simplices.shape[1])
-        vertex = simplices.reshape(-1)
-        grouped = np.argsort(vertex // problem.m, kind='stable')
-        facet, vertex = facet[grouped], vertex[grouped]
-        start = 0
-        for dual, (A, b) in zip(fast, rows):
-            labels = slice(start, start + len(b))
-            start += len(b)
-            expected = (A / b[:, None])[np.lexsort((facet[labels], vertex[labels]))]
-            assert dual.shape == expected.shape and np.all(b > 0)
+def assert_fast_path_is_the_plain_one(W, layout, faces, lams, L):
+    """The fast path (dense products, the incidence of vertices and facets, the longest dual
+    points first) against one row at a time and the per-ray quotients, for a layout of columns."""
+    rows, plain = plain_regions(W, layout, faces, lams, L)
+    equations, simplices, used, shift = regions.supporting_facets(W.T)
+    floor = 0.25 * (float(np.min(-equations[:, -1])) - shift) + shift
+    fast = regions.facet_dual_points(W, used.T, layout, faces, equations, simplices, L, floor)
+    assert len(fast) == len(rows) == len(faces)
+    # the plain rows come facet by facet (stably grouped by contact), the fast ones vertex by
+    # vertex: put the plain ones in (vertex, facet) order by their integer labels
+    facet = np.repeat(np.arange(len(simplices)), simplices.shape[1])
+    vertex = simplices.reshape(-1)
+    grouped = np.argsort(regions.column_contacts(layout, W.shape[1])[vertex], kind='stable')
+    facet, vertex = facet[grouped], vertex[grouped]
+    start = 0
+    for dual, (A, b) in zip(fast, rows):
+        labels = slice(start, start + len(b))
+        start += len(b)
+        expected = (A / b[:, None])[np.lexsort((facet[labels], vertex[labels]))]
+        assert dual.shape == expected.shape
+        if len(b):
+            assert np.all(b > 0)
             np.testing.assert_allclose(dual, expected, rtol=1e-9,
                                        atol=1e-12 * np.max(np.abs(expected)))
-        computed = regions.contact_regions(W, problem.m, faces, lams, L)
-        for polygon, reference, lam in zip(computed.polygons, plain, lams):
-            # the same convex polygon: the same support function (the rows' values carry the
-            # cancellation of a_k . w_v - delta, up to 5e-13 relative on these, so a corner
-            # that is straight to 1e-12 may be kept by one path and not the other)
-            size = float(np.max(np.abs(reference - lam)))
-            np.testing.assert_allclose(support(polygon - lam), support(reference - lam),
-                                       rtol=0.0, atol=1e-9 * size)
+    computed = regions.contact_regions(W, layout, faces, lams, L)
+    assert computed.certificate == regions.FACETS
+    for polygon, reference, lam in zip(computed.polygons, plain, lams):
+        # the same convex polygon: the same support function (the rows' values carry the
+        # cancellation of a_k . w_v - delta, up to 5e-13 relative on these, so a corner that is
+        # straight to 1e-12 may be kept by one path and not the other)
+        size = float(np.max(np.abs(reference - lam)))
+        np.testing.assert_allclose(support(polygon - lam), support(reference - lam),
+                                   rtol=0.0, atol=1e-9 * size)
+
+
+def test_batched_dual_points_and_regions_agree_with_the_plain_paths(solved):
+    for problem, result in solved:
+        faces = [problem.obj.faces[c.face] for c in result.contacts]
+        W = wrenches(problem, [c.position for c in result.contacts], result.contacts)
+        assert_fast_path_is_the_plain_one(W, problem.m, faces,
+                                          np.array([c.lam for c in result.contacts]),
+                                          problem.obj.characteristic_length)
+
+
+def test_batched_regions_agree_with_the_plain_paths_for_mixed_contact_models():
+    # uneven columns (soft 2m, point m, frictionless 1) in random order on the cube's faces
+    cube = load_object(str(EXAMPLES / 'cube.obj'))
+    L = cube.characteristic_length
+    choices = [ContactModel('soft', 0.1), ContactModel(FRICTIONLESS), ContactModel()]
+    rng = np.random.default_rng(3)
+    compared = 0
+    while compared < 12:
+        n = int(rng.integers(3, 6))
+        models = [choices[i] for i in rng.integers(0, 3, n)]
+        faces = [cube.faces[int(i)] for i in rng.integers(0, len(cube.faces), n)]
+        lams = np.array([f.lam(f.centroid) + rng.uniform(-0.7, 0.7, 2) for f in faces])
+        W = model_wrench_matrix([f.point(lam) for f, lam in zip(faces, lams)],
+                                [f.inward_normal for f in faces], 0.6, 4, cube.center_of_mass,
+                                L, models, [f.axes[0] for f in faces])
+        if regions.supporting_facets(W.T) is None or not reference_closure(W).form_closure:
+            continue
+        assert_fast_path_is_the_plain_one(W, column_counts(models, 4), faces, lams, L)
+        compared += 1
+
+
+def test_a_layout_that_does_not_add_up_is_refused():
+    problem, result = answers(count=1)[0]
+    faces = [problem.obj.faces[c.face] for c in result.contacts]
+    W = wrenches(problem, [c.position for c in result.contacts], result.contacts)
+    lams = [c.lam for c in result.contacts]
+    L = problem.obj.characteristic_length
+    counts = [problem.m] * len(faces)
+    with pytest.raises(ValueError, match='column layout'):
+        regions.contact_regions(W, counts[:-1] + [problem.m - 1, 1], faces, lams, L)
+    with pytest.raises(ValueError, match='column layout'):
+        regions.contact_regions(W[:, :-problem.m], problem.m, faces, lams, L)
+    regions.contact_regions(W, counts, faces, lams, L)  # the right one
 
 
 def support(polygon, directions=360):

@@ -129,8 +129,9 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
 
     Parameters
     ----------
-    W : (6, n*m) float
-        The grasp's wrench matrix (``wrench``), column ``i*m + j`` of contact i, edge j.
+    W : (6, N) float
+        The grasp's wrench matrix (``wrench``): contact i's columns one after another (with m
+        columns a contact, column ``i*m + j`` is contact i's edge j).
     m : int or (n,) int
         Pyramid edges per contact, or each contact's number of columns, one contact's after
         another (``contact_model.column_counts``: a soft contact has 2m, a frictionless one 1).
@@ -146,7 +147,7 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
     length : float
         L, the characteristic length that divides the torques, mesh units.
     tol : Tolerances
-    alpha : (n*m,) float, optional
+    alpha : (N,) float, optional
         Strictly positive weights with ``W alpha ~ 0`` (the reference LP's), for the ball bound
         when Qhull's facets fail their checks (``lp_ball_radius``).
 
@@ -156,9 +157,15 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
         ``FACETS`` regions from a checked hull; else ``BALL`` regions from ``lp_ball_radius``;
         ``POINT`` regions when neither leaves room above the reference floor.
 
+    Raises
+    ------
+    ValueError
+        ``m`` does not give W's columns to the contacts (``check_layout``).
+
     """
     W = checked_wrench_matrix(W)
     lams = np.asarray(lams, dtype=float).reshape(-1, 2)
+    check_layout(m, W.shape[1], len(faces), len(lams))
     hull = supporting_facets(W.T)
     slack = CLIP_SLACK * float(length)
     if hull is not None:
@@ -354,6 +361,20 @@ def facet_dual_points(W, hulled, m, faces, equations, simplices, length, floor):
     first_columns = np.searchsorted(contact, np.arange(len(faces) + 1))
     bounds = np.searchsorted(rows, first_columns * facets)
     return [dual[bounds[i]:bounds[i + 1]] for i in range(len(faces))]
+
+
+def check_layout(layout, n_columns, n_faces, n_lams):
+    """
+    Raise ValueError unless ``layout`` gives ``n_columns`` columns to ``n_faces`` contacts.
+
+    ``layout``: m columns a contact (an int) or each contact's count; a layout that does not add
+    up would give columns to the wrong contacts (``column_contacts``), and so a wrong certificate.
+    """
+    counts = np.full(n_faces, int(layout)) if np.ndim(layout) == 0 else np.asarray(layout)
+    if len(counts) != n_faces or n_lams != n_faces or int(np.sum(counts)) != n_columns \
+            or np.any(counts < 1):
+        raise ValueError(f'column layout {np.asarray(layout).tolist()} does not give the '
+                         f'{n_columns} wrench columns to {n_faces} contacts ({n_lams} positions)')
 
 
 def column_contacts(layout, n_columns):

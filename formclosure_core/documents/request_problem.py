@@ -42,6 +42,11 @@ MIN_CONTACTS = 3
 MIN_SOFT_CONTACTS = 2
 # Positively spanning R^6 takes at least 7 wrenches: 7 frictionless contacts (one column each).
 MIN_WRENCHES = 7
+# The wrenches one contact can apply span at most this many dimensions (``wrench_span``): a
+# point contact's forces (their torques follow from them), a soft one's with its torsion about
+# the normal, a frictionless one's normal force; together they must span the 6 of R^6.
+POINT_SPAN, SOFT_SPAN, FRICTIONLESS_SPAN = 3, 4, 1
+WRENCH_DIMENSIONS = 6
 # With a hand and ``auto``: the reach is computed for at most this many allowed faces, the
 # largest (face indices are in area order); the others count as left out (``left_out``). Each
 # reach costs tens of milliseconds to seconds (``HandModel.reachable_polygon``), so a scan with
@@ -164,23 +169,49 @@ def check_contact_count(models, fixed):
     """
     Raise unless there are enough contacts for form-closure: 3, or 2 when one is soft.
 
-    ``models`` every contact's (``request_models``), the first ``fixed`` of them fixed.
+    ``models`` every contact's (``request_models``), the first ``fixed`` of them fixed. Then
+    their wrenches must be able to span R^6: the sum of ``wrench_span`` is at least 6 (a soft
+    and a frictionless contact, or a point and two frictionless ones, never are).
 
     Raises
     ------
     InvalidDocument
         Fewer than ``MIN_CONTACTS`` contacts, ``MIN_SOFT_CONTACTS`` when one is soft (two point
-        contacts cannot resist a torque about the line through them).
+        contacts cannot resist a torque about the line through them); spans summing to less
+        than 6.
 
     """
     soft = any(model.name == SOFT for model in models)
     needed = MIN_SOFT_CONTACTS if soft else MIN_CONTACTS
-    if len(models) >= needed:
-        return
-    raise InvalidDocument(f'{fixed} fixed contact(s) and {len(models) - fixed} free finger(s) '
-                          f'make {len(models)} contact(s): form-closure needs at least {needed}, '
-                          'since two point contacts cannot resist a torque about the line '
-                          'through them (two soft contacts can)')
+    if len(models) < needed:
+        raise InvalidDocument(f'{fixed} fixed contact(s) and {len(models) - fixed} free '
+                              f'finger(s) make {len(models)} contact(s): form-closure needs at '
+                              f'least {needed}, since two point contacts cannot resist a torque '
+                              'about the line through them (two soft contacts can)')
+    span = sum(wrench_span(model) for model in models)
+    if span < WRENCH_DIMENSIONS:
+        raise InvalidDocument(
+            f"{len(models)} contact(s) ({', '.join(model.name for model in models)}) apply "
+            f'wrenches spanning at most {span} of the {WRENCH_DIMENSIONS} dimensions of wrench '
+            f'space (a point contact {POINT_SPAN}, a soft one with torsional friction '
+            f'{SOFT_SPAN}, a frictionless one {FRICTIONLESS_SPAN}): no grasp of them can be '
+            'form-closure')
+
+
+def wrench_span(model):
+    """
+    Return the most dimensions the wrenches of one contact of ``model`` can span.
+
+    A point contact's forces span 3 (its torques about the centre of mass are linear in them),
+    a soft one's torsion about its normal adds 1 when its torsional friction is above 0 (with 0
+    it applies a point contact's wrenches), a frictionless one pushes along one line. A bound
+    for any mu: with mu = 0 every pyramid is the normal, which the proofs settle.
+    """
+    if model.name == FRICTIONLESS:
+        return FRICTIONLESS_SPAN
+    if model.name == SOFT and model.torsional_friction > 0.0:
+        return SOFT_SPAN
+    return POINT_SPAN
 
 
 def check_wrench_count(models, m):

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from formclosure_core.problem import Result, SearchStats, Status
+from formclosure_core.problem import Result, SearchStats, SOFT, Status
 from formclosure_core.synthesis.face_choice import FORCES, RELAXATION
 
 UNITS = 'mesh units (after mesh_scale); object frame'
@@ -69,6 +69,17 @@ def _certificate_entry(regions):
             'ball_radius': regions.ball_radius}
 
 
+def model_warnings(problem):
+    """Return a warning naming the soft contacts without torsional friction (point contacts)."""
+    idle = [i for i, model in enumerate(problem.models)
+            if model.name == SOFT and model.torsional_friction == 0.0]
+    if not idle:
+        return []
+    return [f'{len(idle)} soft contact(s) (contacts {idle}, fixed ones first) have '
+            'torsional_friction 0 and apply a point contact\'s wrenches: give torsional_friction '
+            'or patch_radius for a torque about the normal']
+
+
 def result_document(result, problem):
     """
     Return the ``grasp_result`` document of a synthesis ``Result``.
@@ -97,7 +108,7 @@ def result_document(result, problem):
                    'searched': result.search.searched,
                    'work_units': result.search.work_units},
         'timings': dict(result.timings),
-        'warnings': list(obj.warnings) + list(result.warnings),
+        'warnings': list(obj.warnings) + list(result.warnings) + model_warnings(problem),
     }
     if problem.frame_id is not None:
         answer['frame_id'] = problem.frame_id

@@ -169,23 +169,28 @@ PLATE_HAND = '''<robot name="plate"><link name="palm">
 <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'''
 
 
-def corner_into_plate(depth):
+def corner_into_plate(depth, at=(0.0167, 0.0167)):
     """A 5 cm cube, a corner pointing down, that corner ``depth`` into the plate's top face
-    (z = 0.01) at x = y = 0.0167: midway between the plate's surface samples (0.0333 apart)."""
+    (z = 0.01) at (x, y) = ``at``: by default midway between the plate's surface samples (0.0333
+    apart), where they see no depth."""
     cube = trimesh.creation.box((0.05, 0.05, 0.05))
     cube.apply_transform(trimesh.geometry.align_vectors([1.0, 1.0, 1.0], [0.0, 0.0, 1.0]))
     corner = cube.vertices[np.argmin(cube.vertices[:, 2])]
-    cube.apply_translation(np.array([0.0167, 0.0167, 0.01 - depth]) - corner)
+    cube.apply_translation(np.array([at[0], at[1], 0.01 - depth]) - corner)
     return cube
 
 
-def test_hand_a_corner_poking_into_a_box_link_between_its_samples_is_penetration():
+# midway between the samples (they see none); 1 cm off one (they see a sliver, 7e-18 m before
+# the depth bound held)
+@pytest.mark.parametrize('at', [(0.0167, 0.0167), (0.010, 0.0)])
+def test_hand_a_corner_poking_into_a_box_link_between_its_samples_is_penetration(at):
     from formclosure_core.hand import FingerSpec, HandModel
     hand = HandModel.from_urdf(PLATE_HAND, {'f': FingerSpec('f', 'b', (0, 0, -0.05), 0.01)})
-    cube = corner_into_plate(0.005)
-    assert hand.penetration(np.eye(4), [0.0], cube) > 0.0
-    assert hand.penetrations(np.eye(4), [[0.0], [0.0]], cube).min() > 0.0
+    cube = corner_into_plate(0.005, at)
+    # a bound of the depth, never below it: the corner is 5 mm in
+    assert hand.penetration(np.eye(4), [0.0], cube) >= 0.005
+    assert hand.penetrations(np.eye(4), [[0.0], [0.0]], cube).min() >= 0.005
     # the same cube 5 mm above the plate is clear
-    clear = corner_into_plate(-0.005)
+    clear = corner_into_plate(-0.005, at)
     assert hand.penetration(np.eye(4), [0.0], clear) == 0.0
     assert hand.penetrations(np.eye(4), [[0.0]], clear)[0] == 0.0

@@ -9,11 +9,12 @@ import json
 
 import numpy as np
 import pytest
+
 from scipy.spatial import ConvexHull
 
 import formclosure_core
 from formclosure_core.geometry.object_model import load_object
-from formclosure_core.hand import FingerSpec, HandModel, pose_matrix
+from formclosure_core.hand import collision, FingerSpec, HandModel, pose_matrix
 from formclosure_core.hand.ik import REACHED
 from hand_cases import HANDS
 
@@ -54,12 +55,21 @@ def test_hand_cube_pose_no_link_penetrates(scene):
     document, hand, base, q, cube = scene
     assert hand.penetration(base, q, cube.mesh, touching=tuple(document['fixed_contacts'])) == 0.0
     # the pads do touch: each dips 1 mm into the cube once the hand moves 1 mm along -normal
+    # (its sphere's exact depth; the finger's whole depth is a bound, at least that)
     for name, contact in document['fixed_contacts'].items():
         moved = base.copy()
         moved[:3, 3] -= 0.001 * np.asarray(contact['normal'], float)
         others = tuple(n for n in document['fixed_contacts'] if n != name)
-        depth = hand.penetration(moved, q, cube.mesh, touching=others, only=(name,))
-        assert depth == pytest.approx(0.001, abs=REACHED * hand.fingers[name].length)
+        tip = hand.fingers[name]
+        pads = [(shape, pose) for shape, pose in hand.placed_shapes(moved, q, touching=others,
+                                                                    only=(name,))
+                if shape.kind == 'sphere' and shape.link == tip.spec.tip_link
+                and shape.size[0] == tip.tip_radius
+                and np.allclose(shape.origin[:3, 3], tip.tip_offset)]
+        assert len(pads) >= 1  # the pad (and the URDF's own sphere where it has one there)
+        depth = max(collision.shape_depths(cube.mesh, [shape], [pose])[0] for shape, pose in pads)
+        assert depth == pytest.approx(0.001, abs=REACHED * tip.length)
+        assert hand.penetration(moved, q, cube.mesh, touching=others, only=(name,)) >= depth
 
 
 def test_hand_cube_pose_free_finger_reaches_a_fourth_face(scene):

@@ -39,6 +39,16 @@ def test_hand_bad_urdf_or_fingers_raise_hand_error(text, fingers, words):
     assert caught.value.code == 'hand_error'
 
 
+@pytest.mark.parametrize('declaration', ['', '<?xml version="1.0"?>\n',
+                                         '<?xml version="1.0" encoding="UTF-8"?>\n',
+                                         "  <?xml version='1.0' encoding='utf-8' ?>\n"])
+def test_hand_urdf_text_may_start_with_an_xml_declaration(declaration):
+    # exported URDFs and robot_description strings often name their encoding, which lxml
+    # refuses in a str
+    hand = HandModel.from_urdf(declaration + TWO_LINKS, {'f': FingerSpec('f', 'c')})
+    assert hand.joint_names == ('j',) or list(hand.joint_names) == ['j']
+
+
 def test_hand_error_for_a_missing_file_and_unknown_names():
     with pytest.raises(MeshNotFound, match='no/such/hand.urdf'):
         HandModel.from_urdf_file('no/such/hand.urdf', {'f': FingerSpec('f', 'a')})

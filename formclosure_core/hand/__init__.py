@@ -52,8 +52,9 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   largest penetration depth (mesh units) of the URDF's collision shapes and the pad spheres into
   a closed mesh; the pads of ``touching`` fingers (and collision spheres inside them) are left out.
   ``only`` (finger names): just the shapes those fingers' joints move. Sound: a shape python-fcl
-  finds meeting the object has depth > 0 (a box or cylinder whose samples see none: its sample
-  spacing, ``collision.hit_depths``), so 0 means no link meets it (the allowed pads aside).
+  finds meeting the object has a depth at least its true one (a box or cylinder: its sampled
+  depth plus its sample spacing, ``collision.hit_depths``), so 0 means no link meets it (the
+  allowed pads aside) and a depth within a tolerance is one.
   ``placed_shapes`` lists what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
   (added): the same for many postures at once, equal to the per-posture calls.
 - ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.

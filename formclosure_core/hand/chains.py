@@ -13,6 +13,7 @@ reference path) to 1e-9.
 
 from dataclasses import dataclass
 import io
+import re
 from typing import Tuple
 
 import numpy as np
@@ -48,13 +49,23 @@ class ChainStep:
         return parts
 
 
+# A leading XML declaration: lxml refuses a str that names its encoding (it is text already).
+XML_DECLARATION = re.compile(r'^\s*<\?xml[^>]*\?>')
+
+
 def parse_urdf(urdf_text):
-    """Return yourdfpy's ``Robot`` of a URDF text; HandError when it is not a readable URDF."""
+    """
+    Return yourdfpy's ``Robot`` of a URDF text; HandError when it is not a readable URDF.
+
+    A leading ``<?xml ... encoding="UTF-8"?>`` (as exported URDFs and ``robot_description``
+    strings often start) is dropped first: the text is decoded already.
+    """
     import yourdfpy  # only hands need it (and lxml)
     if not isinstance(urdf_text, str) or not urdf_text.strip():
         raise HandError('the hand URDF is empty')
     try:
-        robot = yourdfpy.URDF.load(io.StringIO(urdf_text), build_scene_graph=False,
+        robot = yourdfpy.URDF.load(io.StringIO(XML_DECLARATION.sub('', urdf_text, count=1)),
+                                   build_scene_graph=False,
                                    load_meshes=False, load_collision_meshes=False).robot
     except Exception as exc:  # yourdfpy and lxml raise many types on bad XML
         raise HandError(f'cannot read the hand URDF: {type(exc).__name__}: {exc}') from exc

@@ -15,11 +15,12 @@ the depth is ``max(signed_distance(s) + radius(s))`` over sample points s of the
 centre with its radius (exact for a sphere: r - d outside, r + d inside), points along a
 cylinder's axis with the radius of the largest ball about them in the cylinder, and a grid on the
 surface of boxes and cylinders with radius 0 (a lower bound, short of the true depth by at most
-about the grid's spacing, a sixth of the shape's longest side). A box or cylinder that fcl says
-meets the object while its samples see no depth (an object's corner poking into a face between
-the samples) gets the grid's spacing (``Shape.spacing``) as its depth (``hit_depths``): a
-collision is never reported as depth 0, so "no link penetrates the object" holds; a sphere keeps
-its exact depth. Measured alternative: fcl's own
+about the grid's spacing, a sixth of the shape's longest side). So a box or cylinder that fcl
+says meets the object gets its sampled depth plus the grid's spacing (``Shape.spacing``) as its
+depth (``hit_depths``), at least the true one: an object's corner poking into a face between the
+samples, which they see as no depth or a sliver, counts as that much, so a collision is never
+reported as a depth within the contact tolerance unless it is one; a sphere keeps its exact
+depth. Measured alternative: fcl's own
 contact depths for primitives against a mesh were wrong in sign and size on a 2 x 2 x 2 cube
 (a sphere 0.2 deep: -0.2; a box 0.05 deep: 0.141; a capsule 0.05 deep: 0.064), so they are not used.
 The signed distance is positive inside: the generalized winding number says inside (the mesh
@@ -253,13 +254,14 @@ def _convex_depth(mesh, points):
 
 def hit_depths(mesh, shapes, transforms, fast=False):
     """
-    Return the penetration depth (> 0 but for a sphere just touching) of each shape known to meet
-    the object (fcl's test, or wholly inside): ``shape_depths``, or ``Shape.spacing`` where the
-    samples saw none (a box or cylinder that fcl finds in collision penetrates, however little).
+    Return a bound on the penetration depth of each shape known to meet the object (fcl's test,
+    or wholly inside), at least the true depth: a sphere's exact ``shape_depths``; a box's or
+    cylinder's sampled depth plus ``Shape.spacing``, the most the samples can fall short by (so
+    a box or cylinder that fcl finds in collision has depth >= its spacing, however little it
+    penetrates, and one whose samples see a sliver is not taken for a graze).
     """
     depths = shape_depths(mesh, shapes, transforms, fast)
-    floors = np.array([shape.spacing for shape in shapes])
-    return np.where(depths > 0.0, depths, floors)
+    return depths + np.array([shape.spacing for shape in shapes])
 
 
 def shape_depths(mesh, shapes, transforms, fast=False):

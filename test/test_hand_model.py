@@ -49,6 +49,25 @@ def test_hand_urdf_text_may_start_with_an_xml_declaration(declaration):
     assert hand.joint_names == ('j',) or list(hand.joint_names) == ['j']
 
 
+def test_hand_prismatic_values_by_name_are_in_urdf_units_whatever_the_scale():
+    # ROS JointState gives a prismatic joint in the URDF's lengths (metres): a hand scaled into
+    # mesh units takes and gives its named values so, its arrays in mesh units
+    slider = TWO_LINKS.replace('type="revolute"', 'type="prismatic"').replace(
+        'xyz="0 1 0"', 'xyz="0 0 1"')
+    fingers = {'f': FingerSpec('f', 'c')}
+    plain, scaled = (HandModel.from_urdf(slider, fingers, scale=s) for s in (1.0, 2.0))
+    q_plain, q_scaled = plain.full_posture({'j': 0.1}), scaled.full_posture({'j': 0.1})
+    assert q_plain.tolist() == [0.1] and q_scaled.tolist() == [0.2]
+    assert scaled.joint_state(q_scaled)['position'] == pytest.approx([0.1], abs=1e-15)
+    assert scaled.upper.tolist() == [2.0] and scaled.lower.tolist() == [-2.0]
+    np.testing.assert_allclose(scaled.pad_centres('f', np.eye(4), q_scaled),
+                               2.0 * plain.pad_centres('f', np.eye(4), q_plain), atol=1e-15)
+    np.testing.assert_allclose(scaled.pad_centres('f', np.eye(4), q_scaled), [0.0, 0.0, 0.6])
+    # a revolute joint's value is an angle at any scale
+    turned = HandModel.from_urdf(TWO_LINKS, fingers, scale=2.0)
+    assert turned.full_posture({'j': 0.1}).tolist() == [0.1]
+
+
 def test_hand_error_for_a_missing_file_and_unknown_names():
     with pytest.raises(MeshNotFound, match='no/such/hand.urdf'):
         HandModel.from_urdf_file('no/such/hand.urdf', {'f': FingerSpec('f', 'a')})

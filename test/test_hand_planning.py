@@ -606,3 +606,30 @@ def test_finger_assignment_of_many_frictionless_fingers_matches_enumeration(coun
             total = [sum(table[(f, g)].fraction for f, g in zip(faces, order))
                      for order in (fast, slow)]
             assert total[0] == pytest.approx(total[1], abs=1e-12)
+
+
+def test_a_fixed_contact_with_a_position_and_a_finger_must_be_where_the_finger_touches():
+    answer = plan(example())
+    assert answer['status'] == 'ok', answer['message']
+    index = next(c for c in answer['contacts'] if c.get('finger_name') == 'index')
+    fixed = example()['fixed_contacts']
+    # the position where the index pad touches: the same answer
+    at_pad = example(fixed_contacts=[{'position': index['position'], 'finger': 'index'}]
+                     + fixed[1:])
+    same = plan(at_pad)
+    assert same['status'] == 'ok', same['message']
+    assert [c.get('finger_name') for c in same['contacts']] == \
+        [c.get('finger_name') for c in answer['contacts']]
+    # a point of another face, where the index pad is not: refused, naming where it touches
+    elsewhere = plan(example(fixed_contacts=[{'position': [0.03, 0.0, 0.0], 'finger': 'index'}]
+                             + fixed[1:]))
+    assert elsewhere['error']['code'] == 'contact_off_surface', elsewhere['message']
+    assert "finger 'index''s pad touches the surface at" in elsewhere['message']
+    # a finger without a hand block
+    request = example(fixed_contacts=[{'position': index['position'], 'finger': 'index'}]
+                      + [{'position': c['position']} for c in answer['contacts'][1:3]])
+    del request['hand']
+    request['free_faces'] = [{k: v for k, v in request['free_faces'][0].items() if k != 'finger'}]
+    refused = plan(request)
+    assert refused['error']['code'] == 'invalid_request', refused['message']
+    assert 'no hand block' in refused['message']

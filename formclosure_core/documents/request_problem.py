@@ -317,7 +317,8 @@ def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES, hand=None):
     Return the ``Contact`` of every ``fixed_contacts`` entry, in request order.
 
     An entry with a ``finger`` and no ``position`` is that finger's pad at the hand's posture,
-    projected onto the surface (``hand_request.finger_contact``).
+    projected onto the surface (``hand_request.finger_contact``); with both, the pad must touch
+    the surface at the position (``check_finger_at``).
     """
     entries = request.get('fixed_contacts', [])
     nearest = _nearest_faces(obj, entries)
@@ -325,6 +326,8 @@ def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES, hand=None):
     for i, entry in enumerate(entries):
         if 'position' in entry:
             contact = fixed_contact(obj, entry, i, tol, nearest.get(i))
+            if 'finger' in entry:
+                check_finger_at(obj, hand, entry['finger'], contact, i, tol)
         elif hand is None or 'finger' not in entry:
             raise InvalidDocument(f'fixed_contacts[{i}] needs a position, or a finger of the '
                                   "request's hand block")
@@ -332,6 +335,36 @@ def fixed_contacts(obj, request, tol=DEFAULT_TOLERANCES, hand=None):
             contact = finger_contact(obj, hand, entry['finger'], i, tol)
         contacts.append(replace(contact, model=contact_model_of(entry, request)))
     return tuple(contacts)
+
+
+def check_finger_at(obj, hand, finger, contact, i, tol=DEFAULT_TOLERANCES):
+    """
+    Raise unless fixed contact i's ``finger`` touches the surface at its given position.
+
+    Its pad at the hand's posture, projected onto the surface (``finger_contact``, which raises
+    when the pad does not touch), must lie within ``tol.on_surface_distance * L`` of the
+    contact: else the answer would name a finger that is elsewhere, and the penetration check
+    would leave out a pad that is not at the contact.
+
+    Raises
+    ------
+    InvalidDocument
+        A finger without the request's hand block.
+    ContactOffSurface
+        The pad elsewhere on (or off) the surface.
+
+    """
+    if hand is None:
+        raise InvalidDocument(f'fixed_contacts[{i}] names finger {finger!r}, but the request has '
+                              'no hand block')
+    touching = finger_contact(obj, hand, finger, i, tol)
+    apart = float(np.linalg.norm(touching.position - contact.position))
+    limit = tol.on_surface_distance * float(obj.characteristic_length)
+    if apart > limit:
+        raise ContactOffSurface(f'fixed_contacts[{i}]: finger {finger!r}\'s pad touches the '
+                                f'surface at {np.round(touching.position, 9).tolist()} (face '
+                                f'{touching.face}), {apart:.6g} mesh units from the given '
+                                f'position (tolerance {limit:.6g})')
 
 
 def _problem(request, obj, fixed, faces, hand=None):

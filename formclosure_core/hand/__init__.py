@@ -7,7 +7,8 @@ sits between ``geometry`` and ``synthesis``: it may import ``geometry``, ``probl
 
 Frames and units: the object frame (mesh units, the request's frame) and the hand's base frame
 (the URDF's root link; URDF lengths times ``scale`` = mesh units). ``base_pose`` (4, 4) maps
-base-frame points into the object frame. Joint values: radians (prismatic: mesh units).
+base-frame points into the object frame. Joint values: radians (prismatic: mesh units) in
+arrays (``q``, ``q_full``); by name (``full_posture``, ``joint_state``), the URDF's units.
 
 - ``FingerSpec(name, tip_link, tip_offset (3,) in the tip link's frame, tip_radius)``: the pad
   sphere; offset and radius in the URDF's units (scaled with the hand).
@@ -26,7 +27,8 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   ``.tip_radius`` (scaled)), ``base_link``.
 - ``pose_matrix(position, orientation_xyzw)`` -> (4, 4): geometry_msgs/Pose convention.
 - ``HandModel.full_posture(joint_positions)`` -> (n,): missing or unknown joints raise HandError
-  naming them (the caller fills in defaults).
+  naming them (the caller fills in defaults); values in URDF units (a prismatic joint's times
+  ``scale`` into mesh units, ``joint_units``).
 - ``HandModel.pad_centres(finger, base_pose, q (N, j) or (j,))`` -> (N, 3) or (3,), object frame.
 - ``HandModel.solve_ik(finger, base_pose, q_full, target (3,), mesh=None, touching=())`` ->
   ``IKSolution(q (j,), residual, reached, distance, penetration)``: damped least squares within
@@ -57,15 +59,16 @@ base-frame points into the object frame. Joint values: radians (prismatic: mesh 
   allowed pads aside) and a depth within a tolerance is one.
   ``placed_shapes`` lists what is checked. ``penetrations(base_pose, q_fulls (P, n), mesh, touching, only)`` -> (P,)
   (added): the same for many postures at once, equal to the per-posture calls.
-- ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``.
+- ``HandModel.joint_state(q_full)`` -> ``{'name': [...], 'position': [...]}``, URDF units (as a
+  ROS JointState: prismatic values divided by ``scale``).
 - ``HandModel.link_frames(base_pose, q_full)`` -> {link: (4, 4)} (object frame).
 
 Kinematics library: own vectorized forward kinematics over yourdfpy's parsed joints (tested
 against yourdfpy's to 1e-9) and own damped least squares; Pinocchio (``pin`` 4.1) was measured
-(``benchmarks/hand_kinematics_bench.py``, Allegro index finger, one run at load average 2.6):
-FK of 10,000 postures 18 ms here against 24 ms for Pinocchio's per-posture calls (it has no
-batched call), one IK solve 1.1 against 0.8 ms, loading the hand 11 against 0.7 ms, installed size
-17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions:
+(``benchmarks/hand_kinematics_bench.py``, Allegro index finger; the README's figures, one run):
+FK of 10,000 postures 16.7 ms here against 21.8 ms for Pinocchio's per-posture calls (it has no
+batched call), one IK solve 0.90 against 0.69 ms, loading the hand 6.6 against 0.72 ms, installed
+size 17 MB (yourdfpy and its requirements) against 352 MB (pin and its); not chosen. Collisions:
 python-fcl (the ``hand`` extra) for the boolean test, sampled signed distances for the depth
 (``collision``); without python-fcl, building a ``HandModel`` raises HandError naming the extra.
 """

@@ -3,7 +3,10 @@
 
 Frames: the hand's base frame is the URDF's root link (lengths times ``scale``: mesh units);
 ``base_pose`` (4, 4) maps base-frame points into the object frame. Joint values are radians
-(prismatic: mesh units), in ``joint_names`` order for a whole-hand posture ``q_full``.
+(prismatic: mesh units), in ``joint_names`` order for a whole-hand posture ``q_full``; named
+values (``full_posture``'s input, ``joint_state``'s output, what documents and ROS JointState
+carry) are in the URDF's own units: a prismatic joint's in the URDF's lengths, its mesh units
+divided by ``scale`` (``joint_units``).
 """
 
 from dataclasses import dataclass
@@ -48,6 +51,9 @@ class HandModel:
         movable = [j for j in robot.joints if j.type in chains.MOVABLE]
         self.joint_names = tuple(j.name for j in movable)
         limits = {j.name: chains.joint_limits(j, self.scale) for j in movable}
+        # mesh units per URDF unit of each joint's value: scale for a prismatic joint, else 1
+        self.joint_units = np.array([self.scale if j.type == 'prismatic' else 1.0
+                                     for j in movable])
         self.lower = np.array([limits[n][0] for n in self.joint_names])
         self.upper = np.array([limits[n][1] for n in self.joint_names])
         index_of = {name: i for i, name in enumerate(self.joint_names)}
@@ -140,7 +146,12 @@ class HandModel:
             raise HandError(f'no finger {name!r}; fingers: {", ".join(self.fingers)}') from None
 
     def full_posture(self, joint_positions: Mapping[str, float]):
-        """Return q_full (n,) from name -> value; HandError for unknown or missing joints."""
+        """
+        Return q_full (n,) from name -> value in URDF units; HandError for unknown or missing joints.
+
+        A prismatic joint's value (the URDF's length unit, as a ROS JointState gives it) is
+        multiplied by ``scale`` into mesh units (``joint_units``).
+        """
         unknown = sorted(set(joint_positions) - set(self.joint_names))
         missing = [name for name in self.joint_names if name not in joint_positions]
         if unknown or missing:
@@ -149,12 +160,17 @@ class HandModel:
         q = np.array([float(joint_positions[name]) for name in self.joint_names])
         if not np.all(np.isfinite(q)):
             raise HandError('joint positions must be finite')
-        return q
+        return q * self.joint_units
 
     def joint_state(self, q_full):
-        """Return ``{'name': [...], 'position': [...]}`` in ``joint_names`` order."""
+        """
+        Return ``{'name': [...], 'position': [...]}`` in ``joint_names`` order, URDF units.
+
+        ``full_posture``'s inverse: prismatic values divided by ``scale``.
+        """
         q_full = self._check_full(q_full)
-        return {'name': list(self.joint_names), 'position': [float(v) for v in q_full]}
+        return {'name': list(self.joint_names),
+                'position': [float(v) for v in q_full / self.joint_units]}
 
     def _check_full(self, q_full):
         q_full = np.asarray(q_full, float)

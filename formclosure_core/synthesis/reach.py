@@ -102,6 +102,9 @@ class FingerTarget:
         The finger's joints (``HandModel.fingers[finger].joint_names``).
     q : (j,) float
         Their values, radians or mesh units, within the limits.
+    units : (j,) float
+        Mesh units per URDF unit of each (``HandModel.joint_units``: the hand's scale for a
+        prismatic joint, else 1).
     residual : float
         Mesh units: distance from the pad centre (forward kinematics of ``q``) to the target.
 
@@ -111,11 +114,13 @@ class FingerTarget:
     joint_names: Tuple[str, ...]
     q: np.ndarray
     residual: float
+    units: Tuple[float, ...] = ()
 
     @property
     def joint_positions(self):
-        """Return ``{joint name: value}`` of the finger."""
-        return {name: float(v) for name, v in zip(self.joint_names, self.q)}
+        """Return ``{joint name: value}`` of the finger in URDF units (as ``joint_state``)."""
+        units = self.units or (1.0,) * len(self.q)
+        return {name: float(v) / unit for name, v, unit in zip(self.joint_names, self.q, units)}
 
 
 @dataclass(frozen=True)
@@ -567,7 +572,8 @@ def _finger_target(hand, finger, contact, q_full, tol):
     if not residual <= allowed:
         return None, (f'finger {finger!r}: forward kinematics of its joints puts the pad '
                       f'{residual:.6g} mesh units from its target (tolerance {allowed:.6g})')
-    return FingerTarget(finger, tuple(spec.joint_names), q, residual), ''
+    units = tuple(float(u) for u in np.asarray(model.joint_units, dtype=float)[indices])
+    return FingerTarget(finger, tuple(spec.joint_names), q, residual, units), ''
 
 
 def _pads_clear(problem, targets, contacts, q_full, limit):

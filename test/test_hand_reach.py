@@ -171,11 +171,12 @@ def test_hand_reach_with_mesh_fast_path_agrees_with_the_reference():
 
 def _intersection_area(a, b):
     """The area of the intersection of two convex counter-clockwise polygons (clip a by b)."""
-    from formclosure_core.hand.reach import _area, _clip
+    from formclosure_core.geometry.faces import signed_area
+    from formclosure_core.hand.reach import _clip
     edges = np.roll(b, -1, axis=0) - b
     normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward for counter-clockwise
     clipped = _clip(a, normals, np.einsum('ij,ij->i', normals, b))
-    return _area(clipped) if len(clipped) >= 3 else 0.0
+    return signed_area(clipped) if len(clipped) >= 3 else 0.0
 
 
 def test_collision_free_ik_batched_chooses_as_the_reference_loop():

@@ -320,10 +320,7 @@ class HandModel:
         Left out: the pads of the ``touching`` fingers and any collision sphere inside them; with
         ``only`` (finger names), every shape not moved by those fingers' joints (the palm too).
         """
-        chosen = None if only is None else {name: self.finger(name) for name in only}
-        links = None if only is None else set().union(
-            *(self._moved_links(finger) for finger in chosen.values()))
-        touching_fingers = [self.finger(name) for name in touching]
+        chosen, links, touching_fingers = self._selection(touching, only)
         frames = self.link_frames(base_pose, q_full, None if links is None else links | {
             f.spec.tip_link for f in touching_fingers})
         pads = [(frames[f.spec.tip_link][:3, :3] @ f.tip_offset + frames[f.spec.tip_link][:3, 3],
@@ -335,16 +332,31 @@ class HandModel:
             pose = frames[shape.link] @ shape.origin
             if not any(_inside_pad(shape, pose, centre, finger) for centre, finger in pads):
                 placed.append((shape, pose))
+        for shape in self._pad_spheres(touching, chosen):
+            placed.append((shape, frames[shape.link] @ shape.origin))
+        return placed
+
+    def _selection(self, touching, only):
+        """Return (the ``only`` fingers by name or None, the links they move or None, the
+        touching fingers): what ``placed_shapes`` and ``_placed_batch`` check."""
+        chosen = None if only is None else {name: self.finger(name) for name in only}
+        links = None if only is None else set().union(
+            *(self._moved_links(finger) for finger in chosen.values()))
+        return chosen, links, [self.finger(name) for name in touching]
+
+    def _pad_spheres(self, touching, chosen):
+        """Return the pad spheres checked (those of fingers neither touching nor left out by
+        ``chosen``), each a sphere Shape on its tip link at the pad offset."""
+        shapes = []
         for name, finger in self.fingers.items():
             if name in touching or finger.tip_radius <= 0 or (chosen is not None
                                                                and name not in chosen):
                 continue
             pad = np.eye(4)
             pad[:3, 3] = finger.tip_offset
-            placed.append((collision.make_shape(finger.spec.tip_link, 'sphere', pad,
-                                                (finger.tip_radius,)),
-                           frames[finger.spec.tip_link] @ pad))
-        return placed
+            shapes.append(collision.make_shape(finger.spec.tip_link, 'sphere', pad,
+                                               (finger.tip_radius,)))
+        return shapes
 
     def _moved_links(self, finger):
         """Return the links (with shapes or pads) that a finger's joints move."""
@@ -429,10 +441,7 @@ class HandModel:
     def _placed_batch(self, base_pose, q_fulls, touching=(), only=None):
         """Return (shapes, poses (S, P, 4, 4), kept (S, P) bool): ``placed_shapes`` for many
         postures (a collision sphere inside a touching pad is not kept in that posture)."""
-        chosen = None if only is None else {name: self.finger(name) for name in only}
-        links = None if only is None else set().union(
-            *(self._moved_links(finger) for finger in chosen.values()))
-        touching_fingers = [self.finger(name) for name in touching]
+        chosen, links, touching_fingers = self._selection(touching, only)
         wanted = None if links is None else links | {f.spec.tip_link for f in touching_fingers}
         frames = {}
         for link, (steps, indices) in self._link_chains.items():
@@ -447,20 +456,12 @@ class HandModel:
                 continue
             pose = frames[shape.link] @ shape.origin
             out = np.zeros(len(q_fulls), bool)
-            if shape.kind == 'sphere':
-                for centre, finger in pads:
-                    out |= (np.linalg.norm(pose[:, :3, 3] - centre, axis=1) + shape.size[0]
-                            <= finger.tip_radius + 1e-6 * finger.length)
+            for centre, finger in pads:
+                out |= _inside_pad(shape, pose, centre, finger)
             shapes.append(shape), poses.append(pose), kept.append(~out)
-        for name, finger in self.fingers.items():
-            if name in touching or finger.tip_radius <= 0 or (chosen is not None
-                                                               and name not in chosen):
-                continue
-            pad = np.eye(4)
-            pad[:3, 3] = finger.tip_offset
-            shapes.append(collision.make_shape(finger.spec.tip_link, 'sphere', pad,
-                                               (finger.tip_radius,)))
-            poses.append(frames[finger.spec.tip_link] @ pad)
+        for shape in self._pad_spheres(touching, chosen):
+            shapes.append(shape)
+            poses.append(frames[shape.link] @ shape.origin)
             kept.append(np.ones(len(q_fulls), bool))
         if not shapes:
             return [], np.zeros((0, len(q_fulls), 4, 4)), np.zeros((0, len(q_fulls)), bool)
@@ -482,8 +483,10 @@ class HandModel:
 
 
 def _inside_pad(shape, pose, centre, finger):
-    """Whether a sphere shape placed at pose lies within a touching finger's pad sphere."""
+    """Whether a sphere shape placed at pose(s) (..., 4, 4) lies within a touching finger's pad
+    sphere about centre(s) (..., 3): bool, or (...,) bool for many postures."""
     if shape.kind != 'sphere':
         return False
     slack = 1e-6 * finger.length
-    return np.linalg.norm(pose[:3, 3] - centre) + shape.size[0] <= finger.tip_radius + slack
+    gap = np.linalg.norm(pose[..., :3, 3] - centre, axis=-1)
+    return gap + shape.size[0] <= finger.tip_radius + slack

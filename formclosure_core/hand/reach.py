@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from formclosure_core.geometry.faces import signed_area
 from formclosure_core.hand import ik
 
 SAMPLES = 20000
@@ -111,7 +112,7 @@ def reachable_polygon(finger, to_base, face, radius, q_current, accept=None, fas
             return None
         failing, anchor = _failing_edges(finger, to_base, face, radius, polygon, check)
         if not failing.any():
-            return Reach(polygon, min(1.0, _area(polygon) / face.area))
+            return Reach(polygon, min(1.0, signed_area(polygon) / face.area))
         polygon = _shrink(polygon, failing, anchor)
     return EMPTY
 
@@ -234,8 +235,3 @@ def _crossing_edges(polygon, boundary, slack):
 def _shrink(polygon, move, anchor):
     moved = np.where(move[:, None], polygon + SHRINK * (anchor - polygon), polygon)
     return _hull(moved)
-
-
-def _area(polygon):
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))

@@ -460,6 +460,25 @@ def test_soft_infeasible_is_proved_for_the_cone_with_the_torsion():
     assert 'proved for the friction cone' in result['message']
 
 
+def test_soft_pinch_off_line_is_proved_infeasible_for_the_cone_by_its_soft_columns():
+    # two soft fingers on the L-block's opposite faces x = 0 and x = 2 whose normals' lines are
+    # 0.8 or more apart (the x = 2 face ends at y = 1): the forces span R^3 (opposite cones),
+    # so the forces' LP cannot refute it; the pinch's couple about z needs mu >= 0.4 of friction
+    # (2 mu f_n >= 0.8 f_n), which no torsion about x gives. The vertex relaxation refutes the
+    # cone's 16-edged pyramid with the soft columns below that, and a grasp exists above it.
+    request = {'request_id': 'soft-offset', 'mesh_path': str(ROOT / 'examples' / 'l_block.obj'),
+               'fixed_contacts': [{'position': [0.0, 1.8, 0.5]}],
+               'free_faces': [{'normal': [1.0, 0.0, 0.0], 'point': [2.0, 0.5, 0.5]}],
+               'cone_edges': 8, 'contact_model': 'soft', 'torsional_friction': 0.1,
+               'time_budget_s': 5.0}
+    for mu in (0.2, 0.3):
+        result = plan({**request, 'friction_coefficient': mu})
+        assert result['status'] == 'infeasible', result['message']
+        assert 'proved for the friction cone: the vertex relaxation' in result['message']
+        assert 'forces' not in result['message']
+    assert_confirmed(plan({**request, 'friction_coefficient': 0.5}))
+
+
 def test_docstring_examples_run():
     import doctest
     from formclosure_core import problem

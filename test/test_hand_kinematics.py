@@ -102,3 +102,25 @@ def test_hand_fk_prismatic_joint_moves_along_its_axis():
                                atol=1e-12)
     solution = hand.solve_ik('f', np.eye(4), [0.0], [0, 0.04, 0.12])
     assert solution.reached and solution.q[0] == pytest.approx(0.04, abs=1e-5)
+
+
+def test_hand_link_frames_shared_and_kept_equal_each_chain_on_its_own():
+    # the links' frames compose each joint once (shared prefixes) and are kept per joint values:
+    # the same numbers as each link's chain composed alone, at every posture and base pose, with
+    # one finger moved at a time as the planner's penetration tests do
+    from formclosure_core.hand import chains
+    hand = allegro()
+    rng = np.random.default_rng(5)
+    q = random_postures(hand.lower, hand.upper, 1, seed=6)[0]
+    thumb = list(hand.fingers['thumb'].joint_indices)
+    for trial in range(30):
+        if trial % 3:
+            q = q.copy()
+            q[thumb] = rng.uniform(hand.lower[thumb], hand.upper[thumb])
+        turn = rng.normal(size=4)
+        base = pose_matrix(rng.normal(size=3) * 0.1, turn / np.linalg.norm(turn))
+        frames = hand.link_frames(base, q)
+        assert sorted(frames) == sorted(hand._link_chains)
+        for link, (steps, indices) in hand._link_chains.items():
+            _, end = chains.chain_frames(steps, q[indices][None], with_joints=False)
+            assert np.array_equal(frames[link], base @ end[0]), link

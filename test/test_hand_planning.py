@@ -276,25 +276,54 @@ def test_cli_generate_with_a_hand_and_finger_names(tmp_path):
 
 
 # The example's hand 1 cm lower and nearer (base at (-0.08, 0, -0.02)), the three fingers again
-# on the top face by inverse kinematics: the thumb reaches the bottom face, but wherever the
-# method's answer puts it, the distal link's collision box (wider than the pad sphere) dips into
-# the cube, so no answer may be returned.
+# on the top face by inverse kinematics: the thumb reaches the bottom face, and the posture its
+# inverse kinematics finds first puts the distal link's collision box (wider than the pad sphere)
+# into the cube; another posture reaching the same contact misses it.
 LOWER_HAND = {'joint_0.0': -0.429906, 'joint_1.0': 0.402033, 'joint_2.0': 0.944286,
               'joint_3.0': 0.768797, 'joint_4.0': 0.0, 'joint_5.0': 0.493876,
               'joint_6.0': 0.807257, 'joint_7.0': 0.772932, 'joint_8.0': 0.429907,
               'joint_9.0': 0.458643, 'joint_10.0': 0.785566, 'joint_11.0': 0.984316,
               'joint_12.0': 0.8295, 'joint_13.0': 0.529, 'joint_14.0': 0.7275,
               'joint_15.0': 0.7785}
+THUMB_DISTAL_BOX = ('<collision><origin xyz="0 0 0.02115" rpy="0 0 0"/><geometry>'
+                    '<box size="0.0196 0.0275 0.0423"/></geometry></collision>')
 
 
-def test_answer_whose_links_penetrate_is_not_returned():
+def test_a_posture_whose_links_miss_the_object_is_found_among_the_ik_solutions():
     request = example()
     request['hand']['base_pose']['position'] = [-0.08, 0.0, -0.02]
     request['hand']['joint_positions'] = dict(LOWER_HAND)
     result = plan(request)
+    assert result['status'] == 'ok', result['message']
+    assert_reachable_grasp(request, result, result['contacts'], result['hand_joint_state'])
+    # the first posture of the plain inverse kinematics is the one that penetrates
+    model, base = hand_of(request)
+    obj = object_of(request)
+    thumb = result['contacts'][-1]
+    finger = model.fingers['thumb']
+    q_full = model.full_posture(request['hand']['joint_positions'])
+    target = np.array(thumb['position']) + finger.tip_radius * np.array(thumb['normal'])
+    plain = model.solve_ik('thumb', base, q_full, target)
+    assert plain.reached
+    q_full[list(finger.joint_indices)] = plain.q
+    limit = DEFAULT_TOLERANCES.on_surface_distance * obj.characteristic_length
+    assert model.penetration(base, q_full, obj.mesh, touching=('index', 'middle', 'ring')) > limit
+
+
+def test_answer_whose_links_penetrate_is_not_returned(tmp_path):
+    # the thumb's distal box reaching 1.8 cm past its pad centre: with the pad on the bottom
+    # face the box dips into the cube in every posture, so no answer may be returned
+    urdf = (ROOT / 'examples' / 'hands' / 'allegro_right.urdf').read_text()
+    assert urdf.count(THUMB_DISTAL_BOX) == 1
+    longer = THUMB_DISTAL_BOX.replace('0 0 0.02115', '0 0 0.03').replace('0.0423', '0.06')
+    (tmp_path / 'long_thumb.urdf').write_text(urdf.replace(THUMB_DISTAL_BOX, longer))
+    request = example()
+    request['hand']['urdf'] = str(tmp_path / 'long_thumb.urdf')
+    result = plan(request)
     assert result['status'] == 'no_solution' and result['contacts'] == []
     assert 'none passed the hand check' in result['message']
     assert 'penetrates the object' in result['message']
+    assert 'in every posture that reaches it' in result['message']
     assert result['hand_reach'][0]['fraction'] > 0.5  # reached, but not without a collision
 
 

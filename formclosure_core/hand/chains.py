@@ -149,7 +149,7 @@ def motion(step, q):
     return out
 
 
-def chain_frames(steps, q, with_joints=True):
+def chain_frames(steps, q, with_joints=True, shared=None):
     """
     Return every joint frame of a chain and the end frame, vectorized.
 
@@ -164,6 +164,11 @@ def chain_frames(steps, q, with_joints=True):
     steps : tuple of ChainStep
     q : (N, j) float
         The values of the chain's movable steps, in chain order.
+    shared : dict, optional
+        Without ``with_joints``: the frames after each prefix of steps (keyed by their joint
+        names), kept across calls for chains of one tree at one set of postures (the links of
+        a hand: ``HandModel.link_frames``), so that a joint common to many links' chains is
+        composed once; the same operations in the same order, so the same numbers.
 
     Returns
     -------
@@ -179,6 +184,8 @@ def chain_frames(steps, q, with_joints=True):
     rotation, translation = np.broadcast_to(np.eye(3), (n, 3, 3)), np.zeros((n, 3))
     joints = []
     column = 0
+    if shared is not None and not with_joints:
+        return joints, _shared_end(steps, q, shared, rotation, translation)
     for step in steps:
         translation = translation + rotation @ step.origin[:3, 3]
         rotation = rotation @ step.origin[:3, :3]
@@ -192,6 +199,26 @@ def chain_frames(steps, q, with_joints=True):
             column += 1
     stacked = np.stack(joints, axis=1) if joints else np.zeros((n, 0, 4, 4))
     return stacked, _homogeneous(rotation, translation)
+
+
+def _shared_end(steps, q, shared, rotation, translation):
+    """Return ``chain_frames``' end frame, reading and filling ``shared`` by prefix."""
+    key, column = (), 0
+    for step in steps:
+        key += (step.joint,)
+        known = shared.get(key)
+        if known is None:
+            translation = translation + rotation @ step.origin[:3, 3]
+            rotation = rotation @ step.origin[:3, :3]
+            if step.kind == 'prismatic':
+                translation = translation + q[:, column, None] * (rotation @ step.axis)
+            elif step.kind != 'fixed':
+                rotation = rotation @ _rodrigues(step, q[:, column])
+            shared[key] = rotation, translation
+        else:
+            rotation, translation = known
+        column += step.kind != 'fixed'
+    return _homogeneous(rotation, translation)
 
 
 def _rodrigues(step, angle):

@@ -23,6 +23,10 @@ from formclosure_core.hand.fingers import Finger, FingerSpec
 from formclosure_core.hand.poses import check_pose, rigid_inverse
 
 
+# Link frames kept per model (``HandModel._link_end``): a few requests' penetration tests.
+LINK_FRAMES_KEPT = 4096
+
+
 @dataclass(frozen=True)
 class IKSolution:
     """
@@ -68,6 +72,7 @@ class HandModel:
         for finger in self.fingers.values():
             self._link_chains.setdefault(finger.spec.tip_link, self._chain(
                 robot, finger.spec.tip_link, index_of))
+        self._link_ends = {}  # (link, its joint values) -> frame in the base frame (``_link_end``)
         self._fcl = {}  # id(mesh) -> (mesh, its fcl object), at most 4; a node plans on threads
         self._fcl_lock = threading.Lock()
 
@@ -306,12 +311,28 @@ class HandModel:
         """Return {link: (4, 4) frame in the object frame} for the links with shapes or pads
         (or for ``links`` among them)."""
         base_pose, q_full = check_pose(base_pose), self._check_full(q_full)
-        frames = {}
+        frames, shared = {}, {}  # shared: the links' chains share their first joints
         for link, (steps, indices) in self._link_chains.items():
             if links is None or link in links:
-                _, end = chains.chain_frames(steps, q_full[indices][None], with_joints=False)
-                frames[link] = base_pose @ end[0]
+                frames[link] = base_pose @ self._link_end(link, steps, q_full[indices], shared)
         return frames
+
+    def _link_end(self, link, steps, q, shared):
+        """Return a link's (4, 4) frame in the base frame at its chain's joint values ``q``.
+
+        Kept by (link, q) (``LINK_FRAMES_KEPT`` at the most, then forgotten at once): the
+        penetration tests of one request move one finger at a time, so the palm's and the other
+        fingers' links come again with the same values. A race between threads at worst
+        composes a frame twice."""
+        key = (link, q.tobytes())
+        end = self._link_ends.get(key)
+        if end is None:
+            _, ends = chains.chain_frames(steps, q[None], with_joints=False, shared=shared)
+            end = ends[0]
+            if len(self._link_ends) >= LINK_FRAMES_KEPT:
+                self._link_ends.clear()
+            self._link_ends[key] = end
+        return end
 
     def placed_shapes(self, base_pose, q_full, touching=(), only=None):
         """
@@ -443,10 +464,11 @@ class HandModel:
         postures (a collision sphere inside a touching pad is not kept in that posture)."""
         chosen, links, touching_fingers = self._selection(touching, only)
         wanted = None if links is None else links | {f.spec.tip_link for f in touching_fingers}
-        frames = {}
+        frames, shared = {}, {}
         for link, (steps, indices) in self._link_chains.items():
             if wanted is None or link in wanted:
-                _, end = chains.chain_frames(steps, q_fulls[:, indices], with_joints=False)
+                _, end = chains.chain_frames(steps, q_fulls[:, indices], with_joints=False,
+                                             shared=shared)
                 frames[link] = base_pose @ end
         pads = [(frames[f.spec.tip_link][:, :3, :3] @ f.tip_offset
                  + frames[f.spec.tip_link][:, :3, 3], f) for f in touching_fingers]

@@ -45,12 +45,6 @@ SHRINK = 0.7
 # After a penetration (a posture problem, not the rim's), the failing finger's part is cut to
 # this share of its extent away from the failed placement instead (``face_without``).
 CUT_KEEP = 0.6
-# Inverse kinematics starts per free finger: its current posture, then seeded uniform draws within
-# its limits (``IK_SEED``). A redundant finger reaches a target in many postures, and some of them
-# put a link into the object (a distal link wider than its pad, turned towards the face): the
-# next start may find one that does not.
-IK_STARTS = 6
-IK_SEED = 0
 # Reaches kept (``finger_reach``): the reach of a finger on a face depends only on the model, the
 # base pose, that finger's joint values and the face, and costs tens to thousands of
 # milliseconds (sampled workspace, IK on the polygon's rim), so a node serving one hand and one
@@ -509,51 +503,51 @@ def _placed_finger(problem, finger, contact, q_full, limit, tol):
     """
     Return (FingerTarget, '', False) for a free finger at its contact with no link in the object.
 
-    Inverse kinematics from ``IK_STARTS`` starts (``_starts``); the first solution that passes
-    ``_finger_target`` and leaves the whole hand (this finger moved, the others as in
-    ``q_full``) within ``limit`` of penetration is taken. Else (None, the last reason, whether
-    some solution reached the contact but penetrated).
+    The finger's inverse kinematics first (``HandModel.solve_ik``: its starts stop once one is
+    there); when that posture passes ``_finger_target`` but puts a link of the hand (this
+    finger moved, the others as in ``q_full``) deeper than ``limit`` into the object, the
+    collision-aware solve once more: every start (``hand.ik.STARTS``) runs to its end and, of the
+    distinct postures that reach the contact, the first whose moved links miss the object is
+    taken (a redundant finger reaches a target in many postures, and some put a distal link
+    wider than its pad into the face), checked again with the whole hand. Else (None, the
+    reason, whether a posture reached the contact but penetrated).
     """
     hand = problem.hand
     model = hand.model
     indices = np.asarray(model.fingers[finger].joint_indices, dtype=int)
-    reason = ''
-    penetrated = False
-    for start in _starts(model, indices, q_full):
-        seeded = q_full.copy()
-        seeded[indices] = start
-        target, reason = _finger_target(hand, finger, contact, seeded, tol)
+    mesh = problem.obj.mesh
+    depth = None
+    for avoid in (False, True):
+        target, reason = _finger_target(hand, finger, contact, q_full, tol,
+                                        mesh if avoid else None)
         if target is None:
-            continue
+            return None, reason, depth is not None
+        seeded = np.array(q_full, dtype=float)
         seeded[indices] = target.q
-        depth = float(model.penetration(hand.base_pose, seeded, problem.obj.mesh,
-                                        touching=hand.touching))
+        depth = float(model.penetration(hand.base_pose, seeded, mesh, touching=hand.touching))
         if depth <= limit:
             return target, '', False
-        penetrated = True
-        where = np.round(np.asarray(contact.position, dtype=float), 6).tolist()
-        reason = (f'finger {finger!r} at {where} on face {contact.face}: a link of the '
-                  f'hand penetrates the object by {depth:.6g} mesh units (tolerance '
-                  f'{limit:.6g}) in every posture tried ({IK_STARTS} inverse kinematics starts)')
-    return None, reason, penetrated
+    where = np.round(np.asarray(contact.position, dtype=float), 6).tolist()
+    return None, (f'finger {finger!r} at {where} on face {contact.face}: a link of the hand '
+                  f'penetrates the object by {depth:.6g} mesh units (tolerance {limit:.6g}) '
+                  'in every posture that reaches it (every inverse kinematics start run to '
+                  'its end)'), True
 
 
-def _starts(model, indices, q_full):
-    """Return the IK starts of a finger: its current values, then seeded draws in its limits."""
-    rng = np.random.default_rng(IK_SEED)
-    lower = np.asarray(model.lower, dtype=float)[indices]
-    upper = np.asarray(model.upper, dtype=float)[indices]
-    draws = rng.uniform(lower, upper, size=(IK_STARTS - 1, len(indices)))
-    return [np.asarray(q_full, dtype=float)[indices]] + list(draws)
+def _finger_target(hand, finger, contact, q_full, tol, mesh=None):
+    """
+    Return (FingerTarget, '') for a free finger at its contact, or (None, why not).
 
-
-def _finger_target(hand, finger, contact, q_full, tol):
-    """Return (FingerTarget, '') for a free finger at its contact, or (None, why not)."""
+    With ``mesh``, the collision-aware inverse kinematics (``HandModel.solve_ik``'s: of the
+    reached postures, the first whose moved links miss it; the pads of ``hand.touching`` and
+    this finger's own may touch).
+    """
     model = hand.model
     spec = model.fingers[finger]
     radius = tip_radius(hand, finger)
     target = pad_target(contact.position, contact.normal, radius)
-    solution = model.solve_ik(finger, hand.base_pose, q_full, target)
+    solution = model.solve_ik(finger, hand.base_pose, q_full, target, mesh=mesh,
+                              touching=hand.touching)
     q = np.asarray(solution.q, dtype=float).reshape(-1)
     allowed = tol.ik_residual * float(spec.length)
     if not solution.reached:

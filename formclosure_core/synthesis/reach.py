@@ -444,12 +444,13 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     hand = problem.hand
     model = hand.model
     limit = tol.on_surface_distance * float(problem.obj.characteristic_length)
-    q_full, targets = _first_postures(problem, free_contacts, limit, tol)
+    solved = {}  # the first finger's plain IK comes again below: solved once
+    q_full, targets = _first_postures(problem, free_contacts, limit, tol, solved)
     if targets is None:  # some link penetrates: each finger in turn, from several starts
         q_full, targets = np.array(hand.posture, dtype=float), []
         for i, (finger, contact) in enumerate(zip(hand.free_fingers, free_contacts)):
             target, reason, penetrated = _placed_finger(problem, finger, contact, q_full, limit,
-                                                        tol)
+                                                        tol, solved)
             if target is None:
                 return _blame(problem, i, reason, limit, penetrated)
             q_full[np.asarray(model.fingers[finger].joint_indices, dtype=int)] = target.q
@@ -465,7 +466,7 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     return PlacementCheck(answer)
 
 
-def _first_postures(problem, free_contacts, limit, tol):
+def _first_postures(problem, free_contacts, limit, tol, solved=None):
     """
     Return (q_full, targets) with every free finger at its first IK solution, when they pass
     ``_finger_target`` and the whole hand stays within ``limit`` of penetration (one test for
@@ -474,7 +475,7 @@ def _first_postures(problem, free_contacts, limit, tol):
     hand = problem.hand
     q_full, targets = np.array(hand.posture, dtype=float), []
     for finger, contact in zip(hand.free_fingers, free_contacts):
-        target, _ = _finger_target(hand, finger, contact, q_full, tol)
+        target, _ = _finger_target(hand, finger, contact, q_full, tol, solved=solved)
         if target is None:
             return None, None
         q_full[np.asarray(hand.model.fingers[finger].joint_indices, dtype=int)] = target.q
@@ -499,7 +500,7 @@ def _blame(problem, i, reason, limit, penetrated=False):
     return PlacementCheck(None, i, reason, penetrated)
 
 
-def _placed_finger(problem, finger, contact, q_full, limit, tol):
+def _placed_finger(problem, finger, contact, q_full, limit, tol, solved=None):
     """
     Return (FingerTarget, '', False) for a free finger at its contact with no link in the object.
 
@@ -519,7 +520,7 @@ def _placed_finger(problem, finger, contact, q_full, limit, tol):
     depth = None
     for avoid in (False, True):
         target, reason = _finger_target(hand, finger, contact, q_full, tol,
-                                        mesh if avoid else None)
+                                        mesh if avoid else None, solved)
         if target is None:
             return None, reason, depth is not None
         seeded = np.array(q_full, dtype=float)
@@ -534,20 +535,26 @@ def _placed_finger(problem, finger, contact, q_full, limit, tol):
                   'its end)'), True
 
 
-def _finger_target(hand, finger, contact, q_full, tol, mesh=None):
+def _finger_target(hand, finger, contact, q_full, tol, mesh=None, solved=None):
     """
     Return (FingerTarget, '') for a free finger at its contact, or (None, why not).
 
     With ``mesh``, the collision-aware inverse kinematics (``HandModel.solve_ik``'s: of the
     reached postures, the first whose moved links miss it; the pads of ``hand.touching`` and
-    this finger's own may touch).
+    this finger's own may touch). ``solved``: a dict of the solutions found for one placement,
+    by finger, posture, target and mesh (the solve is deterministic).
     """
     model = hand.model
     spec = model.fingers[finger]
     radius = tip_radius(hand, finger)
     target = pad_target(contact.position, contact.normal, radius)
-    solution = model.solve_ik(finger, hand.base_pose, q_full, target, mesh=mesh,
-                              touching=hand.touching)
+    key = (finger, np.asarray(q_full, dtype=float).tobytes(), target.tobytes(), mesh is None)
+    solution = None if solved is None else solved.get(key)
+    if solution is None:
+        solution = model.solve_ik(finger, hand.base_pose, q_full, target, mesh=mesh,
+                                  touching=hand.touching)
+        if solved is not None:
+            solved[key] = solution
     q = np.asarray(solution.q, dtype=float).reshape(-1)
     allowed = tol.ik_residual * float(spec.length)
     if not solution.reached:

@@ -33,13 +33,12 @@ ratios, and whether the results agree (the same statuses; reached fractions with
 import argparse
 import copy
 import json
-import os
 from pathlib import Path
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
+
+from baseline_server import BaselineServer
 
 ROOT = Path(__file__).resolve().parents[1]
 HANDS = ROOT / 'examples' / 'hands'
@@ -182,37 +181,15 @@ def serve():
         print(json.dumps(reply), flush=True)
 
 
-class Baseline:
-    """This script with ``--serve`` in a worktree of an older revision."""
+class Baseline(BaselineServer):
+    """This script with ``--serve`` in a worktree of an older revision (run there: the scenes'
+    paths are relative to it)."""
 
     def __init__(self, rev):
-        self.folder = tempfile.mkdtemp(prefix='formclosure-hand-baseline-')
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', self.folder, rev],
-                       check=True, capture_output=True)
-        self.rev = subprocess.run(['git', '-C', self.folder, 'rev-parse', '--short', 'HEAD'],
-                                  check=True, capture_output=True, text=True).stdout.strip()
-        self.process = subprocess.Popen(
-            [sys.executable, __file__, '--serve'], env=dict(os.environ, PYTHONPATH=self.folder),
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=self.folder)
-        core = json.loads(self.process.stdout.readline())['ready']
-        if not core.startswith(os.path.realpath(self.folder)):
-            self.close()
-            raise SystemExit(f'baseline: the subprocess imported {core}, not the worktree')
+        super().__init__(__file__, rev, prefix='formclosure-hand-baseline-', in_worktree=True)
 
     def ask(self, **command):
-        self.process.stdin.write(json.dumps(command) + '\n')
-        self.process.stdin.flush()
-        line = self.process.stdout.readline()
-        if not line:
-            raise RuntimeError('baseline: the --serve subprocess stopped (its traceback above)')
-        return json.loads(line)
-
-    def close(self):
-        if self.process.poll() is None:
-            self.process.stdin.close()
-            self.process.wait(30)
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', self.folder],
-                       check=False, capture_output=True)
+        return super().ask(command)
 
 
 def paired(label, items, new, old):

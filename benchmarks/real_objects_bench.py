@@ -73,6 +73,8 @@ import time
 
 import numpy as np
 
+from baseline_server import BaselineServer
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 OBJECTS = HERE / 'objects'
@@ -201,48 +203,20 @@ def serve():
         print(json.dumps(reply), flush=True)
 
 
-class RemotePlanner:
+class RemotePlanner(BaselineServer):
     """An older revision's planner: this script with ``--serve`` in a worktree of ``rev``."""
 
     def __init__(self, rev):
-        self.folder = tempfile.mkdtemp(prefix='formclosure-baseline-')
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'add', '--detach', self.folder,
-                        rev], check=True, capture_output=True)
-        self.rev = subprocess.run(['git', '-C', self.folder, 'rev-parse', '--short', 'HEAD'],
-                                  check=True, capture_output=True, text=True).stdout.strip()
-        env = dict(os.environ, PYTHONPATH=self.folder)
-        self.process = subprocess.Popen([sys.executable, __file__, '--serve'], env=env,
-                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        self.core = json.loads(self.process.stdout.readline())['ready']
-        if not self.core.startswith(os.path.realpath(self.folder)):
-            self.close()
-            raise SystemExit(f'baseline: the subprocess imported {self.core}, not the worktree')
-
-    def _ask(self, command):
-        self.process.stdin.write(json.dumps(command) + '\n')
-        self.process.stdin.flush()
-        line = self.process.stdout.readline()
-        if not line:
-            raise RuntimeError('baseline: the --serve subprocess stopped (its traceback above)')
-        return json.loads(line)
+        super().__init__(__file__, rev)
 
     def load(self, path):
         """Return the seconds of one fresh ``load_object`` in the old code."""
-        return self._ask({'op': 'load', 'path': str(path)})['s']
+        return self.ask({'op': 'load', 'path': str(path)})['s']
 
     def plan(self, document, fresh=False, regions=True):
         """Return (seconds, slim answer) of the old code's ``plan`` (regions always on)."""
-        reply = self._ask({'op': 'plan', 'document': document, 'fresh': fresh})
+        reply = self.ask({'op': 'plan', 'document': document, 'fresh': fresh})
         return reply['s'], reply['answer']
-
-    def close(self):
-        """Stop the subprocess and remove the worktree."""
-        if self.process.poll() is None:
-            self.process.stdin.write(json.dumps({'op': 'quit'}) + '\n')
-            self.process.stdin.close()
-            self.process.wait(30)
-        subprocess.run(['git', '-C', str(ROOT), 'worktree', 'remove', '--force', self.folder],
-                       check=False, capture_output=True)
 
 
 def code_line():

@@ -5,31 +5,20 @@ the three fixed fingers' pads touch their cube faces, no link penetrates the cub
 reaches a fourth face, and the fixed contacts with a contact on that face can be form-closure.
 """
 
-import json
-
 import numpy as np
 import pytest
 
 from scipy.spatial import ConvexHull
 
 import formclosure_core
-from formclosure_core.geometry.object_model import load_object
-from formclosure_core.hand import collision, FingerSpec, HandModel, pose_matrix
+from formclosure_core.hand import collision
 from formclosure_core.hand.ik import REACHED
-from hand_cases import HANDS
-
-POSE = HANDS / 'allegro_cube_pose.json'
+from hand_cases import cube_pose_scene, HANDS
 
 
 @pytest.fixture(scope='module')
 def scene():
-    document = json.loads(POSE.read_text())
-    block = document['hand']
-    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
-                               {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
-    base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
-    cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
-    return document, hand, base, hand.full_posture(block['joint_positions']), cube
+    return cube_pose_scene()
 
 
 def test_hand_cube_pose_fixed_pads_touch_three_faces(scene):

@@ -10,7 +10,7 @@ from scipy.spatial import ConvexHull
 
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.hand import pose_matrix
-from hand_cases import allegro, three_finger
+from hand_cases import allegro, cube_pose_scene, three_finger
 from asset_cases import EXAMPLES
 
 CUBE_SCALE = 0.025          # the 2 x 2 x 2 example cube as a 5 cm cube
@@ -143,16 +143,7 @@ def test_hand_reach_fast_path_agrees_with_the_reference(cube, name, normal):
 
 
 def test_hand_reach_with_mesh_fast_path_agrees_with_the_reference():
-    import json
-    from formclosure_core.hand import FingerSpec, HandModel
-    from hand_cases import HANDS
-    document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
-    block = document['hand']
-    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
-                               {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
-    base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
-    cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
-    q = hand.full_posture(block['joint_positions'])
+    document, hand, base, q, cube = cube_pose_scene()
     touching = tuple(document['fixed_contacts'])
     fast = hand.reachable_polygon('middle', base, q, cube.faces[0], mesh=cube.mesh,
                                   touching=touching)
@@ -180,17 +171,8 @@ def _intersection_area(a, b):
 
 
 def test_collision_free_ik_batched_chooses_as_the_reference_loop():
-    import json
-    from formclosure_core.hand import FingerSpec, HandModel
     from formclosure_core.hand.poses import rigid_inverse
-    from hand_cases import HANDS
-    document = json.loads((HANDS / 'allegro_cube_pose.json').read_text())
-    block = document['hand']
-    hand = HandModel.from_urdf_file(str(HANDS / block['urdf']),
-                               {n: FingerSpec(n, **v) for n, v in block['fingers'].items()})
-    base = pose_matrix(block['base_pose']['position'], block['base_pose']['orientation'])
-    cube = load_object(HANDS / document['mesh_path'], scale=document['mesh_scale'])
-    q = hand.full_posture(block['joint_positions'])
+    document, hand, base, q, cube = cube_pose_scene()
     face, finger = cube.faces[0], hand.fingers['middle']
     lam = np.random.default_rng(2).uniform(-0.03, 0.03, (40, 2))  # some beyond the face
     centres = face.point(lam) + finger.tip_radius * face.normal

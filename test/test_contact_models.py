@@ -519,12 +519,18 @@ def test_patch_radius_gives_the_hertzian_torsional_friction():
 def test_affine_wrenches_agree_with_the_rebuilt_plain_path(model):
     # the fast path (W affine in lam: the torsion constant, only the forces' moments move) and
     # the plain path (every column rebuilt from the contact positions) give the same W
-    from formclosure_core.synthesis.context import grasp_wrenches, prepare
+    from formclosure_core.synthesis.context import prepare
     third = {'fixed_contacts': [{'position': [1.0, 0.0, 0.0]}, {'position': [0.0, 1.0, 0.2]}]}
     problem = plan_problem(frictionless_request() if model is FRICTIONLESS else
                            pinch_request(model.name, **(third if model is POINT else {})))
-    ctx = prepare(problem)
-    rng = np.random.default_rng(2)
+    assert_affine_wrenches_are_the_plain_ones(problem, prepare(problem), seed=2)
+
+
+def assert_affine_wrenches_are_the_plain_ones(problem, ctx, seed):
+    """W affine in lam (the search's fast path) and rebuilt from the positions equal the plain
+    columns (``grasp_wrenches``) at random placements of the free fingers."""
+    from formclosure_core.synthesis.context import grasp_wrenches
+    rng = np.random.default_rng(seed)
     for _ in range(5):
         lam = ctx.fingers.clip(rng.uniform(-2.0, 2.0, 2 * ctx.k))
         plain = grasp_wrenches(problem, ctx.fingers, lam)
@@ -616,7 +622,7 @@ def test_the_request_default_applies_to_free_fingers_without_their_own():
 
 
 def test_mixed_free_fingers_affine_wrenches_agree_with_the_rebuilt_plain_path():
-    from formclosure_core.synthesis.context import grasp_wrenches, prepare
+    from formclosure_core.synthesis.context import prepare
     request = mixed_request()
     request['free_faces'].append(finger([0.0, 0.0, 1.0], contact_model='frictionless'))
     problem = plan_problem(request)
@@ -624,12 +630,7 @@ def test_mixed_free_fingers_affine_wrenches_agree_with_the_rebuilt_plain_path():
     assert problem.models == problem.finger_models  # no fixed contacts
     ctx = prepare(problem)
     assert ctx.wrenches.base.shape == (6, 16 + 8 + 1)
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        lam = ctx.fingers.clip(rng.uniform(-2.0, 2.0, 2 * ctx.k))
-        plain = grasp_wrenches(problem, ctx.fingers, lam)
-        np.testing.assert_allclose(ctx.wrenches.at(lam), plain, rtol=0, atol=1e-14)
-        np.testing.assert_array_equal(ctx.rebuilt_wrenches(lam), plain)
+    assert_affine_wrenches_are_the_plain_ones(problem, ctx, seed=3)
 
 
 def test_mixed_free_fingers_direction_seeds_are_closure_where_they_lie_on_the_faces():

@@ -406,6 +406,40 @@ def test_coplanar_groups_scalar_grower_agrees_with_array_grower(name, monkeypatc
     assert len(np.unique(fast)) > 100
 
 
+def _scan_growth(name):
+    """A scan's triangles, angle pairs and a fresh array grower over them."""
+    model = object_from_mesh(load_mesh(SCAN_OBJECTS / name))
+    tri = np.asarray(model.mesh.triangles, dtype=float)
+    normals, areas = faces_module.triangle_normals(model.mesh, TOL, model.characteristic_length)
+    pairs = faces_module._angle_pairs(model.mesh, normals, TOL)
+    neighbours = faces_module._neighbour_lists(pairs, len(tri))
+    grower = faces_module._Grower(tri, normals, areas, neighbours, TOL,
+                                  model.characteristic_length)
+    lonely = faces_module.lonely_triangles(tri, normals, areas, pairs, TOL,
+                                           model.characteristic_length)
+    return model, grower, pairs, lonely
+
+
+def test_lonely_triangles_are_the_seeds_whose_growth_stops_at_themselves():
+    # lonely means: grown as the first seed, the face is the seed alone; checked by growing
+    _, grower, pairs, lonely = _scan_growth('torus_scan.obj')
+    seeds = np.unique(pairs)[::4]  # every triangle with an angle neighbour, a quarter of them
+    unlabelled = np.full(len(lonely), -1, dtype=np.int64)
+    grown_alone = np.array([len(grower.grow(int(s), unlabelled)) == 1 for s in seeds])
+    np.testing.assert_array_equal(lonely[seeds], grown_alone)
+    assert grown_alone.sum() > 100 and (~grown_alone).sum() > 10  # both kinds are tested
+
+
+def test_coplanar_groups_lonely_shortcut_changes_no_label(monkeypatch):
+    # labelling lonely seeds without growing them gives the labels of growing every seed
+    model, *_ = _scan_growth('torus_scan.obj')
+    args = (model.mesh, TOL, model.characteristic_length)
+    fast = coplanar_groups(*args)
+    monkeypatch.setattr(faces_module, 'lonely_triangles',
+                        lambda tri, *rest: np.zeros(len(tri), dtype=bool))
+    np.testing.assert_array_equal(fast, coplanar_groups(*args))
+
+
 def _neighbour_loop(pairs, count, allowed=None):
     """The plain loop the adjacency lists replaced."""
     neighbours = [[] for _ in range(count)]

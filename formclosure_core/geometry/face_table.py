@@ -30,7 +30,7 @@ import numpy as np
 from formclosure_core.geometry.faces import (_build_face, _corner_mask, _cyclic, coplanar_groups,
                                              CONVEX_TURN, group_planes, PlanarFace,
                                              triangle_normals)
-from formclosure_core.geometry.vectors import cross
+from formclosure_core.geometry.vectors import cross, dot, norm
 
 # ``_wrapped_hulls``: a point at most this times the outline's size to the right of a hull edge
 # lies on it (rounding: 64 units in the last place, about Qhull's own precision in 2-D).
@@ -256,15 +256,19 @@ def _bulk_frames(points, loops, normals, eps):
 
     """
     rows = np.arange(len(loops))
-    corner = _corner_mask(points, eps)
-    corner = np.where(corner.sum(axis=1, keepdims=True) >= 3, corner, True)  # as the reference
-    k = _frame_corner(points, loops, normals, corner, eps)
-    axis1 = _cyclic_next(points, corner)[rows, k] - points[rows, k]
-    axis1 -= np.einsum('ki,ki->k', axis1, normals)[:, None] * normals
-    axis1 /= np.linalg.norm(axis1, axis=1, keepdims=True)
+    if points.shape[1] == 3:  # a triangle: three corners, or fewer and then all three
+        corner = np.ones(loops.shape, dtype=bool)
+    else:
+        corner = _corner_mask(points, eps)
+        corner = np.where(corner.sum(axis=1, keepdims=True) >= 3, corner, True)  # as reference
+    following = _cyclic(points, 1, axis=1) if corner.all() else _cyclic_next(points, corner)
+    k = _frame_corner(points, following, loops, normals, corner, eps)
+    axis1 = following[rows, k] - points[rows, k]
+    axis1 -= dot(axis1, normals)[:, None] * normals
+    axis1 /= norm(axis1)[:, None]
     axes = np.stack([axis1, cross(normals, axis1), normals], axis=1)
     origin = points[rows, k]
-    lam = np.einsum('kqj,kaj->kqa', points - origin[:, None, :], axes[:, :2])
+    lam = np.matmul(points - origin[:, None, :], axes[:, :2].transpose(0, 2, 1))
     ring, size = _hull_rings(lam, k)
     edges = np.stack([lam, _cyclic(lam, 1, axis=1)], axis=2)
     fields = {'axes': axes, 'points': points, 'lam': lam, 'loops': loops, 'edges': edges,
@@ -293,9 +297,9 @@ def _hull_rings(lam, k):
     incoming = lam - _cyclic(lam, -1, axis=1)
     outgoing = _cyclic(lam, 1, axis=1) - lam
     turns = incoming[..., 0] * outgoing[..., 1] - incoming[..., 1] * outgoing[..., 0]
-    scale = np.linalg.norm(incoming, axis=-1) * np.linalg.norm(outgoing, axis=-1)
+    scale = norm(incoming) * norm(outgoing)
     corner = np.abs(turns) > CONVEX_TURN * scale  # ``faces._convex_corners``'s corners
-    winding = np.arctan2(turns, np.einsum('kqa,kqa->kq', incoming, outgoing)).sum(axis=1)
+    winding = np.arctan2(turns, dot(incoming, outgoing)).sum(axis=1)
     ccw = np.abs(winding - 2.0 * np.pi) <= 1e-6
     convex = ccw & np.all(~corner | (turns > 0.0), axis=1) & corner[np.arange(n), k]
     ring = np.zeros((n, q), dtype=np.int64)
@@ -340,33 +344,39 @@ def _wrapped_hulls(points):
     size = np.zeros(n, dtype=np.int64)
     current = start.copy()
     size_of = np.abs(points).max(axis=(1, 2))
+    wrapping = rows  # the sets whose wrap has not closed: each step works on these alone
     for step in range(q):
-        ring[size == 0, step] = current[size == 0]
-        d = points - points[rows, current][:, None, :]
-        length = np.linalg.norm(d, axis=-1)
+        if not len(wrapping):
+            break
+        ring[wrapping, step] = current[wrapping]
+        sets = points[wrapping]
+        d = sets - sets[np.arange(len(wrapping)), current[wrapping]][:, None, :]
+        length = norm(d)
         area = (d[:, :, None, 0] * d[:, None, :, 1] - d[:, :, None, 1] * d[:, None, :, 0])
-        left = area >= -WRAP_ROUNDING * size_of[:, None, None] * length[:, :, None]
+        left = area >= -WRAP_ROUNDING * size_of[wrapping, None, None] * length[:, :, None]
         valid = np.all(left, axis=2) & (length > 0.0)
         following = np.argmax(np.where(valid, length, -1.0), axis=1)
-        size[(size == 0) & (following == start) & valid.any(axis=1)] = step + 1
-        current = following
+        closed = (following == start[wrapping]) & valid.any(axis=1)
+        size[wrapping[closed]] = step + 1
+        current[wrapping] = following
+        wrapping = wrapping[~closed]
     nearest = np.argmin(np.where(np.arange(q) < size[:, None],
-                                 np.linalg.norm(points[rows[:, None], ring], axis=-1), np.inf),
-                        axis=1)
+                                 norm(points[rows[:, None], ring]), np.inf), axis=1)
     shift = (nearest[:, None] + np.arange(q)) % np.maximum(size, 1)[:, None]
     return np.take_along_axis(ring, shift, axis=1), size
 
 
-def _frame_corner(points, loops, normals, corner, eps):
+def _frame_corner(points, following, loops, normals, corner, eps):
     """
     Return the position of each face's frame origin in its loop, (k,) int.
 
     As ``faces._frame_edge``: the corner starting the longest corner-to-corner edge (lengths in
     the plane; within ``eps`` of the longest tie, and the lowest mesh vertex index wins).
+    ``following`` is the next corner's point at every loop position (``_cyclic_next``).
     """
-    direction = _cyclic_next(points, corner) - points
-    direction -= np.einsum('kij,kj->ki', direction, normals)[..., None] * normals[:, None, :]
-    lengths = np.where(corner, np.linalg.norm(direction, axis=-1), -np.inf)
+    direction = following - points
+    direction -= dot(direction, normals[:, None, :])[..., None] * normals[:, None, :]
+    lengths = np.where(corner, norm(direction), -np.inf)
     tied = corner & (lengths >= lengths.max(axis=1, keepdims=True) - eps)
     return np.argmin(np.where(tied, loops, np.iinfo(np.int64).max), axis=1)
 
@@ -389,9 +399,9 @@ def _hull_rows(lam, ring, eps):
     """
     ring = np.take_along_axis(lam, ring[..., None], axis=1)
     d = _cyclic(ring, 1, axis=1) - ring
-    G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / np.linalg.norm(d, axis=-1)[..., None]
-    h = np.einsum('kij,kij->ki', G, ring)
-    inside = np.einsum('kqa,kea->kqe', lam, G) - h[:, None, :]
+    G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / norm(d)[..., None]
+    h = dot(G, ring)
+    inside = np.matmul(lam, G.transpose(0, 2, 1)) - h[:, None, :]
     return G, h, np.all(inside.max(axis=2) >= -eps, axis=1)
 
 

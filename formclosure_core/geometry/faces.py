@@ -55,6 +55,9 @@ from formclosure_core.geometry.vectors import cross
 # (on a hull edge; dropped, as Qhull drops collinear points). A hull edge then differs from
 # Qhull's by at most this angle, far below the coplanarity tolerances.
 CONVEX_TURN = 1e-9
+# ``_ScalarGrower.settle``: a grown region of at most this many triangles is checked against its
+# own plane in Python floats before numpy (on scans nearly every grown region has 2 or 3).
+SCALAR_SETTLE = 8
 # ``PreparedEdges``: one point against a face of at most this many boundary edges is tested with
 # Python floats, not numpy. A performance knob: the faces of scans and decompositions have 3 to 30
 # edges, where numpy's cost per call (about a microsecond a ufunc, some 25 of them for a clip) is
@@ -565,9 +568,17 @@ class _Grower:
         self.centroids = tri.mean(axis=1)
         self.neighbours, self.tol, self.length = neighbours, tol, length
 
-    def run(self, candidates, labels, next_label):
-        """Label every triangle of ``candidates`` (in seed order); return the next free label."""
+    def run(self, candidates, labels, next_label, lonely=None):
+        """
+        Label every triangle of ``candidates`` (in seed order); return the next free label.
+
+        ``lonely`` ((t,) bool, optional, ``lonely_triangles``): seeds whose growth stops at
+        themselves, labelled alone without growing (the same labels, faster).
+        """
         for seed in candidates:
+            if lonely is not None and lonely[seed] and labels[seed] < 0:
+                labels[seed] = next_label
+                next_label += 1
             while labels[seed] < 0:
                 members = self.settle(self.grow(seed, labels))
                 labels[members] = next_label
@@ -640,10 +651,15 @@ class _ScalarGrower(_Grower):
         self._cos = math.cos(tol.coplanar_angle)
         self._eps = tol.coplanar_distance * length
 
-    def run(self, candidates, labels, next_label):
-        """Label every triangle of ``candidates`` (in seed order); return the next free label."""
+    def run(self, candidates, labels, next_label, lonely=None):
+        """As ``_Grower.run``, with Python lists for the bookkeeping."""
         self._done = (labels >= 0).tolist()
+        alone = [False] * len(self._done) if lonely is None else lonely.tolist()
         for seed in candidates.tolist():
+            if alone[seed] and not self._done[seed]:
+                labels[seed] = next_label
+                self._done[seed] = True
+                next_label += 1
             while not self._done[seed]:
                 members = self.settle(self.grow(seed, labels))
                 labels[members] = next_label
@@ -688,6 +704,71 @@ class _ScalarGrower(_Grower):
                               m2 + a * centroids[i + 2])
                 total += a
         return np.array(members, dtype=np.int64)
+
+    def settle(self, members):
+        """As ``_Grower.settle``; a small region that fits its own plane is told in Python floats."""
+        if 1 < len(members) <= SCALAR_SETTLE and self._fits_own_plane(members.tolist()):
+            return members
+        return super().settle(members)
+
+    def _fits_own_plane(self, members):
+        """Return whether every member fits the members' plane (``group_planes``, ``fits_plane``)."""
+        tri, normals, areas, centroids = self._tri, self._normals, self._areas, self._centroids
+        w0 = w1 = w2 = m0 = m1 = m2 = total = 0.0
+        for u in members:
+            a, i = areas[u], 3 * u
+            w0, w1, w2 = w0 + a * normals[i], w1 + a * normals[i + 1], w2 + a * normals[i + 2]
+            m0, m1, m2 = (m0 + a * centroids[i], m1 + a * centroids[i + 1],
+                          m2 + a * centroids[i + 2])
+            total += a
+        scale = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        n0, n1, n2 = w0 / scale, w1 / scale, w2 / scale
+        c0, c1, c2 = m0 / total, m1 / total, m2 / total
+        for u in members:
+            i, j = 3 * u, 9 * u
+            if normals[i] * n0 + normals[i + 1] * n1 + normals[i + 2] * n2 <= self._cos:
+                return False
+            for v in (j, j + 3, j + 6):
+                if abs((tri[v] - c0) * n0 + (tri[v + 1] - c1) * n1
+                       + (tri[v + 2] - c2) * n2) > self._eps:
+                    return False
+        return True
+
+
+def lonely_triangles(tri, normals, areas, pairs, tol, length):
+    """
+    Return which triangles no neighbour over ``pairs`` fits as a face seeded by them, (t,) bool.
+
+    The test is the first step of ``_ScalarGrower.grow`` from a seed s: each neighbour against
+    the plane of s alone (its normal through its centroid), the same Python-float operations
+    in the same order as numpy arrays, so that the verdicts are bitwise those of the growth. A
+    lonely seed grows to itself alone: on curved scans 95 % or more of the region-grown faces
+    are such single triangles, which ``run`` then labels without growing.
+
+    Parameters
+    ----------
+    tri : (t, 3, 3) float
+    normals : (t, 3) float
+        Unit outward normals.
+    areas : (t,) float
+    pairs : (p, 2) int
+        Neighbouring triangles (both directions are tested).
+
+    """
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    seed = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    a = areas[seed]
+    w = a[:, None] * normals[seed]
+    scale = np.sqrt(w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] + w[:, 2] * w[:, 2])
+    n = w / scale[:, None]
+    c = (a[:, None] * tri.mean(axis=1)[seed]) / a[:, None]  # the grower's centroids
+    x = normals[other]
+    fits = x[:, 0] * n[:, 0] + x[:, 1] * n[:, 1] + x[:, 2] * n[:, 2] > math.cos(tol.coplanar_angle)
+    d = tri[other] - c[:, None, :]
+    offsets = d[..., 0] * n[:, 0, None] + d[..., 1] * n[:, 1, None] + d[..., 2] * n[:, 2, None]
+    fits &= np.abs(offsets).max(axis=1) <= tol.coplanar_distance * length
+    return np.bincount(seed[fits], minlength=len(tri)) == 0
 
 
 def _neighbour_lists(pairs, count, allowed=None):
@@ -751,11 +832,19 @@ def coplanar_groups(mesh, tol, length):
     bad_comp = np.bincount(comp[~ok], minlength=count) > 0
     labels = np.where(bad_comp[comp], -1, comp).astype(np.int64)
     if bad_comp.any():
-        allowed = bad_comp[comp]
-        neighbours = _neighbour_lists(pairs, len(tri), allowed)
-        order = _seed_order(areas)
+        # grown on the failed components' triangles alone, renumbered in the same order (the
+        # seed order and every neighbour list stay those of the whole mesh)
+        grown = np.flatnonzero(bad_comp[comp])
+        local = np.full(len(tri), -1, dtype=np.int64)
+        local[grown] = np.arange(len(grown))
+        pairs = local[pairs[bad_comp[comp[pairs[:, 0]]] & bad_comp[comp[pairs[:, 1]]]]]
+        tri, normals, areas = tri[grown], normals[grown], areas[grown]
+        neighbours = _neighbour_lists(pairs, len(grown))
+        lonely = lonely_triangles(tri, normals, areas, pairs, tol, length)
+        part = np.full(len(grown), -1, dtype=np.int64)
         _ScalarGrower(tri, normals, areas, neighbours, tol, length).run(
-            order[allowed[order]], labels, count)
+            _seed_order(areas), part, count, lonely)
+        labels[grown] = part
     return labels
 
 

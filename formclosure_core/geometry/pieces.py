@@ -30,6 +30,7 @@ the object's size.
 """
 
 from dataclasses import dataclass, field
+import math
 from typing import Optional
 
 import manifold3d
@@ -553,10 +554,20 @@ def _convex_outline(triangles, normal):
 
 
 def _plane_axes(normal, first):
-    """Return unit axes u, v of a plane (u along ``first``), u x v = normal."""
-    u = first - np.dot(first, normal) * normal
-    u /= np.linalg.norm(u)
-    return u, np.cross(normal, u)
+    """
+    Return unit axes u, v of a plane (u along ``first``), u x v = normal.
+
+    In Python floats: numpy's per-call cost made this 60 us of three-vector arithmetic, called
+    for every facing polygon pair of a decomposition's slit fillers.
+    """
+    n0, n1, n2 = np.asarray(normal, dtype=float).tolist()
+    f0, f1, f2 = np.asarray(first, dtype=float).tolist()
+    along = f0 * n0 + f1 * n1 + f2 * n2
+    u0, u1, u2 = f0 - along * n0, f1 - along * n1, f2 - along * n2
+    size = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    u0, u1, u2 = u0 / size, u1 / size, u2 / size
+    return (np.array([u0, u1, u2]),
+            np.array([n1 * u2 - n2 * u1, n2 * u0 - n0 * u2, n0 * u1 - n1 * u0]))
 
 
 def _filler(polygon_a, normal_a, polygon_b, normal_b, gap):

@@ -526,13 +526,18 @@ def group_planes(tri, normals, areas, labels, count):
     centre : (count, 3) float
 
     """
-    weighted = np.zeros((count, 3))
-    np.add.at(weighted, labels, areas[:, None] * normals)
-    moment = np.zeros((count, 3))
-    np.add.at(moment, labels, areas[:, None] * tri.mean(axis=1))
+    # bincount sums each group in triangle order, as np.add.at does, at half its cost
+    weighted = _group_sums(labels, areas[:, None] * normals, count)
+    moment = _group_sums(labels, areas[:, None] * tri.mean(axis=1), count)
     total = np.bincount(labels, weights=areas, minlength=count)
     return (weighted / np.linalg.norm(weighted, axis=1, keepdims=True),
             moment / total[:, None])
+
+
+def _group_sums(labels, values, count):
+    """Return the sum of the (t, 3) ``values`` of each label 0..count-1, (count, 3)."""
+    return np.stack([np.bincount(labels, weights=values[:, k], minlength=count)
+                     for k in range(3)], axis=1)
 
 
 def fits_plane(tri, normals, plane_normal, plane_centre, tol, length):

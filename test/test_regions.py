@@ -309,6 +309,22 @@ def test_longest_dual_points_first_change_no_ray():
         np.testing.assert_allclose(fast, plain, rtol=1e-12, atol=1e-15)
 
 
+def test_inscribed_polygons_of_many_contacts_are_each_contacts_own():
+    # stacked contacts (none, few and many dual points, some beyond every cap) give, bitwise,
+    # the polygon each contact gets alone
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        n = int(rng.integers(1, 7))
+        duals = [rng.normal(size=(int(c), 2)) * rng.uniform(0.01, 1.0, size=(int(c), 1)) ** 3
+                 for c in rng.choice([0, 5, 90, 400, 2000], size=n)]
+        outlines = [OUTLINE * rng.uniform(0.2, 3.0) for _ in range(n)]
+        stacked = regions.inscribed_polygons_of_duals(duals, outlines)
+        assert len(stacked) == n
+        for polygon, dual, outline in zip(stacked, duals, outlines):
+            np.testing.assert_array_equal(polygon,
+                                          regions.inscribed_polygon_of_dual(dual, outline))
+
+
 def polygon_area(points):
     x, y = points[:, 0], points[:, 1]
     return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))

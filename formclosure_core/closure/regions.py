@@ -67,7 +67,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.closure.quality import SUPPORT_SLACK, WRENCH_DIM
 from formclosure_core.closure.wrench import checked_wrench_matrix
-from formclosure_core.geometry.vectors import cross
+from formclosure_core.geometry.vectors import cross, dot
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 FACETS = 'wrench_hull_facets'
@@ -176,8 +176,7 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
             return point_regions(lams, max(epsilon, 0.0))
         duals = facet_dual_points(W, used.T, m, faces, equations, simplices, length,
                                   delta + shift)
-        polygons = tuple(_region(face, lam, dual, slack)
-                         for face, lam, dual in zip(faces, lams, duals))
+        polygons = _regions(faces, lams, duals, slack)
         certificate = FACETS
     else:
         epsilon = lp_ball_radius(W, alpha)
@@ -186,8 +185,7 @@ def contact_regions(W, m, faces, lams, length, tol=DEFAULT_TOLERANCES, alpha=Non
             return point_regions(lams, max(epsilon, 0.0))
         radius = (epsilon - delta) * float(length)
         A, b = disk_half_planes(radius)
-        polygons = tuple(_region(face, lam, A / b[:, None], slack)
-                         for face, lam in zip(faces, lams))
+        polygons = _regions(faces, lams, [A / b[:, None]] * len(faces), slack)
         certificate = BALL
     radii = np.array([slip_radius(p - lam) for p, lam in zip(polygons, lams)])
     return ContactRegions(certificate, epsilon, delta, (epsilon - delta) * float(length),
@@ -395,18 +393,26 @@ def disk_half_planes(radius, sides=32):
     return A, np.full(sides, radius * np.cos(np.pi / sides))
 
 
-def _region(face, lam, dual, slack):
+def _regions(faces, lams, duals, slack):
     """
-    Return the region (q, 2) in face coordinates: the half-planes, the face's hull, the face.
+    Return every contact's region (q, 2) in face coordinates: the half-planes, the face's hull,
+    the face.
 
-    The half-planes ``A x <= b`` in offsets ``x = lam' - lam`` from the contact, every ``b > 0``
-    (the contact satisfies each with room), given by their dual points ``A_r / b_r``: a polygon
-    inscribed in their intersection (``inscribed_polygon_of_dual``; its cap is the outer loop's
-    reach, which is its convex hull's) is cut by the face's convex hull (``face.G``, ``face.h``,
-    a few edges; ``clip_polygon``), then by a non-convex face's crossing edges
-    (``_inside_face``).
+    Contact i's half-planes ``A x <= b`` in offsets ``x = lam' - lam_i`` from the contact, every
+    ``b > 0`` (the contact satisfies each with room), are given by their dual points ``A_r / b_r``
+    (``duals[i]``): a polygon inscribed in their intersection (``inscribed_polygons_of_duals``,
+    every contact's at once; its cap is the outer loop's reach, which is its convex hull's) is
+    cut by the face's convex hull (``face.G``, ``face.h``, a few edges; ``clip_polygon``), then
+    by a non-convex face's crossing edges (``_inside_face``).
     """
-    polygon = inscribed_polygon_of_dual(dual, np.asarray(face.loops_2d[0]) - lam)
+    outlines = [np.asarray(face.loops_2d[0]) - lam for face, lam in zip(faces, lams)]
+    inscribed = inscribed_polygons_of_duals(duals, outlines)
+    return tuple(_cut_to_face(face, lam, polygon, slack)
+                 for face, lam, polygon in zip(faces, lams, inscribed))
+
+
+def _cut_to_face(face, lam, polygon, slack):
+    """Return an inscribed polygon (offsets from ``lam``) cut to the face, in face coordinates."""
     polygon = clip_polygon(polygon, face.G, face.h - face.G @ lam, slack)
     if len(polygon) and not face.is_convex:
         polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
@@ -469,6 +475,63 @@ def inscribed_polygon_of_dual(dual, outline, directions=RAY_DIRECTIONS):
     return without_straight_corners((reach * rays).T)
 
 
+def inscribed_polygons_of_duals(duals, outlines, directions=RAY_DIRECTIONS):
+    """
+    Return ``inscribed_polygon_of_dual`` of every contact, all contacts' dual points at once.
+
+    The same steps on the contacts' points stacked (the caps, the points within reach, the
+    ``NEAREST_PLANES`` longest of a contact with more than twice that many, the low bound, the
+    ray maxima per contact by ``maximum.reduceat``): the same rays, so the same polygons, at
+    the cost of one contact's calls.
+
+    Parameters
+    ----------
+    duals : sequence of (r_i, 2) float
+    outlines : sequence of (q_i, 2) float
+
+    Returns
+    -------
+    list of (q'_i, 2) float
+
+    """
+    rays = _rays(directions)
+    n = len(duals)
+    corners = np.concatenate(outlines)
+    first_corner = np.cumsum([0] + [len(o) for o in outlines[:-1]])
+    cap = 2.0 * np.sqrt(np.maximum.reduceat(dot(corners, corners), first_corner))
+    cap[cap == 0.0] = 1.0
+    dual = np.concatenate(duals)
+    owner = np.repeat(np.arange(n), [len(d) for d in duals])
+    reach2 = dot(dual, dual)
+    near = reach2 * cap[owner] * cap[owner] > 1.0
+    dual, reach2, owner = dual[near], reach2[near], owner[near]
+    counts = np.bincount(owner, minlength=n)
+    crowded = counts > 2 * NEAREST_PLANES
+    if crowded.any():
+        start = np.cumsum(counts) - counts
+        longest = np.concatenate([start[i] + np.argpartition(
+            reach2[start[i]:start[i] + counts[i]], -NEAREST_PLANES)[-NEAREST_PLANES:]
+            for i in np.flatnonzero(crowded)])
+        tops = (dual[longest] @ rays).reshape(-1, NEAREST_PLANES, directions).max(axis=1)
+        low = np.zeros(n)
+        low[crowded] = np.min(np.maximum(tops, 1.0 / cap[crowded, None]), axis=1)
+        keep = reach2 >= low[owner] * low[owner] * (1.0 - 1e-9)  # every point where not crowded
+        dual, owner = dual[keep], owner[keep]
+        counts = np.bincount(owner, minlength=n)
+    rate = np.zeros((n, directions))
+    filled = counts > 0
+    if filled.any():
+        starts = (np.cumsum(counts) - counts)[filled]
+        # rays by points, so that each contact's maximum runs along contiguous memory
+        rate[filled] = np.maximum(np.maximum.reduceat(rays.T @ dual.T, starts, axis=1).T, 0.0)
+    reach = np.repeat(cap[:, None], directions, axis=1)
+    np.divide(1.0, rate, out=reach, where=rate > 1.0 / cap[:, None])
+    polygons = reach[:, :, None] * rays.T[None]  # (n, directions, 2)
+    keep = _not_straight(polygons)
+    return [polygon[k] if np.count_nonzero(k) >= 3 else polygon
+            for polygon, k in zip(polygons, keep)]
+
+
 def inscribed_polygon_reference(A, b, outline, directions=RAY_DIRECTIONS):
     """Return ``inscribed_polygon``'s polygon by the per-ray quotients (the plain path)."""
     angles = 2.0 * np.pi * np.arange(directions) / directions
@@ -494,12 +557,17 @@ def _rays(directions):
 
 def without_straight_corners(polygon, relative=1e-12):
     """Return a convex polygon (q, 2) without the corners that lie on the line of their neighbours."""
-    after = np.concatenate([polygon[1:], polygon[:1]]) - polygon  # to the next corner
-    before = -np.concatenate([after[-1:], after[:-1]])  # to the previous one
-    turn = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
-    length = np.sqrt(np.einsum('qd,qd->q', after, after))
-    keep = np.abs(turn) > relative * length * np.concatenate([length[-1:], length[:-1]])
+    keep = _not_straight(polygon, relative)
     return polygon[keep] if np.count_nonzero(keep) >= 3 else polygon
+
+
+def _not_straight(polygons, relative=1e-12):
+    """Return which corners of polygons (..., q, 2) turn (``without_straight_corners``), (..., q)."""
+    after = np.roll(polygons, -1, axis=-2) - polygons  # to the next corner
+    before = -np.roll(after, 1, axis=-2)  # to the previous one
+    turn = before[..., 0] * after[..., 1] - before[..., 1] * after[..., 0]
+    length = np.sqrt(after[..., 0] * after[..., 0] + after[..., 1] * after[..., 1])
+    return np.abs(turn) > relative * length * np.roll(length, 1, axis=-1)
 
 
 def intersect_half_planes(A, b, outline, slack=0.0):

@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 from hypothesis import given, settings, strategies as st
+import numpy as np
 import pytest
 
 from formclosure_core.documents import schemas
@@ -180,6 +181,9 @@ def test_schemas_use_only_keywords_both_validators_read_alike():
     (None, {'a': [1e308, 1e308]}),  # overflows as a sum, every element finite
     ('(document)/0', [float('-inf')]),
     ('(document)/x/2', {'x': [1.0, 2, float('nan')]}),  # an int among the floats
+    # values JSON has no form for do not hide a non-finite number, nor make one up
+    ('(document)/b', {'a': np.int64(1), 'b': np.float64('nan')}),
+    (None, {'a': {1, 2}, 'b': np.float64(1.0)}),
 ])
 def test_non_finite_path_names_the_first_non_finite_number(expected, document):
     assert schemas.non_finite_path(document) == expected

@@ -185,8 +185,19 @@ def non_finite_path(document, where='(document)'):
     Return the path of the first non-finite number in a JSON-like document, or None.
 
     ``json.dumps(..., allow_nan=False)`` refuses such a document; the planner never answers one
-    (``plan.plan`` turns it into ``internal_error``).
+    (``plan.plan`` turns it into ``internal_error``). That refusal, in C, tells first whether
+    there is any (a third of the walk's time on an answer with regions); only then is the
+    document walked for the path.
     """
+    try:
+        json.dumps(document, allow_nan=False)
+        return None
+    except (ValueError, TypeError):  # a non-finite number, or a value JSON has no form for
+        return _non_finite_walk(document, where)
+
+
+def _non_finite_walk(document, where):
+    """Return ``non_finite_path`` by walking the document (depth first, in key order)."""
     if isinstance(document, float):
         return None if math.isfinite(document) else where
     if isinstance(document, dict):
@@ -196,7 +207,7 @@ def non_finite_path(document, where='(document)'):
     else:
         return None
     for key, value in items:
-        found = non_finite_path(value, f'{where}/{key}')
+        found = _non_finite_walk(value, f'{where}/{key}')
         if found is not None:
             return found
     return None

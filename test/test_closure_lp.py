@@ -396,7 +396,7 @@ def test_retries_change_no_lp_the_first_solve_answers():
         W = rng.normal(size=(6, 24))
         solver = closure_lp._thread_solver()
         model = closure_lp._thread_template(solver, W)
-        model.a_matrix_.value_ = closure_lp._column_values(W)
+        model.values = closure_lp._column_values(W)
         closure_lp._solve(solver, model)
         first = np.array(solver.getSolution().col_value)
         margin, alpha = closure_lp.lp_margin_highspy(W)

@@ -62,6 +62,9 @@ except ImportError:  # pragma: no cover - exercised only where highspy is not in
     _highs = None
 
 LP_BACKEND = 'highspy' if _highs is not None else 'scipy.optimize.linprog'
+if _highs is not None:  # the array ``passModel``'s integer codes (``_MarginModel.pass_to``)
+    _COLWISE = int(_highs.MatrixFormat.kColwise)
+    _MINIMIZE = int(_highs.ObjSense.kMinimize)
 # HiGHS options of the solves tried again, in turn, when the first (dual simplex, presolve off)
 # ends neither optimal nor infeasible (the module docstring): interior point, then presolve.
 RETRIES = ({'solver': 'ipm'}, {'presolve': 'on'})
@@ -245,33 +248,53 @@ def _column_values(W):
     return values.ravel()
 
 
+class _MarginModel:
+    """
+    ``margin_lp``'s LP for one wrench-matrix shape, as the arrays of HiGHS's array ``passModel``.
+
+    Everything but a_eq's ``values`` depends on the shape alone. The arrays go to HiGHS through
+    the buffer protocol: a ``HighsLp``'s vector fields copy an assigned numpy array element by
+    element (1.1 ms for the 16,000 values of a 2,256-column LP, against 0.4 ms from a list; the
+    whole LP 4.0 -> 2.1 ms through this path, the same solution, measured).
+    """
+
+    def __init__(self, W, infinity):
+        a_eq, b_eq, cost, upper_t = margin_lp(W)
+        self.rows, self.cols = a_eq.shape
+        self.cost = np.ascontiguousarray(cost, dtype=float)
+        self.lower = np.concatenate([np.zeros(self.cols - 1), [-infinity]])
+        self.upper = np.concatenate([np.full(self.cols - 1, infinity), [upper_t]])
+        self.b_eq = np.ascontiguousarray(b_eq, dtype=float)
+        self.start = np.arange(0, self.rows * (self.cols + 1), self.rows, dtype=np.int32)
+        self.index = np.tile(np.arange(self.rows, dtype=np.int32), self.cols)
+        # every column continuous (0): HiGHS reads ``cols`` entries of this array whatever its
+        # length (an empty one gave it garbage, measured), so it is given in full
+        self.integrality = np.zeros(self.cols, dtype=np.int32)
+        self.values = None  # a_eq column by column (``_column_values``), set before each solve
+
+    def pass_to(self, solver):
+        """Give the LP with the current ``values`` to ``solver``; raise if HiGHS refuses it."""
+        status = solver.passModel(self.cols, self.rows, len(self.values), _COLWISE, _MINIMIZE,
+                                  0.0, self.cost, self.lower, self.upper, self.b_eq, self.b_eq,
+                                  self.start, self.index, self.values, self.integrality)
+        if status == _highs.HighsStatus.kError:
+            raise RuntimeError('HiGHS refused the margin LP')
+
+
 def _thread_template(solver, W):
     """
-    Return this thread's ``HighsLp`` of ``margin_lp(W)``'s LP for W's shape, matrix unset.
+    Return this thread's ``_MarginModel`` for W's shape, ``values`` unset.
 
-    Everything in ``margin_lp``'s output but ``a_eq``'s values depends on the shape alone;
-    building the model anew costs about 0.1 ms a call (pybind11 copies every array), a third of
-    the whole LP. Built on first use for a shape.
+    Building the model anew costs about 0.1 ms a call, a third of a small LP: built on first
+    use for a shape.
     """
     templates = _THREAD.__dict__.setdefault('templates', {})
-    lp = templates.get(W.shape)
-    if lp is None:
+    model = templates.get(W.shape)
+    if model is None:
         if len(templates) >= TEMPLATES_PER_THREAD:
             templates.clear()  # a memory bound: shapes come from requests
-        a_eq, b_eq, cost, upper_t = margin_lp(W)
-        rows, cols = a_eq.shape
-        infinity = solver.getInfinity()
-        lp = _highs.HighsLp()
-        lp.num_col_, lp.num_row_ = cols, rows
-        lp.col_cost_ = cost
-        lp.col_lower_ = np.concatenate([np.zeros(cols - 1), [-infinity]])
-        lp.col_upper_ = np.concatenate([np.full(cols - 1, infinity), [upper_t]])
-        lp.row_lower_ = lp.row_upper_ = b_eq
-        lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = np.arange(0, rows * (cols + 1), rows, dtype=np.int32)
-        lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), cols)
-        templates[W.shape] = lp
-    return lp
+        model = templates[W.shape] = _MarginModel(W, solver.getInfinity())
+    return model
 
 
 def _margin_highspy(W, options=None):
@@ -280,13 +303,13 @@ def _margin_highspy(W, options=None):
         raise RuntimeError('highspy is not installed')
     W = np.asarray(W, dtype=float)
     solver = _thread_solver()
-    lp = _thread_template(solver, W)
-    lp.a_matrix_.value_ = _column_values(W)
-    status = _solve(solver, lp, options)
+    model = _thread_template(solver, W)
+    model.values = _column_values(W)
+    status = _solve(solver, model, options)
     for retry in RETRIES:  # the degenerate LPs of the module docstring
         if status in (_highs.HighsModelStatus.kOptimal, _highs.HighsModelStatus.kInfeasible):
             break
-        status = _solve(solver, lp, retry)
+        status = _solve(solver, model, retry)
     if status == _highs.HighsModelStatus.kInfeasible:
         return -np.inf, None, None
     if status != _highs.HighsModelStatus.kOptimal:
@@ -297,9 +320,10 @@ def _margin_highspy(W, options=None):
     return t, x[:-1] + t, np.array(solution.row_dual[:-1])
 
 
-def _solve(solver, lp, options=None):
+def _solve(solver, model, options=None):
     """
-    Return HiGHS's model status of ``lp`` solved from scratch, with ``options`` for this solve.
+    Return HiGHS's model status of ``model`` (``_MarginModel``) solved from scratch, with
+    ``options`` for this solve.
 
     No basis is carried over from the previous call (same answer every time); the options are
     set back to the thread solver's own (``_thread_solver``) afterwards.
@@ -309,7 +333,7 @@ def _solve(solver, lp, options=None):
         solver.setOptionValue(name, value)
     try:
         solver.clearSolver()
-        solver.passModel(lp)
+        model.pass_to(solver)
         solver.run()
         return solver.getModelStatus()
     finally:

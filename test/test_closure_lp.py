@@ -281,6 +281,21 @@ def test_highspy_and_linprog_front_ends_solve_the_same_lp():
     assert signs == {True, False}  # both closure and non-closure cases were compared
 
 
+@pytest.mark.parametrize('columns', [500, 2256])
+def test_highspy_and_linprog_agree_on_lifted_sizes(columns):
+    # the proofs' lifted LPs have 1,100-4,900 columns: the array passModel carries them whole
+    rng = np.random.default_rng(columns)
+    for closure in (True, False):
+        W = rng.normal(size=(6, columns))
+        if not closure:
+            W[0] = np.abs(W[0])  # every column on one side of a plane through 0
+        fast, alpha_fast = closure_lp.lp_margin_highspy(W)
+        slow, _ = closure_lp.lp_margin_linprog(W)
+        assert fast == pytest.approx(slow, rel=1e-9, abs=1e-12)
+        assert (fast > 0) == closure
+        assert len(alpha_fast) == columns and alpha_fast.sum() == pytest.approx(1.0)
+
+
 def test_reference_uses_highspy_when_installed():
     assert closure_lp.LP_BACKEND == 'highspy'
     W = np.hstack([np.eye(6), -np.ones((6, 1))])

@@ -296,6 +296,26 @@ def test_highspy_and_linprog_agree_on_lifted_sizes(columns):
         assert len(alpha_fast) == columns and alpha_fast.sum() == pytest.approx(1.0)
 
 
+def test_the_unscaled_solve_gives_the_margin_and_a_valid_twist_and_leaves_the_scaled_one():
+    # the proofs' lifted LPs are solved with HiGHS's scaling off; the closure tests keep it
+    rng = np.random.default_rng(8)
+    for closure in (True, False):
+        W = rng.normal(size=(6, 1200))
+        if not closure:
+            W[0] = np.abs(W[0])
+        margin, alpha, twist = closure_lp.lp_margin_dual(W)
+        unscaled, alpha_u, twist_u = closure_lp.lp_margin_dual(W, scaled=False)
+        # both optimal within HiGHS's feasibility tolerances (1e-7): no closer agreement is owed
+        assert unscaled == pytest.approx(margin, rel=1e-7, abs=1e-7)
+        assert (unscaled > 0) == (margin > 0) == closure
+        assert alpha_u.sum() == pytest.approx(1.0)
+        # the twist of either solve bounds every column by the margin (the dual's meaning)
+        assert np.max(twist_u @ W) <= unscaled + 1e-7
+        assert np.max(twist @ W) <= margin + 1e-7
+    assert closure_lp._thread_solver(scaled=False).getOptionValue('simplex_scale_strategy')[1] == 0
+    assert closure_lp._thread_solver().getOptionValue('simplex_scale_strategy')[1] != 0
+
+
 def test_reference_uses_highspy_when_installed():
     assert closure_lp.LP_BACKEND == 'highspy'
     W = np.hstack([np.eye(6), -np.ones((6, 1))])

@@ -167,11 +167,15 @@ def lp_margin(W):
     return lp_margin_dual(W)[:2]
 
 
-def lp_margin_dual(W, options=None):
+def lp_margin_dual(W, options=None, scaled=True):
     """
     Solve the margin LP as ``lp_margin``; also return its twist.
 
     ``options``: HiGHS options of the first solve (e.g. ``REFINED``), the thread's own else.
+    ``scaled=False`` solves without HiGHS's matrix scaling: for callers that re-check the twist
+    themselves (the proofs' lifted LPs of 1,000-5,000 columns, where scaling took half the
+    solve: 5.0 -> 2.3 ms, measured on 150 of them; the margins agree to 2e-9, the twist may be
+    another optimal one of a degenerate LP). Ignored without highspy.
 
     Returns
     -------
@@ -184,7 +188,7 @@ def lp_margin_dual(W, options=None):
     """
     spend(1)  # one unit of search work (``budget``)
     if _highs is not None:
-        return _margin_highspy(W, options)
+        return _margin_highspy(W, options, scaled)
     return _margin_linprog(W, options)  # pragma: no cover - only where highspy is not installed
 
 
@@ -222,14 +226,22 @@ _THREAD = threading.local()
 TEMPLATES_PER_THREAD = 64
 
 
-def _thread_solver():
-    """Return this thread's HiGHS object (created silent, presolve off; never shared)."""
-    solver = getattr(_THREAD, 'highs', None)
+def _thread_solver(scaled=True):
+    """
+    Return this thread's HiGHS object (created silent, presolve off; never shared).
+
+    ``scaled=False``: a second one with HiGHS's matrix scaling off, for the proofs' lifted LPs
+    (``lp_margin_dual``).
+    """
+    name = 'highs' if scaled else 'highs_unscaled'
+    solver = getattr(_THREAD, name, None)
     if solver is None:
         solver = _highs._Highs()
         solver.setOptionValue('output_flag', False)  # before any other call: no banner
         solver.setOptionValue('presolve', 'off')
-        _THREAD.highs = solver
+        if not scaled:
+            solver.setOptionValue('simplex_scale_strategy', 0)
+        setattr(_THREAD, name, solver)
     return solver
 
 
@@ -297,12 +309,12 @@ def _thread_template(solver, W):
     return model
 
 
-def _margin_highspy(W, options=None):
+def _margin_highspy(W, options=None, scaled=True):
     """Return (margin, alpha, dual) through highspy; see ``lp_margin_dual``."""
     if _highs is None:  # pragma: no cover
         raise RuntimeError('highspy is not installed')
     W = np.asarray(W, dtype=float)
-    solver = _thread_solver()
+    solver = _thread_solver(scaled)
     model = _thread_template(solver, W)
     model.values = _column_values(W)
     status = _solve(solver, model, options)

@@ -140,13 +140,17 @@ class _Search:
     boxes: int = 0
     pruned_measure: float = 0.0
     kinds: dict = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
+    alone: dict = field(default_factory=dict)  # finger -> its own FingerColumns, made once
 
     def corner_wrenches(self, finger, points):
         """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q_i) float."""
         fingers = self.ctx.fingers
         positions = fingers.origins[finger] + points @ fingers.axes[finger]
-        own = self.edges.of(finger)
-        alone = FingerColumns.of_counts(own.forces, own.torsions, [len(own.forces)])
+        alone = self.alone.get(finger)
+        if alone is None:  # asked for thousands of times in a proof: the same columns each
+            own = self.edges.of(finger)
+            alone = self.alone[finger] = FingerColumns.of_counts(own.forces, own.torsions,
+                                                                  [len(own.forces)])
         return finger_wrenches(positions[:, None, :], alone,
                                self.ctx.problem.obj.center_of_mass, self.length)
 
@@ -408,7 +412,8 @@ def _lifted(search, box, finger, previous):
                             _recentred(*previous, box[finger].mean(axis=0)))
         if kind is not None:
             return kind, None
-    margin, _, twist = lp_margin_dual(lifted)
+    # unscaled: the twist is only a candidate, ``_lifted_kind`` checks it with its own bounds
+    margin, _, twist = lp_margin_dual(lifted, scaled=False)
     twist = _twist_of(margin, twist, lifted)
     if twist is None:
         return None, None

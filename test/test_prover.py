@@ -168,6 +168,25 @@ def test_prover_lifted_columns_bound_the_parametric_twist(objects):
     assert checked >= 200
 
 
+def test_prover_corner_columns_kept_per_cell_are_the_ones_made_fresh(objects):
+    # the store gives, for a cell asked again, the very columns a fresh search makes, read-only
+    rng = np.random.default_rng(12)
+    problem, _ = witness_problem(objects[MESHES[0]], np.random.default_rng(3), 2)
+    ctx = prepare(problem)
+    fixed, edges = ctx.cache['constant parts']
+    length = float(problem.obj.characteristic_length)
+    search = prover._Search(ctx, fixed, edges, length)
+    cells = [random_cell(face, problem.obj.mesh, rng) for face in ctx.fingers.faces]
+    for finger, cell in enumerate(cells):
+        first = search.corner_wrenches(finger, cell)
+        assert search.corner_wrenches(finger, cell.copy()) is first  # the same cell: kept
+        fresh = prover._Search(ctx, fixed, edges, length).corner_wrenches(finger, cell)
+        np.testing.assert_array_equal(first, fresh)
+        assert not first.flags.writeable
+    other = search.corner_wrenches(0, cells[0] + 1e-3)  # another cell: made anew
+    assert not np.array_equal(other, search.corner_wrenches(0, cells[0]))
+
+
 def test_prover_certified_boxes_hold_no_accepted_placement(objects):
     # random boxes, on generated problems with friction lowered and on the known-infeasible
     # antipodal ones; wherever a certificate prunes a box, no placement in it (random points,

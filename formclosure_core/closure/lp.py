@@ -174,8 +174,9 @@ def lp_margin_dual(W, options=None, scaled=True):
     ``options``: HiGHS options of the first solve (e.g. ``REFINED``), the thread's own else.
     ``scaled=False`` solves without HiGHS's matrix scaling: for callers that re-check the twist
     themselves (the proofs' lifted LPs of 1,000-5,000 columns, where scaling took half the
-    solve: 5.0 -> 2.3 ms, measured on 150 of them; the margins agree to 2e-9, the twist may be
-    another optimal one of a degenerate LP). Ignored without highspy.
+    solve: 5.0 -> 2.3 ms, measured on 150 of them; the margins agree within HiGHS's feasibility
+    tolerance, to 2e-9 on those, and the twist may be another optimal one of a degenerate LP).
+    Ignored without highspy.
 
     Returns
     -------

@@ -86,6 +86,8 @@ MAX_BOXES = 20000
 # Relative rounding allowance of a recomputed certificate: a sum of products of n terms of size
 # at most s is exact to about n * 1.1e-16 * s; 1e-12 covers every sum here (n <= 1000) with room.
 _ROUNDING = 1e-12
+# ``_Search.corner_wrenches``: columns kept per (finger, cell) before the store is emptied.
+CORNER_COLUMNS_KEPT = 4096
 # The kinds of certificate, in the order they are tried on a box.
 KINDS = ('inherited twist', 'vertex relaxation', 'parametric twist', 'closure threshold')
 _ORDER = itertools.count()  # ties in the queue by insertion (boxes themselves do not compare)
@@ -141,18 +143,34 @@ class _Search:
     pruned_measure: float = 0.0
     kinds: dict = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
     alone: dict = field(default_factory=dict)  # finger -> its own FingerColumns, made once
+    at_points: dict = field(default_factory=dict)  # (finger, points' bytes) -> columns
 
     def corner_wrenches(self, finger, points):
-        """Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q_i) float."""
+        """
+        Return finger ``finger``'s columns at cell points ``(V, 2)``: (V, 6, q_i) float, read-only.
+
+        Kept per (finger, points): a box shares all but one cell with its parent, and the
+        relaxation, the bound of ``_largest_entry`` and the lifts ask for the same cells' columns
+        (a proof asks 5-6 times a box; the same numbers, made once).
+        """
+        key = (finger, points.shape, points.tobytes())
+        known = self.at_points.get(key)
+        if known is not None:
+            return known
         fingers = self.ctx.fingers
         positions = fingers.origins[finger] + points @ fingers.axes[finger]
         alone = self.alone.get(finger)
-        if alone is None:  # asked for thousands of times in a proof: the same columns each
+        if alone is None:
             own = self.edges.of(finger)
             alone = self.alone[finger] = FingerColumns.of_counts(own.forces, own.torsions,
                                                                   [len(own.forces)])
-        return finger_wrenches(positions[:, None, :], alone,
-                               self.ctx.problem.obj.center_of_mass, self.length)
+        columns = finger_wrenches(positions[:, None, :], alone,
+                                  self.ctx.problem.obj.center_of_mass, self.length)
+        columns.setflags(write=False)
+        if len(self.at_points) >= CORNER_COLUMNS_KEPT:
+            self.at_points.clear()  # a memory bound (each entry a few kB)
+        self.at_points[key] = columns
+        return columns
 
 
 def initial_cells(face, mesh, slack=0.0):

@@ -316,6 +316,15 @@ def test_the_unscaled_solve_gives_the_margin_and_a_valid_twist_and_leaves_the_sc
     assert closure_lp._thread_solver().getOptionValue('simplex_scale_strategy')[1] != 0
 
 
+def test_an_lp_highs_refuses_is_a_solver_failure_not_an_exception():
+    # an entry HiGHS will not take (infinite) gives the nan margin of a failed solve
+    W = np.random.default_rng(2).normal(size=(6, 24))
+    W[0, 0] = np.inf
+    for scaled in (True, False):
+        margin, alpha, twist = closure_lp.lp_margin_dual(W, scaled=scaled)
+        assert np.isnan(margin) and alpha is None and twist is None
+
+
 def test_reference_uses_highspy_when_installed():
     assert closure_lp.LP_BACKEND == 'highspy'
     W = np.hstack([np.eye(6), -np.ones((6, 1))])

@@ -401,20 +401,24 @@ def test_coplanar_groups_scalar_grower_agrees_with_array_grower(name, monkeypatc
     model = object_from_mesh(load_mesh(SCAN_OBJECTS / name))
     args = (model.mesh, TOL, model.characteristic_length)
     fast = coplanar_groups(*args)
+    # against the numpy grower alone: every seed grown, every region settled by numpy
     monkeypatch.setattr(faces_module, '_ScalarGrower', faces_module._Grower)
+    monkeypatch.setattr(faces_module, 'lonely_triangles',
+                        lambda tri, *rest: np.zeros(len(tri), dtype=bool))
     np.testing.assert_array_equal(fast, coplanar_groups(*args))
     assert len(np.unique(fast)) > 100
 
 
 def _scan_growth(name):
-    """A scan's triangles, angle pairs and a fresh array grower over them."""
+    """A scan's model, a fresh Python-float grower over its angle pairs, the pairs, the lonely."""
     model = object_from_mesh(load_mesh(SCAN_OBJECTS / name))
     tri = np.asarray(model.mesh.triangles, dtype=float)
     normals, areas = faces_module.triangle_normals(model.mesh, TOL, model.characteristic_length)
     pairs = faces_module._angle_pairs(model.mesh, normals, TOL)
     neighbours = faces_module._neighbour_lists(pairs, len(tri))
-    grower = faces_module._Grower(tri, normals, areas, neighbours, TOL,
-                                  model.characteristic_length)
+    grower = faces_module._ScalarGrower(tri, normals, areas, neighbours, TOL,
+                                        model.characteristic_length)
+    grower._done = [False] * len(tri)  # nothing labelled yet (``run`` sets this)
     lonely = faces_module.lonely_triangles(tri, normals, areas, pairs, TOL,
                                            model.characteristic_length)
     return model, grower, pairs, lonely

@@ -310,19 +310,22 @@ def test_longest_dual_points_first_change_no_ray():
 
 
 def test_inscribed_polygons_of_many_contacts_are_each_contacts_own():
-    # stacked contacts (none, few and many dual points, some beyond every cap) give, bitwise,
-    # the polygon each contact gets alone
+    # stacked contacts (none, one, few and many dual points, some beyond every cap) give the
+    # polygon each contact gets alone, but for the last bits of BLAS's products (its kernels
+    # for one point and for a stack round differently)
     rng = np.random.default_rng(11)
     for _ in range(20):
         n = int(rng.integers(1, 7))
         duals = [rng.normal(size=(int(c), 2)) * rng.uniform(0.01, 1.0, size=(int(c), 1)) ** 3
-                 for c in rng.choice([0, 5, 90, 400, 2000], size=n)]
+                 for c in rng.choice([0, 1, 2, 3, 5, 90, 400, 2000], size=n)]
         outlines = [OUTLINE * rng.uniform(0.2, 3.0) for _ in range(n)]
         stacked = regions.inscribed_polygons_of_duals(duals, outlines)
         assert len(stacked) == n
         for polygon, dual, outline in zip(stacked, duals, outlines):
-            np.testing.assert_array_equal(polygon,
-                                          regions.inscribed_polygon_of_dual(dual, outline))
+            alone = regions.inscribed_polygon_of_dual(dual, outline)
+            assert polygon.shape == alone.shape
+            np.testing.assert_allclose(polygon, alone, rtol=0.0,
+                                       atol=1e-14 * float(np.abs(alone).max()))
 
 
 def polygon_area(points):

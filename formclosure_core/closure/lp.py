@@ -286,20 +286,19 @@ class _MarginModel:
         self.values = None  # a_eq column by column (``_column_values``), set before each solve
 
     def pass_to(self, solver):
-        """Give the LP with the current ``values`` to ``solver``; raise if HiGHS refuses it."""
+        """Give the LP with the current ``values`` to ``solver``; return whether HiGHS took it."""
         status = solver.passModel(self.cols, self.rows, len(self.values), _COLWISE, _MINIMIZE,
                                   0.0, self.cost, self.lower, self.upper, self.b_eq, self.b_eq,
                                   self.start, self.index, self.values, self.integrality)
-        if status == _highs.HighsStatus.kError:
-            raise RuntimeError('HiGHS refused the margin LP')
+        return status != _highs.HighsStatus.kError
 
 
 def _thread_template(solver, W):
     """
     Return this thread's ``_MarginModel`` for W's shape, ``values`` unset.
 
-    Building the model anew costs about 0.1 ms a call, a third of a small LP: built on first
-    use for a shape.
+    Everything but a_eq's values depends on the shape alone, so the arrays are built on first
+    use for a shape, not at every call.
     """
     templates = _THREAD.__dict__.setdefault('templates', {})
     model = templates.get(W.shape)
@@ -346,7 +345,8 @@ def _solve(solver, model, options=None):
         solver.setOptionValue(name, value)
     try:
         solver.clearSolver()
-        model.pass_to(solver)
+        if not model.pass_to(solver):  # e.g. an infinite entry: a solver failure (nan margin)
+            return _highs.HighsModelStatus.kModelError
         solver.run()
         return solver.getModelStatus()
     finally:

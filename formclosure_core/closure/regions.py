@@ -341,7 +341,7 @@ def facet_dual_points(W, hulled, m, faces, equations, simplices, length, floor):
     ``axes_j x s_v / L`` (2 rows a column) with the normals' torque parts. The rows (vertex v,
     facet k of it) are the incidence's nonzero entries ``v F + k`` in ascending order: grouped by
     column, hence by contact, without a sort. ``facet_half_planes`` is the plain path (a test
-    compares them); ``inscribed_polygon_of_dual`` takes these.
+    compares them); ``inscribed_polygons_of_duals`` takes these.
     """
     count, facets = W.shape[1], len(simplices)
     contact = column_contacts(m, count)
@@ -481,8 +481,9 @@ def inscribed_polygons_of_duals(duals, outlines, directions=RAY_DIRECTIONS):
 
     The same steps on the contacts' points stacked (the caps, the points within reach, the
     ``NEAREST_PLANES`` longest of a contact with more than twice that many, the low bound, the
-    ray maxima per contact by ``maximum.reduceat``): the same rays, so the same polygons, at
-    the cost of one contact's calls.
+    ray maxima per contact by ``maximum.reduceat``): the same rays as one contact at a time, but
+    for the last bits of the products (BLAS multiplies one point or a stack of them with other
+    kernels: within 1e-15 relative, tested), at the cost of one contact's calls.
 
     Parameters
     ----------

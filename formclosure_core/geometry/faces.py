@@ -717,7 +717,13 @@ class _ScalarGrower(_Grower):
         return super().settle(members)
 
     def _fits_own_plane(self, members):
-        """Return whether every member fits the members' plane (``group_planes``, ``fits_plane``)."""
+        """
+        Return whether every member fits the members' plane (``group_planes``, ``fits_plane``).
+
+        The same formulas; the three-term dot products are summed left to right, where numpy's
+        ``einsum`` may take another order, so a triangle within an ulp of a tolerance may be
+        told otherwise than by ``fits_plane`` (either answer meets the guarantee to rounding).
+        """
         tri, normals, areas, centroids = self._tri, self._normals, self._areas, self._centroids
         w0 = w1 = w2 = m0 = m1 = m2 = total = 0.0
         for u in members:

@@ -86,7 +86,8 @@ MAX_BOXES = 20000
 # Relative rounding allowance of a recomputed certificate: a sum of products of n terms of size
 # at most s is exact to about n * 1.1e-16 * s; 1e-12 covers every sum here (n <= 1000) with room.
 _ROUNDING = 1e-12
-# ``_Search.corner_wrenches``: columns kept per (finger, cell) before the store is emptied.
+# ``_Search.corner_wrenches``: (finger, cell) entries kept, all fingers together, before the store
+# is emptied.
 CORNER_COLUMNS_KEPT = 4096
 # The kinds of certificate, in the order they are tried on a box.
 KINDS = ('inherited twist', 'vertex relaxation', 'parametric twist', 'closure threshold')
@@ -143,7 +144,7 @@ class _Search:
     pruned_measure: float = 0.0
     kinds: dict = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
     alone: dict = field(default_factory=dict)  # finger -> its own FingerColumns, made once
-    at_points: dict = field(default_factory=dict)  # (finger, points' bytes) -> columns
+    at_points: dict = field(default_factory=dict)  # (finger, shape, bytes of points) -> columns
 
     def corner_wrenches(self, finger, points):
         """

@@ -180,6 +180,49 @@ def test_load_body_open_piece_beside_closed_one_kept_as_surface(tmp_path):
     assert '1 of the 2 pieces are open' in warning and 'centre of mass' in warning
 
 
+def _four_pieces():
+    """A closed box, an inside-out one, an open one, one with a flipped triangle: one mesh."""
+    box = trimesh.creation.box()
+    faces = np.asarray(box.faces)
+    inverted, flipped = faces[:, ::-1] + 8, faces.copy() + 24
+    flipped[0] = flipped[0, ::-1]
+    vertices = np.vstack([np.asarray(box.vertices) + [3.0 * k, 0.0, 0.0] for k in range(4)])
+    mesh = trimesh.Trimesh(vertices, np.vstack([faces, inverted, faces[:-2] + 16, flipped]),
+                           process=False)
+    return mesh, mesh_io.face_components(mesh)
+
+
+def test_closed_pieces_are_what_trimesh_calls_closed_and_orient_leaves_alone():
+    from formclosure_core.geometry.pieces import _solid
+    mesh, labels = _four_pieces()
+    pieces = mesh_io.split_pieces(mesh, labels)
+    plain = [mesh.submesh([np.flatnonzero(labels == k)], append=True) for k in range(4)]
+    for fast, slow in zip(pieces, plain):  # the same arrays as trimesh's submesh
+        np.testing.assert_array_equal(fast.vertices, slow.vertices)
+        np.testing.assert_array_equal(fast.faces, slow.faces)
+    closed = mesh_io.closed_pieces(mesh, labels)
+    assert closed.tolist() == [True, False, False, False]
+    assert closed.tolist() == [_solid(piece) for piece in plain]  # trimesh's own tests
+    mesh_io.orient_outward(plain[0])
+    np.testing.assert_array_equal(plain[0].faces, pieces[0].faces)  # nothing to repair
+
+
+def test_prepare_body_repairs_only_the_pieces_that_are_not_closed():
+    # the same body as orienting every piece with trimesh and testing each (the plain path)
+    from formclosure_core.geometry.pieces import body_from_pieces, PieceRules as Rules
+    mesh, labels = _four_pieces()
+    body = mesh_io.prepare_body(mesh.vertices, mesh.faces)
+    plain = [mesh.submesh([np.flatnonzero(labels == k)], append=True) for k in range(4)]
+    for piece in plain:
+        mesh_io.orient_outward(piece)
+    expected = body_from_pieces(plain, Rules(), mesh_io.DEFAULT_TOLERANCES,
+                                source=trimesh.Trimesh(mesh.vertices, mesh.faces, process=False))
+    assert (body.pieces, body.open_pieces, body.shells) == (4, 1, 3)
+    assert (expected.pieces, expected.open_pieces, expected.shells) == (4, 1, 3)
+    np.testing.assert_array_equal(body.mesh.vertices, expected.mesh.vertices)
+    np.testing.assert_array_equal(body.mesh.faces, expected.mesh.faces)
+
+
 def test_load_mesh_max_faces_refused_before_union(tmp_path, monkeypatch):
     def fail(*args, **kwargs):
         raise AssertionError('union reached')

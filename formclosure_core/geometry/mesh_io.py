@@ -36,6 +36,9 @@ from formclosure_core.geometry.urdf import part_arrays, read_urdf
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 SUPPORTED_SUFFIXES = ('.stl', '.obj', '.ply', '.off', '.glb')
+# ``closed_pieces``: a piece whose volume is at most this times its box diagonal cubed is left to
+# trimesh's tests (the sign of so small a volume is rounding's).
+SIGN_VOLUME = 1e-9
 
 
 def load_mesh(path, scale=1.0, max_faces=None, tol=DEFAULT_TOLERANCES):
@@ -313,11 +316,65 @@ def prepare_body(vertices, faces, tol=DEFAULT_TOLERANCES, rules=PieceRules(), gr
         closed = mesh.is_watertight
         return Body(mesh=mesh, solid=mesh if closed else None, open_pieces=int(not closed),
                     shells=int(closed))
-    pieces = [mesh.submesh([np.flatnonzero(labels == k)], append=True)
-              for k in range(int(labels.max()) + 1)]
-    for piece in pieces:
-        orient_outward(piece)
-    return body_from_pieces(pieces, rules, tol, source=mesh)
+    pieces = split_pieces(mesh, labels)
+    closed = closed_pieces(mesh, labels)
+    for piece, ok in zip(pieces, closed):
+        if not ok:  # open, inconsistently wound or inside out: trimesh's repairs
+            orient_outward(piece)
+    return body_from_pieces(pieces, rules, tol, source=mesh, closed=closed)
+
+
+def split_pieces(mesh, labels):
+    """
+    Return the mesh's pieces, label 0..k-1, as ``mesh.submesh`` with ``append=True`` makes them.
+
+    Each piece keeps its triangles in mesh order and its vertices in index order (the same
+    arrays as trimesh's, tested), made by one sort instead of trimesh's per-piece bookkeeping
+    (11 ms for the 38 pieces of a CoACD file).
+    """
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    order = np.argsort(labels, kind='stable')
+    bounds = np.searchsorted(labels[order], np.arange(int(labels.max()) + 2))
+    pieces = []
+    for k in range(len(bounds) - 1):
+        own = faces[order[bounds[k]:bounds[k + 1]]]
+        used, local = np.unique(own, return_inverse=True)
+        pieces.append(trimesh.Trimesh(vertices[used], local.reshape(-1, 3), process=False))
+    return pieces
+
+
+def closed_pieces(mesh, labels):
+    """
+    Return which pieces are closed solids as oriented: (k,) bool, all pieces at once.
+
+    Closed: watertight (each edge of the piece in exactly two of its triangles), consistently
+    wound (no directed edge twice) and of positive volume, i.e. trimesh's ``is_watertight``,
+    ``is_winding_consistent`` and ``volume > 0`` of the piece (``pieces._solid``); such a piece
+    is what ``orient_outward`` leaves as it is. A volume too small to tell its sign from
+    rounding (``SIGN_VOLUME`` of the piece's box) counts as not closed here, so that trimesh
+    decides it.
+    """
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    vertices = np.asarray(mesh.vertices, dtype=float)
+    count = int(labels.max()) + 1
+    owner = np.repeat(labels, 3)
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    _, inverse, counts = unique_rows(np.column_stack([owner, np.sort(directed, axis=1)]))
+    bad = counts[inverse] != 2
+    _, inverse, counts = unique_rows(np.column_stack([owner, directed]))
+    bad |= counts[inverse] != 1
+    tri = vertices[faces]
+    volume = np.bincount(labels, weights=np.einsum('ij,ij->i', tri[:, 0],
+                                                   np.cross(tri[:, 1], tri[:, 2])),
+                         minlength=count) / 6.0
+    low = np.full((count, 3), np.inf)
+    high = np.full((count, 3), -np.inf)
+    np.minimum.at(low, np.repeat(labels, 3), tri.reshape(-1, 3))
+    np.maximum.at(high, np.repeat(labels, 3), tri.reshape(-1, 3))
+    size = np.linalg.norm(high - low, axis=1)
+    return ((np.bincount(owner[bad], minlength=count) == 0)
+            & (volume > SIGN_VOLUME * size ** 3))
 
 
 def _validate_arrays(vertices, faces):

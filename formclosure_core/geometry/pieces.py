@@ -148,7 +148,7 @@ class Body:
         return tuple(notes)
 
 
-def body_from_pieces(pieces, rules, tol, source):
+def body_from_pieces(pieces, rules, tol, source, closed=None):
     """
     Return the ``Body`` of a mesh file's pieces.
 
@@ -162,6 +162,9 @@ def body_from_pieces(pieces, rules, tol, source):
         ones must be; ``zero``: the union's needles of no area left out.
     source : trimesh.Trimesh
         All pieces in one mesh (``Body.source``).
+    closed : (k,) bool, optional
+        Pieces known to be closed solids (``mesh_io.closed_pieces``); the others, and all when
+        not given, are tested one by one (``_solid``).
 
     Raises
     ------
@@ -169,8 +172,10 @@ def body_from_pieces(pieces, rules, tol, source):
         ``rules.require_connected`` and the solid stays in several shells, or the union fails.
 
     """
-    closed = [piece for piece in pieces if _solid(piece)]
-    surfaces = [piece for piece in pieces if not _solid(piece)]
+    known = np.zeros(len(pieces), dtype=bool) if closed is None else np.asarray(closed, bool)
+    is_solid = [bool(ok) or _solid(piece) for piece, ok in zip(pieces, known)]
+    closed = [piece for piece, ok in zip(pieces, is_solid) if ok]
+    surfaces = [piece for piece, ok in zip(pieces, is_solid) if not ok]
     diagonal = float(np.linalg.norm(np.ptp(source.vertices, axis=0)))
     gap = float(rules.piece_gap) * diagonal
     fillers = slit_fillers(closed, gap, tol, diagonal) if gap > 0.0 and len(closed) > 1 else []

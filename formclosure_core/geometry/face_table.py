@@ -75,7 +75,8 @@ class FaceTable(Sequence):
         arrays = [self.normals, self.origins, self.centroids, self.areas, self.triangle_face,
                   self._members, self._starts, self._where]
         arrays += [a for batch in self._batches for a in batch.values()]
-        built = sum(f.nbytes for f, (b, _) in zip(self._faces, self._where) if b < 0)
+        # the per-face-path faces by index (iterating ``_where``'s rows cost 13 ms on 9,000 faces)
+        built = sum(self._faces[i].nbytes for i in np.flatnonzero(self._where[:, 0] < 0).tolist())
         return int(sum(a.nbytes for a in arrays) + built)
 
     def __getitem__(self, index):

@@ -129,6 +129,11 @@ class ContactModel:
         check_field('torsional_friction', gamma)
         object.__setattr__(self, 'torsional_friction', gamma if self.name == SOFT else 0.0)
 
+    @property
+    def idle_torsion(self):
+        """Return whether this is a soft contact without torsion (it applies a point's wrenches)."""
+        return self.name == SOFT and self.torsional_friction == 0.0
+
 
 POINT_CONTACT = ContactModel()
 

@@ -231,6 +231,11 @@ def _to_builtin(value):
     raise TypeError(f'{type(value).__name__} is not JSON serializable')
 
 
+def _role_color(contact):
+    """Return the colour of a result contact's role: free fingers one, fixed contacts another."""
+    return _color('free' if contact.get('role') == 'free' else 'fixed')
+
+
 def _color(name):
     r, g, b, a = COLORS[name]
     return ColorRGBA(r=r, g=g, b=b, a=a)
@@ -296,7 +301,7 @@ def region_strips(header, contacts, width):
         lifted = corners + width * np.asarray(contact['normal'], dtype=float)
         strip = _marker(header, 'contact_regions', Marker.LINE_STRIP, width)
         strip.id = index
-        strip.color = _color('free' if contact.get('role') == 'free' else 'fixed')
+        strip.color = _role_color(contact)
         strip.points = _points(np.vstack([lifted, lifted[:1]]))
         strips.append(strip)
     return strips
@@ -325,7 +330,7 @@ def torsion_strips(header, contacts, length, width, sections=32):
                                     + np.sin(angles)[:, None] * second)
         strip = _marker(header, 'torsion_rings', Marker.LINE_STRIP, width)
         strip.id = index
-        strip.color = _color('free' if contact.get('role') == 'free' else 'fixed')
+        strip.color = _role_color(contact)
         strip.points = _points(circle)
         strips.append(strip)
     return strips
@@ -447,7 +452,7 @@ def result_to_markers(result, header, *, mu, cone_edges, size, face_triangles=No
     if contacts:
         spheres = _marker(header, 'contacts', Marker.SPHERE_LIST, size)
         spheres.points = _points([c['position'] for c in contacts])
-        spheres.colors = [_color('free' if c.get('role') == 'free' else 'fixed')
+        spheres.colors = [_role_color(c)
                           for c in contacts]
         markers.append(spheres)
         width, length = LINE_WIDTH_FRACTION * size, PYRAMID_LENGTH_FRACTION * size

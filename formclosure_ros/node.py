@@ -378,9 +378,10 @@ class GraspPlannerNode(Node):
 
     def markers_matched_callback(self, info):
         """A ``grasp_markers`` subscriber appeared: give it the latest result's markers."""
+        if info.current_count_change <= 0:
+            return
         markers, self._unsent_markers = self._unsent_markers, None
-        if markers is None or info.current_count_change <= 0:
-            self._unsent_markers = self._unsent_markers or markers
+        if markers is None:
             return
         try:
             with self._publish_lock:

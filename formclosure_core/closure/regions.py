@@ -67,7 +67,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.closure.quality import SUPPORT_SLACK, WRENCH_DIM
 from formclosure_core.closure.wrench import checked_wrench_matrix
-from formclosure_core.geometry.vectors import cross, dot
+from formclosure_core.geometry.vectors import cross, dot, norm
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 FACETS = 'wrench_hull_facets'
@@ -567,7 +567,7 @@ def _not_straight(polygons, relative=1e-12):
     after = np.roll(polygons, -1, axis=-2) - polygons  # to the next corner
     before = -np.roll(after, 1, axis=-2)  # to the previous one
     turn = before[..., 0] * after[..., 1] - before[..., 1] * after[..., 0]
-    length = np.sqrt(after[..., 0] * after[..., 0] + after[..., 1] * after[..., 1])
+    length = norm(after)
     return np.abs(turn) > relative * length * np.roll(length, 1, axis=-1)
 
 

@@ -209,7 +209,7 @@ def wrench_span(model):
     """
     if model.name == FRICTIONLESS:
         return FRICTIONLESS_SPAN
-    if model.name == SOFT and model.torsional_friction > 0.0:
+    if model.name == SOFT and not model.idle_torsion:
         return SOFT_SPAN
     return POINT_SPAN
 

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from formclosure_core.problem import Result, SearchStats, SOFT, Status
+from formclosure_core.problem import Result, SearchStats, Status
 from formclosure_core.synthesis.face_choice import FORCES, RELAXATION
 
 UNITS = 'mesh units (after mesh_scale); object frame'
@@ -71,8 +71,7 @@ def _certificate_entry(regions):
 
 def model_warnings(problem):
     """Return a warning naming the soft contacts without torsional friction (point contacts)."""
-    idle = [i for i, model in enumerate(problem.models)
-            if model.name == SOFT and model.torsional_friction == 0.0]
+    idle = [i for i, model in enumerate(problem.models) if model.idle_torsion]
     if not idle:
         return []
     return [f'{len(idle)} soft contact(s) (contacts {idle}, fixed ones first) have '

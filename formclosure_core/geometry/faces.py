@@ -49,7 +49,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.errors import MeshError
-from formclosure_core.geometry.vectors import cross
+from formclosure_core.geometry.vectors import cross, dot, norm
 
 # ``hull_constraints``: a vertex of a convex outline whose turn's sine is at most this is straight
 # (on a hull edge; dropped, as Qhull drops collinear points). A hull edge then differs from
@@ -771,13 +771,10 @@ def lonely_triangles(tri, normals, areas, pairs, tol, length):
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
     a = areas[seed]
     w = a[:, None] * normals[seed]
-    scale = np.sqrt(w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] + w[:, 2] * w[:, 2])
-    n = w / scale[:, None]
+    n = w / norm(w)[:, None]  # ``dot`` and ``norm`` sum left to right, as the grower does
     c = (a[:, None] * tri.mean(axis=1)[seed]) / a[:, None]  # the grower's centroids
-    x = normals[other]
-    fits = x[:, 0] * n[:, 0] + x[:, 1] * n[:, 1] + x[:, 2] * n[:, 2] > math.cos(tol.coplanar_angle)
-    d = tri[other] - c[:, None, :]
-    offsets = d[..., 0] * n[:, 0, None] + d[..., 1] * n[:, 1, None] + d[..., 2] * n[:, 2, None]
+    fits = dot(normals[other], n) > math.cos(tol.coplanar_angle)
+    offsets = dot(tri[other] - c[:, None, :], n[:, None, :])
     fits &= np.abs(offsets).max(axis=1) <= tol.coplanar_distance * length
     return np.bincount(seed[fits], minlength=len(tri)) == 0
 

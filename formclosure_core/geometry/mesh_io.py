@@ -33,6 +33,7 @@ import trimesh
 from formclosure_core.errors import InvalidParameter, MeshError, MeshNotFound, MeshTooLarge
 from formclosure_core.geometry.pieces import Body, body_from_pieces, PieceRules, zero_area
 from formclosure_core.geometry.urdf import part_arrays, read_urdf
+from formclosure_core.geometry.vectors import cross, dot
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 SUPPORTED_SUFFIXES = ('.stl', '.obj', '.ply', '.off', '.glb')
@@ -365,8 +366,7 @@ def closed_pieces(mesh, labels):
     _, inverse, counts = unique_rows(np.column_stack([owner, directed]))
     bad |= counts[inverse] != 1
     tri = vertices[faces]
-    volume = np.bincount(labels, weights=np.einsum('ij,ij->i', tri[:, 0],
-                                                   np.cross(tri[:, 1], tri[:, 2])),
+    volume = np.bincount(labels, weights=dot(tri[:, 0], cross(tri[:, 1], tri[:, 2])),
                          minlength=count) / 6.0
     low = np.full((count, 3), np.inf)
     high = np.full((count, 3), -np.inf)

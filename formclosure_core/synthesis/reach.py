@@ -108,13 +108,13 @@ class FingerTarget:
     joint_names: Tuple[str, ...]
     q: np.ndarray
     residual: float
-    units: Tuple[float, ...] = ()
+    units: Tuple[float, ...]
 
     @property
     def joint_positions(self):
         """Return ``{joint name: value}`` of the finger in URDF units (as ``joint_state``)."""
-        units = self.units or (1.0,) * len(self.q)
-        return {name: float(v) / unit for name, v, unit in zip(self.joint_names, self.q, units)}
+        return {name: float(v) / unit
+                for name, v, unit in zip(self.joint_names, self.q, self.units)}
 
 
 @dataclass(frozen=True)
@@ -466,7 +466,7 @@ def check_placement(problem, free_contacts, tol=DEFAULT_TOLERANCES, reaches=()):
     return PlacementCheck(answer)
 
 
-def _first_postures(problem, free_contacts, limit, tol, solved=None):
+def _first_postures(problem, free_contacts, limit, tol, solved):
     """
     Return (q_full, targets) with every free finger at its first IK solution, when they pass
     ``_finger_target`` and the whole hand stays within ``limit`` of penetration (one test for
@@ -475,7 +475,7 @@ def _first_postures(problem, free_contacts, limit, tol, solved=None):
     hand = problem.hand
     q_full, targets = np.array(hand.posture, dtype=float), []
     for finger, contact in zip(hand.free_fingers, free_contacts):
-        target, _ = _finger_target(hand, finger, contact, q_full, tol, solved=solved)
+        target, _ = _finger_target(hand, finger, contact, q_full, tol, None, solved)
         if target is None:
             return None, None
         q_full[np.asarray(hand.model.fingers[finger].joint_indices, dtype=int)] = target.q
@@ -500,7 +500,7 @@ def _blame(problem, i, reason, limit, penetrated=False):
     return PlacementCheck(None, i, reason, penetrated)
 
 
-def _placed_finger(problem, finger, contact, q_full, limit, tol, solved=None):
+def _placed_finger(problem, finger, contact, q_full, limit, tol, solved):
     """
     Return (FingerTarget, '', False) for a free finger at its contact with no link in the object.
 
@@ -535,7 +535,7 @@ def _placed_finger(problem, finger, contact, q_full, limit, tol, solved=None):
                   'its end)'), True
 
 
-def _finger_target(hand, finger, contact, q_full, tol, mesh=None, solved=None):
+def _finger_target(hand, finger, contact, q_full, tol, mesh, solved):
     """
     Return (FingerTarget, '') for a free finger at its contact, or (None, why not).
 
@@ -549,12 +549,10 @@ def _finger_target(hand, finger, contact, q_full, tol, mesh=None, solved=None):
     radius = tip_radius(hand, finger)
     target = pad_target(contact.position, contact.normal, radius)
     key = (finger, np.asarray(q_full, dtype=float).tobytes(), target.tobytes(), mesh is None)
-    solution = None if solved is None else solved.get(key)
+    solution = solved.get(key)
     if solution is None:
-        solution = model.solve_ik(finger, hand.base_pose, q_full, target, mesh=mesh,
-                                  touching=hand.touching)
-        if solved is not None:
-            solved[key] = solution
+        solution = solved[key] = model.solve_ik(finger, hand.base_pose, q_full, target,
+                                                mesh=mesh, touching=hand.touching)
     q = np.asarray(solution.q, dtype=float).reshape(-1)
     allowed = tol.ik_residual * float(spec.length)
     if not solution.reached:

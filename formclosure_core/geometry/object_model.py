@@ -298,7 +298,7 @@ class ObjectModel:
 
         Exact point-triangle distances are computed only for the triangles that a lower bound
         cannot rule out: those within the tie tolerance of an upper bound (the distance to the
-        nearest triangle centres plus those triangles' radii, ``_triangle_index``) by the
+        nearest triangle centre, a point of that triangle, ``_triangle_index``) by the
         distance to their bounding sphere, found by ball queries of k-d trees of the triangle
         centres (one tree per class of radii), then narrowed by the plane's and the sphere's
         distance. Every triangle that could be nearest, or tie with the nearest, is among them
@@ -314,10 +314,11 @@ class ObjectModel:
         centres, radii, normals, offsets = self._triangle_bounds
         everything, classes = self._triangle_index
         tie = self.tol.coplanar_distance * self.characteristic_length
-        # every point of a triangle is within its radius of its centre: an upper bound
-        reach, few = everything.query(points, k=min(4, len(triangles)))
-        upper = np.min(np.reshape(reach, (len(points), -1))
-                       + radii[np.reshape(few, (len(points), -1))], axis=1)
+        # a triangle's centre (its centroid) is a point of it: the distance to the nearest centre
+        # bounds the distance to the surface from above (centre distance plus radius would be
+        # loose by a triangle's size: 10-30 times as many ball-query hits on large triangles)
+        reach, _ = everything.query(points, k=1)
+        upper = np.asarray(reach, dtype=float).reshape(len(points))
         rows, tris = [], []
         for tree, members, radius in classes:
             hits = tree.query_ball_point(points, upper + tie + radius, return_sorted=False)

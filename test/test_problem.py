@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -9,7 +10,8 @@ from formclosure_core.documents.schemas import load_schema
 from formclosure_core.errors import InvalidParameter
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, MAX_FREE_FINGERS, Problem, Quality, Result
-from formclosure_core.problem import ContactRegion, Regions, SearchStats, Status
+from formclosure_core.problem import all_finite, ContactRegion, Regions, SearchStats, Status
+from formclosure_core.problem import SMALL_ARRAY
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,6 +35,19 @@ def test_contact_arrays_read_only_and_normalized():
         with pytest.raises(ValueError):
             array[0] = 7.0
     assert c.face == 3 and isinstance(c.face, int)
+
+
+@settings(max_examples=200, deadline=None)
+@given(size=st.integers(0, 2 * SMALL_ARRAY), seed=st.integers(0, 2**32 - 1),
+       odd=st.sampled_from([np.nan, np.inf, -np.inf, 1e308, None]))
+def test_all_finite_same_as_numpy_on_small_and_large_arrays(size, seed, odd):
+    """The Python-float path (small arrays) and numpy's answer alike, NaN and +-inf anywhere."""
+    rng = np.random.default_rng(seed)
+    array = rng.normal(scale=1e3, size=size)
+    if odd is not None and size:
+        array[rng.integers(size, size=int(rng.integers(1, 3)))] = odd
+    for shaped in (array, array.reshape(-1, 1), array[::-1]):
+        assert all_finite(shaped) == bool(np.all(np.isfinite(shaped)))
 
 
 def test_contact_input_not_aliased():

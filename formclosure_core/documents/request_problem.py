@@ -23,7 +23,7 @@ from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
 from formclosure_core.errors import UnknownFace
 from formclosure_core.limits import check_field, check_free_fingers, free_finger_range
-from formclosure_core.problem import check_method_models, Contact, ContactModel, FRICTIONLESS
+from formclosure_core.problem import all_finite, check_method_models, Contact, ContactModel, FRICTIONLESS
 from formclosure_core.problem import frozen_array, Problem, SOFT, unit_vector
 from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
 from formclosure_core.synthesis.face_choice import FaceChoiceRequest
@@ -480,7 +480,7 @@ def _nearest_faces(obj, entries):
             position = np.asarray(entry['position'], dtype=float)
         except (KeyError, TypeError, ValueError):
             continue
-        if 'face' not in entry and position.shape == (3,) and np.all(np.isfinite(position)):
+        if 'face' not in entry and position.shape == (3,) and all_finite(position):
             wanted.append(i)
             points.append(position)
     if not wanted:

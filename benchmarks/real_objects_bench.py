@@ -19,9 +19,8 @@ requests
     the public ``formclosure_core.plan`` with a ``MeshCache``. First requests: the first
     ``--first`` requests of each file, each with a fresh cache (load included). Cached ones:
     every request again on one warm cache per file ("the second request on the same file"),
-    with contact regions and, alternately, without them (no request option turns them off:
-    ``robust.contact_regions`` is replaced by ``synthesis_bench._no_regions``, as
-    ``synthesis_bench`` does). Medians and p95 overall, by number of free fingers and by kind;
+    with contact regions and, alternately, without them (the request with
+    ``"contact_regions": false``; the baseline always has them). Medians and p95 overall, by number of free fingers and by kind;
     the parts from ``timings`` (``solve_s``, ``regions_s``, the rest: total minus those two);
     every ``ok`` answer checked by the reference LP (``closure.lp.reference_closure`` on the
     answer's own contacts, centre of mass and L);
@@ -61,7 +60,7 @@ work tree is being edited, run from a worktree of it, or with ``PYTHONPATH`` poi
 """
 
 import argparse
-from contextlib import contextmanager, nullcontext, redirect_stdout
+from contextlib import redirect_stdout
 import io
 import json
 import os
@@ -157,30 +156,22 @@ class Planner:
         return time.perf_counter() - start
 
     def plan(self, document, fresh=False, regions=True):
-        """Return (seconds, slim answer) of ``plan``; ``fresh``: with a new, empty cache."""
+        """
+        Return (seconds, slim answer) of ``plan``; ``fresh``: with a new, empty cache.
+
+        ``regions`` False: the request with ``"contact_regions": false`` (this code's field).
+        """
         if fresh:
             self.cache = self._cache_type()
-        with (nullcontext() if regions else regions_off()):
-            start = time.perf_counter()
-            answer = self._plan(document, mesh_loader=self.cache.load)
-            seconds = time.perf_counter() - start
+        if not regions:
+            document = {**document, 'contact_regions': False}
+        start = time.perf_counter()
+        answer = self._plan(document, mesh_loader=self.cache.load)
+        seconds = time.perf_counter() - start
         return seconds, slim(answer)
 
     def close(self):
         """Nothing to release."""
-
-
-@contextmanager
-def regions_off():
-    """Plan without contact regions (``synthesis_bench._no_regions``), as synthesis_bench."""
-    from formclosure_core.synthesis import robust
-    import synthesis_bench
-    real = robust.contact_regions
-    robust.contact_regions = synthesis_bench._no_regions
-    try:
-        yield
-    finally:
-        robust.contact_regions = real
 
 
 def serve():
@@ -600,8 +591,12 @@ def compare(label, new_rows, old_rows):
                for n, o in zip(new_rows, old_rows)
                if n['answer']['status'] != o['answer']['status']]
     checks = [check_oks(new_rows), check_oks(old_rows)]
+    # the ratio of medians jumps where a set is bimodal (first requests: scans near 60 ms, CoACD
+    # files near 250 ms, the median between them); the paired one compares each request with itself
+    paired = float(np.median(np.array(new) / np.array(old)))
     print(f'  {label}: new/old median {ms(new) / ms(old):.2f} ({ms(new):.2f} / {ms(old):.2f} ms), '
-          f'p95 {ms(new, 95) / ms(old, 95):.2f}; statuses changed {len(changed)} of '
+          f'p95 {ms(new, 95) / ms(old, 95):.2f}, paired (median of per-request ratios) '
+          f'{paired:.2f}; statuses changed {len(changed)} of '
           f'{len(new_rows)}{" (id, new, old) " + str(changed[:5]) if changed else ""}; ok '
           f'confirmed new '
           f'{checks[0][1]}/{checks[0][0]}, old {checks[1][1]}/{checks[1][0]}')
@@ -662,6 +657,9 @@ def figures_of(f):
     return [
         ('cached request, median / p95 (ms)', f'{f["cached_med"]:.2f} / {f["cached_p95"]:.2f}',
          '<= 5 / <= 30', [verdict(f['cached_med'], 5), verdict(f['cached_p95'], 30)]),
+        ('  with "contact_regions": false, median / p95 (ms)',
+         f'{f["bare_med"]:.2f} / {f["bare_p95"]:.2f}', '(<= 5 / <= 30)',
+         [verdict(f['bare_med'], 5), verdict(f['bare_p95'], 30)]),
         ('  its parts, medians (ms): solve_s / regions_s / rest',
          f'{f["solve"]:.2f} / {f["regions"]:.2f} / {f["rest"]:.2f}', 'regions <= 2',
          [verdict(f['regions'], 2)]),
@@ -719,7 +717,9 @@ def collect(first, cached, ratios, infeasible, closure, node):
     """Return the figures of the table (new code) as a dict."""
     with_regions = parts(cached['new'])
     cached_s, first_s = [r['s'] for r in cached['new']], [r['s'] for r in first['new']]
+    bare_s = [r['s'] for r in cached['new_no_regions']]
     return {'cached_med': ms(cached_s), 'cached_p95': ms(cached_s, 95),
+            'bare_med': ms(bare_s), 'bare_p95': ms(bare_s, 95),
             'solve': with_regions['solve_s'], 'regions': with_regions['regions_s'],
             'rest': with_regions['rest'], 'first_med': ms(first_s),
             'first_p95': ms(first_s, 95),

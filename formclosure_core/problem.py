@@ -231,6 +231,27 @@ def check_method_models(method, models):
                               "contacts; use method 'default'")
 
 
+def check_regions_use(contact_regions, objective, slip_tolerance):
+    """
+    Raise unless the request's use of contact regions holds together.
+
+    Raises
+    ------
+    InvalidDocument
+        ``contact_regions`` False with the ``robust`` objective (it maximizes the regions' slip
+        radius) or a ``slip_tolerance`` above 0 (it bounds that radius from below).
+
+    """
+    if contact_regions:
+        return
+    if objective == 'robust':
+        raise InvalidDocument("objective 'robust' maximizes the contact regions' slip radius: "
+                              'it needs contact_regions true')
+    if slip_tolerance > 0.0:
+        raise InvalidDocument(f'slip_tolerance {slip_tolerance:g} bounds the contact regions\' '
+                              'slip radius: it needs contact_regions true')
+
+
 @dataclass(frozen=True)
 class HandSetup:
     """
@@ -328,6 +349,10 @@ class Problem:
     free_models : tuple of ContactModel
         Each free finger's own model, in ``free_faces`` order; empty: every free finger has
         ``contact_model``. ``finger_models`` gives them either way, ``models`` every contact's.
+    contact_regions : bool
+        Certify each contact's region (``closure.regions``); False: the regions are the contacts
+        themselves (``regions.point_regions``), which the ``robust`` objective and a
+        ``slip_tolerance`` above 0 cannot work with.
 
     Raises
     ------
@@ -336,7 +361,8 @@ class Problem:
         or not finite, an unknown method or objective; ``free_models`` neither empty nor one
         per free face; a hand whose free fingers are not one per free face.
     InvalidDocument
-        A method of ``POINT_ONLY_METHODS`` with a contact that is not a point contact.
+        A method of ``POINT_ONLY_METHODS`` with a contact that is not a point contact; regions
+        turned off with the ``robust`` objective or a ``slip_tolerance`` (``check_regions_use``).
 
     """
 
@@ -356,6 +382,7 @@ class Problem:
     contact_model: ContactModel = POINT_CONTACT
     hand: Optional['HandSetup'] = None
     free_models: Tuple[ContactModel, ...] = ()
+    contact_regions: bool = True
 
     def __post_init__(self):
         """Check the parameters and freeze the containers."""
@@ -387,6 +414,8 @@ class Problem:
         if self.work_budget is not None:
             set_(self, 'work_budget', int(check_field('work_budget', self.work_budget)))
         check_method_models(self.method, self.models)
+        set_(self, 'contact_regions', bool(self.contact_regions))
+        check_regions_use(self.contact_regions, self.objective, self.slip_tolerance)
 
     @property
     def finger_models(self):

@@ -106,6 +106,10 @@ SPECS = (
                   'Default slip_tolerance, mesh units: every free finger of an answer must have '
                   'a certified slip radius of at least this (0: no constraint).',
                   FIELD_RANGES['slip_tolerance']),
+    ParameterSpec('contact_regions', 'bool', BUILTIN_DEFAULTS['contact_regions'],
+                  'Default contact_regions: certify each contact\'s region and slip radius '
+                  '(false: the regions are the contacts, about 40 % less time a cached request; '
+                  'not with objective robust or a slip_tolerance).'),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
                   'error code busy.', Range(1, 100_000, integer=True)),
@@ -267,6 +271,7 @@ class PlannerSettings:
     time_budget_s: float
     piece_gap: float
     slip_tolerance: float
+    contact_regions: bool
     max_queue: int
     publish_markers: bool
     solver_processes: int
@@ -316,4 +321,5 @@ class PlannerSettings:
                 'method': self.method,
                 'time_budget_s': self.time_budget_s,
                 'piece_gap': self.piece_gap,
-                'slip_tolerance': self.slip_tolerance}
+                'slip_tolerance': self.slip_tolerance,
+                'contact_regions': self.contact_regions}

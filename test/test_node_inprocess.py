@@ -416,6 +416,20 @@ def test_node_slip_tolerance_parameter_and_robust_objective(harness):
     assert free_slip(again) == free_slip(plain)  # the request's own field wins
 
 
+def test_node_contact_regions_parameter_and_request_field(harness):
+    plain, *_ = harness.answer(solvable_request('regions-0'))
+    assert harness.node.set_parameters([Parameter('contact_regions', value=False)])[0].successful
+    try:
+        bare, *_ = harness.answer(solvable_request('regions-1'))
+        asked, *_ = harness.answer({**solvable_request('regions-2'), 'contact_regions': True})
+    finally:
+        harness.node.set_parameters([Parameter('contact_regions', value=True)])
+    assert bare['status'] == 'ok' and bare['region_certificate']['kind'] == 'contact_points'
+    assert [c['position'] for c in bare['contacts']] == [c['position'] for c in plain['contacts']]
+    assert free_slip(bare) == 0.0
+    assert asked['region_certificate'] == plain['region_certificate']  # the request's field wins
+
+
 def soft_pinch_request(request_id):
     """Two fingers pinching the cube at the centres of its +x and -x faces (no model given)."""
     return {'request_id': request_id, 'mesh_path': str(CUBE),

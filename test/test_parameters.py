@@ -17,6 +17,7 @@ EXTRA_NAMES = {'solver_processes',  # beyond the issue's list: burst throughput 
                'slip_tolerance',  # the contact-regions issue (#13)
                'solver_grace_s',  # issue 19: a deadline for the solver child processes
                'mesh_cache_bytes',  # issue 20: the mesh cache bounded by memory, not count
+               'contact_regions',  # issue 20: answers without regions, 40 % faster
                'contact_model', 'torsional_friction',  # issue 23: contact models
                'robot_description_topic', 'joint_states_topic'}  # issue 21: hands
 
@@ -132,7 +133,8 @@ def test_settings_from_mapping_resolves_dirs_and_defaults(tmp_path):
     assert s.planner_defaults() == {'friction_coefficient': 1.0, 'cone_edges': 8,
                                     'method': 'default', 'time_budget_s': 2.0,
                                     'piece_gap': 1e-3, 'slip_tolerance': 0.0,
-                                    'contact_model': 'point', 'torsional_friction': 0.0}
+                                    'contact_model': 'point', 'torsional_friction': 0.0,
+                                    'contact_regions': True}
 
 
 def test_settings_from_mapping_invalid_raises_with_reason(tmp_path):

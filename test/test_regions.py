@@ -9,6 +9,7 @@ the regions move with the object; slip_tolerance and the robust objective work t
 Python API.
 """
 
+from dataclasses import replace
 from pathlib import Path
 
 from hypothesis import example, given, settings, strategies as st
@@ -438,3 +439,37 @@ def test_default_answers_are_unchanged_by_regions():
     answer = plan(request())
     assert 'settled among' not in answer['message']
     assert answer['region_certificate']['kind'] == regions.FACETS
+
+
+def test_answers_without_regions_keep_contacts_margin_and_epsilon(solved):
+    """contact_regions false: the same placement and LP margin, each region its contact."""
+    for problem, result in solved:
+        off = solve(replace(problem, contact_regions=False))
+        assert off.status is Status.OK
+        for with_regions, without in zip(result.contacts, off.contacts):
+            np.testing.assert_array_equal(without.position, with_regions.position)
+        assert off.quality.lp_margin == result.quality.lp_margin
+        # epsilon from Qhull through epsilon_quality instead of the regions' own hull
+        assert off.quality.epsilon == pytest.approx(result.quality.epsilon, rel=1e-9)
+        assert off.regions.certificate == regions.POINT and off.warnings == result.warnings
+        for region, contact in zip(off.regions.contacts, off.contacts):
+            np.testing.assert_array_equal(region.lam, contact.lam[None, :])
+            np.testing.assert_allclose(region.points, contact.position[None, :], atol=1e-12)
+            assert region.slip_radius == 0.0
+        positions = [c.position for c in off.contacts]
+        assert reference_closure(wrenches(problem, positions, off.contacts)).form_closure
+
+
+def test_contact_regions_false_document_and_what_it_cannot_serve():
+    on, off = plan(request()), plan(request(contact_regions=False))
+    assert on['status'] == off['status'] == 'ok'
+    assert off['region_certificate']['kind'] == 'contact_points'
+    assert [c['position'] for c in off['contacts']] == [c['position'] for c in on['contacts']]
+    assert all(c['slip_radius'] == 0.0 and c['region']['points'] == [c['position']]
+               for c in off['contacts'])
+    for changes, word in (({'objective': 'robust'}, 'robust'),
+                          ({'slip_tolerance': 0.1}, 'slip_tolerance')):
+        refused = plan(request(contact_regions=False, **changes))
+        assert refused['status'] == 'error' and refused['error']['code'] == 'invalid_request'
+        assert word in refused['error']['message'] and 'contact_regions' in \
+            refused['error']['message']

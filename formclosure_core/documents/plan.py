@@ -33,12 +33,13 @@ LOGGER = logging.getLogger(__name__)
 # Request fields that a caller (the ROS node's parameters) may give defaults for.
 DEFAULT_FIELDS = ('friction_coefficient', 'cone_edges', 'method', 'objective', 'time_budget_s',
                   'piece_gap', 'slip_tolerance', 'work_budget', 'contact_model',
-                  'torsional_friction')
+                  'torsional_friction', 'contact_regions')
 # work_budget None: the time budget alone (``batch`` items default to a work budget)
 BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'default',
                     'objective': 'centroid', 'time_budget_s': 1.0,
                     'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0, 'work_budget': None,
-                    'contact_model': 'point', 'torsional_friction': 0.0}
+                    'contact_model': 'point', 'torsional_friction': 0.0,
+                    'contact_regions': True}
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES,

@@ -23,7 +23,8 @@ from formclosure_core.documents.objects import load_document_object
 from formclosure_core.errors import ContactOffSurface, InvalidDocument, InvalidParameter
 from formclosure_core.errors import UnknownFace
 from formclosure_core.limits import check_field, check_free_fingers, free_finger_range
-from formclosure_core.problem import all_finite, check_method_models, Contact, ContactModel, FRICTIONLESS
+from formclosure_core.problem import all_finite, check_method_models, check_regions_use, Contact
+from formclosure_core.problem import ContactModel, FRICTIONLESS
 from formclosure_core.problem import frozen_array, Problem, SOFT, unit_vector
 from formclosure_core.synthesis.face_choice import allowed_faces, candidate_faces
 from formclosure_core.synthesis.face_choice import FaceChoiceRequest
@@ -75,7 +76,8 @@ def check_parameters(request):
         contact with ``search`` or ``potential`` (``problem.check_method_models``); fewer than
         ``MIN_CONTACTS`` contacts (``MIN_SOFT_CONTACTS`` with a soft one) or fewer than
         ``MIN_WRENCHES`` primitive wrenches in all (``check_contact_count``,
-        ``check_wrench_count``: fewer than 7 frictionless contacts).
+        ``check_wrench_count``: fewer than 7 frictionless contacts); ``contact_regions``
+        false with objective ``robust`` or a slip_tolerance (``problem.check_regions_use``).
 
     """
     for name in ('friction_coefficient', 'cone_edges', 'time_budget_s', 'piece_gap',
@@ -86,6 +88,8 @@ def check_parameters(request):
     m, count = request['cone_edges'], free_finger_count(request)
     models = request_models(request, count)
     check_method_models(request['method'], models)
+    check_regions_use(request.get('contact_regions', True), request.get('objective'),
+                      request['slip_tolerance'])
     check_contact_count(models, len(request.get('fixed_contacts', [])))
     check_wrench_count(models, m)
     columns = int(sum(column_counts(models, m)))
@@ -377,7 +381,7 @@ def _problem(request, obj, fixed, faces, hand=None):
                    slip_tolerance=request['slip_tolerance'], options=request.get('options', {}),
                    request_id=request['request_id'], frame_id=request.get('frame_id'),
                    contact_model=contact_model_of({}, request), hand=hand,
-                   free_models=models)
+                   free_models=models, contact_regions=request['contact_regions'])
 
 
 def auto_request(request, obj, tol=DEFAULT_TOLERANCES, hand=None):

@@ -3,7 +3,8 @@ Slip-tolerant placements: certified contact regions of a placement, and moves de
 
 Every confirmed answer gets independent contact regions (``closure.regions``): convex polygons on
 the contacts' faces such that every grasp with each contact anywhere in its own region is
-form-closure. A free finger's *slip radius* is the radius of the largest disk about it inside its
+form-closure (unless the request turns them off, ``Problem.contact_regions``: then each region is
+its contact). A free finger's *slip radius* is the radius of the largest disk about it inside its
 region (mesh units). ``settle`` turns the method's answer into the one ``solve`` reports:
 
 - objective ``centroid`` or ``com_projection`` with ``slip_tolerance`` 0 (the paper's behaviour):
@@ -29,7 +30,7 @@ from scipy.optimize import linprog
 
 from formclosure_core.budget import spend
 from formclosure_core.closure.contact_model import column_counts
-from formclosure_core.closure.regions import contact_regions, edge_half_planes
+from formclosure_core.closure.regions import contact_regions, edge_half_planes, point_regions
 from formclosure_core.synthesis.context import objective_reference
 
 # deepen: at most this many moves, stopping after STALL_ROUNDS moves that raise the smallest
@@ -84,17 +85,22 @@ def placement_regions(ctx, lam):
     Return the contact regions of the placement ``lam (2k,)`` (cached per lam).
 
     Contacts in ``Result`` order: the fixed ones at their faces' coordinates, then the free
-    fingers; the wrenches are the reference test's (``SearchContext.rebuilt_wrenches``).
+    fingers; the wrenches are the reference test's (``SearchContext.rebuilt_wrenches``). With
+    ``problem.contact_regions`` False, each region is its contact (``point_regions``, no
+    epsilon: ``solve.quality_of`` takes it from the wrench hull).
     """
     lam = np.asarray(lam, dtype=float)
     key = ('regions', lam.tobytes())
     if key not in ctx.cache:
         problem = ctx.problem
-        faces = [problem.obj.faces[c.face] for c in problem.fixed_contacts] + \
-            list(ctx.fingers.faces)
         lams = np.concatenate([np.array([c.lam for c in problem.fixed_contacts],
                                         dtype=float).reshape(-1, 2),
                                ctx.fingers.split(lam)])
+        if not problem.contact_regions:
+            ctx.cache[key] = point_regions(lams, 0.0)
+            return ctx.cache[key]
+        faces = [problem.obj.faces[c.face] for c in problem.fixed_contacts] + \
+            list(ctx.fingers.faces)
         layout = column_counts(problem.models, problem.m)  # each contact's columns
         ctx.cache[key] = contact_regions(ctx.rebuilt_wrenches(lam), layout, faces, lams,
                                          problem.obj.characteristic_length, ctx.tol,

@@ -39,7 +39,8 @@ batched closure
     ``scipy.spatial.ConvexHull`` (``closure_bench``'s peers), interleaved rounds;
 node (``--node``)
     ``ros_bench.main``: round trips and a burst of 500 of the paper's request
-    (``examples/plan_cube.json``, default ``solver_processes``), its RESULT line read back.
+    (``examples/plan_cube.json``, default ``solver_processes``) to the node in a process of its
+    own (``--node subprocess``), its RESULT line read back.
 
 ``--baseline REV`` also runs load, first and cached requests and the infeasible ladders on an
 older revision in the same run, interleaved request by request: ``git worktree add`` of REV into
@@ -564,7 +565,7 @@ def report_closure(models, args):
 # --- the node ---------------------------------------------------------------------------------
 
 NODE_COMMAND = ('ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST python benchmarks/ros_bench.py '
-                '--burst 500')
+                '--burst 500 --node subprocess')
 
 
 def run_node(quick):
@@ -573,9 +574,13 @@ def run_node(quick):
     os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='formclosure-ros-log-'))
     import ros_bench
     text = io.StringIO()
+    # the node in a process of its own, as ``ros2 run`` starts it: in this process it would share
+    # the interpreter lock with the benchmark's client and executor threads (measured: its plans
+    # 14.5 against 10.9 ms, the burst 70 against 88 requests/s)
     with redirect_stdout(text):
-        ros_bench.main(['--requests', '50' if quick else '200', '--burst', '500'])
-    print('node (ros_bench.py, the paper\'s request, solver_processes 1):')
+        ros_bench.main(['--requests', '50' if quick else '200', '--burst', '500',
+                        '--node', 'subprocess'])
+    print('node (ros_bench.py --node subprocess, the paper\'s request, solver_processes 1):')
     for line in text.getvalue().splitlines():
         print('  ' + line)
     result = [line for line in text.getvalue().splitlines() if line.startswith('RESULT')][-1]

@@ -20,7 +20,8 @@ requests
     ``--first`` requests of each file, each with a fresh cache (load included). Cached ones:
     every request again on one warm cache per file ("the second request on the same file"),
     with contact regions and, alternately, without them (the request with
-    ``"contact_regions": false``; the baseline always has them). Medians and p95 overall, by number of free fingers and by kind;
+    ``"contact_regions": false``; the baseline always has them). Medians and p95 overall, by
+    number of free fingers and by kind;
     the parts from ``timings`` (``solve_s``, ``regions_s``, the rest: total minus those two);
     every ``ok`` answer checked by the reference LP (``closure.lp.reference_closure`` on the
     answer's own contacts, centre of mass and L);
@@ -662,12 +663,12 @@ def figures_of(f):
     return [
         ('cached request, median / p95 (ms)', f'{f["cached_med"]:.2f} / {f["cached_p95"]:.2f}',
          '<= 5 / <= 30', [verdict(f['cached_med'], 5), verdict(f['cached_p95'], 30)]),
-        ('  with "contact_regions": false, median / p95 (ms)',
-         f'{f["bare_med"]:.2f} / {f["bare_p95"]:.2f}', '(<= 5 / <= 30)',
-         [verdict(f['bare_med'], 5), verdict(f['bare_p95'], 30)]),
         ('  its parts, medians (ms): solve_s / regions_s / rest',
          f'{f["solve"]:.2f} / {f["regions"]:.2f} / {f["rest"]:.2f}', 'regions <= 2',
          [verdict(f['regions'], 2)]),
+        ('  the same with "contact_regions": false, median / p95 (ms)',
+         f'{f["bare_med"]:.2f} / {f["bare_p95"]:.2f}', '(<= 5 / <= 30)',
+         [verdict(f['bare_med'], 5), verdict(f['bare_p95'], 30)]),
         ('first request (load included), median / p95 (ms)',
          f'{f["first_med"]:.1f} / {f["first_p95"]:.1f}', '<= 50 / <= 150',
          [verdict(f['first_med'], 50), verdict(f['first_p95'], 150)]),

@@ -359,7 +359,8 @@ class Problem:
     InvalidParameter
         mu, m, the number of free fingers or the time budget outside ``limits.FIELD_RANGES``
         or not finite, an unknown method or objective; ``free_models`` neither empty nor one
-        per free face; a hand whose free fingers are not one per free face.
+        per free face; a hand whose free fingers are not one per free face; a
+        ``contact_regions`` that is not a bool.
     InvalidDocument
         A method of ``POINT_ONLY_METHODS`` with a contact that is not a point contact; regions
         turned off with the ``robust`` objective or a ``slip_tolerance`` (``check_regions_use``).
@@ -414,6 +415,9 @@ class Problem:
         if self.work_budget is not None:
             set_(self, 'work_budget', int(check_field('work_budget', self.work_budget)))
         check_method_models(self.method, self.models)
+        if not isinstance(self.contact_regions, (bool, np.bool_)):
+            raise InvalidParameter(f'contact_regions must be true or false, got '
+                                   f'{self.contact_regions!r}')
         set_(self, 'contact_regions', bool(self.contact_regions))
         check_regions_use(self.contact_regions, self.objective, self.slip_tolerance)
 

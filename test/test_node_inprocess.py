@@ -422,12 +422,16 @@ def test_node_contact_regions_parameter_and_request_field(harness):
     try:
         bare, *_ = harness.answer(solvable_request('regions-1'))
         asked, *_ = harness.answer({**solvable_request('regions-2'), 'contact_regions': True})
+        robust, *_ = harness.answer({**solvable_request('regions-3'), 'objective': 'robust'})
     finally:
         harness.node.set_parameters([Parameter('contact_regions', value=True)])
-    assert bare['status'] == 'ok' and bare['region_certificate']['kind'] == 'contact_points'
+    assert bare['status'] == 'ok' and bare['region_certificate']['kind'] == 'not_computed'
     assert [c['position'] for c in bare['contacts']] == [c['position'] for c in plain['contacts']]
     assert free_slip(bare) == 0.0
-    assert asked['region_certificate'] == plain['region_certificate']  # the request's field wins
+    assert asked['status'] == 'ok'  # the request's field wins over the parameter
+    assert asked['region_certificate'] == plain['region_certificate']
+    assert robust['status'] == 'error' and robust['error']['code'] == 'invalid_request'
+    assert 'contact_regions' in robust['error']['message']
 
 
 def soft_pinch_request(request_id):

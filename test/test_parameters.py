@@ -17,7 +17,7 @@ EXTRA_NAMES = {'solver_processes',  # beyond the issue's list: burst throughput 
                'slip_tolerance',  # the contact-regions issue (#13)
                'solver_grace_s',  # issue 19: a deadline for the solver child processes
                'mesh_cache_bytes',  # issue 20: the mesh cache bounded by memory, not count
-               'contact_regions',  # issue 20: answers without regions, 40 % faster
+               'contact_regions',  # issue 20: answers without regions in 40 % less time
                'contact_model', 'torsional_friction',  # issue 23: contact models
                'robot_description_topic', 'joint_states_topic'}  # issue 21: hands
 

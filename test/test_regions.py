@@ -24,6 +24,7 @@ from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.lp import reference_closure
 from formclosure_core.closure.quality import epsilon_quality
 from formclosure_core.closure.wrench import model_wrench_matrix, wrench_matrix
+from formclosure_core.errors import InvalidDocument, InvalidParameter
 from formclosure_core.geometry.object_model import load_object, object_from_mesh
 from formclosure_core.problem import ContactModel, FRICTIONLESS, Status
 from formclosure_core.synthesis.solve import solve
@@ -451,7 +452,8 @@ def test_answers_without_regions_keep_contacts_margin_and_epsilon(solved):
         assert off.quality.lp_margin == result.quality.lp_margin
         # epsilon from Qhull through epsilon_quality instead of the regions' own hull
         assert off.quality.epsilon == pytest.approx(result.quality.epsilon, rel=1e-9)
-        assert off.regions.certificate == regions.POINT and off.warnings == result.warnings
+        assert off.regions.certificate == regions.NOT_COMPUTED and off.warnings == result.warnings
+        assert off.regions.certified_epsilon == off.regions.ball_radius == 0.0
         for region, contact in zip(off.regions.contacts, off.contacts):
             np.testing.assert_array_equal(region.lam, contact.lam[None, :])
             np.testing.assert_allclose(region.points, contact.position[None, :], atol=1e-12)
@@ -463,7 +465,8 @@ def test_answers_without_regions_keep_contacts_margin_and_epsilon(solved):
 def test_contact_regions_false_document_and_what_it_cannot_serve():
     on, off = plan(request()), plan(request(contact_regions=False))
     assert on['status'] == off['status'] == 'ok'
-    assert off['region_certificate']['kind'] == 'contact_points'
+    assert off['region_certificate'] == {'kind': 'not_computed', 'certified_epsilon': 0.0,
+                                         'ball_radius': 0.0}
     assert [c['position'] for c in off['contacts']] == [c['position'] for c in on['contacts']]
     assert all(c['slip_radius'] == 0.0 and c['region']['points'] == [c['position']]
                for c in off['contacts'])
@@ -473,3 +476,26 @@ def test_contact_regions_false_document_and_what_it_cannot_serve():
         assert refused['status'] == 'error' and refused['error']['code'] == 'invalid_request'
         assert word in refused['error']['message'] and 'contact_regions' in \
             refused['error']['message']
+
+
+def test_contact_regions_checked_by_the_problem_itself(solved):
+    problem, _ = solved[0]
+    for changes, word in (({'objective': 'robust'}, 'robust'),
+                          ({'slip_tolerance': 0.1}, 'slip_tolerance')):
+        with pytest.raises(InvalidDocument, match=word):
+            replace(problem, contact_regions=False, **changes)
+    with pytest.raises(InvalidParameter, match='contact_regions must be true or false'):
+        replace(problem, contact_regions='false')
+
+
+def test_auto_request_without_regions_ranks_by_epsilon():
+    # as many grasps as the cube has faces: every ok face is answered, with regions or without
+    document = {**request(), 'free_faces': 'auto', 'free_fingers': 1, 'max_grasps': 6,
+                'time_budget_s': 5.0}
+    on, off = plan(document), plan({**document, 'contact_regions': False})
+    assert on['status'] == off['status'] == 'ok' and len(off['grasps']) >= 2
+    assert all(g['region_certificate']['kind'] == 'not_computed' and g['slip_radius'] == 0.0
+               for g in off['grasps'])
+    epsilons = [g['quality']['epsilon'] for g in off['grasps']]
+    assert epsilons == sorted(epsilons, reverse=True)
+    assert sorted(g['faces'] for g in off['grasps']) == sorted(g['faces'] for g in on['grasps'])

@@ -73,6 +73,9 @@ from formclosure_core.tolerances import DEFAULT_TOLERANCES
 FACETS = 'wrench_hull_facets'
 BALL = 'wrench_ball'
 POINT = 'contact_points'
+# no regions asked for (``Problem.contact_regions`` False): each region is its contact, and
+# neither epsilon share nor ball radius is computed
+NOT_COMPUTED = 'not_computed'
 # delta = CERTIFIED_SHARE * epsilon (unless the reference floor is larger): every grasp in the
 # regions keeps at least this share of the answer's epsilon. Smaller shares give larger regions
 # (the half-planes move out by (b_k - delta)); a quarter keeps three quarters of the ball bound.
@@ -97,7 +100,8 @@ class ContactRegions:
     Attributes
     ----------
     certificate : str
-        ``FACETS``, ``BALL`` or ``POINT`` (see the module docstring).
+        ``FACETS``, ``BALL`` or ``POINT`` (see the module docstring); ``NOT_COMPUTED`` when
+        the request turned the regions off.
     epsilon : float
         The grasp's epsilon (dimensionless, torque divided by L): the hull's nearest facet.
     certified_epsilon : float
@@ -108,7 +112,7 @@ class ContactRegions:
     polygons : tuple of (q, 2) float
         Per contact, its region in its face's (lambda1, lambda2) frame, counter-clockwise seen
         from outside the object (the frame is right-handed with the outward normal), mesh units.
-        One vertex (the contact) for ``POINT``.
+        One vertex (the contact) for ``POINT`` and ``NOT_COMPUTED``.
     slip_radii : (n,) float
         Per contact, the radius of the largest disk about it inside its region (hence inside its
         face), mesh units.
@@ -755,7 +759,7 @@ def slip_radius(polygon):
     return float(max(0.0, np.min(inside)))
 
 
-def point_regions(lams, epsilon):
-    """Return the ``POINT`` regions: each contact's region is the contact itself."""
-    return ContactRegions(POINT, float(epsilon), float(epsilon), 0.0,
+def point_regions(lams, epsilon, certificate=POINT):
+    """Return the ``POINT`` (or ``NOT_COMPUTED``) regions: each contact's region is itself."""
+    return ContactRegions(certificate, float(epsilon), float(epsilon), 0.0,
                           tuple(lam[None, :].copy() for lam in lams), np.zeros(len(lams)))

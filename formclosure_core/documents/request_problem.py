@@ -88,8 +88,7 @@ def check_parameters(request):
     m, count = request['cone_edges'], free_finger_count(request)
     models = request_models(request, count)
     check_method_models(request['method'], models)
-    check_regions_use(request.get('contact_regions', True), request.get('objective'),
-                      request['slip_tolerance'])
+    check_regions_use(request['contact_regions'], request['objective'], request['slip_tolerance'])
     check_contact_count(models, len(request.get('fixed_contacts', [])))
     check_wrench_count(models, m)
     columns = int(sum(column_counts(models, m)))

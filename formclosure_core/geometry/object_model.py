@@ -316,8 +316,8 @@ class ObjectModel:
         everything, classes = self._triangle_index
         tie = self.tol.coplanar_distance * self.characteristic_length
         # a triangle's centre (its centroid) is a point of it: the distance to the nearest centre
-        # bounds the distance to the surface from above (centre distance plus radius would be
-        # loose by a triangle's size: 10-30 times as many ball-query hits on large triangles)
+        # bounds the distance to the surface from above, and the ball queries below find only
+        # the triangles whose bounding spheres come within it
         reach, _ = everything.query(points, k=1)
         upper = np.asarray(reach, dtype=float).reshape(len(points))
         rows, tris = [], []
@@ -392,9 +392,10 @@ class ObjectModel:
         """Return each triangle's centroid, bounding radius about it, unit normal and offset."""
         triangles = np.asarray(self.mesh.triangles, dtype=float)
         corner = triangles[:, 0]
-        # the three corners summed in mean's order (the same centres), the squared distances'
-        # maximum rooted once (sqrt is monotone: the same radii) and the written-out vector
-        # helpers: 6.3 -> 2.6 ms on a 19,040-triangle scan, paid by its first request
+        # the corners summed as ``mean(axis=1)`` sums them (bitwise its centres), the squared
+        # distances' maximum rooted once (sqrt is monotone: the radii of the norms' maximum),
+        # the written-out vector helpers: about 3 ms for a 19,040-triangle scan, paid by its
+        # first request (about twice that with ``numpy.linalg.norm`` and ``mean``)
         centres = (corner + triangles[:, 1] + triangles[:, 2]) / 3.0
         offsets = triangles - centres[:, None, :]
         radii = np.sqrt(dot(offsets, offsets).max(axis=1))

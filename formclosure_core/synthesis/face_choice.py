@@ -53,7 +53,8 @@ parts, checked by the hand's kinematics).
 
 **Ranking** of the ``ok`` answers (their quality): the smallest certified slip radius of the free
 fingers (``Result.regions``, mesh units), largest first; ties by epsilon (``Quality.epsilon``),
-then by the order they were found. The first ``max_grasps`` are returned, one per face tuple.
+then by the order they were found. Without regions (``Problem.contact_regions`` False) every slip
+radius is 0, so epsilon ranks them. The first ``max_grasps`` are returned, one per face tuple.
 """
 
 from dataclasses import dataclass, field, replace

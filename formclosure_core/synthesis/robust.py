@@ -30,7 +30,8 @@ from scipy.optimize import linprog
 
 from formclosure_core.budget import spend
 from formclosure_core.closure.contact_model import column_counts
-from formclosure_core.closure.regions import contact_regions, edge_half_planes, point_regions
+from formclosure_core.closure.regions import contact_regions, edge_half_planes, NOT_COMPUTED
+from formclosure_core.closure.regions import point_regions
 from formclosure_core.synthesis.context import objective_reference
 
 # deepen: at most this many moves, stopping after STALL_ROUNDS moves that raise the smallest
@@ -86,8 +87,8 @@ def placement_regions(ctx, lam):
 
     Contacts in ``Result`` order: the fixed ones at their faces' coordinates, then the free
     fingers; the wrenches are the reference test's (``SearchContext.rebuilt_wrenches``). With
-    ``problem.contact_regions`` False, each region is its contact (``point_regions``, no
-    epsilon: ``solve.quality_of`` takes it from the wrench hull).
+    ``problem.contact_regions`` False, each region is its contact (``point_regions``, kind
+    ``NOT_COMPUTED``, no epsilon: ``solve.quality_of`` takes it from the wrench hull).
     """
     lam = np.asarray(lam, dtype=float)
     key = ('regions', lam.tobytes())
@@ -97,7 +98,7 @@ def placement_regions(ctx, lam):
                                         dtype=float).reshape(-1, 2),
                                ctx.fingers.split(lam)])
         if not problem.contact_regions:
-            ctx.cache[key] = point_regions(lams, 0.0)
+            ctx.cache[key] = point_regions(lams, 0.0, NOT_COMPUTED)
             return ctx.cache[key]
         faces = [problem.obj.faces[c.face] for c in problem.fixed_contacts] + \
             list(ctx.fingers.faces)

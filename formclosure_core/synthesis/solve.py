@@ -6,7 +6,7 @@ Solve a grasp-synthesis problem: run its method, confirm the answer, measure its
 reference LP test (``closure.lp.reference_closure``) on a wrench matrix rebuilt from the contact
 positions (``SearchContext.rebuilt_wrenches``): nothing is called ``ok`` that this confirmation
 rejects. The confirmed answer is then settled (``robust.settle``): its certified contact
-regions are computed, and the free fingers moved deeper into them when the objective is
+regions are computed (unless ``problem.contact_regions`` is False), and the free fingers moved deeper into them when the objective is
 ``robust`` or a ``slip_tolerance`` asks for more room. Infeasibility is claimed only with a proof
 that holds for the friction cone (``context.infeasibility``); a proof for the request's pyramids
 alone gives ``no_solution`` saying so (``context.pyramid_only``). This is the only module of the

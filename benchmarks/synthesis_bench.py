@@ -58,13 +58,11 @@ import time
 import numpy as np
 
 from formclosure_core.closure.lp import reference_closure
-from formclosure_core.closure.regions import contact_regions, point_regions
 from formclosure_core.closure.wrench import wrench_matrix
 from formclosure_core.documents.plan import plan
 from formclosure_core.geometry.mesh_cache import MeshCache
 from formclosure_core.geometry.object_model import load_object
 from formclosure_core.problem import Contact, ContactModel, Problem, Status
-from formclosure_core.synthesis import robust
 from formclosure_core.synthesis.context import prepare
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -187,30 +185,21 @@ def run(problems, method):
     return np.array(ok), np.array(times), np.array(u)
 
 
-def _no_regions(W, m, faces, lams, length, tol, alpha=None):
-    """The baseline without regions: every region a point, epsilon by ``epsilon_quality``."""
-    return point_regions(np.asarray(lams, dtype=float).reshape(-1, 2), 0.0)
-
-
 def run_regions_pair(problems):
     """
     Solve every problem with and without contact regions, alternately; return both time arrays.
 
-    Without: ``robust.contact_regions`` replaced by ``_no_regions``, so that the answer's quality
-    takes the path it took before regions existed (Qhull through ``epsilon_quality``).
+    Without: ``Problem.contact_regions`` False, so that the answer's quality takes the path it
+    took before regions existed (Qhull through ``epsilon_quality``).
     """
     solve(problems[0][1])
     with_regions, without = [], []
     for _, problem in problems:
-        for timed, patched in ((with_regions, False), (without, True)):
-            if patched:
-                robust.contact_regions = _no_regions
-            try:
-                start = time.perf_counter()
-                solve(problem)
-                timed.append(time.perf_counter() - start)
-            finally:
-                robust.contact_regions = contact_regions
+        for timed, regions in ((with_regions, True), (without, False)):
+            asked = replace(problem, contact_regions=regions)
+            start = time.perf_counter()
+            solve(asked)
+            timed.append(time.perf_counter() - start)
     return np.array(with_regions), np.array(without)
 
 

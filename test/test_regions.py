@@ -167,6 +167,40 @@ def test_dual_hull_intersection_equals_plain_clipping():
         assert np.max(fast @ A.T - b) <= 1e-9
 
 
+def random_clip_cases(rng):
+    """Convex polygons of 3 to 64 corners about 0, each with 0 to 11 half-planes (some through a
+    corner, some missing the polygon), as the regions' face-hull cuts give them."""
+    polygons, half_planes = [], []
+    for _ in range(int(rng.integers(1, 7))):
+        q = int(rng.choice([3, 4, 5, 8, 16, 64]))
+        angles = (np.sort(rng.uniform(0.0, 2.0 * np.pi, q)) if rng.random() < 0.5
+                  else 2.0 * np.pi * np.arange(q) / q)
+        polygon = (np.stack([np.cos(angles), np.sin(angles)], axis=1) * rng.uniform(0.5, 2.0)
+                   + rng.normal(scale=0.05, size=2))
+        r = int(rng.integers(0, 12))
+        A = rng.normal(size=(r, 2))
+        b = rng.uniform(-0.3, 1.5, size=r)
+        if r and rng.random() < 0.3:
+            b[0] = float(polygon[0] @ A[0])  # through a corner: a value of exactly 0 or nearly
+        polygons.append(regions.without_straight_corners(polygon))
+        half_planes.append((A, b))
+    return polygons, half_planes
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), slack=st.sampled_from([0.0, 1e-12, 1e-3]))
+def test_batched_clip_is_clip_polygon_bit_for_bit(seed, slack):
+    """clip_polygons (all contacts at once) against clip_polygon, one polygon at a time."""
+    polygons, half_planes = random_clip_cases(np.random.default_rng(seed))
+    batch = regions.clip_polygons(polygons, half_planes, slack)
+    assert len(batch) == len(polygons)
+    for polygon, (A, b), got in zip(polygons, half_planes, batch):
+        want = regions.clip_polygon(polygon, A, b, slack)
+        assert got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+    assert regions.clip_polygons([], []) == []
+
+
 def test_inscribed_polygon_lies_inside_the_exact_intersection_and_nearly_fills_it():
     # the fast path (rays) against the plain one (Qhull's dual hull)
     outline = OUTLINE

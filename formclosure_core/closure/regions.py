@@ -406,18 +406,19 @@ def _regions(faces, lams, duals, slack):
     ``b > 0`` (the contact satisfies each with room), are given by their dual points ``A_r / b_r``
     (``duals[i]``): a polygon inscribed in their intersection (``inscribed_polygons_of_duals``,
     every contact's at once; its cap is the outer loop's reach, which is its convex hull's) is
-    cut by the face's convex hull (``face.G``, ``face.h``, a few edges; ``clip_polygon``), then
-    by a non-convex face's crossing edges (``_inside_face``).
+    cut by the face's convex hull (``face.G``, ``face.h``, a few edges; ``clip_polygons``, every
+    contact's at once), then by a non-convex face's crossing edges (``_inside_face``).
     """
     outlines = [np.asarray(face.loops_2d[0]) - lam for face, lam in zip(faces, lams)]
     inscribed = inscribed_polygons_of_duals(duals, outlines)
-    return tuple(_cut_to_face(face, lam, polygon, slack)
-                 for face, lam, polygon in zip(faces, lams, inscribed))
+    hulls = [(face.G, face.h - face.G @ lam) for face, lam in zip(faces, lams)]
+    clipped = clip_polygons(inscribed, hulls, slack)
+    return tuple(_inside_of_face(face, lam, polygon, slack)
+                 for face, lam, polygon in zip(faces, lams, clipped))
 
 
-def _cut_to_face(face, lam, polygon, slack):
-    """Return an inscribed polygon (offsets from ``lam``) cut to the face, in face coordinates."""
-    polygon = clip_polygon(polygon, face.G, face.h - face.G @ lam, slack)
+def _inside_of_face(face, lam, polygon, slack):
+    """Return a polygon clipped to the face's hull (offsets) cut to the face, face coordinates."""
     if len(polygon) and not face.is_convex:
         polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
     return polygon + lam if len(polygon) else lam[None, :].copy()
@@ -677,7 +678,7 @@ def clip_polygon(polygon, A, b, slack=0.0):
 
     """
     while len(polygon) >= 3 and len(b):
-        worst = np.max(polygon @ A.T - b, axis=0)
+        worst = np.max(_values(polygon, A, b), axis=0)
         # a half-plane the polygon satisfies stays satisfied: cuts only shrink the polygon; one
         # that has cut is satisfied too, but for rounding, which must not make it cut again
         live = worst > slack
@@ -690,9 +691,20 @@ def clip_polygon(polygon, A, b, slack=0.0):
     return polygon if len(polygon) >= 3 else np.zeros((0, 2))
 
 
+def _values(points, A, b):
+    """
+    Return ``A_r . x - b_r`` of every point and half-plane, ``(..., q, r)``.
+
+    Written out (``x0 a0 + x1 a1 - b``), so that ``clip_polygons``' batches and ``clip_polygon``
+    compute every value with the same operations, hence the same bits.
+    """
+    return (points[..., :, 0, None] * A[..., None, :, 0] + points[..., :, 1, None]
+            * A[..., None, :, 1]) - b[..., None, :]
+
+
 def cut(polygon, a, b):
     """Return the convex polygon ``(q, 2)`` intersected with ``a . x <= b`` (Sutherland-Hodgman)."""
-    value = polygon @ a - b
+    value = _values(polygon, a[None, :], np.asarray(b, dtype=float)[None])[:, 0]
     after = np.concatenate([polygon[1:], polygon[:1]])
     value_after = np.concatenate([value[1:], value[:1]])
     crossing = ((value < 0.0) & (value_after > 0.0)) | ((value > 0.0) & (value_after < 0.0))
@@ -703,6 +715,101 @@ def cut(polygon, a, b):
     points = np.stack([polygon, entry], axis=1).reshape(-1, 2)
     keep = np.stack([value <= 0.0, crossing], axis=1).reshape(-1)
     return points[keep]
+
+
+def clip_polygons(polygons, half_planes, slack=0.0):
+    """
+    Return ``clip_polygon`` of every polygon by its own half-planes, all polygons at once.
+
+    The same steps on a padded batch (every polygon's corners in the first ``count`` slots of a
+    row): each round finds every polygon's most violated half-plane (as ``clip_polygon``:
+    ``_values``, the largest over the corners, the first of the largest), drops the half-planes
+    it satisfies within ``slack`` and cuts each polygon that still has one by it
+    (``cut``'s Sutherland-Hodgman steps on every row, the kept points moved to the front), until
+    no polygon has any: the same points, bit for bit, as one polygon at a time, in a few rounds
+    of numpy steps instead of a few per cut per polygon (tested).
+
+    Parameters
+    ----------
+    polygons : sequence of (q_i, 2) float
+        Convex, counter-clockwise.
+    half_planes : sequence of (A_i (r_i, 2), b_i (r_i,))
+    slack : float
+
+    Returns
+    -------
+    list of (q'_i, 2) float
+        Empty (0, 2) where nothing is left.
+
+    """
+    n = len(polygons)
+    if n == 0:
+        return []
+    count = np.array([len(p) for p in polygons])
+    width = max(int(count.max()), 1)
+    corners = np.zeros((n, width, 2))
+    for i, polygon in enumerate(polygons):
+        corners[i, :count[i]] = polygon
+    rows = max(max(len(b) for _, b in half_planes), 1)
+    A, b = np.zeros((n, rows, 2)), np.zeros((n, rows))
+    live = np.zeros((n, rows), dtype=bool)
+    for i, (A_i, b_i) in enumerate(half_planes):
+        A[i, :len(b_i)], b[i, :len(b_i)], live[i, :len(b_i)] = A_i, b_i, True
+    while True:
+        live &= (count >= 3)[:, None]
+        if not live.any():
+            break
+        slot = np.arange(corners.shape[1])
+        values = _values(corners, A, b)  # (n, width, rows)
+        values[slot[None, :] >= count[:, None]] = -np.inf  # padding is no corner
+        worst = np.where(live, values.max(axis=1), -np.inf)
+        live &= worst > slack
+        cutting = np.flatnonzero(live.any(axis=1))
+        if not len(cutting):
+            break
+        k = np.argmax(worst[cutting], axis=1)
+        live[cutting, k] = False
+        corners, count = _cut_rows(corners, count, cutting, values[cutting, :, k])
+    return [corners[i, :count[i]].copy() if count[i] >= 3 else np.zeros((0, 2))
+            for i in range(n)]
+
+
+def _cut_rows(corners, count, cutting, value):
+    """
+    Return the batch with rows ``cutting`` cut (``cut``'s steps, ``value`` their (m, width)).
+
+    Row i's corner j is followed by corner ``(j + 1) % count_i``; the kept points (each kept
+    corner, then the crossing on the edge that leaves it) move to the front of the row.
+    """
+    polygon, q = corners[cutting], count[cutting]
+    m, width = value.shape
+    slot = np.arange(width)
+    row = np.arange(m)[:, None]
+    following = np.where(slot[None, :] + 1 < q[:, None], slot[None, :] + 1, 0)
+    after, value_after = polygon[row, following], value[row, following]
+    inside = slot[None, :] < q[:, None]  # the padding (value -inf) crosses nothing
+    crossing = inside & (((value < 0.0) & (value_after > 0.0))
+                         | ((value > 0.0) & (value_after < 0.0)))
+    share = np.zeros(value.shape)
+    np.divide(value, value - value_after, out=share, where=crossing)
+    points = np.empty((m, width, 2, 2))  # each corner, then the crossing after it
+    points[:, :, 0] = polygon
+    points[:, :, 1] = polygon + share[:, :, None] * (after - polygon)
+    keep = np.empty((m, width, 2), dtype=bool)
+    np.less_equal(value, 0.0, out=keep[:, :, 0])
+    keep[:, :, 0] &= inside
+    keep[:, :, 1] = crossing
+    keep = keep.reshape(m, -1)
+    kept = keep.sum(axis=1)
+    if int(kept.max()) > corners.shape[1]:  # rounding may add a corner: widen the batch
+        corners = np.concatenate([corners, np.zeros(
+            (len(corners), int(kept.max()) - corners.shape[1], 2))], axis=1)
+    rows, _ = np.nonzero(keep)  # row-major: each row's kept points in order
+    columns = (np.cumsum(keep, axis=1) - 1)[keep]
+    corners[cutting[rows], columns] = points.reshape(m, -1, 2)[keep]
+    count = count.copy()
+    count[cutting] = kept
+    return corners, count
 
 
 def _inside_face(polygon, edges, slack):

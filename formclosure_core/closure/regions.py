@@ -418,7 +418,8 @@ def _regions(faces, lams, duals, slack):
 
 
 def _inside_of_face(face, lam, polygon, slack):
-    """Return a polygon clipped to the face's hull (offsets) cut to the face, face coordinates."""
+    """Return a region cut by its face's hull (offsets from ``lam``) cut to the face, in face
+    coordinates; a region with nothing left is the contact alone."""
     if len(polygon) and not face.is_convex:
         polygon = _inside_face(polygon, np.asarray(face.edges_2d) - lam, slack)
     return polygon + lam if len(polygon) else lam[None, :].copy()

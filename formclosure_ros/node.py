@@ -48,8 +48,9 @@ from formclosure_core.documents.objects import load_options
 from formclosure_core.documents.plan import error_result, plan
 from formclosure_core.documents.schemas import parse_json
 from formclosure_ros import conversions
-from formclosure_ros.parameters import (check_parameters, default_allowed_dirs, PlannerSettings,
-                                        SPEC_BY_NAME, SPECS)
+from formclosure_ros.parameters import (check_combination, check_parameters,
+                                        default_allowed_dirs, PlannerSettings, SPEC_BY_NAME,
+                                        SPECS)
 from formclosure_ros.solver_process import new_mesh_cache, SolverProcess, SolverProcessDied
 from formclosure_ros.worker import RequestWorker
 from geometry_msgs.msg import PoseArray
@@ -262,8 +263,13 @@ class GraspPlannerNode(Node):
             raise
 
     def parameters_callback(self, params):
-        """Validate a proposed parameter set (ours only); reject it with the reason."""
-        reason = check_parameters({p.name: p.value for p in params if p.name in SPEC_BY_NAME})
+        """Validate a proposed parameter set (ours only), alone and with the values it leaves."""
+        changed = {p.name: p.value for p in params if p.name in SPEC_BY_NAME}
+        reason = check_parameters(changed)
+        if reason is None and changed:
+            current = {spec.name: self.get_parameter(spec.name).value for spec in SPECS
+                       if self.has_parameter(spec.name)}
+            reason = check_combination({**current, **changed})
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def post_parameters_callback(self, params):

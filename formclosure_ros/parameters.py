@@ -4,7 +4,8 @@ The node's parameters: one table of specifications and module-level validators.
 Nothing here imports rclpy, so every check is testable without a node (as
 ``demo_nodes_py``'s ``check_parameter``). ``node.py`` turns ``SPECS`` into ROS parameter
 descriptors with ranges, calls ``check_parameters`` from its on-set callback (an invalid set is
-rejected with the returned reason) and applies ``PlannerSettings`` in its post-set callback.
+rejected with the returned reason), with ``check_combination`` on the values the set would leave,
+and applies ``PlannerSettings`` in its post-set callback.
 
 Units: ``friction_coefficient`` is Coulomb's mu (dimensionless, >= 0); ``torsional_friction``
 (soft contacts' torque about the normal per unit normal force) is in mesh units;
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Mapping, Optional, Tuple
 
 from formclosure_core import DEFAULT_CACHE_BYTES, FIELD_RANGES, Range
-from formclosure_core.documents.plan import BUILTIN_DEFAULTS
+from formclosure_core.documents.plan import BUILTIN_DEFAULTS, conflicting_defaults
 
 METHODS = ('default', 'search', 'potential')
 CONTACT_MODELS = ('point', 'soft', 'frictionless')
@@ -109,7 +110,7 @@ SPECS = (
     ParameterSpec('contact_regions', 'bool', BUILTIN_DEFAULTS['contact_regions'],
                   'Default contact_regions: certify each contact\'s region and slip radius '
                   '(false: the regions are the contacts, about 40 % less time a cached request; '
-                  'not with objective robust or a slip_tolerance).'),
+                  'not with objective robust, and refused beside a slip_tolerance above 0).'),
     ParameterSpec('max_queue', 'integer', 32,
                   'Requests waiting for the solver beyond this are answered at once with '
                   'error code busy.', Range(1, 100_000, integer=True)),
@@ -239,6 +240,9 @@ def check_parameters(values):
     """
     Check a set of parameter values; return the reasons joined by ``'; '`` or ``None``.
 
+    Each value alone (``check_parameter``), then, when all pass, the request defaults among them
+    together (``check_combination``; the others at their built-in defaults).
+
     Parameters
     ----------
     values : Mapping[str, object]
@@ -247,6 +251,29 @@ def check_parameters(values):
     """
     reasons = [check_parameter(name, value) for name, value in values.items()]
     reasons = [r for r in reasons if r is not None]
+    return '; '.join(reasons) if reasons else check_combination(values)
+
+
+def check_combination(values):
+    """
+    Return why request defaults cannot serve together, or None.
+
+    A request relying on them would be refused every time (``plan.conflicting_defaults``:
+    ``contact_regions`` false with a ``slip_tolerance`` above 0; the paper's methods with a soft
+    or frictionless default contact model). Names missing from ``values`` take the built-in
+    defaults; names that are not request fields are left out.
+
+    Examples
+    --------
+    >>> check_combination({'contact_regions': False, 'slip_tolerance': 0.0}) is None
+    True
+    >>> check_combination({'method': 'search', 'contact_model': 'soft'})[:7]
+    'method:'
+
+    """
+    fields = {name: value for name, value in values.items() if name in BUILTIN_DEFAULTS}
+    reasons = [f'{name}: every request relying on these defaults would be refused: {why}'
+               for name, why in conflicting_defaults(fields)]
     return '; '.join(reasons) if reasons else None
 
 

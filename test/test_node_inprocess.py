@@ -595,6 +595,34 @@ def test_node_invalid_override_at_start_raises(ros_context, ros_namespace):
                          parameter_overrides=[Parameter('friction_coefficient', value=-1.0)])
 
 
+def test_node_defaults_that_refuse_every_request_are_rejected(harness):
+    """Parameters each valid alone, together no use to a request relying on them."""
+    assert harness.node.set_parameters([Parameter('slip_tolerance', value=0.01)])[0].successful
+    try:
+        refused = harness.node.set_parameters([Parameter('contact_regions', value=False)])[0]
+        assert not refused.successful and 'slip_tolerance 0.01' in refused.reason
+        assert harness.node.get_parameter('contact_regions').value is True
+    finally:
+        harness.node.set_parameters([Parameter('slip_tolerance', value=0.0)])
+    assert harness.node.set_parameters([Parameter('contact_model', value='soft')])[0].successful
+    try:
+        refused = harness.node.set_parameters([Parameter('method', value='search')])[0]
+        assert not refused.successful and "'search'" in refused.reason
+        both = harness.node.set_parameters_atomically([Parameter('method', value='search'),
+                                                       Parameter('contact_model', value='point')])
+        assert both.successful  # together they hold: the values the set leaves are checked
+    finally:
+        harness.node.set_parameters([Parameter('method', value='default'),
+                                     Parameter('contact_model', value='point')])
+
+
+def test_node_combination_override_at_start_raises(ros_context, ros_namespace):
+    with pytest.raises(ParameterException, match='contact_regions'):
+        GraspPlannerNode(context=ros_context, namespace=ros_namespace,
+                         parameter_overrides=[Parameter('slip_tolerance', value=0.1),
+                                              Parameter('contact_regions', value=False)])
+
+
 def test_node_parameter_change_applies_to_next_request(harness):
     ok = harness.node.set_parameters([Parameter('object_frame', value='table'),
                                       Parameter('publish_markers', value=False)])

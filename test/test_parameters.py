@@ -4,8 +4,8 @@ import math
 from pathlib import Path
 
 from formclosure_ros import parameters
-from formclosure_ros.parameters import (check_parameter, check_parameters, PlannerSettings,
-                                        SPEC_BY_NAME, SPECS)
+from formclosure_ros.parameters import (check_combination, check_parameter, check_parameters,
+                                        PlannerSettings, SPEC_BY_NAME, SPECS)
 from hypothesis import given, settings, strategies as st
 import pytest
 
@@ -155,3 +155,29 @@ def test_specs_ranges_match_request_schema():
     props = load_schema('grasp_request')['properties']
     for name in ('friction_coefficient', 'cone_edges', 'method', 'time_budget_s'):
         assert SPEC_BY_NAME[name].default == props[name]['default'], name
+
+
+@pytest.mark.parametrize('values, fragment', [
+    ({'contact_regions': False, 'slip_tolerance': 0.5}, 'refused: slip_tolerance 0.5 bounds'),
+    ({'method': 'search', 'contact_model': 'soft'}, "refused: method 'search'"),
+    ({'method': 'potential', 'contact_model': 'frictionless'}, "refused: method 'potential'"),
+])
+def test_combinations_that_refuse_every_request(values, fragment):
+    reason = check_combination(values)
+    assert fragment in reason and reason.startswith(('contact_regions: ', 'method: '))
+    assert check_parameters(values) == reason
+
+
+@pytest.mark.parametrize('values', [
+    {'contact_regions': False, 'slip_tolerance': 0.0},
+    {'contact_regions': True, 'slip_tolerance': 0.5},
+    {'method': 'search', 'contact_model': 'point'}, {'method': 'default', 'contact_model': 'soft'},
+    {'contact_regions': False}, {'method': 'search'},
+])
+def test_combinations_that_serve(values):
+    assert check_combination(values) is None and check_parameters(values) is None
+
+
+def test_settings_from_mapping_refuses_a_combination(tmp_path):
+    with pytest.raises(ValueError, match='contact_regions: every request relying on these'):
+        PlannerSettings.from_mapping(complete(tmp_path, contact_regions=False, slip_tolerance=0.1))

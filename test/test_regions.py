@@ -19,6 +19,7 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.transform import Rotation
 
 from formclosure_core import plan
+from formclosure_core.documents.plan import conflicting_defaults
 from formclosure_core.closure import regions
 from formclosure_core.closure.contact_model import column_counts
 from formclosure_core.closure.lp import reference_closure
@@ -519,6 +520,9 @@ def test_contact_regions_false_document_and_what_it_cannot_serve():
         assert refused['status'] == 'error' and refused['error']['code'] == 'invalid_request'
         assert word in refused['error']['message'] and 'contact_regions' in \
             refused['error']['message']
+        # the same pair as defaults (the node's parameters) is named before any request
+        assert [field for field, _ in conflicting_defaults({'contact_regions': False, **changes})] \
+            == ['contact_regions']
 
 
 def test_contact_regions_checked_by_the_problem_itself(solved):

@@ -22,8 +22,10 @@ from formclosure_core.documents.request_problem import auto_request, check_param
 from formclosure_core.documents.request_problem import check_torsion_fields
 from formclosure_core.documents.request_problem import load_request_object, problem_from_request
 from formclosure_core.documents.result_document import choice_document, result_document
-from formclosure_core.errors import FormClosureError, InvalidParameter
+from formclosure_core.errors import FormClosureError, InvalidDocument, InvalidParameter
 from formclosure_core.geometry.pieces import DEFAULT_PIECE_GAP
+from formclosure_core.problem import check_method_models, check_regions_use, CONTACT_MODELS
+from formclosure_core.problem import ContactModel
 from formclosure_core.synthesis.face_choice import choose_faces
 from formclosure_core.synthesis.solve import solve
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
@@ -40,6 +42,38 @@ BUILTIN_DEFAULTS = {'friction_coefficient': 0.5, 'cone_edges': 8, 'method': 'def
                     'piece_gap': DEFAULT_PIECE_GAP, 'slip_tolerance': 0.0, 'work_budget': None,
                     'contact_model': 'point', 'torsional_friction': 0.0,
                     'contact_regions': True}
+
+
+def conflicting_defaults(defaults):
+    """
+    Return why request defaults cannot serve together: ``[(field, reason)]``, empty if they can.
+
+    A request relying on them would be refused every time (``invalid_request``, from
+    ``request_problem.check_parameters``): ``contact_regions`` false with a ``slip_tolerance``
+    above 0 or objective ``robust`` (``problem.check_regions_use``), or a method of the paper's
+    reduction with a contact model other than ``point`` (``problem.check_method_models``). Fields
+    not in ``defaults`` take their built-in defaults.
+
+    Examples
+    --------
+    >>> conflicting_defaults({'contact_regions': False, 'slip_tolerance': 0.0})
+    []
+    >>> [field for field, _ in conflicting_defaults({'method': 'search', 'contact_model': 'soft'})]
+    ['method']
+
+    """
+    values = {**BUILTIN_DEFAULTS, **defaults}
+    found = []
+    try:
+        check_regions_use(values['contact_regions'], values['objective'], values['slip_tolerance'])
+    except InvalidDocument as exc:
+        found.append(('contact_regions', exc.message))
+    if values['contact_model'] in CONTACT_MODELS:
+        try:
+            check_method_models(values['method'], [ContactModel(values['contact_model'])])
+        except InvalidDocument as exc:
+            found.append(('method', exc.message))
+    return found
 
 
 def plan(document, *, mesh_loader=None, defaults=None, tol=DEFAULT_TOLERANCES,

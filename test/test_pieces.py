@@ -9,7 +9,7 @@ centre of mass to 1e-6 of L, planes to 1e-9 of L (the issue's), closure margins 
 
 import json
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -362,6 +362,7 @@ def test_pieces_planar_polygons_fast_agrees_with_reference_on_non_convex_solids(
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(5, 40))
+@example(768, 23)  # a corner of turn sine 4.4e-10 that Qhull kept and the loop walk dropped
 def test_pieces_planar_polygons_fast_agrees_with_reference_on_random_hulls(seed, count):
     rng = np.random.default_rng(seed)
     points = rng.normal(size=(count, 3)) * rng.uniform(0.1, 3.0, size=3)

@@ -43,7 +43,7 @@ from formclosure_core.errors import MeshError
 from formclosure_core.geometry.face_table import boundary_loops_of_faces
 from formclosure_core.geometry.faces import (CONVEX_TURN, coplanar_groups, group_planes,
                                              signed_area, triangle_normals)
-from formclosure_core.geometry.vectors import cross
+from formclosure_core.geometry.vectors import cross, norm
 
 # Default ``piece_gap``: slits narrower than this fraction of the bounding-box diagonal are
 # closed (decompositions of real assets: 90 % of their gaps are below 4e-4 of the diagonal).
@@ -545,7 +545,14 @@ def planar_polygons_reference(piece, tol, length):
 
 
 def _convex_outline(triangles, normal):
-    """Return the convex outline of coplanar triangles (counter-clockwise), or None if not."""
+    """
+    Return the convex outline of coplanar triangles (counter-clockwise), or None if not.
+
+    Qhull's 2-D hull without its straight corners: a hull vertex whose turn's sine is at most
+    ``faces.CONVEX_TURN`` is dropped, the rule of ``_convex_loops`` (Qhull itself keeps a vertex
+    that turns by more than its own rounding, far less; measured: a corner with sine 4.4e-10 on a
+    random cut hull).
+    """
     if len(triangles) == 1:
         return triangles[0]
     u, v = _plane_axes(normal, triangles[0, 1] - triangles[0, 0])
@@ -555,7 +562,13 @@ def _convex_outline(triangles, normal):
     area = 0.5 * np.abs(edge1[:, 0] * edge2[:, 1] - edge1[:, 1] * edge2[:, 0]).sum()
     if not np.isclose(hull.volume, area, rtol=1e-9):
         return None  # a non-convex face: its triangles stay polygons of their own
-    return triangles.reshape(-1, 3)[hull.vertices]  # Qhull lists 2-D hulls counter-clockwise
+    ring = flat.reshape(-1, 2)[hull.vertices]  # Qhull lists 2-D hulls counter-clockwise
+    incoming = ring - np.roll(ring, 1, axis=0)
+    outgoing = np.roll(ring, -1, axis=0) - ring
+    turns = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
+    corner = np.abs(turns) > CONVEX_TURN * norm(incoming) * norm(outgoing)
+    vertices = hull.vertices[corner] if np.count_nonzero(corner) >= 3 else hull.vertices
+    return triangles.reshape(-1, 3)[vertices]
 
 
 def _plane_axes(normal, first):

@@ -202,15 +202,6 @@ def test_batched_clip_is_clip_polygon_bit_for_bit(seed, slack):
     assert regions.clip_polygons([], []) == []
 
 
-@pytest.mark.parametrize('shape', [(3, 2), (64, 2), (5, 64, 2), (1, 8, 2)])
-def test_turned_is_numpy_roll(shape):
-    array = np.random.default_rng(1).random(shape)
-    for shift in (1, -1, 2):
-        for axis in (-2, -1):
-            np.testing.assert_array_equal(regions._turned(array, shift, axis),
-                                          np.roll(array, -shift, axis=axis))
-
-
 def test_inscribed_polygon_lies_inside_the_exact_intersection_and_nearly_fills_it():
     # the fast path (rays) against the plain one (Qhull's dual hull)
     outline = OUTLINE

@@ -3,8 +3,9 @@
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays, broadcastable_shapes
 import numpy as np
+import pytest
 
-from formclosure_core.geometry.vectors import cross, dot, norm
+from formclosure_core.geometry.vectors import cross, cyclic, dot, norm
 
 FINITE = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -38,3 +39,12 @@ def test_dot_and_norm_agree_with_numpy_over_the_last_axis(data, width, shape):
                                atol=1e-12 * float(np.abs(a).max() * np.abs(b).max() + 1.0))
     np.testing.assert_allclose(norm(a), np.linalg.norm(a, axis=-1), rtol=1e-14)
     assert np.all(norm(a) >= 0.0)
+
+
+@pytest.mark.parametrize('shape', [(3, 2), (64, 2), (5, 64, 2), (1, 8, 2), (4,)])
+def test_cyclic_is_numpy_roll(shape):
+    array = np.random.default_rng(1).random(shape)
+    for shift in (1, -1, 2, 7):
+        for axis in range(-len(shape), 0):
+            np.testing.assert_array_equal(cyclic(array, shift, axis),
+                                          np.roll(array, -shift, axis=axis))

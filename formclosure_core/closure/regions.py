@@ -67,7 +67,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.closure.quality import SUPPORT_SLACK, WRENCH_DIM
 from formclosure_core.closure.wrench import checked_wrench_matrix
-from formclosure_core.geometry.vectors import cross, dot, norm
+from formclosure_core.geometry.vectors import cross, cyclic, dot, norm
 from formclosure_core.tolerances import DEFAULT_TOLERANCES
 
 FACETS = 'wrench_hull_facets'
@@ -570,23 +570,11 @@ def without_straight_corners(polygon, relative=1e-12):
 
 def _not_straight(polygons, relative=1e-12):
     """Return which corners of polygons (..., q, 2) turn (``without_straight_corners``), (..., q)."""
-    after = _turned(polygons, 1, axis=-2) - polygons  # to the next corner
-    before = -_turned(after, -1, axis=-2)  # to the previous one
+    after = cyclic(polygons, 1, axis=-2) - polygons  # to the next corner
+    before = -cyclic(after, -1, axis=-2)  # to the previous one
     turn = before[..., 0] * after[..., 1] - before[..., 1] * after[..., 0]
     length = norm(after)
-    return np.abs(turn) > relative * length * _turned(length, -1, axis=-1)
-
-
-def _turned(array, shift, axis):
-    """
-    Return ``array`` with entry i replaced by entry ``(i + shift) mod q`` along ``axis``.
-
-    ``numpy.roll(array, -shift, axis)`` by two slices: a third of roll's cost at these sizes.
-    """
-    axis = axis % array.ndim
-    head = (slice(None),) * axis
-    return np.concatenate([array[head + (slice(shift, None),)],
-                           array[head + (slice(None, shift),)]], axis=axis)
+    return np.abs(turn) > relative * length * cyclic(length, -1, axis=-1)
 
 
 def intersect_half_planes(A, b, outline, slack=0.0):

@@ -27,10 +27,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from formclosure_core.geometry.faces import (_build_face, _corner_mask, _cyclic, coplanar_groups,
+from formclosure_core.geometry.faces import (_build_face, _corner_mask, coplanar_groups,
                                              CONVEX_TURN, group_planes, PlanarFace,
                                              triangle_normals)
-from formclosure_core.geometry.vectors import cross, dot, norm
+from formclosure_core.geometry.vectors import cross, cyclic, dot, norm
 
 # ``_wrapped_hulls``: a point at most this times the outline's size to the right of a hull edge
 # lies on it (rounding: 64 units in the last place, about Qhull's own precision in 2-D).
@@ -262,7 +262,7 @@ def _bulk_frames(points, loops, normals, eps):
     else:
         corner = _corner_mask(points, eps)
         corner = np.where(corner.sum(axis=1, keepdims=True) >= 3, corner, True)  # as reference
-    following = _cyclic(points, 1, axis=1) if corner.all() else _cyclic_next(points, corner)
+    following = cyclic(points, 1, axis=1) if corner.all() else _cyclic_next(points, corner)
     k = _frame_corner(points, following, loops, normals, corner, eps)
     axis1 = following[rows, k] - points[rows, k]
     axis1 -= dot(axis1, normals)[:, None] * normals
@@ -271,7 +271,7 @@ def _bulk_frames(points, loops, normals, eps):
     origin = points[rows, k]
     lam = np.matmul(points - origin[:, None, :], axes[:, :2].transpose(0, 2, 1))
     ring, size = _hull_rings(lam, k)
-    edges = np.stack([lam, _cyclic(lam, 1, axis=1)], axis=2)
+    edges = np.stack([lam, cyclic(lam, 1, axis=1)], axis=2)
     fields = {'axes': axes, 'points': points, 'lam': lam, 'loops': loops, 'edges': edges,
               'origin': origin}
     out = []
@@ -295,8 +295,8 @@ def _hull_rings(lam, k):
     (clockwise, or a hull of fewer than three corners).
     """
     n, q = lam.shape[:2]
-    incoming = lam - _cyclic(lam, -1, axis=1)
-    outgoing = _cyclic(lam, 1, axis=1) - lam
+    incoming = lam - cyclic(lam, -1, axis=1)
+    outgoing = cyclic(lam, 1, axis=1) - lam
     turns = incoming[..., 0] * outgoing[..., 1] - incoming[..., 1] * outgoing[..., 0]
     scale = norm(incoming) * norm(outgoing)
     corner = np.abs(turns) > CONVEX_TURN * scale  # ``faces._convex_corners``'s corners
@@ -399,7 +399,7 @@ def _hull_rows(lam, ring, eps):
     of the hull's boundary.
     """
     ring = np.take_along_axis(lam, ring[..., None], axis=1)
-    d = _cyclic(ring, 1, axis=1) - ring
+    d = cyclic(ring, 1, axis=1) - ring
     G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / norm(d)[..., None]
     h = dot(G, ring)
     inside = np.matmul(lam, G.transpose(0, 2, 1)) - h[:, None, :]

@@ -49,7 +49,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
 from formclosure_core.errors import MeshError
-from formclosure_core.geometry.vectors import cross, dot, norm
+from formclosure_core.geometry.vectors import cross, cyclic, dot, norm
 
 # ``hull_constraints``: a vertex of a convex outline whose turn's sine is at most this is straight
 # (on a hull edge; dropped, as Qhull drops collinear points). A hull edge then differs from
@@ -122,7 +122,7 @@ class PlanarFace:
             object.__setattr__(self, name, _frozen(getattr(self, name)))
         for name in ('loops_3d', 'loops_2d', 'loop_vertices'):
             object.__setattr__(self, name, tuple(_frozen(a) for a in getattr(self, name)))
-        edges = np.concatenate([np.stack([lp, _cyclic(lp, 1)], axis=1)
+        edges = np.concatenate([np.stack([lp, cyclic(lp, 1)], axis=1)
                                 for lp in self.loops_2d]) if self.loops_2d else np.zeros((0, 2, 2))
         object.__setattr__(self, '_edges', _frozen(edges))
 
@@ -397,12 +397,6 @@ def clip_to_polygon(points, edges):
     """
     nearest, _ = _nearest_on_segments(points, edges)
     return np.where(even_odd(points, edges)[:, None], points, nearest)
-
-
-def _cyclic(array, shift, axis=0):
-    """Return ``array`` with entry i replaced by entry (i + shift) mod q along ``axis``."""
-    q = array.shape[axis]
-    return np.take(array, (np.arange(q) + shift) % q, axis=axis)
 
 
 def _frozen(array):
@@ -982,7 +976,7 @@ def boundary_loops(faces):
 def signed_area(points_2d):
     """Return the shoelace signed area of a closed 2-D polygon (CCW positive)."""
     x, y = points_2d[:, 0], points_2d[:, 1]
-    return 0.5 * float(np.sum(x * _cyclic(y, 1) - _cyclic(x, 1) * y))
+    return 0.5 * float(np.sum(x * cyclic(y, 1) - cyclic(x, 1) * y))
 
 
 def _classify_loops(loops, vertices, normal):
@@ -1004,7 +998,7 @@ def _corner_mask(points, eps):
 
     ``points`` is ``(..., q, 3)``: one loop, or a batch of loops of equal length.
     """
-    prev, nxt = _cyclic(points, -1, axis=-2), _cyclic(points, 1, axis=-2)
+    prev, nxt = cyclic(points, -1, axis=-2), cyclic(points, 1, axis=-2)
     chord = nxt - prev
     length = np.linalg.norm(chord, axis=-1)
     rel = points - prev
@@ -1020,7 +1014,7 @@ def _frame_edge(outer, vertices, normal, eps):
     corners = outer[_corner_mask(points, eps)]
     if len(corners) < 3:
         corners = outer
-    start, end = vertices[corners], vertices[_cyclic(corners, 1)]
+    start, end = vertices[corners], vertices[cyclic(corners, 1)]
     direction = end - start
     direction -= np.outer(direction @ normal, normal)
     lengths = np.linalg.norm(direction, axis=1)
@@ -1040,8 +1034,8 @@ def _convex_corners(points_2d):
     the same way, and the outline goes round once (total turning 2 pi).
     """
     points = np.asarray(points_2d, dtype=float)
-    incoming = points - _cyclic(points, -1)
-    outgoing = _cyclic(points, 1) - points
+    incoming = points - cyclic(points, -1)
+    outgoing = cyclic(points, 1) - points
     turns = incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0]
     scale = np.linalg.norm(incoming, axis=1) * np.linalg.norm(outgoing, axis=1)
     corner = np.abs(turns) > CONVEX_TURN * scale
@@ -1080,8 +1074,8 @@ def hull_constraints(points_2d):
             ring = points_2d[ConvexHull(points_2d, qhull_options='QJ').vertices]
     if signed_area(ring) < 0.0:
         ring = ring[::-1]
-    ring = _cyclic(ring, int(np.argmin(np.linalg.norm(ring, axis=1))))
-    d = _cyclic(ring, 1) - ring
+    ring = cyclic(ring, int(np.argmin(np.linalg.norm(ring, axis=1))))
+    d = cyclic(ring, 1) - ring
     length = np.linalg.norm(d, axis=1)
     # a repeated corner (a triangle with two equal vertices) is an edge of no length and no
     # direction: it bounds nothing, so it is dropped (rounding-sized ones too)
@@ -1116,7 +1110,7 @@ def triangle_faces(indices, members, mesh, normals, areas, tol, length):
     points = np.asarray(mesh.vertices, dtype=float)[loops]
     n = normals[members]
     eps = tol.coplanar_distance * length
-    direction = _cyclic(points, 1, axis=1) - points
+    direction = cyclic(points, 1, axis=1) - points
     direction -= np.einsum('kij,kj->ki', direction, n)[..., None] * n[:, None, :]
     lengths = np.linalg.norm(direction, axis=-1)
     tied = lengths >= lengths.max(axis=1, keepdims=True) - eps
@@ -1127,7 +1121,7 @@ def triangle_faces(indices, members, mesh, normals, areas, tol, length):
     origin = points[rows, k]
     lam = np.einsum('kqj,kaj->kqa', points - origin[:, None, :], axes[:, :2])
     ring = lam[rows[:, None], (k[:, None] + np.arange(3)) % 3]
-    d = _cyclic(ring, 1, axis=1) - ring
+    d = cyclic(ring, 1, axis=1) - ring
     G = np.stack([d[..., 1], -d[..., 0]], axis=-1) / np.linalg.norm(d, axis=-1)[..., None]
     h = np.einsum('kij,kij->ki', G, ring)
     thin = ~_corner_mask(points, eps).all(axis=1)
